@@ -1,0 +1,216 @@
+"""Typed configuration schemas (Hydra structured configs).
+
+Every YAML group under ``configs/`` is backed by a dataclass here, registered with Hydra's
+ConfigStore by :func:`register_configs`, so a misspelt key or a wrong type fails at composition
+time. Validation and derived values live in ``__post_init__`` (called by
+:func:`caveat.config.to_object`), never in YAML. Units: metres, seconds, degrees where the name
+says ``_deg``, radians otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from omegaconf import MISSING, OmegaConf
+
+CONFIG_DIR = str(Path(__file__).resolve().parent.parent / "configs")
+
+
+def _check(cond: bool, msg: str) -> None:
+    if not cond:
+        raise ValueError(msg)
+
+
+@dataclass
+class MeshEnvConfig:
+    """``env=mesh``: any STL/OBJ/PLY file as an environment."""
+
+    path: str = ""  # mesh file (STL, OBJ, PLY, ... anything trimesh loads)
+    up_axis: str = "z"  # the file's up axis: x, y, z, optionally signed (-y)
+    scale: float = 1.0  # multiply coordinates (e.g. 0.001 for millimetres)
+    bbox: list[float] | None = None  # [xmin, ymin, zmin, xmax, ymax, zmax] crop after scale/up (m)
+    start: list[float] | None = None  # [x, y, z, yaw] start; None: sampled in free space
+    floor_z: float | None = None  # floor height; None: ray cast down from the start
+
+    def __post_init__(self) -> None:
+        _check(self.up_axis.lstrip("+-") in ("x", "y", "z"), f"mesh.up_axis must be x, y or z, got {self.up_axis!r}")
+        _check(self.scale > 0, f"mesh.scale must be positive, got {self.scale}")
+        _check(self.bbox is None or len(self.bbox) == 6, "mesh.bbox must have 6 numbers")
+        if self.bbox is not None:
+            _check(all(self.bbox[i] < self.bbox[i + 3] for i in range(3)), f"mesh.bbox is empty: {self.bbox}")
+        _check(self.start is None or len(self.start) == 4, "mesh.start must be [x, y, z, yaw]")
+
+
+@dataclass
+class EnvConfig:
+    """Which scenes an environment draws and how episodes run."""
+
+    family: str = "four_rooms"  # scene family (caveat.sim.scene.FAMILIES) or "mesh"
+    params: dict[str, Any] = field(default_factory=dict)  # overrides of the family's parameters
+    scene_seed: int | None = None  # fixed layout; None: a new layout per episode, from the reset seed
+    random_start: bool = True  # draw a feasible start per episode (else the scene's default start)
+    start_height: float = 1.2  # start altitude above the floor (m)
+    start_margin: float = 0.3  # clearance beyond the cage radius required at the start (m)
+    max_steps: int = 300  # decision steps before truncation
+    terminate_on_collision: bool = False
+    mesh: MeshEnvConfig = field(default_factory=MeshEnvConfig)
+
+    def __post_init__(self) -> None:
+        _check(self.max_steps > 0, f"env.max_steps must be positive, got {self.max_steps}")
+        _check(self.start_margin >= 0, "env.start_margin must be >= 0")
+        if self.family == "mesh":
+            _check(bool(self.mesh.path), "env=mesh needs env.mesh.path=<file>")
+
+
+@dataclass
+class Os2Config:
+    """Ouster OS-2 32-beam 360-degree LiDAR (the policy's point cloud)."""
+
+    channels: int = 32
+    vfov_deg: float = 22.5  # +-11.25 deg
+    columns: int = 1024  # 512, 1024 or 2048 on the real sensor
+    min_range: float = 0.3  # m; closer returns are dropped (the real sensor's blind zone)
+    max_range: float = 50.0  # m; returns beyond are misses
+    noise_std: float = 0.0  # m, Gaussian range noise
+    dropout: float = 0.0  # probability that a return is lost
+    mount: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.12])  # body frame (m)
+    num_points: int = 1024  # farthest-point samples handed to the policy
+
+    def __post_init__(self) -> None:
+        _check(self.channels > 0 and self.columns > 0, "os2.channels and os2.columns must be positive")
+        _check(0 < self.vfov_deg < 180, f"os2.vfov_deg must be in (0, 180), got {self.vfov_deg}")
+        _check(0 <= self.min_range < self.max_range, "os2 needs 0 <= min_range < max_range")
+        _check(self.noise_std >= 0 and 0 <= self.dropout < 1, "os2 needs noise_std >= 0, 0 <= dropout < 1")
+        _check(self.num_points > 0, "os2.num_points must be positive")
+        _check(len(self.mount) == 3, "os2.mount must be [x, y, z]")
+
+
+@dataclass
+class ForwardLidarConfig:
+    """Forward-looking LiDAR (simulation only: the expert's map and the coverage metric)."""
+
+    hfov_deg: float = 90.0
+    vfov_deg: float = 60.0
+    columns: int = 96
+    rows: int = 64
+    max_range: float = 5.0  # m; beams without a return carve free space to here
+    mount: list[float] = field(default_factory=lambda: [0.15, 0.0, 0.0])
+
+    def __post_init__(self) -> None:
+        _check(0 < self.hfov_deg <= 360 and 0 < self.vfov_deg < 180, "forward lidar FOV out of range")
+        _check(self.columns > 0 and self.rows > 0, "forward lidar needs positive columns and rows")
+        _check(self.max_range > 0, "forward lidar max_range must be positive")
+        _check(len(self.mount) == 3, "forward.mount must be [x, y, z]")
+
+
+@dataclass
+class CameraConfig:
+    """Forward monochrome camera: rendered at native size, resized to the model's size."""
+
+    native_width: int = 640
+    native_height: int = 400
+    width: int = 160  # image handed to the policy
+    height: int = 100
+    hfov_deg: float = 90.0  # horizontal field of view; the vertical one follows from the aspect
+    mount: list[float] = field(default_factory=lambda: [0.18, 0.0, 0.0])
+    enabled: bool = True
+
+    @property
+    def fovy_deg(self) -> float:
+        """Vertical field of view (MuJoCo's ``fovy``) implied by ``hfov_deg`` and the aspect."""
+        half = math.radians(self.hfov_deg) / 2
+        return math.degrees(2 * math.atan(math.tan(half) * self.native_height / self.native_width))
+
+    def __post_init__(self) -> None:
+        _check(min(self.native_width, self.native_height, self.width, self.height) > 0, "camera sizes must be positive")
+        _check(self.width <= self.native_width and self.height <= self.native_height,
+               "camera output size cannot exceed the native size")
+        _check(0 < self.hfov_deg < 170, f"camera.hfov_deg must be in (0, 170), got {self.hfov_deg}")
+
+
+@dataclass
+class SensorsConfig:
+    os2: Os2Config = field(default_factory=Os2Config)
+    forward: ForwardLidarConfig = field(default_factory=ForwardLidarConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+
+
+@dataclass
+class FlightConfig:
+    """Waypoint flight layer: limits, timing and the UAV's collision cage."""
+
+    v_max: float = 0.5  # m/s (expert demonstrations: 0.5)
+    a_max: float = 1.0  # m/s^2
+    yaw_rate_max: float = 1.0  # rad/s
+    yaw_acc_max: float = 2.0  # rad/s^2
+    decision_dt: float = 1.0  # s between waypoints (1 Hz)
+    control_dt: float = 0.02  # s, interpolation step of the flight layer
+    radius: float = 0.2  # m, cage radius
+    z_min: float = 0.4  # m above the floor
+    z_max: float = 2.2  # m above the floor
+    contact_tol: float = 1e-3  # m: contact means clearance within [radius, radius + contact_tol]
+
+    def __post_init__(self) -> None:
+        _check(min(self.v_max, self.a_max, self.yaw_rate_max, self.yaw_acc_max) > 0, "flight limits must be positive")
+        _check(0 < self.control_dt <= self.decision_dt, "flight needs 0 < control_dt <= decision_dt")
+        _check(self.radius > 0 and self.contact_tol > 0, "flight.radius and contact_tol must be positive")
+        _check(self.z_min < self.z_max, "flight.z_min must be below z_max")
+
+
+@dataclass
+class CoverageConfig:
+    """Ground-truth coverage (DESIGN interpretation 2)."""
+
+    voxel: float = 0.1  # m
+    z_band: list[float] | None = field(default_factory=lambda: [0.5, 2.0])  # m above floor; None: whole box
+
+    def __post_init__(self) -> None:
+        _check(self.voxel > 0, "coverage.voxel must be positive")
+        _check(self.z_band is None or (len(self.z_band) == 2 and self.z_band[0] < self.z_band[1]),
+               f"coverage.z_band must be [low, high], got {self.z_band}")
+
+
+@dataclass
+class SimConfig:
+    """Everything an environment needs."""
+
+    env: EnvConfig = field(default_factory=EnvConfig)
+    sensors: SensorsConfig = field(default_factory=SensorsConfig)
+    flight: FlightConfig = field(default_factory=FlightConfig)
+    coverage: CoverageConfig = field(default_factory=CoverageConfig)
+
+
+@dataclass
+class SceneToolConfig(SimConfig):
+    """``python -m caveat.sim.render|export|watch`` and the demo."""
+
+    seed: int = 0  # scene seed (and episode seed)
+    out: str = MISSING  # output file (PNG for render, STL/OBJ/PLY for export, folder for watch)
+    steps: int = 60  # decision steps for watch/demo
+    viewer: str = "auto"  # watch: auto (viewer if a display exists), viewer, frames
+
+
+def register_configs() -> None:
+    """Register the schemas with Hydra's ConfigStore (idempotent)."""
+    from hydra.core.config_store import ConfigStore
+
+    cs = ConfigStore.instance()
+    cs.store(name="scene_tool_schema", node=SceneToolConfig)
+    cs.store(group="env", name="env_schema", node=EnvConfig)
+    cs.store(group="sensors", name="sensors_schema", node=SensorsConfig)
+    cs.store(group="flight", name="flight_schema", node=FlightConfig)
+    cs.store(group="coverage", name="coverage_schema", node=CoverageConfig)
+
+
+def to_object(cfg: Any) -> Any:
+    """A DictConfig backed by a schema -> the dataclass instance (runs every ``__post_init__``)."""
+    return OmegaConf.to_object(cfg)
+
+
+def sim_config(**overrides: Any) -> SimConfig:
+    """A :class:`SimConfig` from nested keyword overrides, e.g. ``sim_config(env={"family": "two_rooms"})``."""
+    base = OmegaConf.structured(SimConfig)
+    return OmegaConf.to_object(OmegaConf.merge(base, OmegaConf.create(overrides)))

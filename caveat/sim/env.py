@@ -1,0 +1,192 @@
+"""Gymnasium environment: one exploration episode per reset, 1 Hz waypoint actions.
+
+Observation (DESIGN "Contracts"), all in the odometry frame of the episode (origin at the start
+position projected to the floor, x along the initial heading):
+
+* ``points``: float32 (N, 3), the OS-2 scan after farthest-point sampling, sensor frame;
+* ``image``: uint8 (H, W), forward mono camera, rendered at 640 x 400 and resized;
+* ``pose``: float32 (7,), position and unit quaternion (w, x, y, z).
+
+Action: float32 (4,) waypoint ``[x, y, z, yaw]`` in the odometry frame, executed by the flight
+layer for one decision period. Reward: coverage gained this step, in percentage points.
+``info`` carries ``coverage`` (%), ``distance`` (m, cumulative), ``collision`` (this step),
+``collisions`` (count), ``forward_scan`` (:class:`ForwardScan`, world frame, for the expert) and
+the world pose. ``terminated`` on collision only if ``env.terminate_on_collision``; ``truncated``
+after ``env.max_steps`` steps.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from caveat.config import SimConfig
+from caveat.geometry.transforms import rot_z, wrap_angle, yaw_to_quat
+from caveat.sim.coverage import CoverageReference, CoverageTracker, band_space
+from caveat.sim.scene import Scene, make_scene
+from caveat.sim.world import World
+
+
+class OdometryFrame:
+    """World <-> odometry frame: origin ``(x0, y0, floor_z)``, x axis along ``yaw0``."""
+
+    def __init__(self, origin: np.ndarray, yaw0: float) -> None:
+        self.origin = np.asarray(origin, dtype=float)
+        self.yaw0 = float(yaw0)
+        self._r = rot_z(self.yaw0)
+
+    def to_world(self, p: np.ndarray, yaw: float) -> tuple[np.ndarray, float]:
+        return self.origin + self._r @ np.asarray(p, dtype=float), float(wrap_angle(yaw + self.yaw0))
+
+    def to_odom(self, p: np.ndarray, yaw: float) -> tuple[np.ndarray, float]:
+        return self._r.T @ (np.asarray(p, dtype=float) - self.origin), float(wrap_angle(yaw - self.yaw0))
+
+    def pose7(self, p_world: np.ndarray, yaw_world: float) -> np.ndarray:
+        p, yaw = self.to_odom(p_world, yaw_world)
+        return np.concatenate([p, yaw_to_quat(yaw)]).astype(np.float32)
+
+
+def load_scene(cfg: SimConfig, scene_seed: int) -> Scene:
+    """The scene an environment config asks for (a registered family, or ``mesh``)."""
+    if cfg.env.family == "mesh":
+        from caveat.sim.mesh_scene import load_mesh_scene
+
+        return load_mesh_scene(cfg.env.mesh, radius=cfg.flight.radius, seed=scene_seed)
+    return make_scene(cfg.env.family, scene_seed, cfg.env.params)
+
+
+class CaveatEnv(gym.Env):
+    """Exploration of one scene per episode (see the module docstring for the interface)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 1}
+
+    def __init__(self, cfg: SimConfig | None = None, render_mode: str | None = None) -> None:
+        self.cfg = cfg or SimConfig()
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        s = self.cfg.sensors
+        lim = float(s.os2.max_range)
+        self.observation_space = gym.spaces.Dict({
+            "points": gym.spaces.Box(-lim, lim, (s.os2.num_points, 3), np.float32),
+            "image": gym.spaces.Box(0, 255, (s.camera.height, s.camera.width), np.uint8),
+            "pose": gym.spaces.Box(-1e4, 1e4, (7,), np.float32),
+        })
+        big = 1e3
+        self.action_space = gym.spaces.Box(np.array([-big, -big, -big, -math.pi], np.float32),
+                                           np.array([big, big, big, math.pi], np.float32))
+        self.world: World | None = None
+        self.scene: Scene | None = None
+        self.coverage: CoverageTracker | None = None
+        self.odom: OdometryFrame | None = None
+
+    # -- episode ---------------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """New episode. ``options``: ``scene`` (a :class:`Scene`), ``scene_seed`` (int), ``start``
+        ([x, y, z, yaw], world frame). Otherwise the layout comes from ``env.scene_seed`` or the
+        episode's random stream, and the start is drawn in free space (``env.random_start``)."""
+        super().reset(seed=seed)
+        options = dict(options or {})
+        cfg = self.cfg
+        if "scene" in options:
+            scene = options["scene"]
+        else:
+            scene_seed = options.get("scene_seed", cfg.env.scene_seed)
+            if scene_seed is None:
+                scene_seed = int(self.np_random.integers(2**31 - 1))
+            scene = load_scene(cfg, int(scene_seed))
+        free = band_space(scene, cfg.coverage.voxel, cfg.flight.radius, cfg.coverage.z_band,
+                          cap=cfg.flight.radius + cfg.env.start_margin + 0.2)
+        if "start" in options:
+            start = tuple(float(v) for v in options["start"])
+        elif cfg.env.random_start:
+            start = free.sample_start(self.np_random, scene.floor_z + cfg.env.start_height, cfg.env.start_margin)
+        else:
+            start = tuple(scene.start)
+        if len(start) != 4:
+            raise ValueError(f"start must be [x, y, z, yaw], got {start}")
+        clearance = float(scene.clearance(np.array(start[:3])[None], cap=10.0)[0])
+        if clearance < cfg.flight.radius:
+            raise ValueError(f"start {np.round(start, 3).tolist()} is {clearance:.3f} m from a surface, "
+                             f"closer than the cage radius {cfg.flight.radius} m")
+        if self.world is not None:
+            self.world.close()
+        self.scene = scene
+        self.world = World(scene, cfg, render=True)
+        from caveat.sim.flight import FlightState
+
+        self.world.set_state(FlightState(np.array(start[:3]), float(start[3])))
+        self.coverage = CoverageTracker(CoverageReference.from_free(free, np.array(start[:3])))
+        self.odom = OdometryFrame(np.array([start[0], start[1], scene.floor_z]), start[3])
+        self.start = start
+        self.steps = 0
+        self.distance = 0.0
+        self.collisions = 0
+        obs, scan = self._observe()
+        self.coverage.update(scan.origin, scan.endpoints)
+        return obs, self._info(scan, collided=False, clipped=False, gain=0.0, path=self.world.state.pos[None])
+
+    def step(self, action):
+        if self.world is None:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != (4,):
+            raise ValueError(f"action must be a 4-D waypoint [x, y, z, yaw], got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action contains NaN or inf: {a.tolist()}")
+        target, target_yaw = self.odom.to_world(a[:3], a[3])
+        result = self.world.fly(target, target_yaw)
+        self.steps += 1
+        self.distance += result.distance
+        self.collisions += int(result.collided)
+        obs, scan = self._observe()
+        before = self.coverage.percent
+        self.coverage.update(scan.origin, scan.endpoints)
+        gain = self.coverage.percent - before
+        terminated = bool(result.collided and self.cfg.env.terminate_on_collision)
+        truncated = self.steps >= self.cfg.env.max_steps
+        info = self._info(scan, result.collided, result.clipped, gain, result.path)
+        return obs, float(gain), terminated, truncated, info
+
+    # -- observation -----------------------------------------------------------------------------
+    def _observe(self):
+        w = self.world
+        scan = w.scan_os2(self.np_random)
+        points = w.os2.sample(scan)
+        image = w.render()
+        pose = self.odom.pose7(w.state.pos, w.state.yaw)
+        if not (np.all(np.isfinite(points)) and np.all(np.isfinite(pose))):
+            raise FloatingPointError(f"non-finite observation at step {self.steps}: "
+                                     f"points finite={np.isfinite(points).all()}, pose={pose.tolist()}")
+        return {"points": points, "image": image, "pose": pose}, w.scan_forward()
+
+    def _info(self, scan, collided: bool, clipped: bool, gain: float, path: np.ndarray) -> dict[str, Any]:
+        s = self.world.state
+        return {
+            "coverage": self.coverage.percent,
+            "coverage_gain": gain,
+            "distance": self.distance,
+            "collision": bool(collided),
+            "collisions": self.collisions,
+            "clipped": bool(clipped),
+            "step": self.steps,
+            "forward_scan": scan,
+            "pose_world": np.array([*s.pos, s.yaw]),
+            "path": path,
+            "scene_seed": self.scene.seed,
+        }
+
+    def render(self):
+        if self.render_mode != "rgb_array" or self.world is None or self.world.camera is None:
+            return None
+        cam = self.world.camera
+        cam.renderer.update_scene(self.world.data, camera=cam.camera_id, scene_option=cam.option)
+        return cam.renderer.render()
+
+    def close(self) -> None:
+        if self.world is not None:
+            self.world.close()
+            self.world = None

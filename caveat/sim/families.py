@@ -1,0 +1,281 @@
+"""Procedural, seeded generators of the paper's environment families (Sec. III-A, Fig. 2-3).
+
+Training families (A_train..D_train): ``two_rooms``, ``four_rooms``, ``complex_topology``,
+``occluded_long_room``. Unseen test variants: ``complex_topology_test`` (A_test) and
+``occluded_long_room_test`` (B_test), whose parameter ranges do not overlap those of training
+(grid size, cell size, corridor and door widths, loop density, ceiling height, wall thickness,
+hall size, number and reach of partitions). ``docs/simulator.md`` tabulates the ranges.
+
+Every generator is a pure function of its seed. Each scene is *verified*: its free space for a
+0.2 m-radius UAV in the flight band is a single 6-connected component (clutter that breaks this
+is removed), and its start pose has at least 0.3 m of margin around the cage.
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+
+
+import numpy as np
+
+from caveat.sim.clutter import ClutterPlacer, Item, Rect, scatter
+from caveat.sim.freespace import FreeSpace
+from caveat.sim.layout import OPEN, Plan, WallRun, connect_grid, grid_plan
+from caveat.sim.scene import Scene, register_family
+
+CHECK_RADIUS = 0.2  # m, UAV cage radius the connectivity guarantee is made for
+CHECK_BAND = (0.5, 2.0)  # m above the floor
+CHECK_VOXEL = 0.1  # m
+START_HEIGHT = 1.2  # m above the floor
+START_MARGIN = 0.3  # m of clearance beyond the cage radius
+
+
+def _rng(family: str, seed: int) -> np.random.Generator:
+    # the family name enters the seed, so seed k of two families gives unrelated draws
+    return np.random.default_rng([zlib.crc32(family.encode()), int(seed)])
+
+
+def _u(rng: np.random.Generator, r: tuple[float, float]) -> float:
+    return float(rng.uniform(r[0], r[1]))
+
+
+def _i(rng: np.random.Generator, r: tuple[int, int]) -> int:
+    return int(rng.integers(r[0], r[1] + 1))
+
+
+@dataclass(frozen=True)
+class CommonParams:
+    height: tuple[float, float] = (2.6, 3.2)  # ceiling height range (m)
+    thickness: tuple[float, float] = (0.1, 0.2)  # wall thickness range (m)
+    door_width: tuple[float, float] = (0.9, 1.4)  # door width range (m)
+    door_height: float = 2.1  # lintel height (m); >= ceiling means no lintel
+    clutter_density: float = 0.1  # expected clutter items per m^2 of floor
+
+
+def _finish(family: str, seed: int, rng: np.random.Generator, plan: Plan, p: CommonParams,
+            extra_walls: list | None = None) -> Scene:
+    """Plan -> boxes, clutter, connectivity repair, start pose."""
+    boxes, openings = plan.boxes(rng)
+    boxes += extra_walls or []
+    lo, hi = plan.lo, plan.hi
+    area = (hi[0] - lo[0]) * (hi[1] - lo[1])
+    placer = ClutterPlacer(rng, boxes, openings, lo, hi, plan.height)
+    items = scatter(placer, int(rng.poisson(p.clutter_density * area)))
+    scene = _assemble(family, seed, plan, boxes, items, openings)
+    free = _repair(scene, plan, boxes, items, openings)
+    scene = _assemble(family, seed, plan, boxes, items, openings)
+    start = free.sample_start(rng, START_HEIGHT, START_MARGIN, region=free.largest_component())
+    scene.start = start
+    return scene
+
+
+def _assemble(family, seed, plan: Plan, boxes, items: list[Item], openings) -> Scene:
+    lo = np.array([plan.lo[0], plan.lo[1], 0.0])
+    hi = np.array([plan.hi[0], plan.hi[1], plan.height])
+    return Scene(
+        family=family, seed=seed, bounds=(lo, hi), floor_z=0.0, start=(0.0, 0.0, START_HEIGHT, 0.0),
+        boxes=list(boxes) + [b for it in items for b in it.boxes],
+        cylinders=[c for it in items for c in it.cylinders], openings=list(openings),
+    )
+
+
+def check_space(scene: Scene, radius: float = CHECK_RADIUS) -> FreeSpace:
+    """Free space of ``scene`` in the verification band (what the connectivity guarantee is about)."""
+    lo, hi = scene.bounds
+    z0, z1 = scene.floor_z + CHECK_BAND[0], scene.floor_z + CHECK_BAND[1]
+    return FreeSpace.compute(scene, np.array([lo[0], lo[1], z0]), np.array([hi[0], hi[1], z1]),
+                             CHECK_VOXEL, radius, cap=radius + START_MARGIN + 0.2)
+
+
+def _repair(scene: Scene, plan: Plan, boxes, items: list[Item], openings) -> FreeSpace:
+    """Drop the clutter items nearest to stray free components until one component remains."""
+    while True:
+        free = check_space(scene)
+        labels, n = free.components()
+        if n == 1:
+            return free
+        if n == 0 or not items:
+            raise RuntimeError(f"{scene.family} seed {scene.seed}: layout itself is not connected ({n} parts)")
+        sizes = np.bincount(labels.ravel())[1:]
+        main = 1 + int(np.argmax(sizes))
+        stray = [k for k in range(1, n + 1) if k != main]
+        pts = free.grid.centers()[labels == stray[0]][:, :2]
+        cx, cy = pts.mean(axis=0)
+        probe = Rect(cx, cy, cx, cy)
+        items.remove(min(items, key=lambda it: it.rect.gap(probe)))
+        scene = _assemble(scene.family, scene.seed, plan, boxes, items, openings)
+
+
+# ---------------------------------------------------------------------------------------------
+# two rooms (A_train)
+
+
+@dataclass(frozen=True)
+class TwoRoomsParams(CommonParams):
+    length: tuple[float, float] = (8.0, 12.0)
+    width: tuple[float, float] = (4.5, 7.0)
+    split: tuple[float, float] = (0.35, 0.65)  # position of the dividing wall (fraction of length)
+    doors: tuple[int, int] = (1, 2)
+
+
+@register_family("two_rooms", TwoRoomsParams)
+def two_rooms(seed: int, p: TwoRoomsParams) -> Scene:
+    rng = _rng("two_rooms", seed)
+    length, width, h, t = _u(rng, p.length), _u(rng, p.width), _u(rng, p.height), _u(rng, p.thickness)
+    plan = Plan((0.0, 0.0), (length, width), h, t, door_height=p.door_height)
+    wall = WallRun("y", _u(rng, p.split) * length, 0.0, width)
+    n_doors = _i(rng, p.doors)
+    slots = np.linspace(0.0, width, n_doors + 1)
+    for k in range(n_doors):  # one door per slot, so doors never overlap
+        w = _u(rng, p.door_width)
+        a, b = slots[k] + 0.5 * t + 0.35 + 0.5 * w, slots[k + 1] - 0.5 * t - 0.35 - 0.5 * w
+        if b > a:
+            wall.doors.append((float(rng.uniform(a, b)), w))
+    if not wall.doors:
+        raise ValueError(f"two_rooms: width {width:.2f} m is too narrow for a door")
+    plan.walls.append(wall)
+    return _finish("two_rooms", seed, rng, plan, p)
+
+
+# ---------------------------------------------------------------------------------------------
+# four rooms (B_train)
+
+
+@dataclass(frozen=True)
+class FourRoomsParams(CommonParams):
+    length: tuple[float, float] = (8.0, 12.0)
+    width: tuple[float, float] = (8.0, 12.0)
+    split: tuple[float, float] = (0.35, 0.65)
+    p_loop: float = 0.5  # probability of the fourth door (a loop through all rooms)
+
+
+@register_family("four_rooms", FourRoomsParams)
+def four_rooms(seed: int, p: FourRoomsParams) -> Scene:
+    rng = _rng("four_rooms", seed)
+    length, width, h, t = _u(rng, p.length), _u(rng, p.width), _u(rng, p.height), _u(rng, p.thickness)
+    xs = np.array([0.0, _u(rng, p.split) * length, length])
+    ys = np.array([0.0, _u(rng, p.split) * width, width])
+    state = connect_grid(rng, 2, 2, p_loop=p.p_loop, p_open=0.0)
+    plan = grid_plan(rng, xs, ys, state, h, t, p.door_width, p.door_height)
+    return _finish("four_rooms", seed, rng, plan, p)
+
+
+# ---------------------------------------------------------------------------------------------
+# complex topology (C_train) and its test variant (A_test)
+
+
+@dataclass(frozen=True)
+class ComplexParams(CommonParams):
+    cells: tuple[int, int] = (3, 4)  # rooms per axis
+    cell_size: tuple[float, float] = (2.8, 4.0)
+    corridor_width: tuple[float, float] = (1.3, 1.8)
+    corridors: tuple[int, int] = (1, 2)  # number of corridor rows/columns
+    p_loop: float = 0.25  # chance that a non-tree edge gets a door (loops)
+    p_open: float = 0.12  # chance that an edge is removed (merged rooms)
+    door_width: tuple[float, float] = (0.9, 1.3)
+
+
+def _complex(family: str, seed: int, p: ComplexParams) -> Scene:
+    rng = _rng(family, seed)
+    nx, ny = _i(rng, p.cells), _i(rng, p.cells)
+    h, t = _u(rng, p.height), _u(rng, p.thickness)
+    wx = rng.uniform(*p.cell_size, size=nx)
+    wy = rng.uniform(*p.cell_size, size=ny)
+    forced: set = set()
+    for _ in range(_i(rng, p.corridors)):
+        if rng.random() < 0.5:  # a corridor row: narrow, open along x
+            j = int(rng.integers(ny))
+            wy[j] = _u(rng, p.corridor_width)
+            forced |= {(i, j, 1, 0) for i in range(nx - 1)}
+        else:
+            i = int(rng.integers(nx))
+            wx[i] = _u(rng, p.corridor_width)
+            forced |= {(i, j, 0, 1) for j in range(ny - 1)}
+    xs, ys = np.concatenate([[0.0], np.cumsum(wx)]), np.concatenate([[0.0], np.cumsum(wy)])
+    state = connect_grid(rng, nx, ny, p.p_loop, p.p_open, forced_open=forced)
+    plan = grid_plan(rng, xs, ys, state, h, t, p.door_width, p.door_height)
+    assert all(state[e] == OPEN for e in forced)
+    return _finish(family, seed, rng, plan, p)
+
+
+@register_family("complex_topology", ComplexParams)
+def complex_topology(seed: int, p: ComplexParams) -> Scene:
+    return _complex("complex_topology", seed, p)
+
+
+@dataclass(frozen=True)
+class ComplexTestParams(ComplexParams):
+    cells: tuple[int, int] = (5, 5)
+    cell_size: tuple[float, float] = (2.1, 2.6)
+    corridor_width: tuple[float, float] = (1.0, 1.25)
+    corridors: tuple[int, int] = (2, 3)
+    p_loop: float = 0.4
+    p_open: float = 0.05
+    door_width: tuple[float, float] = (0.8, 0.88)
+    height: tuple[float, float] = (3.3, 3.8)
+    thickness: tuple[float, float] = (0.22, 0.3)
+    clutter_density: float = 0.13
+
+
+@register_family("complex_topology_test", ComplexTestParams)
+def complex_topology_test(seed: int, p: ComplexTestParams) -> Scene:
+    return _complex("complex_topology_test", seed, p)
+
+
+# ---------------------------------------------------------------------------------------------
+# occluded long room (D_train) and its test variant (B_test)
+
+
+@dataclass(frozen=True)
+class LongRoomParams(CommonParams):
+    length: tuple[float, float] = (14.0, 20.0)
+    width: tuple[float, float] = (4.5, 6.0)
+    partitions: tuple[int, int] = (2, 4)
+    reach: tuple[float, float] = (0.5, 0.72)  # partition length as a fraction of the hall width
+    islands: tuple[int, int] = (0, 0)  # free-standing partition panels
+    island_length: tuple[float, float] = (1.5, 2.5)
+
+
+def _long_room(family: str, seed: int, p: LongRoomParams) -> Scene:
+    rng = _rng(family, seed)
+    length, width, h, t = _u(rng, p.length), _u(rng, p.width), _u(rng, p.height), _u(rng, p.thickness)
+    plan = Plan((0.0, 0.0), (length, width), h, t, door_height=p.door_height)
+    n = _i(rng, p.partitions)
+    pitch = length / (n + 1)
+    side = int(rng.integers(2))
+    for k in range(n):
+        x = pitch * (k + 1) + rng.uniform(-0.2, 0.2) * pitch
+        reach = _u(rng, p.reach) * width
+        a, b = (0.0, reach) if side == 0 else (width - reach, width)
+        plan.walls.append(WallRun("y", float(x), a, b, kind="partition", material="panel"))
+        side = 1 - side if rng.random() < 0.8 else side
+    for _ in range(_i(rng, p.islands)):  # panels standing free between partitions
+        k = int(rng.integers(n + 1))
+        x = pitch * (k + 0.5) + rng.uniform(-0.1, 0.1) * pitch
+        half = 0.5 * _u(rng, p.island_length)
+        y = rng.uniform(1.2 + half, width - 1.2 - half) if width > 2.4 + 2 * half else 0.5 * width
+        plan.walls.append(WallRun("y", float(x), y - half, y + half, kind="partition", material="panel"))
+    return _finish(family, seed, rng, plan, p)
+
+
+@register_family("occluded_long_room", LongRoomParams)
+def occluded_long_room(seed: int, p: LongRoomParams) -> Scene:
+    return _long_room("occluded_long_room", seed, p)
+
+
+@dataclass(frozen=True)
+class LongRoomTestParams(LongRoomParams):
+    length: tuple[float, float] = (22.0, 28.0)
+    width: tuple[float, float] = (6.5, 8.0)
+    partitions: tuple[int, int] = (5, 7)
+    reach: tuple[float, float] = (0.75, 0.82)
+    islands: tuple[int, int] = (1, 3)
+    height: tuple[float, float] = (3.3, 3.8)
+    thickness: tuple[float, float] = (0.22, 0.3)
+    clutter_density: float = 0.13
+
+
+@register_family("occluded_long_room_test", LongRoomTestParams)
+def occluded_long_room_test(seed: int, p: LongRoomTestParams) -> Scene:
+    return _long_room("occluded_long_room_test", seed, p)

@@ -1,0 +1,116 @@
+"""Waypoint flight layer: interpolation under limits, and exact collision handling.
+
+Paper Sec. II: sparse waypoints are "interpolated subject to velocity, acceleration,
+angular-velocity and angular-acceleration constraints" before tracking. Here a point-mass
+tracker moves the UAV toward the commanded 4-D waypoint for one decision period at
+``control_dt`` steps: the desired velocity points at the waypoint with magnitude
+``min(v_max, sqrt(2 a_max d))`` (so it brakes to a stop at the waypoint) and the velocity change
+per step is clipped to ``a_max * dt``; yaw follows the same law with the yaw-rate and
+yaw-acceleration limits. Velocity carries over between decision steps.
+
+The cage sphere is then swept along the sampled path on the scene's exact distance field
+(:meth:`PrimitiveSet.sweep_sphere`, a certified subdivision: no sampling, so nothing tunnels
+through a wall at any speed). At the first contact the UAV stops just short of it (clearance
+about ``radius + contact_tol``), its velocity is zeroed and the step reports the collision. From
+there it can fly away or along the wall, never into it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from caveat.config import FlightConfig
+from caveat.geometry.distance import PrimitiveSet
+from caveat.geometry.transforms import wrap_angle
+
+
+@dataclass
+class FlightState:
+    pos: np.ndarray  # (3,) m, world frame
+    yaw: float  # rad
+    vel: np.ndarray = field(default_factory=lambda: np.zeros(3))  # m/s
+    yaw_rate: float = 0.0  # rad/s
+
+    def copy(self) -> FlightState:
+        return FlightState(self.pos.copy(), self.yaw, self.vel.copy(), self.yaw_rate)
+
+
+@dataclass
+class FlightResult:
+    state: FlightState  # state at the end of the decision period
+    path: np.ndarray  # (K, 3) positions flown, start included
+    yaws: np.ndarray  # (K,) yaw at each path sample
+    distance: float  # m flown
+    collided: bool
+    clipped: bool  # the waypoint was moved into the flight box
+
+
+def _axis_step(e: float, v: float, v_max: float, a_max: float, dt: float) -> float:
+    """Next velocity of a 1-D braking tracker with error ``e`` and velocity ``v``."""
+    d = abs(e)
+    v_des = math.copysign(min(v_max, math.sqrt(2.0 * a_max * d), d / dt), e) if d > 0 else 0.0
+    dv = max(-a_max * dt, min(a_max * dt, v_des - v))
+    return v + dv
+
+
+class FlightLayer:
+    """Executes waypoints for a UAV with cage ``cfg.radius`` inside the box ``[lo, hi]``."""
+
+    def __init__(self, cfg: FlightConfig, primitives: PrimitiveSet, lo: np.ndarray, hi: np.ndarray,
+                 floor_z: float) -> None:
+        self.cfg = cfg
+        self.primitives = primitives
+        r = cfg.radius
+        self.lo = np.array([lo[0] + r, lo[1] + r, floor_z + cfg.z_min])
+        self.hi = np.array([hi[0] - r, hi[1] - r, floor_z + cfg.z_max])
+        if np.any(self.hi < self.lo):
+            raise ValueError(f"flight box is empty: lo={self.lo}, hi={self.hi}")
+
+    def clamp(self, target: np.ndarray) -> tuple[np.ndarray, bool]:
+        t = np.clip(target, self.lo, self.hi)
+        return t, bool(np.any(t != target))
+
+    def interpolate(self, state: FlightState, target: np.ndarray, target_yaw: float) -> tuple:
+        """Sampled path (K, 3), yaws (K,) and the final state over one decision period, no collisions."""
+        c = self.cfg
+        n = max(1, int(round(c.decision_dt / c.control_dt)))
+        dt = c.decision_dt / n
+        p, v = state.pos.astype(float).copy(), state.vel.astype(float).copy()
+        yaw, wr = float(state.yaw), float(state.yaw_rate)
+        path, yaws = [p.copy()], [yaw]
+        for _ in range(n):
+            e = target - p
+            d = float(np.linalg.norm(e))
+            v_des = e / d * min(c.v_max, math.sqrt(2.0 * c.a_max * d), d / dt) if d > 1e-12 else np.zeros(3)
+            dv = v_des - v
+            nd = float(np.linalg.norm(dv))
+            if nd > c.a_max * dt:
+                dv *= c.a_max * dt / nd
+            v = v + dv
+            p = p + v * dt
+            wr = _axis_step(float(wrap_angle(target_yaw - yaw)), wr, c.yaw_rate_max, c.yaw_acc_max, dt)
+            yaw = float(wrap_angle(yaw + wr * dt))
+            path.append(p.copy())
+            yaws.append(yaw)
+        return np.array(path), np.array(yaws), FlightState(p, yaw, v, wr)
+
+    def step(self, state: FlightState, target: np.ndarray, target_yaw: float) -> FlightResult:
+        """Fly toward ``target`` (world, m) and ``target_yaw`` for one decision period."""
+        target = np.asarray(target, dtype=float)
+        if not (np.all(np.isfinite(target)) and math.isfinite(target_yaw)):
+            raise ValueError(f"waypoint must be finite, got {target.tolist()} yaw {target_yaw}")
+        target, clipped = self.clamp(target)
+        path, yaws, end = self.interpolate(state, target, target_yaw)
+        k, _, ks, ts = self.primitives.sweep_sphere(path, self.cfg.radius, self.cfg.contact_tol)
+        collided = k >= 0
+        if collided:
+            stop = path[ks] + ts * (path[ks + 1] - path[ks])
+            # the cage stops just short of the contact; yaw keeps following its profile
+            flown = np.concatenate([path[: ks + 1], stop[None]])
+            path = np.concatenate([flown, np.repeat(stop[None], len(yaws) - len(flown), axis=0)])
+            end = FlightState(stop.copy(), end.yaw, np.zeros(3), end.yaw_rate)
+        distance = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+        return FlightResult(end, path, yaws, distance, collided, clipped)

@@ -1,0 +1,81 @@
+"""Free space of a scene on a voxel grid: clearance, reachability, feasible starts.
+
+The grid samples the exact distance field of the scene (:meth:`Scene.clearance`) at voxel
+centres. A voxel is *free for the UAV* when its centre is at least ``radius`` from every surface
+(the UAV's cage sphere fits there); the *reachable* set is the 6-connected component of free
+voxels that contains the start. Scene generators use it to prove connectivity, the coverage
+metric uses it to define its reference set, and environments use it to draw feasible starts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from caveat.geometry.voxel import VoxelGrid
+
+
+@dataclass
+class FreeSpace:
+    """Clearance sampled on ``grid`` (m, clipped at ``cap``) and the UAV-free mask for ``radius``."""
+
+    grid: VoxelGrid
+    clearance: np.ndarray
+    radius: float
+    cap: float
+
+    @classmethod
+    def compute(cls, scene, lo: np.ndarray, hi: np.ndarray, voxel: float, radius: float,
+                cap: float | None = None) -> FreeSpace:
+        grid = VoxelGrid.covering(lo, hi, voxel)
+        cap = float(radius + 2 * voxel if cap is None else cap)
+        clearance = scene.clearance(grid.centers().reshape(-1, 3), cap=cap).reshape(grid.shape)
+        return cls(grid, clearance.astype(np.float32), float(radius), cap)
+
+    @property
+    def free(self) -> np.ndarray:
+        """Voxels whose centre fits the UAV sphere."""
+        return self.clearance >= self.radius
+
+    def components(self) -> tuple[np.ndarray, int]:
+        """6-connected components of the UAV-free voxels: (labels, count)."""
+        labels, n = ndimage.label(self.free)
+        return labels, int(n)
+
+    def component_at(self, point: np.ndarray) -> np.ndarray:
+        """Boolean mask of the free component containing ``point`` (empty if it is not free)."""
+        labels, _ = self.components()
+        idx = self.grid.index(point)
+        if not self.grid.contains(idx):
+            return np.zeros(self.grid.shape, bool)
+        lab = labels[tuple(idx)]
+        if lab == 0:
+            return np.zeros(self.grid.shape, bool)
+        return labels == lab
+
+    def largest_component(self) -> np.ndarray:
+        labels, n = self.components()
+        if n == 0:
+            return np.zeros(self.grid.shape, bool)
+        sizes = np.bincount(labels.ravel())[1:]
+        return labels == (1 + int(np.argmax(sizes)))
+
+    def sample_start(self, rng: np.random.Generator, z: float, margin: float,
+                     region: np.ndarray | None = None) -> tuple[float, float, float, float]:
+        """A start ``(x, y, z, yaw)`` with clearance >= radius + margin on the layer nearest ``z``.
+
+        ``region`` restricts the choice (e.g. to one component); default: the largest component.
+        """
+        region = self.largest_component() if region is None else region
+        k = int(np.clip(np.floor((z - self.grid.origin[2]) / self.grid.voxel), 0, self.grid.shape[2] - 1))
+        ok = region[:, :, k] & (self.clearance[:, :, k] >= self.radius + margin)
+        cand = np.argwhere(ok)
+        if len(cand) == 0:
+            raise RuntimeError(
+                f"no feasible start: no voxel at z~{z:.2f} m has clearance >= {self.radius + margin:.2f} m")
+        i, j = cand[rng.integers(len(cand))]
+        c = self.grid.center_of(np.array([i, j, k]))
+        # the layer centre is within half a voxel of z; the clearance margin absorbs the offset
+        return float(c[0]), float(c[1]), float(z), float(rng.uniform(-np.pi, np.pi))

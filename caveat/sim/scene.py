@@ -1,0 +1,204 @@
+"""Scene description: the solid geometry of one environment, independent of MuJoCo.
+
+A :class:`Scene` is plain data (boxes, cylinders, triangle meshes, the exploration box, a start
+pose). The MuJoCo model (:mod:`caveat.sim.builder`), the exact distance field used for collision
+and coverage (:class:`caveat.geometry.PrimitiveSet`) and the exported triangle mesh
+(:meth:`Scene.to_trimesh`) are all derived from it, so the three always agree.
+
+Scene families are registered with :func:`register_family` and built with :func:`make_scene`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from caveat.geometry.distance import PrimitiveSet, TriangleGrid
+from caveat.geometry.transforms import axis_rotation, rot_z
+
+KINDS = ("floor", "ceiling", "wall", "partition", "column", "crate", "pipe", "duct", "tray", "mesh")
+
+
+@dataclass
+class Box:
+    """An oriented box: ``center`` (m), ``half`` extents (m), rotation ``yaw`` (rad) about +z."""
+
+    center: tuple[float, float, float]
+    half: tuple[float, float, float]
+    yaw: float = 0.0
+    kind: str = "wall"
+    material: str = "concrete"
+
+    @property
+    def rot(self) -> np.ndarray:
+        return rot_z(self.yaw)
+
+
+@dataclass
+class Cylinder:
+    """A finite cylinder along world ``axis`` ('x', 'y' or 'z'): ``radius`` and ``half_length`` (m)."""
+
+    center: tuple[float, float, float]
+    radius: float
+    half_length: float
+    axis: str = "z"
+    kind: str = "pipe"
+    material: str = "metal"
+
+    @property
+    def rot(self) -> np.ndarray:
+        return axis_rotation(self.axis)
+
+
+@dataclass
+class MeshGeom:
+    """A triangle mesh in world coordinates: ``vertices`` (V, 3) m, ``faces`` (F, 3) int."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    kind: str = "mesh"
+    material: str = "mesh"
+
+    @property
+    def triangles(self) -> np.ndarray:
+        return np.asarray(self.vertices, dtype=float)[np.asarray(self.faces, dtype=np.int64)]
+
+
+@dataclass
+class Opening:
+    """A door or gap in a wall, kept for plots and for clutter keep-out zones (m)."""
+
+    center: tuple[float, float]
+    width: float
+    axis: str  # 'x' if the wall runs along x, else 'y'
+
+
+@dataclass
+class Scene:
+    """One environment.
+
+    ``bounds`` is the exploration box ``(lo, hi)`` (m, world frame): the UAV flies and coverage is
+    measured inside it. ``floor_z`` is the floor height under the start (the odometry origin's
+    z). ``start`` is a default feasible start ``(x, y, z, yaw)``; environments may sample others.
+    """
+
+    family: str
+    seed: int
+    bounds: tuple[np.ndarray, np.ndarray]
+    floor_z: float
+    start: tuple[float, float, float, float]
+    boxes: list[Box] = field(default_factory=list)
+    cylinders: list[Cylinder] = field(default_factory=list)
+    meshes: list[MeshGeom] = field(default_factory=list)
+    openings: list[Opening] = field(default_factory=list)
+    params: dict[str, Any] = field(default_factory=dict)
+
+    @cached_property
+    def primitives(self) -> PrimitiveSet:
+        """Exact distance field of every solid in the scene (see :mod:`caveat.geometry.distance`)."""
+        tris = (np.concatenate([m.triangles for m in self.meshes]) if self.meshes
+                else np.zeros((0, 3, 3)))
+        return PrimitiveSet(
+            box_center=[b.center for b in self.boxes] or np.zeros((0, 3)),
+            box_rot=[b.rot for b in self.boxes] or np.zeros((0, 3, 3)),
+            box_half=[b.half for b in self.boxes] or np.zeros((0, 3)),
+            cyl_center=[c.center for c in self.cylinders] or np.zeros((0, 3)),
+            cyl_rot=[c.rot for c in self.cylinders] or np.zeros((0, 3, 3)),
+            cyl_radius=[c.radius for c in self.cylinders] or np.zeros(0),
+            cyl_half=[c.half_length for c in self.cylinders] or np.zeros(0),
+            mesh=TriangleGrid.build(tris) if len(tris) else TriangleGrid.empty(),
+        )
+
+    def clearance(self, points: np.ndarray, cap: float = 1.0) -> np.ndarray:
+        """Distance (m) from points (..., 3) to the nearest surface, clipped at ``cap``."""
+        return self.primitives.distance(points, cap)
+
+    @property
+    def extent(self) -> np.ndarray:
+        lo, hi = self.bounds
+        return np.asarray(hi) - np.asarray(lo)
+
+    def to_trimesh(self, sections: int = 64):
+        """The scene as one ``trimesh.Trimesh`` (cylinders tessellated with ``sections`` sides)."""
+        import trimesh
+
+        parts = []
+        for b in self.boxes:
+            t = np.eye(4)
+            t[:3, :3] = b.rot
+            t[:3, 3] = b.center
+            parts.append(trimesh.creation.box(extents=2.0 * np.asarray(b.half), transform=t))
+        for c in self.cylinders:
+            t = np.eye(4)
+            t[:3, :3] = c.rot
+            t[:3, 3] = c.center
+            parts.append(trimesh.creation.cylinder(radius=c.radius, height=2.0 * c.half_length,
+                                                   sections=sections, transform=t))
+        for m in self.meshes:
+            parts.append(trimesh.Trimesh(np.asarray(m.vertices), np.asarray(m.faces), process=False))
+        return trimesh.util.concatenate(parts)
+
+    def summary(self) -> dict[str, Any]:
+        lo, hi = self.bounds
+        return {
+            "family": self.family,
+            "seed": self.seed,
+            "bounds": [np.round(lo, 3).tolist(), np.round(hi, 3).tolist()],
+            "boxes": len(self.boxes),
+            "cylinders": len(self.cylinders),
+            "mesh_triangles": int(sum(len(m.faces) for m in self.meshes)),
+            "openings": len(self.openings),
+            "start": [round(float(v), 3) for v in self.start],
+        }
+
+
+# ---------------------------------------------------------------------------------------------
+# registry of scene families
+
+SceneFactory = Callable[..., Scene]
+FAMILIES: dict[str, tuple[SceneFactory, type]] = {}
+
+
+def register_family(name: str, params: type) -> Callable[[SceneFactory], SceneFactory]:
+    """Register ``factory(seed, params) -> Scene`` under ``name`` with its parameter dataclass."""
+
+    def deco(fn: SceneFactory) -> SceneFactory:
+        if name in FAMILIES:
+            raise ValueError(f"scene family {name!r} is already registered")
+        FAMILIES[name] = (fn, params)
+        return fn
+
+    return deco
+
+
+def family_params(name: str, overrides: dict[str, Any] | None = None):
+    """The parameter dataclass of family ``name`` with ``overrides`` applied (unknown keys raise)."""
+    _ensure_builtin_families()
+    if name not in FAMILIES:
+        raise KeyError(f"unknown scene family {name!r}; known: {sorted(FAMILIES)}")
+    cls = FAMILIES[name][1]
+    overrides = dict(overrides or {})
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise ValueError(f"unknown parameter(s) {unknown} for scene family {name!r}; known: {sorted(known)}")
+    return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in overrides.items()})
+
+
+def make_scene(name: str, seed: int, params: dict[str, Any] | None = None) -> Scene:
+    """Build scene family ``name`` for ``seed`` (deterministic), with parameter ``params`` overrides."""
+    p = family_params(name, params)
+    scene = FAMILIES[name][0](int(seed), p)
+    scene.params = dataclasses.asdict(p)
+    return scene
+
+
+def _ensure_builtin_families() -> None:
+    # the built-in generators register themselves on import; imported lazily to avoid cycles
+    import caveat.sim.families  # noqa: F401
+    import caveat.sim.mesh_scene  # noqa: F401

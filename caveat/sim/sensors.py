@@ -1,0 +1,176 @@
+"""Onboard sensors: the OS-2 360-degree LiDAR, the forward LiDAR and the forward mono camera.
+
+Frames: the *sensor frame* of a LiDAR is the UAV body frame (x forward, y left, z up; the UAV flies
+level, so only yaw matters) translated to the sensor's mount point. Beams are cast by
+:class:`caveat.geometry.raycast.RayCaster` against the scene's exact geometry, which holds no UAV
+part, so the cage never appears in a scan (the tests check the ranges against ``mj_multiRay`` and
+against trimesh on the exported mesh). Beams are stored column by column (all elevations of one
+azimuth together), which lets the caster share work within a column.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from caveat.config import CameraConfig, ForwardLidarConfig, Os2Config
+from caveat.geometry.fps import farthest_point_sample
+from caveat.geometry.raycast import RayCaster
+from caveat.geometry.transforms import rot_z
+
+
+@dataclass
+class LidarScan:
+    """One OS-2 frame. ``ranges`` (K,) m, ``inf`` for a miss; ``points`` (K, 3) in the sensor
+    frame, NaN for a miss; ``hit`` (K,) bool. Beams are ordered column by column."""
+
+    ranges: np.ndarray
+    points: np.ndarray
+    hit: np.ndarray
+
+
+class Os2Lidar:
+    """Ouster OS-2 32-beam LiDAR: ``channels`` beams evenly spread over +-vfov/2, ``columns``
+    azimuths over 360 degrees (column 0 looks along body +x, counter-clockwise)."""
+
+    def __init__(self, cfg: Os2Config) -> None:
+        self.cfg = cfg
+        el = np.radians(np.linspace(cfg.vfov_deg / 2, -cfg.vfov_deg / 2, cfg.channels))
+        az = 2 * np.pi * np.arange(cfg.columns) / cfg.columns
+        A, E = np.meshgrid(az, el, indexing="ij")  # column-major: all channels of column 0 first
+        self.dirs = np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], -1).reshape(-1, 3)
+        self.groups = np.arange(0, len(self.dirs) + 1, cfg.channels)
+
+    @property
+    def num_beams(self) -> int:
+        return len(self.dirs)
+
+    def origin(self, pos: np.ndarray, yaw: float) -> np.ndarray:
+        return np.asarray(pos) + rot_z(yaw) @ np.asarray(self.cfg.mount, dtype=float)
+
+    def scan(self, caster: RayCaster, pos: np.ndarray, yaw: float,
+             rng: np.random.Generator | None = None) -> LidarScan:
+        cfg = self.cfg
+        dirs_w = self.dirs @ rot_z(yaw).T
+        r = caster.cast(self.origin(pos, yaw), dirs_w, cfg.max_range, self.groups)
+        if rng is not None and cfg.noise_std > 0:
+            r = r + rng.normal(0.0, cfg.noise_std, size=r.shape)
+        if rng is not None and cfg.dropout > 0:
+            r[rng.random(r.shape) < cfg.dropout] = np.inf
+        r[r < cfg.min_range] = np.inf
+        hit = np.isfinite(r)
+        pts = self.dirs * np.where(hit, r, np.nan)[:, None]
+        return LidarScan(r, pts, hit)
+
+    def sample(self, scan: LidarScan, n: int | None = None) -> np.ndarray:
+        """``n`` (default ``num_points``) farthest-point samples of the returns, float32 (n, 3).
+
+        Fewer returns than ``n`` repeat earlier samples; a scan with no return at all gives zeros
+        (the sensor saw nothing within range).
+        """
+        n = self.cfg.num_points if n is None else n
+        pts = scan.points[scan.hit]
+        if len(pts) == 0:
+            return np.zeros((n, 3), np.float32)
+        return pts[farthest_point_sample(pts, n, ordered=True)].astype(np.float32)
+
+
+@dataclass(eq=False)
+class ForwardScan:
+    """One forward-LiDAR frame in the world frame: ``origin`` (3,), unit ``dirs`` (K, 3),
+    ``ranges`` (K,) m with ``inf`` for no return within ``max_range``, and the sensor ``yaw``.
+    Beams are column-major: ``ranges.reshape(columns, rows)``, columns left to right, rows top to
+    bottom."""
+
+    origin: np.ndarray
+    dirs: np.ndarray
+    ranges: np.ndarray
+    max_range: float
+    yaw: float
+
+    @property
+    def hit(self) -> np.ndarray:
+        return np.isfinite(self.ranges)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, ForwardScan):
+            return NotImplemented
+        return (self.max_range == other.max_range and self.yaw == other.yaw
+                and all(np.array_equal(getattr(self, k), getattr(other, k)) for k in ("origin", "dirs", "ranges")))
+
+    @property
+    def endpoints(self) -> np.ndarray:
+        """Ray ends (K, 3): the return, or the point at ``max_range`` for a beam with none."""
+        return self.origin + self.dirs * np.where(self.hit, self.ranges, self.max_range)[:, None]
+
+
+class ForwardLidar:
+    """Forward-looking LiDAR: ``rows x columns`` beams evenly spread over ``hfov x vfov``."""
+
+    def __init__(self, cfg: ForwardLidarConfig) -> None:
+        self.cfg = cfg
+        az = np.radians(np.linspace(cfg.hfov_deg / 2, -cfg.hfov_deg / 2, cfg.columns))  # left to right
+        el = np.radians(np.linspace(cfg.vfov_deg / 2, -cfg.vfov_deg / 2, cfg.rows))  # top to bottom
+        A, E = np.meshgrid(az, el, indexing="ij")  # column-major, like the OS-2
+        self.dirs = np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], -1).reshape(-1, 3)
+        self.groups = np.arange(0, len(self.dirs) + 1, cfg.rows)
+
+    def scan(self, caster: RayCaster, pos: np.ndarray, yaw: float) -> ForwardScan:
+        rz = rot_z(yaw)
+        origin = np.asarray(pos) + rz @ np.asarray(self.cfg.mount, dtype=float)
+        dirs_w = self.dirs @ rz.T
+        r = caster.cast(origin, dirs_w, self.cfg.max_range, self.groups)
+        return ForwardScan(origin, dirs_w, r, self.cfg.max_range, float(yaw))
+
+
+def to_gray(rgb: np.ndarray) -> np.ndarray:
+    """ITU-R 601 luma of an (H, W, 3) uint8 image."""
+    return (rgb @ np.array([0.299, 0.587, 0.114], dtype=np.float32)).astype(np.uint8)
+
+
+def resize_gray(img: np.ndarray, height: int, width: int) -> np.ndarray:
+    """Area-average resize; exact block means when the sizes divide, PIL's box filter otherwise."""
+    h, w = img.shape
+    if (h, w) == (height, width):
+        return img
+    if h % height == 0 and w % width == 0:
+        fh, fw = h // height, w // width
+        return img.reshape(height, fh, width, fw).mean(axis=(1, 3), dtype=np.float32).round().astype(np.uint8)
+    from PIL import Image
+
+    return np.asarray(Image.fromarray(img).resize((width, height), Image.Resampling.BOX))
+
+
+class Camera:
+    """Forward mono camera: renders the UAV's camera offscreen at the native size (640 x 400),
+    converts to gray and resizes to ``width x height``. Needs a GL context: ``MUJOCO_GL=egl``
+    renders headless (set by :mod:`caveat.sim` if unset). Shadows and MSAA are off: on software GL
+    they cost about 10x."""
+
+    def __init__(self, model, cfg: CameraConfig, camera_id: int, hidden_groups: tuple[int, ...] = (3,)) -> None:
+        self.cfg = cfg
+        self.camera_id = camera_id
+        self.renderer = mujoco.Renderer(model, cfg.native_height, cfg.native_width)
+        self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+        self.option = mujoco.MjvOption()
+        for g in hidden_groups:
+            self.option.geomgroup[g] = 0
+
+    def render(self, data) -> np.ndarray:
+        self.renderer.update_scene(data, camera=self.camera_id, scene_option=self.option)
+        gray = to_gray(self.renderer.render())
+        return resize_gray(gray, self.cfg.height, self.cfg.width)
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+def beam_spacing(cfg: ForwardLidarConfig) -> float:
+    """Largest gap (m) between neighbouring forward beams at ``max_range``."""
+    dh = math.radians(cfg.hfov_deg) / max(cfg.columns - 1, 1)
+    dv = math.radians(cfg.vfov_deg) / max(cfg.rows - 1, 1)
+    return cfg.max_range * max(dh, dv)
