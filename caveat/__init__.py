@@ -3,7 +3,15 @@
 The package follows the data flow of ``docs/architecture.md``:
 ``sim`` -> ``expert`` -> ``data`` -> ``train`` -> ``models`` -> ``inference`` -> ``eval``,
 with ``geometry`` holding the spatial kernels shared by ``sim``, ``expert`` and ``inference``.
-Importing ``caveat`` has no side effects (no GL context, no downloads, no global state).
+Importing ``caveat`` creates no GL context, downloads nothing and sets up no global state. Its
+one environment default: without a display, ``MUJOCO_GL`` is set to ``egl`` when unset, so that
+MuJoCo (imported later) renders headless with software GL. It must precede ``import mujoco``;
+code that imports MuJoCo first should set ``MUJOCO_GL=egl`` itself.
 """
+
+import os
+
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
 
 __version__ = "0.1.0"

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from omegaconf import MISSING, OmegaConf
+from omegaconf import OmegaConf
 
 CONFIG_DIR = str(Path(__file__).resolve().parent.parent / "configs")
 
@@ -188,7 +188,7 @@ class SceneToolConfig(SimConfig):
     """``python -m caveat.sim.render|export|watch`` and the demo."""
 
     seed: int = 0  # scene seed (and episode seed)
-    out: str = MISSING  # output file (PNG for render, STL/OBJ/PLY for export, folder for watch)
+    out: str | None = None  # output file (PNG for render, STL/OBJ/PLY for export, folder for watch)
     steps: int = 60  # decision steps for watch/demo
     viewer: str = "auto"  # watch: auto (viewer if a display exists), viewer, frames
 

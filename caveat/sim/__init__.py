@@ -1,13 +1,8 @@
 """MuJoCo world of the paper: scene families, sensors, flight layer, coverage, gymnasium env.
 
-Headless rendering: ``MUJOCO_GL`` defaults to ``egl`` here when it is unset (software GL works
-with it on machines without a display); it only selects a backend and creates no GL context.
+Headless rendering: see :mod:`caveat` (``MUJOCO_GL`` defaults to ``egl`` without a display).
 """
 
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-
-from caveat.sim.scene import FAMILIES, Box, Cylinder, MeshGeom, Scene, make_scene  # noqa: E402
+from caveat.sim.scene import FAMILIES, Box, Cylinder, MeshGeom, Scene, make_scene
 
 __all__ = ["FAMILIES", "Box", "Cylinder", "MeshGeom", "Scene", "make_scene"]

@@ -103,7 +103,10 @@ class CaveatEnv(gym.Env):
         if "start" in options:
             start = tuple(float(v) for v in options["start"])
         elif cfg.env.random_start:
-            start = free.sample_start(self.np_random, scene.floor_z + cfg.env.start_height, cfg.env.start_margin)
+            # in the free component of the scene's own start (a mesh box may hold unreachable pockets)
+            region = free.component_at(np.asarray(scene.start[:3]))
+            start = free.sample_start(self.np_random, scene.floor_z + cfg.env.start_height, cfg.env.start_margin,
+                                      region=region if region.any() else None)
         else:
             start = tuple(scene.start)
         if len(start) != 4:

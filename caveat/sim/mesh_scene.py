@@ -1,1 +1,141 @@
-"""placeholder"""
+"""``env=mesh``: any triangle mesh file (STL, OBJ, PLY, GLB, ...) as an environment.
+
+Real building scans and CAD exports are non-convex and open (missing faces, zero-thickness
+walls, no roof). Nothing here relies on MuJoCo contacts or on a closed volume: collisions use the
+unsigned distance to the triangles, LiDAR beams hit either side of a triangle, and the coverage
+reference is the free space reachable from the start (``caveat.sim.coverage``).
+
+Without an explicit start, one is chosen automatically: among free voxels with enough clearance,
+the one that looks most *indoors* (most of 34 probe beams hit something within 15 m, and a floor
+lies 0.5-3 m below), drawn with the scene seed among the best. The floor height is the first
+surface below the start.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from caveat.config import MeshEnvConfig
+from caveat.geometry.raycast import RayCaster
+from caveat.sim.freespace import FreeSpace
+from caveat.sim.scene import MeshGeom, Scene
+
+_UP = {  # rotation taking the file's up axis to +z
+    "z": np.eye(3),
+    "-z": np.diag([1.0, -1.0, -1.0]),
+    "y": np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]]),
+    "-y": np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]]),
+    "x": np.array([[0, 0, -1.0], [0, 1.0, 0], [1.0, 0, 0]]),
+    "-x": np.array([[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]]),
+}
+
+
+def read_mesh(path: str | Path):
+    """Load a mesh file as one ``trimesh.Trimesh`` (scenes are flattened); clear errors if not."""
+    import trimesh
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"mesh file not found: {path}")
+    try:
+        loaded = trimesh.load(path, force="mesh", process=False)
+    except Exception as e:  # trimesh raises many types for unreadable files
+        raise ValueError(f"cannot read mesh {path}: {e}") from e
+    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+        raise ValueError(f"mesh {path} has no triangles")
+    if not np.all(np.isfinite(loaded.vertices)):
+        raise ValueError(f"mesh {path} has non-finite vertex coordinates")
+    return loaded
+
+
+def transform_vertices(vertices: np.ndarray, up_axis: str, scale: float) -> np.ndarray:
+    key = up_axis if up_axis.startswith("-") else up_axis.lstrip("+")
+    if key not in _UP:
+        raise ValueError(f"up_axis must be one of {sorted(_UP)}, got {up_axis!r}")
+    return (np.asarray(vertices, dtype=float) * scale) @ _UP[key].T
+
+
+def crop(vertices: np.ndarray, faces: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+    """Triangles clipped to the box [lo, hi] (exact slicing by the six planes)."""
+    import trimesh
+
+    m = trimesh.Trimesh(vertices, faces, process=False)
+    for axis in range(3):
+        for sign, bound in ((1.0, lo[axis]), (-1.0, hi[axis])):
+            normal = np.zeros(3)
+            normal[axis] = sign
+            origin = np.zeros(3)
+            origin[axis] = bound
+            m = trimesh.intersections.slice_mesh_plane(m, normal, origin)
+            if len(m.faces) == 0:
+                raise ValueError(f"the bbox {np.r_[lo, hi].tolist()} contains no part of the mesh")
+    return np.asarray(m.vertices), np.asarray(m.faces)
+
+
+def _probe_dirs() -> np.ndarray:
+    az = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+    dirs = [np.stack([np.cos(az) * np.cos(e), np.sin(az) * np.cos(e), np.full(16, np.sin(e))], -1)
+            for e in (0.0, np.radians(30.0))]
+    return np.concatenate(dirs + [np.array([[0, 0, 1.0], [0, 0, -1.0]])])
+
+
+def choose_start(scene: Scene, radius: float, margin: float, seed: int, voxel: float,
+                 height: float = 1.2) -> tuple[tuple[float, float, float, float], float]:
+    """An indoor-looking feasible start ``(x, y, z, yaw)`` and the floor height below it."""
+    lo, hi = scene.bounds
+    free = FreeSpace.compute(scene, lo, hi, voxel, radius, cap=radius + margin + voxel)
+    cand = np.argwhere(free.clearance >= radius + margin)
+    if len(cand) == 0:
+        raise ValueError(f"no point of the mesh box has {radius + margin:.2f} m of clearance; "
+                         "check mesh.scale (units) and mesh.bbox")
+    rng = np.random.default_rng(seed)
+    pick = cand[rng.choice(len(cand), size=min(400, len(cand)), replace=False)]
+    pts = free.grid.center_of(pick)
+    caster = RayCaster(scene.primitives)
+    dirs = _probe_dirs()
+    score = np.empty(len(pts))
+    below = np.empty(len(pts))
+    for i, p in enumerate(pts):
+        r = caster.cast(p, dirs, 15.0)
+        below[i] = r[-1]
+        score[i] = np.isfinite(r[:-1]).mean() + (0.5 if 0.5 <= r[-1] <= 3.0 else 0.0)
+        score[i] -= 0.3 * abs(r[-1] - height) if np.isfinite(r[-1]) else 0.5
+    best = np.flatnonzero(score >= score.max() - 0.05)
+    i = int(rng.choice(best))
+    p = pts[i]
+    floor = float(p[2] - below[i]) if np.isfinite(below[i]) else float(lo[2])
+    return (float(p[0]), float(p[1]), float(p[2]), float(rng.uniform(-np.pi, np.pi))), floor
+
+
+def load_mesh_scene(cfg: MeshEnvConfig, radius: float = 0.2, seed: int = 0, margin: float = 0.3) -> Scene:
+    """Scene from ``cfg.path``: up-axis fix, scaling, optional crop, start and floor height."""
+    m = read_mesh(cfg.path)
+    verts = transform_vertices(m.vertices, cfg.up_axis, cfg.scale)
+    faces = np.asarray(m.faces, dtype=np.int64)
+    if cfg.bbox is not None:
+        lo, hi = np.asarray(cfg.bbox[:3], float), np.asarray(cfg.bbox[3:], float)
+        verts, faces = crop(verts, faces, lo, hi)
+    else:
+        lo, hi = verts.min(axis=0), verts.max(axis=0)
+    if np.any(hi - lo < 2 * radius):
+        raise ValueError(f"mesh box {np.round(lo, 3).tolist()}..{np.round(hi, 3).tolist()} is smaller than the "
+                         f"UAV; check mesh.scale={cfg.scale} (the file's units) and mesh.up_axis")
+    scene = Scene(family="mesh", seed=int(seed), bounds=(lo, hi), floor_z=float(lo[2]),
+                  start=(0.0, 0.0, 0.0, 0.0), meshes=[MeshGeom(verts, faces)],
+                  params={"path": str(cfg.path), "up_axis": cfg.up_axis, "scale": cfg.scale, "bbox": cfg.bbox})
+    if cfg.start is not None:
+        start = tuple(float(v) for v in cfg.start)
+        clearance = float(scene.clearance(np.array(start[:3])[None], cap=10.0)[0])
+        if clearance < radius:
+            raise ValueError(f"mesh.start {list(start)} is {clearance:.3f} m from the mesh, closer than "
+                             f"the cage radius {radius} m")
+        below = RayCaster(scene.primitives).cast(np.array(start[:3]), np.array([[0, 0, -1.0]]), 1e3)[0]
+        floor = float(start[2] - below) if np.isfinite(below) else float(lo[2])
+    else:
+        voxel = float(np.clip(max(hi - lo) / 150.0, 0.1, 0.5))
+        start, floor = choose_start(scene, radius, margin, seed, voxel)
+    scene.start = start
+    scene.floor_z = floor if cfg.floor_z is None else float(cfg.floor_z)
+    return scene

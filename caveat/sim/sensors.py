@@ -153,7 +153,13 @@ class Camera:
     def __init__(self, model, cfg: CameraConfig, camera_id: int, hidden_groups: tuple[int, ...] = (3,)) -> None:
         self.cfg = cfg
         self.camera_id = camera_id
-        self.renderer = mujoco.Renderer(model, cfg.native_height, cfg.native_width)
+        try:
+            self.renderer = mujoco.Renderer(model, cfg.native_height, cfg.native_width)
+        except mujoco.FatalError as e:
+            raise RuntimeError(
+                f"cannot create an OpenGL context for the camera ({e}). Without a display, set "
+                "MUJOCO_GL=egl before MuJoCo is imported (importing caveat first does it), or disable "
+                "the camera with sensors.camera.enabled=false") from e
         self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
         self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
         self.option = mujoco.MjvOption()

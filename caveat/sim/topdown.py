@@ -47,7 +47,7 @@ def draw_scene(ax, scene, band: tuple[float, float] | None = None) -> None:
         from matplotlib.collections import PolyCollection
 
         ax.add_collection(PolyCollection(tris[:, :, :2], facecolors="none", edgecolors=KIND_COLORS["mesh"],
-                                         linewidths=0.3, zorder=3))
+                                         linewidths=1.2, zorder=3))
 
 
 def draw_pose(ax, x: float, y: float, yaw: float, color: str = "#d62728", label: str | None = None,

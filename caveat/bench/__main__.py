@@ -1,0 +1,32 @@
+"""``python -m caveat.bench sim [--json] [--repeat N]``: hot-path benchmarks with in-run baselines."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+BENCHES = {"sim": "caveat.bench.sim"}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m caveat.bench", description=__doc__)
+    ap.add_argument("name", choices=sorted(BENCHES), help="which benchmark")
+    ap.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    ap.add_argument("--repeat", type=int, default=30, help="timed repetitions per measurement")
+    ap.add_argument("--seed", type=int, default=0, help="scene seed")
+    args = ap.parse_args(argv)
+    import importlib
+
+    result = importlib.import_module(BENCHES[args.name]).run(repeat=args.repeat, seed=args.seed)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        width = max(len(k) for k in result)
+        for k, v in result.items():
+            print(f"{k:<{width}}  {v}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,106 @@
+"""Simulator benchmark on a ``four_rooms`` scene, single process, single Python thread.
+
+Measured, each as the median over ``repeat`` runs after a warm-up:
+
+* ``lidar_rays_per_s``: one OS-2 frame (32 x 1024 beams) with caveat's ray caster; baselines in
+  the same run: MuJoCo's ``mj_multiRay`` on the same beams (``mujoco_multiray_rays_per_s``) and a
+  Python loop of ``mj_ray`` over a 1024-beam subset (``mujoco_ray_loop_rays_per_s``);
+* ``fps_ms``: farthest-point sampling of that frame to 1024 points, against the naive O(N M) loop;
+* ``camera_fps``: render 640 x 400, convert to gray, resize to 160 x 100;
+* ``env_steps_per_s``: a full ``CaveatEnv.step`` at the training resolutions (flight with exact
+  collision sweep, OS-2 + FPS, forward LiDAR, camera, coverage update) along a scripted tour.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import time
+
+import numpy as np
+
+
+def _median_s(fn, repeat: int, warmup: int = 2) -> float:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def run(repeat: int = 30, seed: int = 0) -> dict:
+    import mujoco
+
+    from caveat.config import SimConfig
+    from caveat.geometry.fps import farthest_point_sample, farthest_point_sample_naive
+    from caveat.sim.env import CaveatEnv
+    from caveat.sim.scripted import tour
+
+    cfg = SimConfig()
+    env = CaveatEnv(cfg)
+    env.reset(seed=seed, options={"scene_seed": seed})
+    world = env.world
+    os2 = world.os2
+    pos, yaw = world.state.pos, world.state.yaw
+    origin = os2.origin(pos, yaw)
+    dirs = os2.dirs @ np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]).T
+    n = len(dirs)
+
+    t_cast = _median_s(lambda: world.caster.cast(origin, dirs, cfg.sensors.os2.max_range, os2.groups), repeat)
+    geomid = np.zeros(n, np.int32)
+    dist = np.zeros(n)
+    flat = np.ascontiguousarray(dirs.ravel())
+    body = world.handles.uav_body
+    t_mj = _median_s(lambda: mujoco.mj_multiRay(world.model, world.data, origin, flat, None, 1, body, geomid,
+                                                dist, None, n, cfg.sensors.os2.max_range), repeat)
+    sub = dirs[:: max(1, n // 1024)]
+    gid = np.zeros(1, np.int32)
+
+    def ray_loop():
+        for d in sub:
+            mujoco.mj_ray(world.model, world.data, origin, d, None, 1, body, gid, None)
+
+    t_loop = _median_s(ray_loop, max(3, repeat // 5), warmup=1)
+
+    scan = world.scan_os2()
+    pts = scan.points[scan.hit]
+    t_fps = _median_s(lambda: farthest_point_sample(pts, 1024, ordered=True), repeat)
+    t_fps_naive = _median_s(lambda: farthest_point_sample_naive(pts, 1024), max(3, repeat // 5), warmup=1)
+
+    t_cam = _median_s(world.render, repeat)
+
+    env.reset(seed=seed, options={"scene_seed": seed})
+    start = np.asarray(env.start)
+    waypoints = tour(env.coverage.reference.free, start, float(start[2]))
+    steps = []
+    for w in waypoints[: max(repeat, 60)]:
+        p, y = env.odom.to_odom(w[:3], w[3])
+        t0 = time.perf_counter()
+        env.step(np.r_[p, y])
+        steps.append(time.perf_counter() - t0)
+    t_step = statistics.median(steps[2:])
+    env.close()
+
+    return {
+        "scene": f"four_rooms seed {seed} ({world.model.ngeom - 1} geoms)",
+        "lidar_rays_per_s": round(n / t_cast),
+        "mujoco_multiray_rays_per_s": round(n / t_mj),
+        "lidar_speedup_vs_mj_multiRay": round(t_mj / t_cast, 2),
+        "mujoco_ray_loop_rays_per_s": round(len(sub) / t_loop),
+        "lidar_speedup_vs_mj_ray_loop": round((t_loop / len(sub)) / (t_cast / n), 1),
+        "os2_scan_ms": round(1e3 * t_cast, 3),
+        "fps_ms": round(1e3 * t_fps, 3),
+        "fps_naive_ms": round(1e3 * t_fps_naive, 3),
+        "fps_speedup": round(t_fps_naive / t_fps, 1),
+        "fps_input_points": int(len(pts)),
+        "camera_fps": round(1.0 / t_cam, 1),
+        "camera": "640x400 render -> gray -> 160x100",
+        "env_steps_per_s": round(1.0 / t_step, 1),
+        "env_step_ms": round(1e3 * t_step, 2),
+        "machine": f"{platform.machine()} {os.cpu_count()} cpu, {platform.python_implementation()} "
+                   f"{platform.python_version()}, mujoco {mujoco.__version__}, MUJOCO_GL={os.environ.get('MUJOCO_GL')}",
+    }

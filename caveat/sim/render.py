@@ -1,0 +1,43 @@
+"""Top-down picture of a scene: ``python -m caveat.sim.render env=four_rooms seed=3 out=scene.png``.
+
+Draws the solids that reach into the coverage band, the coverage reference set (blue), doors
+and the start pose; prints the scene summary.
+"""
+
+from __future__ import annotations
+
+
+import hydra
+import numpy as np
+
+from caveat.sim.tools import CONFIG_DIR, load_tool_config, register_configs, tool_scene
+
+
+def render_scene(c, out: str) -> dict:
+    from caveat.sim.coverage import CoverageReference
+    from caveat.sim.topdown import save_figure, scene_figure
+
+    scene = tool_scene(c)
+    band = c.coverage.z_band
+    ref = CoverageReference.build(scene, np.array(scene.start[:3]), c.coverage.voxel, c.flight.radius,
+                                  tuple(band) if band else None)
+    zb = (scene.floor_z + band[0], scene.floor_z + band[1]) if band else None
+    fig = scene_figure(scene, band=zb, reference=ref,
+                       title=f"{scene.family} (seed {scene.seed}): {ref.count} reference voxels")
+    path = save_figure(fig, out)
+    summary = scene.summary() | {"reference_voxels": ref.count, "png": str(path)}
+    return summary
+
+
+@hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="scene")
+def main(cfg) -> None:
+    c = load_tool_config(cfg)
+    out = c.out or f"{c.env.family}_{c.seed}.png"
+    for k, v in render_scene(c, out).items():
+        print(f"{k:>18}: {v}")
+
+
+register_configs()
+
+if __name__ == "__main__":
+    main()

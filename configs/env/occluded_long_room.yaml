@@ -1,0 +1,4 @@
+# Scene family occluded_long_room (caveat/sim/families.py); override its parameters with env.params.<name>=...
+defaults:
+  - env_schema
+family: occluded_long_room
