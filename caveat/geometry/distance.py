@@ -215,6 +215,12 @@ def _bucket_triangles(tris, origin, cell, shape, pad):
 # public containers
 
 
+def degenerate(tris: np.ndarray, eps: float = 1e-12) -> np.ndarray:
+    """Mask (T,) of triangles with (near) zero area."""
+    cross = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    return np.linalg.norm(cross, axis=1) <= eps
+
+
 @dataclass(frozen=True)
 class TriangleGrid:
     """Triangles (T, 3, 3) bucketed in a uniform grid of ``cell`` metres for local queries."""
@@ -228,7 +234,8 @@ class TriangleGrid:
 
     @classmethod
     def build(cls, triangles: np.ndarray, cell: float = 0.5) -> TriangleGrid:
-        tris = np.ascontiguousarray(np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3))
+        tris = np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
+        tris = np.ascontiguousarray(tris[~degenerate(tris)])  # zero-area triangles carry no surface
         if tris.shape[0] == 0:
             return cls.empty()
         lo = tris.reshape(-1, 3).min(axis=0) - cell

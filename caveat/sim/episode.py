@@ -30,11 +30,13 @@ class EpisodeLog:
                 "env_steps_per_s": round(self.steps / max(self.seconds, 1e-9), 1)}
 
 
-def fly_tour(env: CaveatEnv, max_steps: int, spin: bool = False, on_step=None, progress: bool = True) -> EpisodeLog:
+def fly_tour(env: CaveatEnv, max_steps: int, spin: bool = False, spacing: float = 1.5, on_step=None,
+             progress: bool = True) -> EpisodeLog:
     """After ``env.reset``, fly the scripted tour (:func:`caveat.sim.scripted.tour`) for up to
-    ``max_steps`` decision steps. ``on_step(env, obs, info)`` is called after every step."""
+    ``max_steps`` decision steps (``spacing``, ``spin``: see :func:`tour`). ``on_step(env, obs, info)``
+    is called after every step."""
     start = np.asarray(env.start)
-    waypoints = tour(env.coverage.reference.free, start, float(start[2]), spin=spin)
+    waypoints = tour(env.coverage.reference.free, start, float(start[2]), spacing=spacing, spin=spin)
     log = EpisodeLog(poses=[np.asarray(env.world.state.pos.tolist() + [env.world.state.yaw])],
                      coverage=[env.coverage.percent], distance=[0.0])
     bar = progress_bar(total=min(max_steps, len(waypoints)), desc="flying", unit="step", enabled=progress,

@@ -209,7 +209,7 @@ class ComplexTestParams(ComplexParams):
     cells: tuple[int, int] = (5, 5)
     cell_size: tuple[float, float] = (2.1, 2.6)
     corridor_width: tuple[float, float] = (1.0, 1.25)
-    corridors: tuple[int, int] = (2, 3)
+    corridors: tuple[int, int] = (3, 4)
     p_loop: float = 0.4
     p_open: float = 0.05
     door_width: tuple[float, float] = (0.8, 0.88)

@@ -15,9 +15,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numba as nb
 import numpy as np
 
 from caveat.config import MeshEnvConfig
+from caveat.geometry.distance import degenerate
 from caveat.geometry.raycast import RayCaster
 from caveat.sim.freespace import FreeSpace
 from caveat.sim.scene import MeshGeom, Scene
@@ -57,21 +59,48 @@ def transform_vertices(vertices: np.ndarray, up_axis: str, scale: float) -> np.n
     return (np.asarray(vertices, dtype=float) * scale) @ _UP[key].T
 
 
-def crop(vertices: np.ndarray, faces: np.ndarray, lo: np.ndarray, hi: np.ndarray):
-    """Triangles clipped to the box [lo, hi] (exact slicing by the six planes)."""
-    import trimesh
+@nb.njit(cache=True)
+def _clip_kernel(tris, lo, hi):
+    """Sutherland-Hodgman clipping of each triangle to the box; fan-triangulated output."""
+    out = np.empty((tris.shape[0] * 7, 3, 3))
+    n_out = 0
+    poly = np.empty((12, 3))
+    nxt = np.empty((12, 3))
+    for t in range(tris.shape[0]):
+        n = 3
+        poly[:3] = tris[t]
+        for plane in range(6):
+            a = plane // 2
+            sign = 1.0 if plane % 2 == 0 else -1.0
+            bound = lo[a] if plane % 2 == 0 else hi[a]
+            m = 0
+            for i in range(n):
+                p, q = poly[i], poly[(i + 1) % n]
+                dp, dq = sign * (p[a] - bound), sign * (q[a] - bound)
+                if dp >= 0.0:
+                    nxt[m] = p
+                    m += 1
+                if (dp >= 0.0) != (dq >= 0.0):
+                    nxt[m] = p + (q - p) * (dp / (dp - dq))
+                    m += 1
+            n = m
+            poly[:n] = nxt[:n]
+            if n < 3:
+                break
+        for i in range(1, n - 1):
+            out[n_out, 0], out[n_out, 1], out[n_out, 2] = poly[0], poly[i], poly[i + 1]
+            n_out += 1
+    return out[:n_out]
 
-    m = trimesh.Trimesh(vertices, faces, process=False)
-    for axis in range(3):
-        for sign, bound in ((1.0, lo[axis]), (-1.0, hi[axis])):
-            normal = np.zeros(3)
-            normal[axis] = sign
-            origin = np.zeros(3)
-            origin[axis] = bound
-            m = trimesh.intersections.slice_mesh_plane(m, normal, origin)
-            if len(m.faces) == 0:
-                raise ValueError(f"the bbox {np.r_[lo, hi].tolist()} contains no part of the mesh")
-    return np.asarray(m.vertices), np.asarray(m.faces)
+
+def crop(vertices: np.ndarray, faces: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+    """Triangles clipped exactly to the box [lo, hi]; returns (vertices, faces) of a triangle soup."""
+    tris = np.ascontiguousarray(np.asarray(vertices, dtype=float)[np.asarray(faces)])
+    clipped = _clip_kernel(tris, np.asarray(lo, dtype=float), np.asarray(hi, dtype=float))
+    clipped = clipped[~degenerate(clipped)]
+    if len(clipped) == 0:
+        raise ValueError(f"the bbox {np.r_[lo, hi].tolist()} contains no part of the mesh")
+    return clipped.reshape(-1, 3), np.arange(3 * len(clipped)).reshape(-1, 3)
 
 
 def _probe_dirs() -> np.ndarray:
@@ -114,6 +143,7 @@ def load_mesh_scene(cfg: MeshEnvConfig, radius: float = 0.2, seed: int = 0, marg
     m = read_mesh(cfg.path)
     verts = transform_vertices(m.vertices, cfg.up_axis, cfg.scale)
     faces = np.asarray(m.faces, dtype=np.int64)
+    faces = faces[~degenerate(verts[faces])]
     if cfg.bbox is not None:
         lo, hi = np.asarray(cfg.bbox[:3], float), np.asarray(cfg.bbox[3:], float)
         verts, faces = crop(verts, faces, lo, hi)

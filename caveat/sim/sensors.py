@@ -11,6 +11,7 @@ azimuth together), which lets the caster share work within a column.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
 import mujoco
@@ -144,6 +145,20 @@ def resize_gray(img: np.ndarray, height: int, width: int) -> np.ndarray:
     return np.asarray(Image.fromarray(img).resize((width, height), Image.Resampling.BOX))
 
 
+def _headless_gl_fallback() -> None:
+    """MuJoCo imported before caveat on a machine with no display picks GLFW, which cannot work
+    there; switch its renderer to EGL (what ``MUJOCO_GL=egl`` would have chosen)."""
+    if os.environ.get("DISPLAY"):
+        return
+    from mujoco.rendering.classic import gl_context
+
+    if getattr(gl_context, "_MUJOCO_GL", None) == "":
+        os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+        from mujoco.egl import GLContext
+
+        gl_context.GLContext = GLContext
+
+
 class Camera:
     """Forward mono camera: renders the UAV's camera offscreen at the native size (640 x 400),
     converts to gray and resizes to ``width x height``. Needs a GL context: ``MUJOCO_GL=egl``
@@ -153,6 +168,7 @@ class Camera:
     def __init__(self, model, cfg: CameraConfig, camera_id: int, hidden_groups: tuple[int, ...] = (3,)) -> None:
         self.cfg = cfg
         self.camera_id = camera_id
+        _headless_gl_fallback()
         try:
             self.renderer = mujoco.Renderer(model, cfg.native_height, cfg.native_width)
         except mujoco.FatalError as e:

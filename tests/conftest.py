@@ -1,0 +1,40 @@
+"""Shared fixtures. Importing caveat first makes MuJoCo render headless (MUJOCO_GL=egl)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import caveat  # noqa: F401  (sets the headless GL default before MuJoCo is imported)
+from caveat.config import SimConfig, sim_config
+from caveat.sim.layout import Plan
+from caveat.sim.scene import Box, Scene
+
+TRAIN_FAMILIES = ["two_rooms", "four_rooms", "complex_topology", "occluded_long_room"]
+TEST_FAMILIES = ["complex_topology_test", "occluded_long_room_test"]
+FAMILIES = TRAIN_FAMILIES + TEST_FAMILIES
+
+
+def tiny_room(length: float = 3.0, width: float = 2.5, height: float = 2.4, crate: bool = True) -> Scene:
+    """A closed box room (floor, ceiling, four walls), optionally with one crate in a corner."""
+    boxes, openings = Plan((0.0, 0.0), (length, width), height, 0.1).boxes(np.random.default_rng(0))
+    if crate:
+        boxes.append(Box((length - 0.6, 0.4, 0.4), (0.3, 0.3, 0.4), kind="crate", material="wood"))
+    return Scene("tiny_room", 0, (np.zeros(3), np.array([length, width, height])), 0.0,
+                 (1.0, 1.2, 1.2, 0.0), boxes=boxes, openings=openings)
+
+
+@pytest.fixture
+def room() -> Scene:
+    return tiny_room()
+
+
+@pytest.fixture
+def cfg() -> SimConfig:
+    return SimConfig()
+
+
+@pytest.fixture
+def fast_cfg() -> SimConfig:
+    """Defaults with a 512-column OS-2 (same code paths, less work)."""
+    return sim_config(sensors={"os2": {"columns": 512}})

@@ -1,0 +1,82 @@
+import dataclasses
+
+import numpy as np
+import pytest
+
+from caveat.sim.families import CHECK_RADIUS, START_MARGIN, check_space
+from caveat.sim.scene import FAMILIES, family_params, make_scene
+from tests.conftest import FAMILIES as ALL, TEST_FAMILIES, TRAIN_FAMILIES
+
+
+def assert_valid(scene):
+    free = check_space(scene)
+    _, n = free.components()
+    assert n == 1, f"{scene.family} seed {scene.seed}: free space has {n} components"
+    start = np.array(scene.start[:3])
+    lo, hi = scene.bounds
+    assert np.all(start > lo) and np.all(start < hi)
+    clearance = scene.clearance(start[None], cap=5.0)[0]
+    assert clearance >= CHECK_RADIUS + START_MARGIN - 0.06  # margin minus half a voxel
+    assert free.component_at(start).any()
+
+
+@pytest.mark.parametrize("family", ALL)
+def test_family_builds_connected_with_feasible_start(family):
+    for seed in range(6):
+        assert_valid(make_scene(family, seed))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family", ALL)
+def test_family_many_seeds(family):
+    for seed in range(6, 60):
+        assert_valid(make_scene(family, seed))
+
+
+@pytest.mark.parametrize("family", ALL)
+def test_family_is_deterministic_and_seed_dependent(family):
+    a, b, c = make_scene(family, 4), make_scene(family, 4), make_scene(family, 5)
+    assert a.summary() == b.summary()
+    for x, y in zip(a.boxes, b.boxes, strict=True):
+        assert x == y
+    assert a.summary() != c.summary()
+
+
+@pytest.mark.parametrize("family", ALL)
+def test_family_has_technical_clutter(family):
+    kinds = set()
+    for seed in range(6):
+        s = make_scene(family, seed)
+        kinds |= {b.kind for b in s.boxes} | {c.kind for c in s.cylinders}
+    assert {"wall", "floor", "ceiling"} <= kinds
+    assert len(kinds & {"crate", "column", "pipe", "duct", "tray"}) >= 3
+
+
+def _ranges(params):
+    return {f.name: getattr(params, f.name) for f in dataclasses.fields(params)}
+
+
+@pytest.mark.parametrize("test_family,train_family", [("complex_topology_test", "complex_topology"),
+                                                      ("occluded_long_room_test", "occluded_long_room")])
+def test_test_variants_do_not_overlap_training_ranges(test_family, train_family):
+    te, tr = _ranges(family_params(test_family)), _ranges(family_params(train_family))
+    differing = [k for k in te if te[k] != tr[k]]
+    assert len(differing) >= 6
+    for k in differing:
+        a, b = te[k], tr[k]
+        if isinstance(a, tuple):  # [lo, hi] ranges must be disjoint
+            assert a[1] < b[0] or b[1] < a[0], f"{k}: test {a} overlaps train {b}"
+
+
+def test_unknown_family_or_parameter_is_a_clear_error():
+    with pytest.raises(KeyError, match="unknown scene family"):
+        make_scene("five_rooms", 0)
+    with pytest.raises(ValueError, match="unknown parameter"):
+        make_scene("two_rooms", 0, {"lenght": (5, 6)})
+    s = make_scene("two_rooms", 0, {"length": [6.0, 6.0]})
+    assert s.bounds[1][0] == pytest.approx(6.0)
+
+
+def test_registry_lists_all_families():
+    make_scene("two_rooms", 0)
+    assert set(TRAIN_FAMILIES + TEST_FAMILIES) <= set(FAMILIES)

@@ -1,0 +1,55 @@
+import numpy as np
+import pytest
+import trimesh
+
+from caveat.config import MeshEnvConfig
+from caveat.sim.mesh_scene import load_mesh_scene, transform_vertices
+
+ASSET = "assets/meshes/l_building.obj"
+
+
+def test_up_axis_and_scale():
+    v = np.array([[1.0, 2.0, 3.0]])
+    np.testing.assert_allclose(transform_vertices(v, "z", 2.0), [[2, 4, 6]])
+    np.testing.assert_allclose(transform_vertices(v, "y", 1.0), [[1, -3, 2]])  # y up -> z up
+    np.testing.assert_allclose(transform_vertices(v, "-z", 1.0), [[1, -2, -3]])
+    with pytest.raises(ValueError):
+        transform_vertices(v, "w", 1.0)
+
+
+def test_building_mesh_loads_with_an_indoor_start():
+    s = load_mesh_scene(MeshEnvConfig(path=ASSET, up_axis="y"), seed=0)
+    np.testing.assert_allclose(s.bounds[0], [0, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(s.bounds[1], [8, 9, 2.8], atol=1e-9)
+    x, y, z, _ = s.start
+    inside = (0 < x < 8 and 0 < y < 4) or (0 < x < 4 and 4 <= y < 9)
+    assert inside and s.floor_z == pytest.approx(0.0) and 0.5 < z < 2.0
+    assert s.clearance(np.array([[x, y, z]]), cap=5.0)[0] >= 0.5 - 0.06
+
+
+def test_millimetre_mesh_scaled_and_cropped(tmp_path):
+    m = trimesh.load(ASSET, force="mesh")
+    m.apply_scale(1000.0)
+    p = tmp_path / "mm.stl"
+    m.export(p)
+    cfg = MeshEnvConfig(path=str(p), up_axis="y", scale=0.001, bbox=[0, 0, 0, 8, 4, 2.8],
+                        start=[2.0, 2.0, 1.2, 0.0])
+    s = load_mesh_scene(cfg)
+    tris = s.meshes[0].triangles
+    assert tris[..., 1].max() <= 4.0 + 1e-9  # the crop cut room B away
+    assert s.start == (2.0, 2.0, 1.2, 0.0) and s.floor_z == pytest.approx(0.0)
+
+
+def test_clear_errors_for_bad_meshes(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        load_mesh_scene(MeshEnvConfig(path=str(tmp_path / "missing.obj")))
+    bad = tmp_path / "bad.stl"
+    bad.write_bytes(b"\x00garbage" * 7)
+    with pytest.raises(ValueError):
+        load_mesh_scene(MeshEnvConfig(path=str(bad)))
+    with pytest.raises(ValueError, match="smaller than the UAV"):
+        load_mesh_scene(MeshEnvConfig(path=ASSET, up_axis="y", scale=0.01))
+    with pytest.raises(ValueError, match="closer than the cage"):
+        load_mesh_scene(MeshEnvConfig(path=ASSET, up_axis="y", start=[0.05, 3.0, 1.2, 0.0]))
+    with pytest.raises(ValueError, match="up_axis"):
+        MeshEnvConfig(path=ASSET, up_axis="q")
