@@ -16,7 +16,6 @@ from __future__ import annotations
 import zlib
 from dataclasses import dataclass
 
-
 import numpy as np
 
 from caveat.sim.clutter import ClutterPlacer, Item, Rect, scatter

@@ -6,7 +6,6 @@ and the start pose; prints the scene summary.
 
 from __future__ import annotations
 
-
 import hydra
 import numpy as np
 

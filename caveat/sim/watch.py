@@ -44,9 +44,9 @@ def watch(c) -> Path | None:
         Image.fromarray(env_.render()).save(out / f"camera_{info['step']:04d}.png")
 
     log = fly_tour(env, c.steps, on_step=save)
+    title = f"{env.scene.family} seed {env.scene.seed}: {log.coverage[-1]:.1f}% after {log.steps} steps"
     fig = scene_figure(env.scene, reference=env.coverage.reference, observed=env.coverage.observed,
-                       trajectory=np.array(log.poses), start=env.start,
-                       title=f"{env.scene.family} seed {env.scene.seed}: {log.coverage[-1]:.1f}% after {log.steps} steps")
+                       trajectory=np.array(log.poses), start=env.start, title=title)
     save_figure(fig, out / "topdown.png")
     env.close()
     print(f"{log.row()}\nframes and topdown.png in {out}/")

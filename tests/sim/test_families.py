@@ -5,7 +5,8 @@ import pytest
 
 from caveat.sim.families import CHECK_RADIUS, START_MARGIN, check_space
 from caveat.sim.scene import FAMILIES, family_params, make_scene
-from tests.conftest import FAMILIES as ALL, TEST_FAMILIES, TRAIN_FAMILIES
+from tests.conftest import FAMILIES as ALL
+from tests.conftest import TEST_FAMILIES, TRAIN_FAMILIES
 
 
 def assert_valid(scene):
