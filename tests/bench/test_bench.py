@@ -1,0 +1,16 @@
+import json
+import subprocess
+import sys
+
+KEYS = {"lidar_rays_per_s", "mujoco_multiray_rays_per_s", "lidar_speedup_vs_mj_multiRay", "camera_fps",
+        "env_steps_per_s", "fps_ms", "fps_naive_ms", "machine"}
+
+
+def test_sim_bench_prints_one_json_object_with_baselines():
+    out = subprocess.run([sys.executable, "-m", "caveat.bench", "sim", "--json", "--repeat", "2"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    assert KEYS <= set(result)
+    for k in KEYS - {"machine"}:
+        assert result[k] > 0  # measured, not asserted against a target: timings are not tests

@@ -1,0 +1,77 @@
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import trimesh
+from hydra import compose, initialize_config_dir
+from PIL import Image
+
+from caveat.config import CONFIG_DIR, register_configs
+from caveat.sim.tools import load_tool_config
+
+
+def tool_config(*overrides):
+    register_configs()
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        return load_tool_config(compose(config_name="scene", overrides=list(overrides)))
+
+
+def test_render_writes_a_top_down_png(tmp_path):
+    from caveat.sim.render import render_scene
+
+    out = tmp_path / "scene.png"
+    summary = render_scene(tool_config("env=two_rooms", "seed=2"), str(out))
+    img = np.asarray(Image.open(out))
+    assert img.ndim == 3 and img.shape[0] > 200 and img.std() > 10
+    assert summary["family"] == "two_rooms" and summary["reference_voxels"] > 1000
+
+
+def test_export_writes_a_mesh_matching_the_scene(tmp_path):
+    from caveat.sim.export import export_scene
+    from caveat.sim.tools import tool_scene
+
+    c = tool_config("env=complex_topology", "seed=1")
+    path = export_scene(c, str(tmp_path / "scene.stl"))
+    mesh = trimesh.load(path)
+    lo, hi = tool_scene(c).bounds
+    assert len(mesh.faces) > 100
+    assert np.all(mesh.bounds[0] <= lo + 1e-6) and np.all(mesh.bounds[1] >= hi - 1e-6)
+
+
+def test_watch_saves_frames_without_a_display(tmp_path, monkeypatch):
+    from caveat.sim.watch import watch
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    out = watch(tool_config("env=two_rooms", "seed=1", "steps=3", f"out={tmp_path}"))
+    assert sorted(p.name for p in out.glob("camera_*.png")) == ["camera_0001.png", "camera_0002.png",
+                                                                 "camera_0003.png"]
+    assert (out / "topdown.png").stat().st_size > 1000
+
+
+def test_demo_runs_and_reports(tmp_path):
+    from caveat.demo import run_demo
+
+    row = run_demo(tool_config("env=two_rooms", "seed=3", "steps=8", f"out={tmp_path}"))
+    assert row["steps"] == 8 and row["collisions"] == 0 and 0 < row["coverage_pct"] <= 100
+    for name in ("topdown.png", "coverage_vs_distance.png", "camera_frames.png"):
+        assert (tmp_path / name).is_file()
+
+
+def test_config_errors_name_the_problem():
+    with pytest.raises(Exception, match="vmax"):
+        tool_config("flight.vmax=1")
+    with pytest.raises(ValueError, match="flight limits must be positive"):
+        tool_config("flight.v_max=-1")
+    with pytest.raises(Exception, match="columns"):
+        tool_config("sensors.os2.columns=abc")
+
+
+def test_entry_point_runs_and_fails_loudly(tmp_path):
+    ok = subprocess.run([sys.executable, "-m", "caveat.sim.render", "env=four_rooms", "seed=1",
+                         f"out={tmp_path / 'x.png'}"], capture_output=True, text=True, timeout=120)
+    assert ok.returncode == 0, ok.stderr
+    assert (tmp_path / "x.png").is_file() and "reference_voxels" in ok.stdout
+    bad = subprocess.run([sys.executable, "-m", "caveat.sim.render", "env=five_rooms"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode != 0 and "five_rooms" in bad.stderr
