@@ -11,6 +11,6 @@ def test_sim_bench_prints_one_json_object_with_baselines():
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout)
-    assert KEYS <= set(result)
+    assert set(result) >= KEYS
     for k in KEYS - {"machine"}:
         assert result[k] > 0  # measured, not asserted against a target: timings are not tests
