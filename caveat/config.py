@@ -63,6 +63,8 @@ class EnvConfig:
         _check(self.start_margin >= 0, "env.start_margin must be >= 0")
         if self.family == "mesh":
             _check(bool(self.mesh.path), "env=mesh needs env.mesh.path=<file>")
+            if self.scene_seed is None:  # one mesh is one layout: load it once, vary only the starts
+                self.scene_seed = 0
 
 
 @dataclass

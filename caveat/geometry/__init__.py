@@ -5,14 +5,15 @@ Hot loops are numba kernels (``cache=True``), with a plain reference implementat
 each one for tests.
 """
 
-from caveat.geometry.distance import PrimitiveSet, TriangleGrid
+from caveat.geometry.bvh import TriangleBVH
+from caveat.geometry.distance import PrimitiveSet
 from caveat.geometry.fps import farthest_point_sample, farthest_point_sample_naive
 from caveat.geometry.transforms import quat_to_yaw, rot_z, wrap_angle, yaw_to_quat
 from caveat.geometry.voxel import VoxelGrid
 
 __all__ = [
     "PrimitiveSet",
-    "TriangleGrid",
+    "TriangleBVH",
     "VoxelGrid",
     "farthest_point_sample",
     "farthest_point_sample_naive",

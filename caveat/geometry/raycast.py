@@ -5,8 +5,8 @@ for every box and cylinder, the distance from the origin to its bounding box and
 interval it spans seen from the origin. A beam then tests only primitives whose azimuth interval
 contains its azimuth, nearest first, and stops as soon as the next candidate cannot be closer than
 the hit it has. Beams of one LiDAR column share an azimuth, so they share the candidate list.
-Triangles are traversed through the uniform bucket grid of :class:`TriangleGrid` with a 3-D DDA,
-stopping at the first cell that contains a hit.
+Triangles are found through the mesh's bounding-volume hierarchy
+(:class:`caveat.geometry.bvh.TriangleBVH`), nearest node first.
 
 Misses, and returns beyond ``max_range``, are ``inf``. A beam starting inside a solid reports the
 exit of that solid (as MuJoCo's ``mj_ray`` does).
@@ -19,6 +19,7 @@ import math
 import numba as nb
 import numpy as np
 
+from caveat.geometry.bvh import bvh_ray
 from caveat.geometry.distance import PrimitiveSet
 
 _INF = np.inf
@@ -92,98 +93,8 @@ def _ray_cylinder(ox, oy, oz, dx, dy, dz, c, r, rad, half):
 
 
 @nb.njit(cache=True)
-def _ray_triangle(ox, oy, oz, dx, dy, dz, a, b, c):
-    """Moller-Trumbore, two-sided; inf on a miss."""
-    e1x, e1y, e1z = b[0] - a[0], b[1] - a[1], b[2] - a[2]
-    e2x, e2y, e2z = c[0] - a[0], c[1] - a[1], c[2] - a[2]
-    px = dy * e2z - dz * e2y
-    py = dz * e2x - dx * e2z
-    pz = dx * e2y - dy * e2x
-    det = e1x * px + e1y * py + e1z * pz
-    if abs(det) < 1e-14:
-        return _INF
-    inv = 1.0 / det
-    tx, ty, tz = ox - a[0], oy - a[1], oz - a[2]
-    u = (tx * px + ty * py + tz * pz) * inv
-    if u < 0.0 or u > 1.0:
-        return _INF
-    qx = ty * e1z - tz * e1y
-    qy = tz * e1x - tx * e1z
-    qz = tx * e1y - ty * e1x
-    v = (dx * qx + dy * qy + dz * qz) * inv
-    if v < 0.0 or u + v > 1.0:
-        return _INF
-    t = (e2x * qx + e2y * qy + e2z * qz) * inv
-    return t if t >= 0.0 else _INF
-
-
-@nb.njit(cache=True)
-def _ray_grid(ox, oy, oz, dx, dy, dz, t_max, tris, g_origin, g_cell, g_shape, g_start, g_items):
-    """Nearest triangle hit along the ray through the bucket grid (3-D DDA), up to t_max."""
-    nx, ny, nz = g_shape[0], g_shape[1], g_shape[2]
-    o = (ox, oy, oz)
-    d = (dx, dy, dz)
-    # clip to the grid box
-    t0, t1 = 0.0, t_max
-    for a in range(3):
-        lo = g_origin[a]
-        hi = g_origin[a] + g_shape[a] * g_cell
-        if abs(d[a]) < 1e-15:
-            if o[a] < lo or o[a] > hi:
-                return _INF
-        else:
-            ta, tb = (lo - o[a]) / d[a], (hi - o[a]) / d[a]
-            if ta > tb:
-                ta, tb = tb, ta
-            t0, t1 = max(t0, ta), min(t1, tb)
-    if t0 > t1:
-        return _INF
-    sx, sy, sz = ox + t0 * dx, oy + t0 * dy, oz + t0 * dz
-    ix = min(max(int((sx - g_origin[0]) / g_cell), 0), nx - 1)
-    iy = min(max(int((sy - g_origin[1]) / g_cell), 0), ny - 1)
-    iz = min(max(int((sz - g_origin[2]) / g_cell), 0), nz - 1)
-    stx = 1 if dx > 0 else -1
-    sty = 1 if dy > 0 else -1
-    stz = 1 if dz > 0 else -1
-    big = 1e30
-    tdx = abs(g_cell / dx) if abs(dx) > 1e-15 else big
-    tdy = abs(g_cell / dy) if abs(dy) > 1e-15 else big
-    tdz = abs(g_cell / dz) if abs(dz) > 1e-15 else big
-    tmx = (g_origin[0] + (ix + (stx > 0)) * g_cell - ox) / dx if abs(dx) > 1e-15 else big
-    tmy = (g_origin[1] + (iy + (sty > 0)) * g_cell - oy) / dy if abs(dy) > 1e-15 else big
-    tmz = (g_origin[2] + (iz + (stz > 0)) * g_cell - oz) / dz if abs(dz) > 1e-15 else big
-    best = _INF
-    while True:
-        cell = (ix * ny + iy) * nz + iz
-        for s in range(g_start[cell], g_start[cell + 1]):
-            t = g_items[s]
-            th = _ray_triangle(ox, oy, oz, dx, dy, dz, tris[t, 0], tris[t, 1], tris[t, 2])
-            if th < best:
-                best = th
-        t_exit = min(tmx, min(tmy, tmz))
-        if best <= t_exit or t_exit > t1:
-            break
-        if tmx <= tmy and tmx <= tmz:
-            ix += stx
-            tmx += tdx
-            if ix < 0 or ix >= nx:
-                break
-        elif tmy <= tmz:
-            iy += sty
-            tmy += tdy
-            if iy < 0 or iy >= ny:
-                break
-        else:
-            iz += stz
-            tmz += tdz
-            if iz < 0 or iz >= nz:
-                break
-    return best if best <= t_max else _INF
-
-
-@nb.njit(cache=True)
 def _cast_kernel(origin, dirs, groups, max_range, bc, br, bh, cc, cr, crad, chalf, plo, phi,
-                 tris, g_origin, g_cell, g_shape, g_start, g_items, out):
+                 tris, n_lo, n_hi, n_right, n_start, n_count, n_order, out):
     nb_ = bc.shape[0]
     npr = plo.shape[0]
     ox, oy, oz = origin[0], origin[1], origin[2]
@@ -241,8 +152,8 @@ def _cast_kernel(origin, dirs, groups, max_range, bc, br, bh, cc, cr, crad, chal
                 if t < best:
                     best = t
             if tris.shape[0] > 0:
-                t = _ray_grid(ox, oy, oz, dx, dy, dz, min(best, max_range), tris, g_origin, g_cell,
-                              g_shape, g_start, g_items)
+                t = bvh_ray(ox, oy, oz, dx, dy, dz, min(best, max_range), tris, n_lo, n_hi, n_right, n_start,
+                            n_count, n_order)
                 if t < best:
                     best = t
             out[k] = best if best <= max_range else _INF
@@ -290,6 +201,5 @@ class RayCaster:
         ps, m = self.primitives, self.primitives.mesh
         _cast_kernel(np.asarray(origin, dtype=np.float64), d, groups, float(max_range),
                      ps.box_center, ps.box_rot, ps.box_half, ps.cyl_center, ps.cyl_rot, ps.cyl_radius,
-                     ps.cyl_half, self._lo, self._hi, m.triangles, m.origin, m.cell, m.shape, m.start,
-                     m.items, out)
+                     ps.cyl_half, self._lo, self._hi, *m.arrays(), out)
         return out

@@ -26,6 +26,7 @@ import numpy as np
 from caveat.config import SimConfig
 from caveat.geometry.transforms import rot_z, wrap_angle, yaw_to_quat
 from caveat.sim.coverage import CoverageReference, CoverageTracker, band_space
+from caveat.sim.flight import FlightState
 from caveat.sim.scene import Scene, make_scene
 from caveat.sim.world import World
 
@@ -80,6 +81,7 @@ class CaveatEnv(gym.Env):
                                            np.array([big, big, big, math.pi], np.float32))
         self.world: World | None = None
         self.scene: Scene | None = None
+        self._loaded = False  # self.scene came from load_scene (not from options), so it can be reused
         self.coverage: CoverageTracker | None = None
         self.odom: OdometryFrame | None = None
 
@@ -93,11 +95,14 @@ class CaveatEnv(gym.Env):
         cfg = self.cfg
         if "scene" in options:
             scene = options["scene"]
+            self._loaded = False
         else:
             scene_seed = options.get("scene_seed", cfg.env.scene_seed)
             if scene_seed is None:
                 scene_seed = int(self.np_random.integers(2**31 - 1))
-            scene = load_scene(cfg, int(scene_seed))
+            same = self.scene is not None and self.scene.seed == int(scene_seed) and self._loaded
+            scene = self.scene if same else load_scene(cfg, int(scene_seed))
+            self._loaded = True
         free = band_space(scene, cfg.coverage.voxel, cfg.flight.radius, cfg.coverage.z_band,
                           cap=cfg.flight.radius + cfg.env.start_margin + 0.2)
         if "start" in options:
@@ -115,12 +120,11 @@ class CaveatEnv(gym.Env):
         if clearance < cfg.flight.radius:
             raise ValueError(f"start {np.round(start, 3).tolist()} is {clearance:.3f} m from a surface, "
                              f"closer than the cage radius {cfg.flight.radius} m")
-        if self.world is not None:
-            self.world.close()
+        if self.world is None or scene is not self.scene:  # a new layout needs a new model
+            if self.world is not None:
+                self.world.close()
+            self.world = World(scene, cfg, render=True)
         self.scene = scene
-        self.world = World(scene, cfg, render=True)
-        from caveat.sim.flight import FlightState
-
         self.world.set_state(FlightState(np.array(start[:3]), float(start[3])))
         self.coverage = CoverageTracker(CoverageReference.from_free(free, np.array(start[:3])))
         self.odom = OdometryFrame(np.array([start[0], start[1], scene.floor_z]), start[3])

@@ -16,6 +16,8 @@ from scipy import ndimage
 
 from caveat.geometry.voxel import VoxelGrid
 
+MAX_VOXELS = 40_000_000  # about 1 GB of centres and clearances
+
 
 @dataclass
 class FreeSpace:
@@ -30,6 +32,11 @@ class FreeSpace:
     def compute(cls, scene, lo: np.ndarray, hi: np.ndarray, voxel: float, radius: float,
                 cap: float | None = None) -> FreeSpace:
         grid = VoxelGrid.covering(lo, hi, voxel)
+        if grid.size > MAX_VOXELS:
+            ext = np.round(np.asarray(hi) - np.asarray(lo), 2).tolist()
+            raise ValueError(f"a {ext} m box at {voxel} m voxels needs {grid.size:,} voxels (limit {MAX_VOXELS:,}); "
+                             "check the scene units (env.mesh.scale), crop it (env.mesh.bbox), or use coarser "
+                             "voxels (coverage.voxel) or a height band (coverage.z_band)")
         cap = float(radius + 2 * voxel if cap is None else cap)
         clearance = scene.clearance(grid.centers().reshape(-1, 3), cap=cap).reshape(grid.shape)
         return cls(grid, clearance.astype(np.float32), float(radius), cap)

@@ -19,7 +19,7 @@ import numba as nb
 import numpy as np
 
 from caveat.config import MeshEnvConfig
-from caveat.geometry.distance import degenerate
+from caveat.geometry.bvh import degenerate
 from caveat.geometry.raycast import RayCaster
 from caveat.sim.freespace import FreeSpace
 from caveat.sim.scene import MeshGeom, Scene

@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from caveat.geometry.distance import PrimitiveSet, TriangleGrid
+from caveat.geometry.bvh import TriangleBVH
+from caveat.geometry.distance import PrimitiveSet
 from caveat.geometry.transforms import axis_rotation, rot_z
 
 KINDS = ("floor", "ceiling", "wall", "partition", "column", "crate", "pipe", "duct", "tray", "mesh")
@@ -111,7 +112,7 @@ class Scene:
             cyl_rot=[c.rot for c in self.cylinders] or np.zeros((0, 3, 3)),
             cyl_radius=[c.radius for c in self.cylinders] or np.zeros(0),
             cyl_half=[c.half_length for c in self.cylinders] or np.zeros(0),
-            mesh=TriangleGrid.build(tris) if len(tris) else TriangleGrid.empty(),
+            mesh=TriangleBVH.build(tris) if len(tris) else TriangleBVH.empty(),
         )
 
     def clearance(self, points: np.ndarray, cap: float = 1.0) -> np.ndarray:

@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from caveat.geometry.distance import PrimitiveSet, TriangleGrid
+from caveat.geometry.bvh import TriangleBVH
+from caveat.geometry.distance import PrimitiveSet
 from caveat.geometry.transforms import axis_rotation, rot_z
 
 
@@ -31,7 +32,7 @@ def test_triangle_distance_matches_trimesh_and_respects_cap():
     mesh = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
     extra = trimesh.Trimesh(rng.uniform(-2, 2, (30, 3)), np.arange(30).reshape(10, 3))
     tris = np.concatenate([mesh.triangles, extra.triangles])
-    ps = PrimitiveSet(mesh=TriangleGrid.build(tris, cell=0.3))
+    ps = PrimitiveSet(mesh=TriangleBVH.build(tris))
     p = rng.uniform(-2.5, 2.5, size=(2000, 3))
     soup = trimesh.util.concatenate([mesh, extra])
     ref = np.linalg.norm(trimesh.proximity.closest_point(soup, p)[0] - p, axis=1)
@@ -42,7 +43,7 @@ def test_triangle_distance_matches_trimesh_and_respects_cap():
 def test_distances_combine_all_primitive_kinds():
     ps = PrimitiveSet(box_center=[[3, 0, 0]], box_rot=[np.eye(3)], box_half=[[0.5, 0.5, 0.5]],
                       cyl_center=[[-3, 0, 0]], cyl_rot=[np.eye(3)], cyl_radius=[0.5], cyl_half=[1.0],
-                      mesh=TriangleGrid.build(np.array([[[0, 3, -1], [0, 3, 1], [1, 3, 0]]], float)))
+                      mesh=TriangleBVH.build(np.array([[[0, 3, -1], [0, 3, 1], [1, 3, 0]]], float)))
     d = ps.distance(np.array([[1.5, 0, 0], [-1.5, 0, 0], [0.5, 2.0, 0.0]]), cap=10.0)
     np.testing.assert_allclose(d, [1.0, 1.0, 1.0])
 
@@ -54,7 +55,7 @@ def test_sweep_never_enters_the_clearance_of_a_thin_wall(kind):
         ps = PrimitiveSet(box_center=[[0, 0, 0]], box_rot=[np.eye(3)], box_half=[[0.005, 5, 5]])
     else:  # a zero-thickness double-sided quad
         q = np.array([[0, -5, -5], [0, 5, -5], [0, 5, 5], [0, -5, 5]], float)
-        ps = PrimitiveSet(mesh=TriangleGrid.build(q[[[0, 1, 2], [0, 2, 3]]]))
+        ps = PrimitiveSet(mesh=TriangleBVH.build(q[[[0, 1, 2], [0, 2, 3]]]))
     r, tol = 0.2, 1e-3
     path = np.array([[-10.0, 0.3, 0.1], [10.0, -0.3, 0.1], [30.0, 0.0, 0.0]])
     k, t, ks, ts = ps.sweep_sphere(path, r, tol)

@@ -4,7 +4,8 @@ import pytest
 import trimesh
 
 from caveat.config import SimConfig
-from caveat.geometry.distance import PrimitiveSet, TriangleGrid
+from caveat.geometry.bvh import TriangleBVH
+from caveat.geometry.distance import PrimitiveSet
 from caveat.geometry.raycast import RayCaster
 from caveat.geometry.transforms import axis_rotation, rot_z
 from caveat.sim.scene import make_scene
@@ -73,7 +74,7 @@ def test_os2_ranges_match_trimesh_on_the_exported_mesh(family):
 
 def test_mesh_rays_hit_both_sides_of_open_surfaces():
     quad = np.array([[[2, -1, -1], [2, 1, -1], [2, 1, 1]], [[2, -1, -1], [2, 1, 1], [2, -1, 1]]], float)
-    rc = RayCaster(PrimitiveSet(mesh=TriangleGrid.build(quad, cell=0.4)))
+    rc = RayCaster(PrimitiveSet(mesh=TriangleBVH.build(quad)))
     assert rc.cast(np.zeros(3), np.array([[1.0, 0, 0]]), 10.0)[0] == pytest.approx(2.0)
     assert rc.cast(np.array([4.0, 0, 0]), np.array([[-1.0, 0, 0]]), 10.0)[0] == pytest.approx(2.0)
     assert np.isinf(rc.cast(np.zeros(3), np.array([[-1.0, 0, 0]]), 10.0)[0])

@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from caveat.config import FlightConfig
-from caveat.geometry.distance import PrimitiveSet, TriangleGrid
+from caveat.geometry.bvh import TriangleBVH
+from caveat.geometry.distance import PrimitiveSet
 from caveat.sim.flight import FlightLayer, FlightState
 
 LO, HI = np.array([-10.0, -10.0, 0.0]), np.array([10.0, 10.0, 3.0])
@@ -44,7 +45,7 @@ def test_flying_into_a_wall_stops_before_penetration(kind, v_max):
         prims = PrimitiveSet(box_center=[[2.0, 0, 1.5]], box_rot=[np.eye(3)], box_half=[[0.01, 5, 2]])
     else:
         q = np.array([[2, -5, -1], [2, 5, -1], [2, 5, 4], [2, -5, 4]], float)
-        prims = PrimitiveSet(mesh=TriangleGrid.build(q[[[0, 1, 2], [0, 2, 3]]]))
+        prims = PrimitiveSet(mesh=TriangleBVH.build(q[[[0, 1, 2], [0, 2, 3]]]))
     fl = layer(prims, v_max=v_max, a_max=20.0)
     s = FlightState(np.array([0.0, 0.0, 1.0]), 0.0)
     hit = False

@@ -17,6 +17,28 @@ def test_up_axis_and_scale():
         transform_vertices(v, "w", 1.0)
 
 
+def test_large_mesh_is_fast_enough_to_fly(tmp_path):
+    """A 100k-triangle building (small triangles, like a scan) loads and flies through the BVH."""
+    from caveat.config import sim_config
+    from caveat.sim.env import CaveatEnv
+
+    m = trimesh.load(ASSET, force="mesh")
+    v, f = trimesh.remesh.subdivide_to_size(m.vertices, m.faces, max_edge=0.1)
+    p = tmp_path / "dense.ply"
+    trimesh.Trimesh(v, f).export(p)
+    env = CaveatEnv(sim_config(env={"family": "mesh", "mesh": {"path": str(p), "up_axis": "y"}},
+                               sensors={"os2": {"columns": 512}}))
+    obs, info = env.reset(seed=0)
+    assert len(env.scene.meshes[0].faces) > 90_000
+    world = env.world
+    for _ in range(3):
+        obs, _, _, _, info = env.step(np.array([0.4, 0.0, 1.2, 0.0]))
+        assert np.isfinite(obs["points"]).all()
+    env.reset(seed=1)
+    assert env.world is world  # same mesh scene: the compiled model is reused
+    env.close()
+
+
 def test_building_mesh_loads_with_an_indoor_start():
     s = load_mesh_scene(MeshEnvConfig(path=ASSET, up_axis="y"), seed=0)
     np.testing.assert_allclose(s.bounds[0], [0, 0, 0], atol=1e-9)
@@ -49,6 +71,8 @@ def test_clear_errors_for_bad_meshes(tmp_path):
         load_mesh_scene(MeshEnvConfig(path=str(bad)))
     with pytest.raises(ValueError, match="smaller than the UAV"):
         load_mesh_scene(MeshEnvConfig(path=ASSET, up_axis="y", scale=0.01))
+    with pytest.raises(ValueError, match="env.mesh.scale"):  # millimetres read as metres
+        load_mesh_scene(MeshEnvConfig(path=ASSET, up_axis="y", scale=1000.0))
     with pytest.raises(ValueError, match="closer than the cage"):
         load_mesh_scene(MeshEnvConfig(path=ASSET, up_axis="y", start=[0.05, 3.0, 1.2, 0.0]))
     with pytest.raises(ValueError, match="up_axis"):
