@@ -8,7 +8,9 @@ Measured, each as the median over ``repeat`` runs after a warm-up:
 * ``fps_ms``: farthest-point sampling of that frame to 1024 points, against the naive O(N M) loop;
 * ``camera_fps``: render 640 x 400, convert to gray, resize to 160 x 100;
 * ``env_steps_per_s``: a full ``CaveatEnv.step`` at the training resolutions (flight with exact
-  collision sweep, OS-2 + FPS, forward LiDAR, camera, coverage update) along a scripted tour.
+  collision sweep, OS-2 + FPS, forward LiDAR, camera, coverage update) along a scripted tour;
+* ``mesh_lidar_rays_per_s``: an OS-2 frame inside a ~100k-triangle building mesh (BVH), against
+  ``mj_multiRay`` on the same mesh.
 """
 
 from __future__ import annotations
@@ -30,6 +32,38 @@ def _median_s(fn, repeat: int, warmup: int = 2) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def _mesh_case(cfg, repeat: int) -> dict:
+    """OS-2 frame inside a dense building mesh (the L-building asset subdivided to ~100k triangles)."""
+    import tempfile
+    from pathlib import Path
+
+    import mujoco
+    import trimesh
+
+    from caveat.config import MeshEnvConfig
+    from caveat.sim.mesh_scene import load_mesh_scene
+    from caveat.sim.world import World
+
+    src = Path(__file__).resolve().parents[2] / "assets" / "meshes" / "l_building.obj"
+    m = trimesh.load(src, force="mesh")
+    v, f = trimesh.remesh.subdivide_to_size(m.vertices, m.faces, max_edge=0.1)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "dense.ply"
+        trimesh.Trimesh(v, f).export(path)
+        scene = load_mesh_scene(MeshEnvConfig(path=str(path), up_axis="y"))
+    world = World(scene, cfg, render=False)
+    origin = world.os2.origin(world.state.pos, world.state.yaw)
+    dirs = world.os2.dirs
+    n = len(dirs)
+    t_cast = _median_s(lambda: world.caster.cast(origin, dirs, 50.0, world.os2.groups), repeat)
+    geomid, dist = np.zeros(n, np.int32), np.zeros(n)
+    flat = np.ascontiguousarray(dirs.ravel())
+    t_mj = _median_s(lambda: mujoco.mj_multiRay(world.model, world.data, origin, flat, None, 1,
+                                                world.handles.uav_body, geomid, dist, None, n, 50.0), repeat)
+    return {"mesh_triangles": int(len(scene.meshes[0].faces)), "mesh_lidar_rays_per_s": round(n / t_cast),
+            "mesh_mujoco_multiray_rays_per_s": round(n / t_mj), "mesh_lidar_speedup": round(t_mj / t_cast, 2)}
 
 
 def run(repeat: int = 30, seed: int = 0) -> dict:
@@ -85,6 +119,8 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
     t_step = statistics.median(steps[2:])
     env.close()
 
+    mesh = _mesh_case(cfg, repeat)
+
     return {
         "scene": f"four_rooms seed {seed} ({world.model.ngeom - 1} geoms)",
         "lidar_rays_per_s": round(n / t_cast),
@@ -101,6 +137,7 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
         "camera": "640x400 render -> gray -> 160x100",
         "env_steps_per_s": round(1.0 / t_step, 1),
         "env_step_ms": round(1e3 * t_step, 2),
+        **mesh,
         "machine": f"{platform.machine()} {os.cpu_count()} cpu, {platform.python_implementation()} "
                    f"{platform.python_version()}, mujoco {mujoco.__version__}, MUJOCO_GL={os.environ.get('MUJOCO_GL')}",
     }

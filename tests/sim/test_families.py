@@ -81,3 +81,20 @@ def test_unknown_family_or_parameter_is_a_clear_error():
 def test_registry_lists_all_families():
     make_scene("two_rooms", 0)
     assert set(TRAIN_FAMILIES + TEST_FAMILIES) <= set(FAMILIES)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family", ALL)
+def test_family_many_seeds_step_without_nan(family):
+    from caveat.config import sim_config
+    from caveat.sim.env import CaveatEnv
+
+    env = CaveatEnv(sim_config(env={"family": family}, sensors={"camera": {"enabled": False}, "os2": {"columns": 512}}))
+    rng = np.random.default_rng(0)
+    for seed in range(20):
+        obs, info = env.reset(seed=seed)
+        for _ in range(3):
+            obs, r, _, _, info = env.step(np.r_[rng.uniform(-1.5, 1.5, 2), 1.2, rng.uniform(-3, 3)])
+            assert all(np.isfinite(v).all() for v in obs.values()) and np.isfinite(r)
+            assert env.world.clearance >= 0.2 - 1e-9
+    env.close()
