@@ -176,6 +176,61 @@ class CoverageConfig:
 
 
 @dataclass
+class ExpertConfig:
+    """FUEL-style frontier explorer (``caveat.expert``); FUEL's values in ``docs/expert.md``.
+
+    The path and yaw-cost limits come from the flight config (``flight.v_max``,
+    ``flight.yaw_rate_max``), so the planner and the flight layer cannot disagree.
+    """
+
+    kind: str = "fuel"  # fuel | nearest_frontier
+    voxel: float = 0.1  # map resolution (m)
+    p_hit: float = 0.65
+    p_miss: float = 0.35
+    p_min: float = 0.12
+    p_max: float = 0.9
+    p_occ: float = 0.8  # occupied above this probability
+    p_first: float = 0.8  # a voxel's first observation starts here
+    tsdf_trunc: float = 0.2  # TSDF truncation (m)
+    inflate: float = 0.2  # planning keeps every point of its free voxels this far from occupied voxels (m)
+    unknown_margin: float = 0.2  # and from unknown ones (m): the cage never enters unknown space
+    start_clearance: float = 0.5  # m around the start assumed free (the environment guarantees it)
+    box_z: list[float] = field(default_factory=lambda: [0.5, 2.0])  # frontier box above the floor (m)
+    plan_z: list[float] = field(default_factory=lambda: [0.6, 1.8])  # flight band of the planner (m)
+    cluster_min: int = 40  # frontier cells of the smallest cluster planned for
+    cluster_size_xy: float = 1.5  # clusters wider than this (m from their mean) are split by PCA
+    down_sample: int = 3  # frontier cells are downsampled to voxel * down_sample for viewpoints
+    vp_radii: list[float] = field(default_factory=lambda: [0.8, 1.2, 1.6, 2.0, 2.4])  # ring radii (m)
+    vp_bearings: int = 24
+    vp_min_coverage: int = 4  # downsampled cells a viewpoint must see
+    vp_top: int = 15  # viewpoints kept per cluster
+    vp_min_dist: float = 0.75  # FUEL's min_candidate_dist (m)
+    vp_range: float = 4.5  # visibility range for viewpoint coverage (m, below the LiDAR's 5 m)
+    w_dir: float = 1.5  # FUEL's motion-consistency weight
+    refine_clusters: int = 7
+    refine_dist: float = 5.0
+    refine_ratio: float = 0.8
+    reach_tol: float = 0.25  # a viewpoint counts as reached within this (m)
+    exact_tsp: int = 11  # solve open ATSPs with up to this many clusters exactly (Held-Karp)
+    tsp_time_limit: float = 0.05  # s for OR-Tools beyond that
+    max_steps: int = 400
+
+    def __post_init__(self) -> None:
+        _check(self.kind in ("fuel", "nearest_frontier"),
+               f"expert.kind must be fuel or nearest_frontier, got {self.kind!r}")
+        _check(self.voxel > 0 and self.inflate >= 0 and self.unknown_margin >= 0, "expert voxel/margins out of range")
+        for name in ("p_hit", "p_miss", "p_min", "p_max", "p_occ", "p_first"):
+            _check(0 < getattr(self, name) < 1, f"expert.{name} must be a probability in (0, 1)")
+        _check(self.p_min < self.p_occ < self.p_max, "expert needs p_min < p_occ < p_max")
+        _check(self.p_miss < 0.5 < self.p_hit, "expert needs p_miss < 0.5 < p_hit")
+        _check(len(self.box_z) == 2 and self.box_z[0] < self.box_z[1], "expert.box_z must be [low, high]")
+        _check(len(self.plan_z) == 2 and self.plan_z[0] < self.plan_z[1], "expert.plan_z must be [low, high]")
+        _check(self.cluster_min > 0 and self.down_sample > 0 and self.vp_bearings > 0, "expert counts must be positive")
+        _check(all(r > 0 for r in self.vp_radii) and self.vp_top > 0, "expert viewpoint rings must be positive")
+        _check(1 <= self.exact_tsp <= 13, "expert.exact_tsp must be within 1..13 (Held-Karp is exponential)")
+
+
+@dataclass
 class SimConfig:
     """Everything an environment needs."""
 

@@ -56,6 +56,32 @@ def _axis_step(e: float, v: float, v_max: float, a_max: float, dt: float) -> flo
     return v + dv
 
 
+def interpolate(c: FlightConfig, state: FlightState, target: np.ndarray, target_yaw: float) -> tuple:
+    """The flight layer's motion toward ``target``/``target_yaw`` for one decision period, ignoring
+    obstacles: sampled path (K, 3), yaws (K,) and the final :class:`FlightState`. Deterministic, so a
+    planner can predict exactly what a command will do."""
+    n = max(1, int(round(c.decision_dt / c.control_dt)))
+    dt = c.decision_dt / n
+    p, v = state.pos.astype(float).copy(), state.vel.astype(float).copy()
+    yaw, wr = float(state.yaw), float(state.yaw_rate)
+    path, yaws = [p.copy()], [yaw]
+    for _ in range(n):
+        e = target - p
+        d = float(np.linalg.norm(e))
+        v_des = e / d * min(c.v_max, math.sqrt(2.0 * c.a_max * d), d / dt) if d > 1e-12 else np.zeros(3)
+        dv = v_des - v
+        nd = float(np.linalg.norm(dv))
+        if nd > c.a_max * dt:
+            dv *= c.a_max * dt / nd
+        v = v + dv
+        p = p + v * dt
+        wr = _axis_step(float(wrap_angle(target_yaw - yaw)), wr, c.yaw_rate_max, c.yaw_acc_max, dt)
+        yaw = float(wrap_angle(yaw + wr * dt))
+        path.append(p.copy())
+        yaws.append(yaw)
+    return np.array(path), np.array(yaws), FlightState(p, yaw, v, wr)
+
+
 class FlightLayer:
     """Executes waypoints for a UAV with cage ``cfg.radius`` inside the box ``[lo, hi]``."""
 
@@ -73,37 +99,13 @@ class FlightLayer:
         t = np.clip(target, self.lo, self.hi)
         return t, bool(np.any(t != target))
 
-    def interpolate(self, state: FlightState, target: np.ndarray, target_yaw: float) -> tuple:
-        """Sampled path (K, 3), yaws (K,) and the final state over one decision period, no collisions."""
-        c = self.cfg
-        n = max(1, int(round(c.decision_dt / c.control_dt)))
-        dt = c.decision_dt / n
-        p, v = state.pos.astype(float).copy(), state.vel.astype(float).copy()
-        yaw, wr = float(state.yaw), float(state.yaw_rate)
-        path, yaws = [p.copy()], [yaw]
-        for _ in range(n):
-            e = target - p
-            d = float(np.linalg.norm(e))
-            v_des = e / d * min(c.v_max, math.sqrt(2.0 * c.a_max * d), d / dt) if d > 1e-12 else np.zeros(3)
-            dv = v_des - v
-            nd = float(np.linalg.norm(dv))
-            if nd > c.a_max * dt:
-                dv *= c.a_max * dt / nd
-            v = v + dv
-            p = p + v * dt
-            wr = _axis_step(float(wrap_angle(target_yaw - yaw)), wr, c.yaw_rate_max, c.yaw_acc_max, dt)
-            yaw = float(wrap_angle(yaw + wr * dt))
-            path.append(p.copy())
-            yaws.append(yaw)
-        return np.array(path), np.array(yaws), FlightState(p, yaw, v, wr)
-
     def step(self, state: FlightState, target: np.ndarray, target_yaw: float) -> FlightResult:
         """Fly toward ``target`` (world, m) and ``target_yaw`` for one decision period."""
         target = np.asarray(target, dtype=float)
         if not (np.all(np.isfinite(target)) and math.isfinite(target_yaw)):
             raise ValueError(f"waypoint must be finite, got {target.tolist()} yaw {target_yaw}")
         target, clipped = self.clamp(target)
-        path, yaws, end = self.interpolate(state, target, target_yaw)
+        path, yaws, end = interpolate(self.cfg, state, target, target_yaw)
         k, _, ks, ts = self.primitives.sweep_sphere(path, self.cfg.radius, self.cfg.contact_tol)
         collided = k >= 0
         if collided:

@@ -1,0 +1,475 @@
+"""Map-based explorers: the FUEL-style expert and the nearest-frontier baseline.
+
+Both share the map (:class:`ExplorationMap`), the frontier clusters (:class:`FrontierManager`) and
+the way a target becomes a command: an A* path on the fine planning grid, shortened by line of
+sight, and a waypoint at most ``v_max * decision_dt`` along it, with yaw along the motion (or the
+viewpoint's yaw near the end). Every commanded segment is checked free on the planning grid, so
+the expert never commands a waypoint into known obstacles or unknown space. They differ only in
+the choice of target:
+
+* :class:`FrontierExpert` (FUEL, Zhou et al. 2021): a global tour over the clusters' best
+  viewpoints, an open asymmetric TSP from the current state with FUEL's cost
+  ``max(L / v_max + w_dir * acos(v . d), |dyaw| / yaw_rate)``, then a local refinement over up to
+  15 viewpoints of each of the next clusters by graph search (``refine``).
+* :class:`NearestFrontierExpert` (Yamauchi 1997): the frontier cell closest by path length.
+
+Frames: world (the expert consumes the forward scan, which is in the world frame); the caller
+converts the waypoint to the odometry frame. API (DESIGN): ``reset(lo, hi, floor_z, pose)``,
+``act(scan, pose) -> [x, y, z, yaw]``, ``done``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import ndimage
+
+from caveat.config import ExpertConfig, FlightConfig, ForwardLidarConfig
+from caveat.expert.frontiers import Cluster, FrontierManager
+from caveat.expert.map import ExplorationMap
+from caveat.expert.tsp import solve_open_atsp
+from caveat.geometry.occupancy import FREE, UNKNOWN
+from caveat.geometry.search import distance_field, line_of_sight, shortest_path
+from caveat.sim.flight import FlightState, interpolate
+
+COARSE = 2  # cost fields use cells of COARSE x COARSE voxels, in the plane
+SURFACE_MARGIN = 0.03  # m of the cage's clearance to known surfaces kept in flight (returns are ~3 cm apart at 2 m)
+UNKNOWN_MARGIN = 0.12  # m between the cage centre and unknown space in flight (planning keeps unknown_margin)
+APPROACH = 0.7  # m: the nearest-frontier baseline flies to a free voxel this close to its frontier cell
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+class MapExplorer:
+    """Shared machinery; subclasses implement :meth:`choose_target`."""
+
+    name = "base"
+    planar_frontiers = False
+
+    def __init__(self, cfg: ExpertConfig, flight: FlightConfig, forward: ForwardLidarConfig) -> None:
+        self.cfg, self.flight, self.forward = cfg, flight, forward
+        self.done = False
+
+    # -- episode ---------------------------------------------------------------------------------
+    def reset(self, lo: np.ndarray, hi: np.ndarray, floor_z: float, pose: np.ndarray) -> None:
+        """New episode in the exploration box [lo, hi] (world, m); ``pose`` = [x, y, z, yaw]."""
+        self.map = ExplorationMap(np.asarray(lo), np.asarray(hi), floor_z, self.cfg)
+        self.frontiers = FrontierManager(self.map, self.cfg, self.forward, planar=self.planar_frontiers)
+        self.done = False
+        self.steps = 0
+        self.target: tuple[np.ndarray, float, int] | None = None  # (position, yaw, cluster id)
+        self.path: np.ndarray | None = None
+        self.failures: dict[int, int] = {}
+        self.skip: set[int] = set()  # clusters given up on (unreachable)
+        self.spun = 0.0  # rad turned on the spot since the last target
+        self.predicted: FlightState | None = None  # where the last command should leave the UAV
+        self.unsafe = 0  # brakings that the motion check could not clear either
+        self.stalls = 0  # consecutive steps the current target allowed only braking
+        self._carve_self(np.asarray(pose, dtype=float), self.cfg.start_clearance)
+        self.info: dict = {}
+
+    def _carve_self(self, pose: np.ndarray, r: float) -> None:
+        """Space the UAV's cage occupies (or, at the start, the guaranteed clear neighbourhood) is free:
+        mark the unknown voxels within ``r`` of it FREE."""
+        m = self.map
+        lo, hi = m.cell(pose[:3] - r), m.cell(pose[:3] + r)
+        sl = tuple(slice(a, b + 1) for a, b in zip(lo, hi, strict=True))
+        axes = [np.arange(a, b + 1) for a, b in zip(lo, hi, strict=True)]
+        centres = m.center(np.stack(np.meshgrid(*axes, indexing="ij"), -1))
+        inside = np.linalg.norm(centres - pose[:3], axis=-1) <= r
+        sub = m.state[sl]
+        newly = inside & (sub == UNKNOWN)
+        if newly.any():
+            sub[newly] = FREE
+            m._update_blocked(lo, hi)
+            self.frontiers.update((lo, hi))
+
+    def observe(self, scan, pose: np.ndarray) -> None:
+        box = self.map.integrate(scan.origin, scan.endpoints, scan.hit)
+        self.frontiers.update(box)
+        self._carve_self(pose, self.flight.radius)
+        self.grid = self.map.blocked
+
+    def act(self, scan, pose: np.ndarray) -> np.ndarray:
+        """Integrate ``scan`` (a :class:`ForwardScan`), then the next waypoint [x, y, z, yaw] (world)."""
+        pose = np.asarray(pose, dtype=float)
+        self.steps += 1
+        self.observe(scan, pose)
+        self.now = self._state(pose)
+        if self.steps > self.cfg.max_steps:
+            self.done = True
+        for _ in range(4):  # a target whose path fails is dropped and another chosen
+            if self.done:
+                break
+            tgt = self.choose_target(pose)
+            if tgt is None:
+                break
+            cmd = self.command(pose, *tgt)
+            if cmd is not None:
+                self.spun = 0.0
+                return cmd
+            self.reject(tgt)
+            self.stalls = 0
+        if not self.done and self.spun < 2 * math.pi:
+            # nothing to go to from here: turn on the spot (what the sensor cannot see, it may be facing
+            # away from); done only after a full turn still shows no target
+            step = min(self.flight.yaw_rate_max * self.flight.decision_dt, 2 * math.pi - self.spun + 0.1)
+            self.spun += step
+            return self._checked([pose[:3]], _wrap(pose[3] + step))[0]
+        self.done = True
+        return self._checked([pose[:3]], pose[3])[0]  # hold
+
+    # -- motion model and safety filter ----------------------------------------------------------
+    def _state(self, pose: np.ndarray) -> FlightState:
+        """The UAV's state: the measured pose with the velocity the flight model predicted for it
+        (the expert knows its own dynamics); after a collision or clipping, at rest."""
+        p = self.predicted
+        if p is not None and np.linalg.norm(p.pos - pose[:3]) < 0.02 and abs(_wrap(p.yaw - pose[3])) < 0.02:
+            return FlightState(pose[:3].copy(), float(pose[3]), p.vel.copy(), p.yaw_rate)
+        return FlightState(pose[:3].copy(), float(pose[3]))
+
+    def _motion_ok(self, samples: np.ndarray) -> bool:
+        """The predicted flight (the flight layer's own interpolation, corner cutting and overshoot
+        included) keeps the cage ``SURFACE_MARGIN`` clear of every known surface (sub-voxel: the
+        returns' bounding boxes) and ``UNKNOWN_MARGIN`` m from unknown space. A UAV already closer
+        (e.g. after a contact) may only move so that the clearance never shrinks."""
+        surf, unk = self.map.clearance(samples, reach=0.5)
+        r = self.flight.radius
+        ok = (surf >= r + SURFACE_MARGIN) & (unk >= UNKNOWN_MARGIN)
+        if ok.all():
+            return True
+        if ok[0]:
+            return False
+        # escaping: clearances must not decrease along the motion
+        return bool(np.all(np.diff(surf) >= -1e-9) and np.all(np.diff(np.minimum(unk, 0.5)) >= -1e-9))
+
+    def _checked(self, candidates: list[np.ndarray], yaw: float) -> tuple[np.ndarray, bool]:
+        """The first candidate waypoint whose predicted motion passes :meth:`_motion_ok`, and True;
+        else braking on the spot, and False (braking that fails the check too is counted in
+        ``unsafe``)."""
+        for wp in candidates:
+            wp = np.asarray(wp, dtype=float).reshape(3)
+            samples, _, end = interpolate(self.flight, self.now, wp, yaw)
+            if self._motion_ok(samples):
+                self.predicted = end
+                return np.array([*wp, _wrap(yaw)]), True
+        wp = self.now.pos
+        samples, _, self.predicted = interpolate(self.flight, self.now, wp, yaw)
+        self.unsafe += int(not self._motion_ok(samples))
+        return np.array([*wp, _wrap(yaw)]), False
+
+    # -- targets ---------------------------------------------------------------------------------
+    def choose_target(self, pose: np.ndarray) -> tuple[np.ndarray, float, int] | None:
+        raise NotImplementedError
+
+    def reject(self, target) -> None:
+        """The target could not be reached: drop its viewpoint (or its cluster after repeated failures)."""
+        pos, _, cid = target
+        cl = self.frontiers.clusters.get(cid)
+        self.failures[cid] = self.failures.get(cid, 0) + 1
+        if cl is not None and len(cl.viewpoints):
+            keep = np.linalg.norm(cl.viewpoints[:, :3] - pos, axis=1) > 1e-6
+            cl.viewpoints, cl.coverage = cl.viewpoints[keep], cl.coverage[keep]
+        if self.failures[cid] >= 3:
+            self.skip.add(cid)
+        self.target, self.path = None, None
+
+    # -- cost fields -----------------------------------------------------------------------------
+    def coarse_free(self) -> np.ndarray:
+        """Plane grid of COARSE-voxel cells: free if any voxel of the flight band in it is (optimistic:
+        costs only; real paths use the fine grid)."""
+        m = self.map
+        z0, z1 = m.plan_layers
+        free = ~self.grid[:, :, z0:z1 + 1]
+        free = free.any(axis=2)
+        nx, ny = free.shape
+        px, py = (-nx) % COARSE, (-ny) % COARSE
+        free = np.pad(free, ((0, px), (0, py)))
+        return free.reshape(free.shape[0] // COARSE, COARSE, free.shape[1] // COARSE, COARSE).any(axis=(1, 3))
+
+    def coarse_cell(self, p: np.ndarray) -> tuple[int, int]:
+        c = self.map.cell(p)
+        return int(c[0] // COARSE), int(c[1] // COARSE)
+
+    def field_from(self, free2d: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """Path-length field (m) from ``p`` over the coarse plane grid."""
+        return distance_field(~free2d, self.coarse_cell(p)) * (COARSE * self.map.grid.voxel)
+
+    # -- commands --------------------------------------------------------------------------------
+    def plan_path(self, pose: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
+        """World points (P, 3) of a free path from the UAV to ``goal`` on the fine grid, shortened."""
+        m = self.map
+        start = m.cell(pose[:3])
+        gcell = m.cell(goal)
+        blocked = self.grid
+        if blocked[tuple(start)]:  # start inside the inflation (e.g. after a contact): leave via the clearest cell
+            start = self._escape_cell(start)
+            if start is None:
+                return None
+        cells = shortest_path(blocked, start, gcell)
+        if len(cells) == 0:
+            return None
+        pts = m.center(cells)
+        pts[-1] = goal
+        pts = np.concatenate([pose[None, :3], pts])
+        return self._shortcut(pts)
+
+    def _escape_cell(self, start: np.ndarray) -> np.ndarray | None:
+        m = self.map
+        k = 4
+        lo = np.maximum(start - k, 0)
+        hi = np.minimum(start + k, np.asarray(m.grid.shape) - 1)
+        sl = tuple(slice(a, b + 1) for a, b in zip(lo, hi, strict=True))
+        free = ~self.grid[sl]
+        if not free.any():
+            return None
+        clear = ndimage.distance_transform_edt(m.state[sl] != 2)
+        score = np.where(free, clear, -1.0)
+        best = np.unravel_index(int(np.argmax(score)), score.shape)
+        return lo + np.array(best)
+
+    def _los(self, a: np.ndarray, b: np.ndarray) -> bool:
+        m = self.map
+        return bool(line_of_sight(self.grid, m.to_grid(a), m.to_grid(b), 0.3))
+
+    def _shortcut(self, pts: np.ndarray) -> np.ndarray:
+        out = [pts[0]]
+        i = 0
+        while i < len(pts) - 1:
+            j = len(pts) - 1
+            while j > i + 1 and not self._los(pts[i] if i else pts[1], pts[j]):
+                j -= 1
+            out.append(pts[j])
+            i = j
+        return np.array(out)
+
+    def command(self, pose: np.ndarray, goal: np.ndarray, goal_yaw: float, cid: int) -> np.ndarray | None:
+        """Waypoint toward ``goal`` (None if no free path)."""
+        path = self.plan_path(pose, goal)
+        if path is None:
+            return None
+        self.target, self.path = (goal, goal_yaw, cid), path
+        step = self.flight.v_max * self.flight.decision_dt
+        seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        total = float(s[-1])
+
+        def along(d: float) -> np.ndarray:
+            return np.array([np.interp(d, s, path[:, a]) for a in range(3)])
+
+        if total < 1.0:
+            yaw = goal_yaw
+        else:
+            ahead = along(min(1.0, total)) - pose[:3]
+            yaw = math.atan2(ahead[1], ahead[0]) if np.linalg.norm(ahead[:2]) > 1e-3 else pose[3]
+        if np.linalg.norm(pose[:3] - goal) <= self.cfg.reach_tol and abs(_wrap(pose[3] - goal_yaw)) < 0.3:
+            self.frontiers.spend(np.array([*pose[:3], pose[3]]))
+        self.info = {"target": goal.tolist(), "cluster": cid, "path_length": total,
+                     "clusters": len(self.frontiers.active), "dormant": len(self.frontiers.clusters)
+                     - len(self.frontiers.active), "unsafe": self.unsafe}
+        # the full step along the path, shorter ones, then the path's first corner, each checked
+        # against the flight model; a target that only allows braking three times running is dropped
+        cands = [along(min(f * step, total)) for f in (1.0, 0.6, 0.3)]
+        if len(path) > 1 and np.linalg.norm(path[1] - pose[:3]) <= step:
+            cands += [path[1], 0.5 * (pose[:3] + path[1])]
+        cmd, moving = self._checked(cands, yaw)
+        self.stalls = 0 if moving else self.stalls + 1
+        if self.stalls >= 3:
+            return None
+        return cmd
+
+
+class FrontierExpert(MapExplorer):
+    """FUEL-style explorer: global tour (open ATSP) + local viewpoint refinement."""
+
+    name = "fuel"
+
+    def reset(self, lo, hi, floor_z, pose) -> None:
+        super().reset(lo, hi, floor_z, pose)
+        self._fields: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # cluster id -> (top viewpoint, field)
+
+    def _cost(self, length: float, yaw_a: float, yaw_b: float, vel: np.ndarray | None = None,
+              d: np.ndarray | None = None) -> float:
+        f = self.flight
+        c = length / f.v_max
+        if vel is not None and np.linalg.norm(vel) > 1e-3 and d is not None and np.linalg.norm(d) > 1e-6:
+            cosang = float(np.dot(vel, d) / (np.linalg.norm(vel) * np.linalg.norm(d)))
+            c += self.cfg.w_dir * math.acos(max(-1.0, min(1.0, cosang)))
+        return max(c, abs(_wrap(yaw_b - yaw_a)) / f.yaw_rate_max)
+
+    def choose_target(self, pose: np.ndarray):
+        clusters = [c for c in self.frontiers.active if c.id not in self.skip]
+        if not clusters:
+            return None
+        free2d = self.coarse_free()
+        here = self.field_from(free2d, pose[:3])
+        vel = None
+        if self.path is not None and len(self.path) > 1:
+            vel = self.path[1] - self.path[0]
+        # reachable clusters, with their best reachable viewpoint
+        nodes: list[tuple[Cluster, np.ndarray]] = []
+        for cl in clusters:
+            reach = [v for v in cl.viewpoints if np.isfinite(here[self.coarse_cell(v[:3])])
+                     and np.linalg.norm(v[:3] - pose[:3]) >= self.cfg.vp_min_dist]
+            if not reach:
+                reach = [v for v in cl.viewpoints if np.isfinite(here[self.coarse_cell(v[:3])])]
+            if reach:
+                nodes.append((cl, np.asarray(reach[0])))
+        if not nodes:
+            return None
+        n = len(nodes)
+        cost = np.zeros((n + 1, n + 1))
+        for j, (_, v) in enumerate(nodes):
+            cost[0, j + 1] = self._cost(here[self.coarse_cell(v[:3])], pose[3], v[3], vel, v[:3] - pose[:3])
+        for i, (cl, vi) in enumerate(nodes):
+            fi = self._field(cl.id, vi, free2d)
+            for j, (_, vj) in enumerate(nodes):
+                if i != j:
+                    cost[i + 1, j + 1] = self._cost(fi[self.coarse_cell(vj[:3])], vi[3], vj[3])
+        order = solve_open_atsp(cost, self.cfg.exact_tsp, self.cfg.tsp_time_limit)
+        tour = [nodes[k - 1] for k in order]
+        goal = self.refine(pose, tour, here, vel, free2d)
+        self.info["tour"] = [cl.id for cl, _ in tour]
+        return goal[:3], float(goal[3]), tour[0][0].id
+
+    def _field(self, cid: int, vp: np.ndarray, free2d: np.ndarray) -> np.ndarray:
+        """Cost field from a cluster's top viewpoint, cached while that viewpoint stays its top one."""
+        cached = self._fields.get(cid)
+        if cached is None or not np.allclose(cached[0], vp) or cached[1].shape != free2d.shape:
+            cached = (vp.copy(), self.field_from(free2d, vp[:3]))
+            self._fields[cid] = cached
+        return cached[1]
+
+    def refine(self, pose, tour, here, vel, free2d) -> np.ndarray:
+        """Dijkstra over the layered graph of the next clusters' good viewpoints (FUEL's local refinement)."""
+        c = self.cfg
+        layers: list[np.ndarray] = []
+        for k, (cl, top) in enumerate(tour[: c.refine_clusters]):
+            if k >= 2 and np.linalg.norm(top[:3] - pose[:3]) > c.refine_dist:
+                break
+            good = cl.viewpoints[cl.coverage >= c.refine_ratio * cl.coverage.max()][:15]
+            good = np.array([v for v in good if np.isfinite(here[self.coarse_cell(v[:3])])]) if k == 0 else good
+            layers.append(good if (len(good) and k < len(tour[: c.refine_clusters]) - 1) else top[None])
+        if len(layers) == 1:
+            first = layers[0]
+            costs = [self._cost(here[self.coarse_cell(v[:3])], pose[3], v[3], vel, v[:3] - pose[:3]) for v in first]
+            return first[int(np.argmin(costs))]
+        best = np.array([self._cost(here[self.coarse_cell(v[:3])], pose[3], v[3], vel, v[:3] - pose[:3])
+                         for v in layers[0]])
+        back = []
+        for k in range(1, len(layers)):
+            prev, cur = layers[k - 1], layers[k]
+            top = tour[k - 1][1]
+            field = self._field(tour[k - 1][0].id, top, free2d)
+            step = np.full((len(prev), len(cur)), np.inf)
+            for a, va in enumerate(prev):
+                for b, vb in enumerate(cur):
+                    d = np.linalg.norm(vb[:3] - va[:3])
+                    length = d if self._los(va[:3], vb[:3]) else field[self.coarse_cell(vb[:3])] + np.linalg.norm(
+                        va[:3] - top[:3])
+                    step[a, b] = self._cost(length, va[3], vb[3])
+            total = best[:, None] + step
+            back.append(np.argmin(total, axis=0))
+            best = total.min(axis=0)
+        j = int(np.argmin(best))
+        for k in range(len(back) - 1, -1, -1):
+            j = int(back[k][j])
+        return layers[0][j]
+
+
+class NearestFrontierExpert(MapExplorer):
+    """Classic frontier exploration (Yamauchi 1997): fly to the frontier cell closest by path length,
+    looking where it flies, then pick the next. Frontiers are planar (an unknown voxel beside a free
+    one, on any layer of the box: the classic 2-D definition, layer by layer), since a forward
+    sensor cannot look straight up or down at a frontier it stands on. A reached frontier cell is not
+    chosen again. ``standoff`` (m, default 0: fly to the cell) stops short of it and turns to it."""
+
+    name = "nearest_frontier"
+    planar_frontiers = True
+    standoff = 0.0
+
+    def reset(self, lo, hi, floor_z, pose) -> None:
+        super().reset(lo, hi, floor_z, pose)
+        self.visited_cells: list[np.ndarray] = []
+
+    def choose_target(self, pose: np.ndarray):
+        clusters = [c for c in self.frontiers.clusters.values() if c.id not in self.skip]
+        if not clusters:
+            return None
+        if self.target is not None and self.target[2] in self.frontiers.clusters:
+            goal, yaw, cid, cell = self.target
+            if np.linalg.norm(pose[:3] - goal) > self.cfg.reach_tol or abs(_wrap(pose[3] - yaw)) > 0.3:
+                return self.target  # committed until reached (and looked at) or its cluster is gone
+            self.visited_cells.append(cell)
+        free2d = self.coarse_free()
+        here = self.field_from(free2d, pose[:3])
+        # frontier cells border unknown space, so they are blocked themselves: rate each by the best
+        # free approach within APPROACH m (path length there + the straight rest)
+        k = max(1, round(APPROACH / (COARSE * self.map.grid.voxel)))
+        near = ndimage.minimum_filter(here, size=2 * k + 1, mode="constant", cval=np.inf)
+        cands = []
+        for cl in clusters:
+            pts = self.map.center(cl.cells)
+            for v in self.visited_cells:
+                pts = pts[np.linalg.norm(pts - v, axis=1) > 0.5]
+            if len(pts) == 0:
+                continue
+            cc = (self.map.cell(pts) // COARSE)[:, :2]
+            d = near[cc[:, 0], cc[:, 1]]
+            j = int(np.argmin(d))
+            if np.isfinite(d[j]):
+                cands.append((float(d[j]), cl, pts[j]))
+        for _, cl, cell in sorted(cands, key=lambda c: c[0]):
+            goal = self._approach(cell, here)
+            if goal is None:
+                self.visited_cells.append(cell)  # no free voxel near it: do not pick it again
+                continue
+            if self.standoff > 0:
+                path = self.plan_path(pose, goal)
+                if path is not None:
+                    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+                    s = np.concatenate([[0.0], np.cumsum(seg)])
+                    d = max(0.0, float(s[-1]) - self.standoff)
+                    goal = np.array([np.interp(d, s, path[:, a]) for a in range(3)])
+            return goal, math.atan2(cell[1] - goal[1], cell[0] - goal[0]), cl.id, cell  # arrive facing it
+        return None
+
+    def _approach(self, cell: np.ndarray, here: np.ndarray) -> np.ndarray | None:
+        """The free (unblocked) voxel within APPROACH of a frontier cell that is quickest to reach."""
+        m = self.map
+        c = m.cell(cell)
+        k = max(1, round(APPROACH / m.grid.voxel))
+        lo = np.maximum(c - k, 0)
+        hi = np.minimum(c + k, np.asarray(m.grid.shape) - 1)
+        idx = np.argwhere(~self.grid[tuple(slice(a, b + 1) for a, b in zip(lo, hi, strict=True))]) + lo
+        if len(idx) == 0:
+            return None
+        pts = m.center(idx)
+        rest = np.linalg.norm(pts - cell, axis=1)
+        ok = rest <= APPROACH
+        idx, pts, rest = idx[ok], pts[ok], rest[ok]
+        cost = here[idx[:, 0] // COARSE, idx[:, 1] // COARSE] + rest
+        if len(cost) == 0 or not np.isfinite(cost.min()):
+            return None
+        return pts[int(np.argmin(cost))]
+
+    def command(self, pose, goal, goal_yaw, cid, cell=None):
+        cmd = super().command(pose, goal, goal_yaw, cid)
+        if cmd is not None:
+            self.target = (goal, goal_yaw, cid, cell)
+        return cmd
+
+    def reject(self, target) -> None:
+        super().reject(target[:3])
+
+
+EXPERTS = {"fuel": FrontierExpert, "nearest_frontier": NearestFrontierExpert}
+
+
+def make_expert(cfg: ExpertConfig, flight: FlightConfig, forward: ForwardLidarConfig) -> MapExplorer:
+    if cfg.kind not in EXPERTS:
+        raise KeyError(f"unknown expert {cfg.kind!r}; known: {sorted(EXPERTS)}")
+    return EXPERTS[cfg.kind](cfg, flight, forward)

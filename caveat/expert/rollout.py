@@ -1,0 +1,74 @@
+"""Run a map-based explorer in a :class:`CaveatEnv` episode and record it at 1 Hz."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from caveat.sim.env import CaveatEnv
+
+
+@dataclass
+class Rollout:
+    """One episode: per step ``t`` the observation before the command and the command itself."""
+
+    points: list[np.ndarray] = field(default_factory=list)
+    images: list[np.ndarray] = field(default_factory=list)
+    poses: list[np.ndarray] = field(default_factory=list)  # odometry frame (7,)
+    actions: list[np.ndarray] = field(default_factory=list)  # odometry frame [x, y, z, yaw]
+    world: list[np.ndarray] = field(default_factory=list)  # world [x, y, z, yaw] before each command
+    coverage: list[float] = field(default_factory=list)  # % after each step (index 0: after reset)
+    distance: list[float] = field(default_factory=list)  # m, cumulative, same indexing
+    collisions: int = 0
+    done: bool = False  # the expert finished (no frontier cluster with a viewpoint left)
+    seconds: float = 0.0
+    scene_seed: int = 0
+    start: tuple = ()
+
+    @property
+    def steps(self) -> int:
+        return len(self.actions)
+
+    def distance_to(self, pct: float) -> float:
+        """Distance (m) at which coverage first reached ``pct`` %, inf if never."""
+        cov = np.asarray(self.coverage)
+        hit = np.flatnonzero(cov >= pct)
+        return float(self.distance[hit[0]]) if len(hit) else float("inf")
+
+
+def run_expert(env: CaveatEnv, expert, seed: int, max_steps: int | None = None, options: dict | None = None,
+               record: bool = True, on_step=None) -> Rollout:
+    """Reset ``env`` with ``seed`` and fly ``expert`` until it is done or the episode ends."""
+    obs, info = env.reset(seed=seed, options=options)
+    lo, hi = env.scene.bounds
+    pose = info["pose_world"]
+    expert.reset(lo, hi, env.scene.floor_z, pose)
+    ro = Rollout(coverage=[info["coverage"]], distance=[0.0], scene_seed=env.scene.seed, start=tuple(env.start))
+    limit = max_steps or env.cfg.env.max_steps
+    t0 = time.perf_counter()
+    for _ in range(limit):
+        wp = expert.act(info["forward_scan"], pose)
+        if expert.done:
+            ro.done = True
+            break
+        p, yaw = env.odom.to_odom(wp[:3], wp[3])
+        action = np.array([*p, yaw], np.float32)
+        if record:
+            ro.points.append(obs["points"])
+            ro.images.append(obs["image"])
+            ro.poses.append(obs["pose"])
+            ro.world.append(pose.copy())
+        ro.actions.append(action)
+        obs, _, terminated, truncated, info = env.step(action)
+        pose = info["pose_world"]
+        ro.coverage.append(info["coverage"])
+        ro.distance.append(info["distance"])
+        ro.collisions = info["collisions"]
+        if on_step is not None:
+            on_step(env, expert, info)
+        if terminated or truncated:
+            break
+    ro.seconds = time.perf_counter() - t0
+    return ro

@@ -1,0 +1,160 @@
+"""Shortest paths on voxel grids (numba): Dijkstra distance fields, A*, line of sight.
+
+Grids are boolean ``blocked`` arrays (X, Y, Z); moves go to the 26 neighbours with their Euclidean
+length (1, sqrt 2, sqrt 3 voxels), never cutting a blocked edge or corner. Distances are in
+voxels; multiply by the voxel size for metres.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numba as nb
+import numpy as np
+
+_OFFS = np.array([(di, dj, dk) for di in (-1, 0, 1) for dj in (-1, 0, 1) for dk in (-1, 0, 1)
+                  if (di, dj, dk) != (0, 0, 0)], np.int64)
+_COST = np.sqrt((_OFFS ** 2).sum(axis=1)).astype(np.float64)
+_OFFS_XY = _OFFS[_OFFS[:, 2] == 0].copy()  # 8-connected moves in a plane
+_COST_XY = np.sqrt((_OFFS_XY ** 2).sum(axis=1)).astype(np.float64)
+
+
+@nb.njit(cache=True, inline="always")
+def _ok(blocked, i, j, k):
+    nx, ny, nz = blocked.shape
+    return 0 <= i < nx and 0 <= j < ny and 0 <= k < nz and not blocked[i, j, k]
+
+
+@nb.njit(cache=True)
+def _move_ok(blocked, i, j, k, di, dj, dk):
+    """A diagonal move needs every cell of its bounding box free (no corner cutting)."""
+    for a in range(min(0, di), max(0, di) + 1):
+        for b in range(min(0, dj), max(0, dj) + 1):
+            for c in range(min(0, dk), max(0, dk) + 1):
+                if (a, b, c) != (0, 0, 0) and not _ok(blocked, i + a, j + b, k + c):
+                    return False
+    return True
+
+
+@nb.njit(cache=True)
+def dijkstra_field(blocked, start, max_dist, offs, cost):
+    """Distance (voxels) from ``start`` (3,) to every cell, inf where unreachable or beyond max_dist.
+
+    The start cell itself may be blocked (the UAV is where it is); the search leaves it freely.
+    """
+    nx, ny, nz = blocked.shape
+    dist = np.full((nx, ny, nz), np.inf)
+    si, sj, sk = start[0], start[1], start[2]
+    dist[si, sj, sk] = 0.0
+    heap = [(0.0, si, sj, sk)]
+    while len(heap) > 0:
+        d, i, j, k = heapq.heappop(heap)
+        if d > dist[i, j, k] or d > max_dist:
+            continue
+        for m in range(offs.shape[0]):
+            di, dj, dk = offs[m, 0], offs[m, 1], offs[m, 2]
+            a, b, c = i + di, j + dj, k + dk
+            if not _ok(blocked, a, b, c):
+                continue
+            if (di != 0) + (dj != 0) + (dk != 0) > 1 and not _move_ok(blocked, i, j, k, di, dj, dk):
+                continue
+            nd = d + cost[m]
+            if nd < dist[a, b, c]:
+                dist[a, b, c] = nd
+                heapq.heappush(heap, (nd, a, b, c))
+    return dist
+
+
+@nb.njit(cache=True)
+def astar(blocked, start, goal, offs, cost, max_expand):
+    """Cells (P, 3) of a shortest 26-connected path start -> goal, or an empty array if none.
+
+    The start cell may be blocked. ``max_expand`` bounds the work.
+    """
+    nx, ny, nz = blocked.shape
+    gi, gj, gk = goal[0], goal[1], goal[2]
+    if not _ok(blocked, gi, gj, gk):
+        return np.zeros((0, 3), np.int64)
+    g = np.full((nx, ny, nz), np.inf)
+    parent = np.full((nx, ny, nz), -1, np.int64)
+    si, sj, sk = start[0], start[1], start[2]
+    g[si, sj, sk] = 0.0
+    h0 = math.sqrt((si - gi) ** 2 + (sj - gj) ** 2 + (sk - gk) ** 2)
+    heap = [(h0, 0.0, si, sj, sk)]
+    expanded = 0
+    found = False
+    while len(heap) > 0:
+        f, d, i, j, k = heapq.heappop(heap)
+        if d > g[i, j, k]:
+            continue
+        if i == gi and j == gj and k == gk:
+            found = True
+            break
+        expanded += 1
+        if expanded > max_expand:
+            break
+        for m in range(offs.shape[0]):
+            di, dj, dk = offs[m, 0], offs[m, 1], offs[m, 2]
+            a, b, c = i + di, j + dj, k + dk
+            if not _ok(blocked, a, b, c):
+                continue
+            if (di != 0) + (dj != 0) + (dk != 0) > 1 and not _move_ok(blocked, i, j, k, di, dj, dk):
+                continue
+            nd = d + cost[m]
+            if nd < g[a, b, c]:
+                g[a, b, c] = nd
+                parent[a, b, c] = (i * ny + j) * nz + k
+                h = math.sqrt((a - gi) ** 2 + (b - gj) ** 2 + (c - gk) ** 2)
+                heapq.heappush(heap, (nd + h, nd, a, b, c))
+    if not found:
+        return np.zeros((0, 3), np.int64)
+    n = 1
+    v = parent[gi, gj, gk]
+    while v >= 0:
+        n += 1
+        v = parent[v // (ny * nz), (v // nz) % ny, v % nz]
+    out = np.empty((n, 3), np.int64)
+    i, j, k = gi, gj, gk
+    for q in range(n - 1, -1, -1):
+        out[q, 0], out[q, 1], out[q, 2] = i, j, k
+        v = parent[i, j, k]
+        if v < 0:
+            break
+        i, j, k = v // (ny * nz), (v // nz) % ny, v % nz
+    return out
+
+
+@nb.njit(cache=True)
+def line_of_sight(blocked, a, b, step):
+    """True if the straight segment between grid points a and b (voxel units, floats) meets no
+    blocked cell, sampled every ``step`` voxels (and at b)."""
+    nx, ny, nz = blocked.shape
+    dx, dy, dz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    n = max(int(math.ceil(length / step)), 1)
+    for s in range(n + 1):
+        t = s / n
+        i = int(math.floor(a[0] + t * dx))
+        j = int(math.floor(a[1] + t * dy))
+        k = int(math.floor(a[2] + t * dz))
+        if i < 0 or i >= nx or j < 0 or j >= ny or k < 0 or k >= nz or blocked[i, j, k]:
+            return False
+    return True
+
+
+def distance_field(blocked: np.ndarray, start, max_dist: float = np.inf) -> np.ndarray:
+    """Dijkstra distances (voxels) from cell ``start`` over the free cells of ``blocked``.
+
+    A 2-D ``blocked`` (X, Y) gives an 8-connected planar field (X, Y); a 3-D one a 26-connected field.
+    """
+    if blocked.ndim == 2:
+        d = dijkstra_field(blocked[:, :, None], np.array([start[0], start[1], 0], np.int64), float(max_dist),
+                           _OFFS_XY, _COST_XY)
+        return d[:, :, 0]
+    return dijkstra_field(blocked, np.asarray(start, np.int64), float(max_dist), _OFFS, _COST)
+
+
+def shortest_path(blocked: np.ndarray, start, goal, max_expand: int = 2_000_000) -> np.ndarray:
+    """A* cells (P, 3) from ``start`` to ``goal`` (cells), empty if unreachable."""
+    return astar(blocked, np.asarray(start, np.int64), np.asarray(goal, np.int64), _OFFS, _COST, int(max_expand))
