@@ -212,7 +212,7 @@ class ExpertConfig:
     refine_ratio: float = 0.8
     reach_tol: float = 0.25  # a viewpoint counts as reached within this (m)
     exact_tsp: int = 11  # solve open ATSPs with up to this many clusters exactly (Held-Karp)
-    tsp_time_limit: float = 0.05  # s for OR-Tools beyond that
+    tsp_time_limit: float = 2.0  # s, safety limit of OR-Tools' local descent beyond that (it stops earlier)
     max_steps: int = 400
 
     def __post_init__(self) -> None:
@@ -250,12 +250,58 @@ class SceneToolConfig(SimConfig):
     viewer: str = "auto"  # watch: auto (viewer if a display exists), viewer, frames
 
 
+DEFAULT_DEMO_DIR = "data/demos"  # where collection writes and training looks, relative to the working directory
+
+
+@dataclass
+class DatasetConfig:
+    """A mix of families to collect in one go (``dataset=paper``); empty: the single ``env`` family."""
+
+    name: str = ""
+    families: dict[str, int] = field(default_factory=dict)  # family -> episodes
+
+    def __post_init__(self) -> None:
+        _check(all(v > 0 for v in self.families.values()), "dataset.families needs positive episode counts")
+        _check(not self.families or bool(self.name), "a dataset with families needs a name")
+
+
+@dataclass
+class CollectConfig(SimConfig):
+    """``python -m caveat.expert.collect``: demonstrations of an expert, as HDF5."""
+
+    expert: ExpertConfig = field(default_factory=ExpertConfig)
+    dataset: DatasetConfig = field(default_factory=DatasetConfig)
+    episodes: int = 8  # per family
+    seed: int = 0  # run seed: episode i uses a seed derived from (seed, i)
+    workers: int = 1  # 1: in this process; K > 1: K worker processes
+    runner: str = "local"  # local (process pool) | ray
+    out: str | None = None  # file for one family (default data/demos/<family>.h5), folder for a dataset
+    on_error: str = "retry"  # a failing episode: retry (then raise), skip, raise
+    retries: int = 2
+    points_dtype: str = "float32"  # float32 | float16
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        _check(self.episodes > 0, f"episodes must be positive, got {self.episodes}")
+        _check(self.workers >= 1, f"workers must be >= 1, got {self.workers}")
+        _check(self.runner in ("local", "ray"), f"runner must be local or ray, got {self.runner!r}")
+        _check(self.on_error in ("retry", "skip", "raise"),
+               f"on_error must be retry, skip or raise, got {self.on_error!r}")
+        _check(self.retries >= 0, "retries must be >= 0")
+        _check(self.points_dtype in ("float32", "float16"), "points_dtype must be float32 or float16")
+        if self.expert.max_steps > self.env.max_steps:
+            self.expert.max_steps = self.env.max_steps  # the episode ends first anyway
+
+
 def register_configs() -> None:
     """Register the schemas with Hydra's ConfigStore (idempotent)."""
     from hydra.core.config_store import ConfigStore
 
     cs = ConfigStore.instance()
     cs.store(name="scene_tool_schema", node=SceneToolConfig)
+    cs.store(name="collect_schema", node=CollectConfig)
+    cs.store(group="expert", name="expert_schema", node=ExpertConfig)
+    cs.store(group="dataset", name="dataset_schema", node=DatasetConfig)
     cs.store(group="env", name="env_schema", node=EnvConfig)
     cs.store(group="sensors", name="sensors_schema", node=SensorsConfig)
     cs.store(group="flight", name="flight_schema", node=FlightConfig)

@@ -236,11 +236,15 @@ class MapExplorer:
         return bool(line_of_sight(self.grid, m.to_grid(a), m.to_grid(b), 0.3))
 
     def _shortcut(self, pts: np.ndarray) -> np.ndarray:
-        out = [pts[0]]
-        i = 0
+        """Drop path points while the straight line stays free. The UAV's own position (``pts[0]``)
+        may lie inside the inflation, so the first A* cell is always kept and shortcuts start there."""
+        if len(pts) <= 2:
+            return pts
+        out = [pts[0], pts[1]]
+        i = 1
         while i < len(pts) - 1:
             j = len(pts) - 1
-            while j > i + 1 and not self._los(pts[i] if i else pts[1], pts[j]):
+            while j > i + 1 and not self._los(pts[i], pts[j]):
                 j -= 1
             out.append(pts[j])
             i = j

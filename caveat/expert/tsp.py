@@ -3,7 +3,7 @@
 The cost matrix ``C`` is (N + 1) x (N + 1): row/column 0 is the current state, and FUEL sets
 column 0 to zero so the tour is an open path that starts at 0 and ends anywhere. Up to
 ``exact_max`` clusters the Held-Karp dynamic program gives the optimum; beyond that, OR-Tools'
-routing solver (cheapest-arc start, guided local search under a time limit).
+routing solver (cheapest-arc start, then greedy local descent: deterministic).
 """
 
 from __future__ import annotations
@@ -78,7 +78,9 @@ def _ortools(cost: np.ndarray, time_limit: float) -> list[int]:
     routing.SetArcCostEvaluatorOfAllVehicles(cb)
     params = pywrapcp.DefaultRoutingSearchParameters()
     params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
-    params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
+    # greedy descent stops at a local optimum, so the tour never depends on the machine's speed (a
+    # time-limited metaheuristic would make demonstrations irreproducible); the limit is a safety net
+    params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GREEDY_DESCENT
     params.time_limit.FromMilliseconds(max(1, int(1000 * time_limit)))
     sol = routing.SolveWithParameters(params)
     if sol is None:
@@ -92,7 +94,7 @@ def _ortools(cost: np.ndarray, time_limit: float) -> list[int]:
     return order
 
 
-def solve_open_atsp(cost: np.ndarray, exact_max: int = 11, time_limit: float = 0.05) -> list[int]:
+def solve_open_atsp(cost: np.ndarray, exact_max: int = 11, time_limit: float = 2.0) -> list[int]:
     """Visiting order of nodes 1..N (an open path from node 0) for the (N+1, N+1) matrix ``cost``."""
     cost = np.asarray(cost, dtype=np.float64)
     if cost.ndim != 2 or cost.shape[0] != cost.shape[1] or cost.shape[0] < 1:

@@ -1,0 +1,306 @@
+"""Collect expert demonstrations: ``python -m caveat.expert.collect env=four_rooms episodes=N seed=S
+workers=K out=PATH``.
+
+Episode ``i`` of a run uses the seed :func:`episode_seed` ``(S, i)`` (scene layout and start follow
+from it), so any single episode can be regenerated, and the file does not depend on how many
+workers ran or in which order they finished.
+
+Reliability. Every finished episode is first written to its own part file in ``<out>.parts/``,
+atomically (temporary file, fsync, rename), so a crash never leaves half an episode. When all
+episodes are done, the demo file is assembled from the parts (and from the episodes an earlier run
+already put into ``out``) into a temporary file that atomically replaces ``out``; then the parts
+are removed. Rerunning the same command after ``kill -9`` therefore resumes: finished episodes are
+kept, the rest are collected, and the result is byte-for-byte the file of an uninterrupted run. An
+existing ``out`` that is not a caveat demo file, or was collected with a different configuration,
+is an error, never overwritten. A failing episode is reported with its seed and retried, skipped or
+fatal per ``on_error``.
+
+``runner=local`` runs episodes in ``workers`` processes; ``runner=ray`` as Ray tasks (a local
+cluster unless one is running). ``dataset=paper`` collects the paper's mix, one file per family.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+import traceback
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+
+import hydra
+import numpy as np
+from omegaconf import OmegaConf
+
+from caveat.config import CONFIG_DIR, DEFAULT_DEMO_DIR, CollectConfig, register_configs, to_object
+from caveat.data.format import (
+    DemoFormatError,
+    Episode,
+    check_file,
+    demo_names,
+    read_episode,
+    read_part,
+    write_file,
+    write_part,
+)
+from caveat.utils import progress
+
+IDENTITY_EXCLUDE = ("workers", "runner", "out", "progress", "episodes", "on_error", "retries", "dataset")
+
+
+def episode_seed(run_seed: int, index: int) -> int:
+    """The seed of episode ``index`` of a run with seed ``run_seed`` (stable across versions)."""
+    return int(np.random.SeedSequence([int(run_seed), int(index)]).generate_state(1)[0])
+
+
+def identity(c: CollectConfig) -> str:
+    """The resolved configuration that determines the episodes' content, as YAML (stored in the file)."""
+    d = OmegaConf.to_container(OmegaConf.structured(c), resolve=True)
+    for k in IDENTITY_EXCLUDE:
+        d.pop(k, None)
+    return OmegaConf.to_yaml(d, sort_keys=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# one episode (runs in a worker)
+
+_CACHE: dict[str, tuple] = {}
+
+
+def _env_and_expert(cfg_yaml: str):
+    if cfg_yaml not in _CACHE:
+        from caveat.expert.planner import make_expert
+        from caveat.sim.env import CaveatEnv
+
+        c = to_object(OmegaConf.merge(OmegaConf.structured(CollectConfig), OmegaConf.create(cfg_yaml)))
+        _CACHE.clear()
+        _CACHE[cfg_yaml] = (c, CaveatEnv(c), make_expert(c.expert, c.flight, c.sensors.forward))
+    return _CACHE[cfg_yaml]
+
+
+def record_episode(c: CollectConfig, env, expert, index: int, seed: int) -> Episode:
+    from caveat.expert.rollout import run_expert
+
+    ro = run_expert(env, expert, seed=seed)
+    t = ro.steps
+    n, h, w = c.sensors.os2.num_points, c.sensors.camera.height, c.sensors.camera.width
+    return Episode(
+        points=np.asarray(ro.points, np.float32).reshape(t, n, 3),
+        image=np.asarray(ro.images, np.uint8).reshape(t, h, w),
+        pose=np.asarray(ro.poses, np.float32).reshape(t, 7),
+        actions=np.asarray(ro.actions, np.float32).reshape(t, 4),
+        coverage=np.asarray(ro.coverage[1:], np.float32),
+        distance=np.asarray(ro.distance[1:], np.float32),
+        attrs={"episode": index, "episode_seed": seed, "scene_seed": ro.scene_seed, "env_family": c.env.family,
+               "start_pose": np.asarray(ro.start, np.float64), "coverage": float(ro.coverage[-1]),
+               "distance": float(ro.distance[-1]), "collisions": int(ro.collisions), "expert": expert.name,
+               "done": bool(ro.done)},
+    )
+
+
+def run_one(cfg_yaml: str, index: int, seed: int, part: str) -> dict:
+    """Collect episode ``index`` and write it to ``part``; returns a summary (raises on failure)."""
+    c, env, expert = _env_and_expert(cfg_yaml)
+    t0 = time.perf_counter()
+    ep = record_episode(c, env, expert, index, seed)
+    write_part(Path(part), ep, c.points_dtype)
+    return {"index": index, "steps": ep.num_samples, "coverage": ep.attrs["coverage"],
+            "collisions": ep.attrs["collisions"], "seconds": time.perf_counter() - t0}
+
+
+def _safe(cfg_yaml: str, index: int, seed: int, part: str) -> dict:
+    try:
+        return run_one(cfg_yaml, index, seed, part)
+    except Exception as e:  # reported to the parent with the seed, which decides what to do
+        return {"index": index, "error": f"{type(e).__name__}: {e}", "traceback": traceback.format_exc()}
+
+
+# ---------------------------------------------------------------------------------------------
+# runners
+
+
+class LocalRunner:
+    """In this process (workers=1) or a pool of spawned processes (each has its own GL context)."""
+
+    def __init__(self, workers: int) -> None:
+        self.pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn")) if workers > 1 else None
+
+    def submit(self, *args):
+        if self.pool is None:
+            return _Done(_safe(*args))
+        return self.pool.submit(_safe, *args)
+
+    def wait(self, pending) -> list:
+        if self.pool is None:
+            return list(pending)
+        return list(wait(pending, return_when=FIRST_COMPLETED)[0])
+
+    def result(self, fut) -> dict:
+        return fut.result()
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(cancel_futures=True)
+
+
+class _Done:
+    def __init__(self, value) -> None:
+        self.value = value
+
+    def result(self):
+        return self.value
+
+
+class RayRunner:
+    """Ray tasks on a local cluster (started here unless one is already initialised)."""
+
+    def __init__(self, workers: int) -> None:
+        try:
+            import ray
+        except ImportError as e:
+            raise RuntimeError("runner=ray needs Ray: pip install 'caveat[ray]'") from e
+        self.ray = ray
+        if not ray.is_initialized():
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, configure_logging=False)
+        self.task = ray.remote(num_cpus=1)(_safe)
+
+    def submit(self, *args):
+        return self.task.remote(*args)
+
+    def wait(self, pending) -> list:
+        return self.ray.wait(list(pending), num_returns=1)[0]
+
+    def result(self, fut) -> dict:
+        return self.ray.get(fut)
+
+    def close(self) -> None:
+        pass
+
+
+# ---------------------------------------------------------------------------------------------
+# one family
+
+
+@dataclass
+class CollectResult:
+    out: Path
+    episodes: int
+    steps: int
+    collected: int  # episodes collected by this call (the rest were already there)
+    skipped: list[int]
+    seconds: float
+
+
+def _existing(out: Path, ident: str) -> dict[int, str]:
+    """Episodes already in ``out`` (a valid demo file of the same configuration)."""
+    if not out.exists():
+        return {}
+    attrs = check_file(out)
+    if attrs.get("config") != ident:
+        raise DemoFormatError(f"{out} holds demonstrations of a different configuration; choose another out= "
+                              "or remove the file")
+    return {int(n.split("_")[1]): n for n in demo_names(out)}
+
+
+def collect_family(c: CollectConfig, out: Path) -> CollectResult:
+    ident = identity(c)
+    existing = _existing(out, ident)
+    if any(i >= c.episodes for i in existing):
+        raise ValueError(f"{out} already holds episodes up to {max(existing)}, more than episodes={c.episodes}")
+    parts = Path(str(out) + ".parts")
+    parts.mkdir(parents=True, exist_ok=True)
+    for tmp in parts.glob("*.tmp"):  # an interrupted write; the episode is collected again
+        tmp.unlink()
+    done_parts = {}
+    for p in sorted(parts.glob("episode_*.h5")):
+        try:
+            read_part(p)
+            done_parts[int(p.stem.split("_")[1])] = p
+        except DemoFormatError:
+            p.unlink()
+    todo = [i for i in range(c.episodes) if i not in existing and i not in done_parts]
+    cfg_yaml = OmegaConf.to_yaml(OmegaConf.structured(c))
+    runner = (RayRunner if c.runner == "ray" else LocalRunner)(c.workers)
+    attempts = {i: 0 for i in todo}
+    skipped: list[int] = []
+    t0 = time.perf_counter()
+    steps = 0
+    bar = progress(total=len(todo), desc=f"collect {c.env.family}", unit="ep", enabled=c.progress)
+    pending = {}
+    queue = list(todo)
+    try:
+        while queue or pending:
+            while queue and len(pending) < max(1, c.workers):
+                i = queue.pop(0)
+                attempts[i] += 1
+                fut = runner.submit(cfg_yaml, i, episode_seed(c.seed, i), str(parts / f"episode_{i:06d}.h5"))
+                pending[fut] = i
+            for fut in runner.wait(set(pending)):
+                i = pending.pop(fut)
+                r = runner.result(fut)
+                if "error" in r:
+                    msg = f"episode {i} (seed {episode_seed(c.seed, i)}) failed: {r['error']}"
+                    if c.on_error == "retry" and attempts[i] <= c.retries:
+                        print(f"{msg}; retrying ({attempts[i]}/{c.retries})")
+                        queue.append(i)
+                    elif c.on_error == "skip":
+                        print(f"{msg}; skipped")
+                        skipped.append(i)
+                        bar.update()
+                    else:
+                        raise RuntimeError(f"{msg}\n{r['traceback']}")
+                    continue
+                steps += r["steps"]
+                dt = time.perf_counter() - t0
+                bar.update()
+                bar.set_postfix(ep_s=f"{bar.n / dt:.2f}", steps_s=f"{steps / dt:.1f}", cov=f"{r['coverage']:.0f}%")
+    finally:
+        bar.close()
+        runner.close()
+    # assemble: the earlier file's episodes and the new parts, in index order, atomically
+    loaders = {i: (lambda n=n: read_episode(out, n)) for i, n in existing.items()}
+    for p in sorted(parts.glob("episode_*.h5")):
+        i = int(p.stem.split("_")[1])
+        loaders[i] = lambda p=p: read_part(p)
+    write_file(out, loaders, {"env_family": c.env.family, "config": ident}, c.points_dtype)
+    shutil.rmtree(parts)
+    return CollectResult(out, len(loaders), _total(out), len(todo) - len(skipped), skipped, time.perf_counter() - t0)
+
+
+def _total(path: Path) -> int:
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        return int(f["data"].attrs["total"])
+
+
+def collect(c: CollectConfig) -> list[CollectResult]:
+    """Collect one family (``env``) or every family of ``dataset``; returns one result per file."""
+    if c.dataset.families:
+        root = Path(c.out or Path(DEFAULT_DEMO_DIR) / c.dataset.name)
+        results = []
+        for family, n in c.dataset.families.items():
+            fc = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(c), {"env": {"family": family},
+                                                                                "episodes": n, "dataset": {}}))
+            results.append(collect_family(fc, root / f"{family}.h5"))
+        return results
+    out = Path(c.out or Path(DEFAULT_DEMO_DIR) / f"{c.env.family}.h5")
+    if out.suffix not in (".h5", ".hdf5"):
+        raise ValueError(f"out must be an .h5/.hdf5 file for a single family, got {out}")
+    return [collect_family(c, out)]
+
+
+@hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="collect")
+def main(cfg) -> None:
+    c = to_object(cfg)
+    results = collect(c)
+    print(f"{'file':<40} {'episodes':>8} {'steps':>7} {'new':>5} {'skipped':>7} {'seconds':>8}")
+    for r in results:
+        print(f"{str(r.out):<40} {r.episodes:>8} {r.steps:>7} {r.collected:>5} {len(r.skipped):>7} {r.seconds:>8.1f}")
+
+
+register_configs()
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,3 @@
+# No dataset preset: collect the single family given by env=...
+defaults:
+  - dataset_schema
