@@ -95,7 +95,7 @@ class FrontierManager:
         m, g = self.map, self.map.grid
         lo, hi = np.asarray(box[0]) - 1, np.asarray(box[1]) + 1
         z0, z1 = m.box_layers
-        update_frontier_flags(m.state, self.flags, lo, hi, z0, z1, self.neighbours)
+        update_frontier_flags(m.state, m.hits, self.flags, lo, hi, z0, z1, self.neighbours)
         released = []
         for cid, c in list(self.clusters.items()):
             if np.any(c.hi < lo) or np.any(c.lo > hi):

@@ -304,7 +304,19 @@ class FrontierExpert(MapExplorer):
             c += self.cfg.w_dir * math.acos(max(-1.0, min(1.0, cosang)))
         return max(c, abs(_wrap(yaw_b - yaw_a)) / f.yaw_rate_max)
 
+    def _target_valid(self) -> bool:
+        """FUEL replans when the target's cluster changed (clusters are rebuilt when any of their cells
+        changes) or its viewpoint was used up; until then the expert keeps flying to it."""
+        if self.target is None:
+            return False
+        goal, _, cid = self.target[:3]
+        cl = self.frontiers.clusters.get(cid)
+        return (cl is not None and cid not in self.skip and len(cl.viewpoints) > 0
+                and bool(np.any(np.linalg.norm(cl.viewpoints[:, :3] - goal, axis=1) < 1e-6)))
+
     def choose_target(self, pose: np.ndarray):
+        if self._target_valid():
+            return self.target
         clusters = [c for c in self.frontiers.active if c.id not in self.skip]
         if not clusters:
             return None

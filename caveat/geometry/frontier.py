@@ -16,17 +16,19 @@ _N26 = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1,
 
 
 @nb.njit(cache=True)
-def update_frontier_flags(state, flags, lo, hi, zlo, zhi, n6):
+def update_frontier_flags(state, hits, flags, lo, hi, zlo, zhi, n6):
     """Recompute ``flags`` (bool) inside the index box [lo, hi] (inclusive); the exploration box is
     the whole grid in x, y and layers [zlo, zhi] in z; ``n6`` are the neighbour offsets tested for
-    UNKNOWN (the 6 face neighbours, or the 4 horizontal ones). Returns the frontier cells in the box."""
+    UNKNOWN (the 6 face neighbours, or the 4 horizontal ones). A voxel that holds a LiDAR return
+    (``hits`` > 0) is surface, not free space, whatever its log-odds: grazing beams would otherwise
+    turn the faces of walls into endless frontiers. Returns the frontier cells in the box."""
     nx, ny, nz = state.shape
     count = 0
     for i in range(max(lo[0], 0), min(hi[0], nx - 1) + 1):
         for j in range(max(lo[1], 0), min(hi[1], ny - 1) + 1):
             for k in range(max(lo[2], zlo), min(hi[2], zhi) + 1):
                 f = False
-                if state[i, j, k] == 1:
+                if state[i, j, k] == 1 and hits[i, j, k] == 0:
                     for m in range(n6.shape[0]):
                         a, b, c = i + n6[m, 0], j + n6[m, 1], k + n6[m, 2]
                         if 0 <= a < nx and 0 <= b < ny and zlo <= c <= zhi and state[a, b, c] == 0:

@@ -9,9 +9,11 @@ observation sets it to logit(p_first); hits and misses add logit(p_hit), logit(p
 is clamped; occupied above logit(p_occ).
 
 The TSDF stores, for voxels within ``trunc`` of a return along its beam, the running average of the
-projective signed distance (positive in front of the surface). A voxel through which the averaged
-surface passes (|tsdf| <= res / 2 after at least two samples) stays occupied even if grazing beams
-lowered its log-odds: thin walls survive oblique views.
+projective signed distance (positive in front of the surface). It is a map product (e.g. for
+distance fields or meshing); occupancy comes from the log-odds alone, because a projective
+distance is near zero for voxels in front of a surface seen at a grazing angle. What keeps thin
+walls intact under oblique views is the count of returns per voxel (``hits``), which the expert's
+planner treats as obstacles whatever their log-odds.
 """
 
 from __future__ import annotations
@@ -161,14 +163,12 @@ def _integrate(state, logodds, tsdf, tsdf_w, hits, hit_lo, hit_hi, pending, orig
                 flat_t[v] = (flat_t[v] * w + sdf) / (w + 1.0)
                 flat_w[v] = min(w + 1.0, w_max)
     # one update per touched voxel
-    half = 0.5 * res
     for i in range(nt):
         v = touched[i]
         if flat_state[v] == 0:
             flat_l[v] = l_first
         flat_l[v] = min(max(flat_l[v] + (l_hit if flat_p[v] == 2 else l_miss), l_min), l_max)
-        surface = flat_w[v] >= 2.0 and abs(flat_t[v]) <= half
-        flat_state[v] = 2 if (flat_l[v] > l_occ or surface) else 1
+        flat_state[v] = 2 if flat_l[v] > l_occ else 1
         flat_p[v] = 0
         iz_ = v % nz
         iy_ = (v // nz) % ny

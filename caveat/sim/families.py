@@ -124,13 +124,15 @@ def two_rooms(seed: int, p: TwoRoomsParams) -> Scene:
     length, width, h, t = _u(rng, p.length), _u(rng, p.width), _u(rng, p.height), _u(rng, p.thickness)
     plan = Plan((0.0, 0.0), (length, width), h, t, door_height=p.door_height)
     wall = WallRun("y", _u(rng, p.split) * length, 0.0, width)
-    n_doors = _i(rng, p.doors)
-    slots = np.linspace(0.0, width, n_doors + 1)
-    for k in range(n_doors):  # one door per slot, so doors never overlap
-        w = _u(rng, p.door_width)
-        a, b = slots[k] + 0.5 * t + 0.35 + 0.5 * w, slots[k + 1] - 0.5 * t - 0.35 - 0.5 * w
-        if b > a:
-            wall.doors.append((float(rng.uniform(a, b)), w))
+    widths = [_u(rng, p.door_width) for _ in range(_i(rng, p.doors))]
+    while widths:  # one door per slot of the wall, so doors never overlap; fewer doors if they do not fit
+        slots = np.linspace(0.0, width, len(widths) + 1)
+        spans = [(slots[k] + 0.5 * t + 0.35 + 0.5 * w, slots[k + 1] - 0.5 * t - 0.35 - 0.5 * w)
+                 for k, w in enumerate(widths)]
+        if all(b > a for a, b in spans):
+            wall.doors = [(float(rng.uniform(a, b)), w) for (a, b), w in zip(spans, widths, strict=True)]
+            break
+        widths.pop()
     if not wall.doors:
         raise ValueError(f"two_rooms: width {width:.2f} m is too narrow for a door")
     plan.walls.append(wall)

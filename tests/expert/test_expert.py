@@ -1,0 +1,49 @@
+import numpy as np
+import pytest
+
+from caveat.config import ExpertConfig, sim_config
+from caveat.expert.planner import make_expert
+from caveat.expert.rollout import run_expert
+from caveat.sim.env import CaveatEnv
+
+SMALL = {"length": [6.0, 6.5], "width": [4.0, 4.5]}
+
+
+def small_env(family="two_rooms", **env):
+    cfg = sim_config(env={"family": family, "params": SMALL if family == "two_rooms" else {}, "max_steps": 250,
+                          **env},
+                     sensors={"camera": {"enabled": False}, "os2": {"columns": 256, "num_points": 256}})
+    return cfg, CaveatEnv(cfg)
+
+
+@pytest.mark.parametrize("kind", ["fuel", "nearest_frontier"])
+def test_expert_explores_a_small_scene_without_collisions(kind):
+    cfg, env = small_env()
+    expert = make_expert(ExpertConfig(kind=kind), cfg.flight, cfg.sensors.forward)
+    ro = run_expert(env, expert, seed=0)
+    assert ro.collisions == 0
+    assert ro.coverage[-1] >= (95.0 if kind == "fuel" else 85.0)
+    assert np.all(np.diff(ro.coverage) >= 0)
+    if kind == "fuel":
+        assert ro.done  # it stops on its own: no cluster with a viewpoint is left
+        steps = np.linalg.norm(np.diff(np.array(ro.world)[:, :3], axis=0), axis=1)
+        assert steps.max() <= cfg.flight.v_max * cfg.flight.decision_dt + 1e-6
+        cmd = np.linalg.norm(np.array(ro.actions)[:, :3] - np.array(ro.poses)[:, :3], axis=1)
+        assert cmd.max() <= cfg.flight.v_max * cfg.flight.decision_dt + 1e-6  # commands within 0.5 m/s
+    env.close()
+
+
+def test_expert_rollouts_are_deterministic():
+    runs = []
+    for _ in range(2):
+        cfg, env = small_env()
+        expert = make_expert(ExpertConfig(), cfg.flight, cfg.sensors.forward)
+        ro = run_expert(env, expert, seed=3, max_steps=40)
+        runs.append(np.array(ro.actions))
+        env.close()
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_unknown_expert_kind_is_rejected():
+    with pytest.raises(ValueError, match="expert.kind"):
+        ExpertConfig(kind="rrt")

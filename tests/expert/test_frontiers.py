@@ -1,0 +1,58 @@
+import numpy as np
+
+from caveat.config import ExpertConfig, ForwardLidarConfig
+from caveat.expert.frontiers import FrontierManager
+from caveat.expert.map import ExplorationMap
+from caveat.geometry.occupancy import FREE, OCCUPIED
+
+
+def known_map(cfg):
+    """A 6 x 4 m box: the left 3 m known free, the rest unknown; a wall voxel row at x = 1 m."""
+    m = ExplorationMap(np.zeros(3), np.array([6.0, 4.0, 2.6]), 0.0, cfg)
+    m.state[:30] = FREE
+    m.state[10, :15, :] = OCCUPIED
+    m._update_blocked(np.zeros(3, np.int64), np.asarray(m.grid.shape) - 1)
+    return m
+
+
+def test_clusters_viewpoints_and_splitting():
+    cfg = ExpertConfig(cluster_size_xy=1.0)
+    m = known_map(cfg)
+    fm = FrontierManager(m, cfg, ForwardLidarConfig())
+    fm.update((np.zeros(3, np.int64), np.asarray(m.grid.shape) - 1))
+    assert fm.clusters
+    cells = np.concatenate([c.cells for c in fm.clusters.values()])
+    assert (cells[:, 0] == 29).all()  # the frontier is the last free layer before the unknown half
+    z0, z1 = m.box_layers
+    assert cells[:, 2].min() >= z0 and cells[:, 2].max() <= z1
+    # the 4 m long frontier face was split into parts no wider than cluster_size_xy from their mean
+    for c in fm.clusters.values():
+        assert np.linalg.norm(c.down[:, :2] - c.mean[:2], axis=1).max() <= 1.0 + 1e-9
+    assert len(fm.clusters) >= 2
+    active = fm.active
+    assert active
+    for c in active:
+        v = c.viewpoints
+        assert len(v) <= cfg.vp_top and (np.diff(c.coverage) <= 0).all()  # best first
+        idx = m.grid.index(v[:, :3])
+        assert not m.blocked[tuple(idx.T)].any()  # viewpoints lie in plannable free space
+        assert (v[:, 0] < 3.0).all()  # on the known side
+        look = np.stack([np.cos(v[:, 3]), np.sin(v[:, 3])], 1)
+        assert (np.sum(look * (c.mean[:2] - v[:, :2]), axis=1) > 0).all()  # facing the cluster
+
+
+def test_small_clusters_are_ignored_and_observation_removes_clusters():
+    cfg = ExpertConfig(cluster_min=10_000)
+    m = known_map(cfg)
+    fm = FrontierManager(m, cfg, ForwardLidarConfig())
+    fm.update((np.zeros(3, np.int64), np.asarray(m.grid.shape) - 1))
+    assert not fm.clusters
+    cfg = ExpertConfig()
+    m = known_map(cfg)
+    fm = FrontierManager(m, cfg, ForwardLidarConfig())
+    box = (np.zeros(3, np.int64), np.asarray(m.grid.shape) - 1)
+    fm.update(box)
+    assert fm.clusters
+    m.state[:] = FREE  # everything observed: no frontier is left
+    fm.update(box)
+    assert not fm.clusters

@@ -1,0 +1,35 @@
+import numpy as np
+import pytest
+
+from caveat.expert.tsp import brute_force, path_cost, solve_open_atsp
+
+
+@pytest.mark.parametrize("n", range(1, 9))
+def test_exact_solver_is_optimal_against_brute_force(n):
+    rng = np.random.default_rng(n)
+    for _ in range(5):
+        cost = rng.uniform(0, 10, (n + 1, n + 1))
+        order = solve_open_atsp(cost)
+        assert sorted(order) == list(range(1, n + 1))
+        assert path_cost(cost, order) == pytest.approx(brute_force(cost)[1])
+
+
+def test_open_path_ignores_the_return_to_the_start():
+    cost = np.array([[0, 1, 5, 5], [99, 0, 1, 5], [99, 5, 0, 1], [99, 5, 5, 0]], float)
+    assert solve_open_atsp(cost) == [1, 2, 3]
+
+
+def test_large_instances_use_ortools_deterministically():
+    rng = np.random.default_rng(7)
+    pts = rng.uniform(0, 10, (25, 2))
+    cost = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    a, b = solve_open_atsp(cost, exact_max=8), solve_open_atsp(cost, exact_max=8)
+    assert a == b and sorted(a) == list(range(1, 25))
+    greedy, here, left = [], 0, set(range(1, 25))
+    while left:
+        here = min(left, key=lambda j: cost[here, j])
+        greedy.append(here)
+        left.remove(here)
+    assert path_cost(cost, a) <= path_cost(cost, greedy) + 1e-9  # at least as good as nearest neighbour
+    with pytest.raises(ValueError):
+        solve_open_atsp(np.zeros((3, 4)))
