@@ -1,11 +1,12 @@
-# caveat: the two Quickstart targets (demo, test) install what they need first.
+# caveat: the two Quickstart targets (demo, test) install what they need first ([ray]: the Ray
+# runner is part of the tests).
 PYTHON ?= python
 PIP ?= $(PYTHON) -m pip
 
 .PHONY: install demo test test-fast lint bench clean
 
 install:
-	$(PIP) install --quiet -e ".[dev]"
+	$(PIP) install --quiet -e ".[dev,ray]"
 
 demo: install
 	$(PYTHON) -m caveat.demo

@@ -3,9 +3,10 @@
 Both share the map (:class:`ExplorationMap`), the frontier clusters (:class:`FrontierManager`) and
 the way a target becomes a command: an A* path on the fine planning grid, shortened by line of
 sight, and a waypoint at most ``v_max * decision_dt`` along it, with yaw along the motion (or the
-viewpoint's yaw near the end). Every commanded segment is checked free on the planning grid, so
-the expert never commands a waypoint into known obstacles or unknown space. They differ only in
-the choice of target:
+viewpoint's yaw near the end). Before it is sent, the motion the flight layer will make toward the
+waypoint is predicted with the flight layer's own interpolation and checked against the map
+(:meth:`MapExplorer._motion_ok`), so the expert never commands a waypoint whose flight would touch a
+known surface or enter unknown space. They differ only in the choice of target:
 
 * :class:`FrontierExpert` (FUEL, Zhou et al. 2021): a global tour over the clusters' best
   viewpoints, an open asymmetric TSP from the current state with FUEL's cost
@@ -322,9 +323,7 @@ class FrontierExpert(MapExplorer):
             return None
         free2d = self.coarse_free()
         here = self.field_from(free2d, pose[:3])
-        vel = None
-        if self.path is not None and len(self.path) > 1:
-            vel = self.path[1] - self.path[0]
+        vel = self.now.vel  # FUEL's motion-consistency term uses the current velocity
         # reachable clusters, with their best reachable viewpoint
         nodes: list[tuple[Cluster, np.ndarray]] = []
         for cl in clusters:
