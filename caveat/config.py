@@ -293,6 +293,14 @@ class CollectConfig(SimConfig):
             self.expert.max_steps = self.env.max_steps  # the episode ends first anyway
 
 
+@dataclass
+class DemoConfig(CollectConfig):
+    """``python -m caveat.demo``: the main job on small defaults."""
+
+    out_dir: str = "demo_out"  # pictures, tables and the demo file go here
+    episodes: int = 2  # demonstrations collected into out_dir/demos/<family>.h5
+
+
 def register_configs() -> None:
     """Register the schemas with Hydra's ConfigStore (idempotent)."""
     from hydra.core.config_store import ConfigStore
@@ -300,6 +308,7 @@ def register_configs() -> None:
     cs = ConfigStore.instance()
     cs.store(name="scene_tool_schema", node=SceneToolConfig)
     cs.store(name="collect_schema", node=CollectConfig)
+    cs.store(name="demo_schema", node=DemoConfig)
     cs.store(group="expert", name="expert_schema", node=ExpertConfig)
     cs.store(group="dataset", name="dataset_schema", node=DatasetConfig)
     cs.store(group="env", name="env_schema", node=EnvConfig)

@@ -49,13 +49,23 @@ def test_watch_saves_frames_without_a_display(tmp_path, monkeypatch):
     assert (out / "topdown.png").stat().st_size > 1000
 
 
-def test_demo_runs_and_reports(tmp_path):
+def test_demo_runs_the_pipeline_and_reports(tmp_path, capsys):
     from caveat.demo import run_demo
 
-    row = run_demo(tool_config("env=two_rooms", "seed=3", "steps=8", f"out={tmp_path}"))
-    assert row["steps"] == 8 and row["collisions"] == 0 and 0 < row["coverage_pct"] <= 100
-    for name in ("topdown.png", "coverage_vs_distance.png", "camera_frames.png"):
+    register_configs()
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        cfg = compose(config_name="demo", overrides=[
+            "env=two_rooms", "+env.params.length=[6.0,6.5]", "+env.params.width=[4.0,4.5]", "env.max_steps=40",
+            "episodes=1", f"out_dir={tmp_path}", "sensors.os2.columns=256", "sensors.os2.num_points=128",
+            "progress=false"])
+    result = run_demo(load_tool_config(cfg))
+    rows = {r["explorer"]: r for r in result["rows"]}
+    assert set(rows) == {"fuel", "nearest_frontier"}
+    assert rows["fuel"]["collisions"] == 0 and rows["fuel"]["coverage_pct"] > 50
+    for name in ("topdown.png", "coverage_vs_distance.png", "camera_frames.png", "demos/two_rooms.h5"):
         assert (tmp_path / name).is_file()
+    out = capsys.readouterr().out
+    assert "Trajectory statistic" in out and "nearest_frontier" in out
 
 
 def test_config_errors_name_the_problem():
