@@ -1,4 +1,4 @@
-"""``python -m caveat.bench sim [--json] [--repeat N]``: hot-path benchmarks with in-run baselines."""
+"""``python -m caveat.bench sim|expert [--json] [--repeat N]``: hot-path benchmarks with in-run baselines."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-BENCHES = {"sim": "caveat.bench.sim"}
+BENCHES = {"sim": "caveat.bench.sim", "expert": "caveat.bench.expert"}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -66,6 +66,19 @@ def dijkstra_field(blocked, start, max_dist, offs, cost):
     return dist
 
 
+@nb.njit(cache=True, inline="always")
+def _octile(a, b, c, gi, gj, gk):
+    """Exact 26-connected distance in free space (voxels): admissible, and tight without obstacles."""
+    d1, d2, d3 = abs(a - gi), abs(b - gj), abs(c - gk)
+    if d1 < d2:
+        d1, d2 = d2, d1
+    if d2 < d3:
+        d2, d3 = d3, d2
+    if d1 < d2:
+        d1, d2 = d2, d1
+    return 1.7320508075688772 * d3 + 1.4142135623730951 * (d2 - d3) + (d1 - d2)
+
+
 @nb.njit(cache=True)
 def astar(blocked, start, goal, offs, cost, max_expand):
     """Cells (P, 3) of a shortest 26-connected path start -> goal, or an empty array if none.
@@ -80,12 +93,13 @@ def astar(blocked, start, goal, offs, cost, max_expand):
     parent = np.full((nx, ny, nz), -1, np.int64)
     si, sj, sk = start[0], start[1], start[2]
     g[si, sj, sk] = 0.0
-    h0 = math.sqrt((si - gi) ** 2 + (sj - gj) ** 2 + (sk - gk) ** 2)
-    heap = [(h0, 0.0, si, sj, sk)]
+    h0 = _octile(si, sj, sk, gi, gj, gk)
+    heap = [(h0, -0.0, si, sj, sk)]
     expanded = 0
     found = False
     while len(heap) > 0:
-        f, d, i, j, k = heapq.heappop(heap)
+        f, negd, i, j, k = heapq.heappop(heap)
+        d = -negd  # ties in f go to the deeper node: fewer expansions on open ground
         if d > g[i, j, k]:
             continue
         if i == gi and j == gj and k == gk:
@@ -105,8 +119,7 @@ def astar(blocked, start, goal, offs, cost, max_expand):
             if nd < g[a, b, c]:
                 g[a, b, c] = nd
                 parent[a, b, c] = (i * ny + j) * nz + k
-                h = math.sqrt((a - gi) ** 2 + (b - gj) ** 2 + (c - gk) ** 2)
-                heapq.heappush(heap, (nd + h, nd, a, b, c))
+                heapq.heappush(heap, (nd + _octile(a, b, c, gi, gj, gk), -nd, a, b, c))
     if not found:
         return np.zeros((0, 3), np.int64)
     n = 1

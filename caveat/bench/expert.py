@@ -1,0 +1,118 @@
+"""Expert benchmark on a ``four_rooms`` scene: map carving, path search and the full decision step.
+
+* ``carve_rays_per_s``: forward-LiDAR beams integrated into the occupancy/TSDF map per second
+  (numba DDA with per-scan deduplication); baseline in the same run: the same carving written as a
+  plain Python loop over beams and voxels (``python_carve_rays_per_s``) on a subset of beams;
+* ``astar_ms``: a 26-connected A* path across the explored map; baseline: scipy's compiled
+  Dijkstra (``scipy.sparse.csgraph``) on the same grid graph, graph construction excluded;
+* ``expert_step_ms_median``: a full ``FrontierExpert.act`` (integration, frontier update,
+  viewpoints, tour, refinement, path, safety check) along a whole episode.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+
+import numpy as np
+
+
+def _python_carve(state, origin_g, ends_g):
+    """Reference carving: per beam, walk voxels in small steps and mark free / the end occupied."""
+    nx, ny, nz = state.shape
+    for e in ends_g:
+        d = e - origin_g
+        length = float(np.linalg.norm(d))
+        n = max(1, int(math.ceil(length / 0.25)))
+        for s in range(n + 1):
+            p = origin_g + d * (s / n)
+            i, j, k = int(p[0]), int(p[1]), int(p[2])
+            if 0 <= i < nx and 0 <= j < ny and 0 <= k < nz:
+                state[i, j, k] = 2 if s == n else max(state[i, j, k], 1)
+
+
+def run(repeat: int = 30, seed: int = 0) -> dict:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    from caveat.config import ExpertConfig, sim_config
+    from caveat.expert.planner import make_expert
+    from caveat.expert.rollout import run_expert
+    from caveat.geometry.search import _COST, _OFFS, shortest_path
+    from caveat.sim.env import CaveatEnv
+
+    cfg = sim_config(sensors={"camera": {"enabled": False}})
+    env = CaveatEnv(cfg)
+    expert = make_expert(ExpertConfig(), cfg.flight, cfg.sensors.forward)
+    times = []
+    orig = expert.act
+
+    def timed(scan, pose):
+        t0 = time.perf_counter()
+        out = orig(scan, pose)
+        times.append(time.perf_counter() - t0)
+        return out
+
+    expert.act = timed
+    ro = run_expert(env, expert, seed=seed, options={"scene_seed": seed}, record=False)
+    m = expert.map
+    scan = env.world.scan_forward()
+    n_beams = len(scan.ranges)
+
+    def carve():
+        m.integrate(scan.origin, scan.endpoints, scan.hit)
+
+    carve()
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        carve()
+        ts.append(time.perf_counter() - t0)
+    t_carve = statistics.median(ts)
+    sub = scan.endpoints[:: max(1, n_beams // 256)]
+    scratch = np.zeros(m.grid.shape, np.uint8)
+    t0 = time.perf_counter()
+    _python_carve(scratch, m.to_grid(scan.origin), m.to_grid(sub))
+    t_py = time.perf_counter() - t0
+
+    free = np.argwhere(~m.blocked)
+    d = np.linalg.norm(free[:, None, :2] - free[None, :1, :2], axis=2)[:, 0] if len(free) else np.zeros(0)
+    start, goal = free[0], free[int(np.argmax(d))]
+    path = shortest_path(m.blocked, start, goal)
+    ta = []
+    for _ in range(max(3, repeat // 5)):
+        t0 = time.perf_counter()
+        shortest_path(m.blocked, start, goal)
+        ta.append(time.perf_counter() - t0)
+    t_astar = statistics.median(ta)
+    idx = -np.ones(m.grid.shape, np.int64)
+    idx[tuple(free.T)] = np.arange(len(free))
+    rows, cols, w = [], [], []
+    for off, c in zip(_OFFS, _COST, strict=True):
+        b = free + off
+        ok = np.all((b >= 0) & (b < np.asarray(m.grid.shape)), axis=1)
+        a, b = free[ok], b[ok]
+        ok = idx[tuple(b.T)] >= 0
+        rows.append(idx[tuple(a[ok].T)])
+        cols.append(idx[tuple(b[ok].T)])
+        w.append(np.full(int(ok.sum()), c))
+    g = coo_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))),
+                   shape=(len(free), len(free))).tocsr()
+    t0 = time.perf_counter()
+    dijkstra(g, indices=int(idx[tuple(start)]))
+    t_dij = time.perf_counter() - t0
+    env.close()
+    return {
+        "scene": f"four_rooms seed {seed}, expert episode of {ro.steps} steps, {ro.coverage[-1]:.1f} % coverage",
+        "carve_rays_per_s": round(n_beams / t_carve),
+        "python_carve_rays_per_s": round(len(sub) / t_py),
+        "carve_speedup": round((t_py / len(sub)) / (t_carve / n_beams), 1),
+        "astar_ms": round(1e3 * t_astar, 2),
+        "astar_path_cells": int(len(path)),
+        "scipy_dijkstra_ms": round(1e3 * t_dij, 2),
+        "astar_speedup_vs_scipy_dijkstra": round(t_dij / t_astar, 1),
+        "expert_step_ms_median": round(1e3 * statistics.median(times), 1),
+        "expert_step_ms_p90": round(1e3 * float(np.percentile(times, 90)), 1),
+        "map_voxels": int(m.grid.size),
+    }
