@@ -53,7 +53,7 @@ class EnvConfig:
     scene_seed: int | None = None  # fixed layout; None: a new layout per episode, from the reset seed
     random_start: bool = True  # draw a feasible start per episode (else the scene's default start)
     start_height: float = 1.2  # start altitude above the floor (m)
-    start_margin: float = 0.3  # clearance beyond the cage radius required at the start (m)
+    start_margin: float = 0.5  # clearance beyond the cage radius every start has (m); explorers may rely on it
     max_steps: int = 300  # decision steps before truncation
     terminate_on_collision: bool = False
     mesh: MeshEnvConfig = field(default_factory=MeshEnvConfig)
@@ -193,8 +193,7 @@ class ExpertConfig:
     p_first: float = 0.8  # a voxel's first observation starts here
     tsdf_trunc: float = 0.2  # TSDF truncation (m)
     inflate: float = 0.2  # planning keeps every point of its free voxels this far from occupied voxels (m)
-    unknown_margin: float = 0.2  # and from unknown ones (m): the cage never enters unknown space
-    start_clearance: float = 0.5  # m around the start assumed free (the environment guarantees it)
+    unknown_margin: float = 0.2  # and from unknown ones (m): the cage radius, so it never enters unknown space
     box_z: list[float] = field(default_factory=lambda: [0.5, 2.0])  # frontier box above the floor (m)
     plan_z: list[float] = field(default_factory=lambda: [0.6, 1.8])  # flight band of the planner (m)
     cluster_min: int = 40  # frontier cells of the smallest cluster planned for

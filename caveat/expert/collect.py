@@ -2,8 +2,8 @@
 workers=K out=PATH``.
 
 Episode ``i`` of a run uses the seed :func:`episode_seed` ``(S, i)`` (scene layout and start follow
-from it), so any single episode can be regenerated, and the file does not depend on how many
-workers ran or in which order they finished.
+from it), so any single episode can be regenerated (:func:`regenerate`), and the file does not
+depend on how many workers ran or in which order they finished.
 
 Reliability. Every finished episode is first written to its own part file in ``<out>.parts/``,
 atomically (temporary file, fsync, rename), so a crash never leaves half an episode. When all
@@ -97,6 +97,13 @@ def record_episode(c: CollectConfig, env, expert, index: int, seed: int) -> Epis
                "distance": float(ro.distance[-1]), "collisions": int(ro.collisions), "expert": expert.name,
                "done": bool(ro.done)},
     )
+
+
+def regenerate(c: CollectConfig, index: int) -> Episode:
+    """Episode ``index`` of the run ``c`` describes, collected again on its own (same data as in the
+    run's file: the episode depends only on the configuration and ``episode_seed(c.seed, index)``)."""
+    _, env, expert = _env_and_expert(OmegaConf.to_yaml(OmegaConf.structured(c)))
+    return record_episode(c, env, expert, index, episode_seed(c.seed, index))
 
 
 def run_one(cfg_yaml: str, index: int, seed: int, part: str) -> dict:

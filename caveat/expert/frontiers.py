@@ -115,13 +115,37 @@ class FrontierManager:
             for a, b in zip(offsets[:-1], offsets[1:], strict=True):
                 self._add(cells[a:b])
 
-    def _add(self, cells: np.ndarray) -> None:
+    def rescue(self, reach: float = 1.0, unknown_share: float = 0.3) -> int:
+        """When no cluster is left to plan for, let frontier fragments below ``cluster_min`` (a doorway
+        seen at a grazing angle, say) become clusters too, down to a fifth of that size, if they face
+        much unknown space: at least ``unknown_share`` of the box band within ``reach`` m of them is
+        unknown (a fragment beside a crate faces little). Returns the number of new clusters. FUEL
+        would stop here (its issue #37)."""
+        m = self.map
+        lo = np.zeros(3, np.int64)
+        hi = np.asarray(m.grid.shape, np.int64) - 1
+        cells, offsets = grow_clusters(self.flags, self.labels, lo, hi, _N26, self._next)
+        before = len(self.clusters)
+        z0, z1 = m.box_layers
+        k = max(1, round(reach / m.grid.voxel))
+        for a, b in zip(offsets[:-1], offsets[1:], strict=True):
+            part = cells[a:b]
+            c = part.mean(axis=0).round().astype(np.int64)
+            box = m.state[max(c[0] - k, 0):c[0] + k + 1, max(c[1] - k, 0):c[1] + k + 1, z0:z1 + 1]
+            if (box == 0).mean() >= unknown_share:
+                self._add(part, min_cells=max(8, self.cfg.cluster_min // 5))
+            else:
+                self.labels[part[:, 0], part[:, 1], part[:, 2]] = -1
+        return len(self.clusters) - before
+
+    def _add(self, cells: np.ndarray, min_cells: int | None = None) -> None:
         c, g = self.cfg, self.map.grid
+        min_cells = c.cluster_min if min_cells is None else min_cells
         self.labels[cells[:, 0], cells[:, 1], cells[:, 2]] = -1
-        if len(cells) < c.cluster_min:
+        if len(cells) < min_cells:
             return  # too small to plan for; regrown when the map changes around it
         for part in _split(cells, g, c.cluster_size_xy, c.down_sample):
-            if len(part) < max(4, c.cluster_min // 4):
+            if len(part) < max(4, min_cells // 4):
                 continue
             cid = self._next
             self._next += 1

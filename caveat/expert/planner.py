@@ -36,7 +36,7 @@ from caveat.sim.flight import FlightState, interpolate
 
 COARSE = 2  # cost fields use cells of COARSE x COARSE voxels, in the plane
 SURFACE_MARGIN = 0.03  # m of the cage's clearance to known surfaces kept in flight (returns are ~3 cm apart at 2 m)
-UNKNOWN_MARGIN = 0.12  # m between the cage centre and unknown space in flight (planning keeps unknown_margin)
+UNKNOWN_MARGIN = 0.005  # m between the cage and unknown space in flight (planning keeps expert.unknown_margin)
 APPROACH = 0.7  # m: the nearest-frontier baseline flies to a free voxel this close to its frontier cell
 
 
@@ -55,8 +55,11 @@ class MapExplorer:
         self.done = False
 
     # -- episode ---------------------------------------------------------------------------------
-    def reset(self, lo: np.ndarray, hi: np.ndarray, floor_z: float, pose: np.ndarray) -> None:
-        """New episode in the exploration box [lo, hi] (world, m); ``pose`` = [x, y, z, yaw]."""
+    def reset(self, lo: np.ndarray, hi: np.ndarray, floor_z: float, pose: np.ndarray,
+              start_clearance: float | None = None) -> None:
+        """New episode in the exploration box [lo, hi] (world, m); ``pose`` = [x, y, z, yaw];
+        ``start_clearance`` (m): the free radius the environment guarantees around the start
+        (default: the cage radius)."""
         self.map = ExplorationMap(np.asarray(lo), np.asarray(hi), floor_z, self.cfg)
         self.frontiers = FrontierManager(self.map, self.cfg, self.forward, planar=self.planar_frontiers)
         self.done = False
@@ -69,7 +72,7 @@ class MapExplorer:
         self.predicted: FlightState | None = None  # where the last command should leave the UAV
         self.unsafe = 0  # brakings that the motion check could not clear either
         self.stalls = 0  # consecutive steps the current target allowed only braking
-        self._carve_self(np.asarray(pose, dtype=float), self.cfg.start_clearance)
+        self._carve_self(np.asarray(pose, dtype=float), start_clearance or self.flight.radius)
         self.info: dict = {}
 
     def _carve_self(self, pose: np.ndarray, r: float) -> None:
@@ -106,6 +109,8 @@ class MapExplorer:
             if self.done:
                 break
             tgt = self.choose_target(pose)
+            if tgt is None and self.frontiers.rescue():
+                tgt = self.choose_target(pose)
             if tgt is None:
                 break
             cmd = self.command(pose, *tgt)
@@ -135,11 +140,11 @@ class MapExplorer:
     def _motion_ok(self, samples: np.ndarray) -> bool:
         """The predicted flight (the flight layer's own interpolation, corner cutting and overshoot
         included) keeps the cage ``SURFACE_MARGIN`` clear of every known surface (sub-voxel: the
-        returns' bounding boxes) and ``UNKNOWN_MARGIN`` m from unknown space. A UAV already closer
+        returns' bounding boxes) and ``UNKNOWN_MARGIN`` clear of unknown space. A UAV already closer
         (e.g. after a contact) may only move so that the clearance never shrinks."""
         surf, unk = self.map.clearance(samples, reach=0.5)
         r = self.flight.radius
-        ok = (surf >= r + SURFACE_MARGIN) & (unk >= UNKNOWN_MARGIN)
+        ok = (surf >= r + SURFACE_MARGIN) & (unk >= r + UNKNOWN_MARGIN)
         if ok.all():
             return True
         if ok[0]:
@@ -292,8 +297,8 @@ class FrontierExpert(MapExplorer):
 
     name = "fuel"
 
-    def reset(self, lo, hi, floor_z, pose) -> None:
-        super().reset(lo, hi, floor_z, pose)
+    def reset(self, lo, hi, floor_z, pose, start_clearance=None) -> None:
+        super().reset(lo, hi, floor_z, pose, start_clearance)
         self._fields: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # cluster id -> (top viewpoint, field)
 
     def _cost(self, length: float, yaw_a: float, yaw_b: float, vel: np.ndarray | None = None,
@@ -406,8 +411,8 @@ class NearestFrontierExpert(MapExplorer):
     planar_frontiers = True
     standoff = 0.0
 
-    def reset(self, lo, hi, floor_z, pose) -> None:
-        super().reset(lo, hi, floor_z, pose)
+    def reset(self, lo, hi, floor_z, pose, start_clearance=None) -> None:
+        super().reset(lo, hi, floor_z, pose, start_clearance)
         self.visited_cells: list[np.ndarray] = []
 
     def choose_target(self, pose: np.ndarray):

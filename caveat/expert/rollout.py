@@ -44,7 +44,7 @@ def run_expert(env: CaveatEnv, expert, seed: int, max_steps: int | None = None, 
     obs, info = env.reset(seed=seed, options=options)
     lo, hi = env.scene.bounds
     pose = info["pose_world"]
-    expert.reset(lo, hi, env.scene.floor_z, pose)
+    expert.reset(lo, hi, env.scene.floor_z, pose, env.start_clearance)
     ro = Rollout(coverage=[info["coverage"]], distance=[0.0], scene_seed=env.scene.seed, start=tuple(env.start))
     limit = max_steps or env.cfg.env.max_steps
     t0 = time.perf_counter()

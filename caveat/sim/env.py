@@ -82,6 +82,11 @@ class CaveatEnv(gym.Env):
         self.world: World | None = None
         self.scene: Scene | None = None
         self._loaded = False  # self.scene came from load_scene (not from options), so it can be reused
+
+    @property
+    def start_clearance(self) -> float:
+        """Free radius (m) guaranteed around every start: the cage radius plus ``env.start_margin``."""
+        return self.cfg.flight.radius + self.cfg.env.start_margin
         self.coverage: CoverageTracker | None = None
         self.odom: OdometryFrame | None = None
 
@@ -104,7 +109,7 @@ class CaveatEnv(gym.Env):
             scene = self.scene if same else load_scene(cfg, int(scene_seed))
             self._loaded = True
         free = band_space(scene, cfg.coverage.voxel, cfg.flight.radius, cfg.coverage.z_band,
-                          cap=cfg.flight.radius + cfg.env.start_margin + 0.2)
+                          cap=self.start_clearance + cfg.coverage.voxel)
         if "start" in options:
             start = tuple(float(v) for v in options["start"])
         elif cfg.env.random_start:
@@ -117,9 +122,9 @@ class CaveatEnv(gym.Env):
         if len(start) != 4:
             raise ValueError(f"start must be [x, y, z, yaw], got {start}")
         clearance = float(scene.clearance(np.array(start[:3])[None], cap=10.0)[0])
-        if clearance < cfg.flight.radius:
-            raise ValueError(f"start {np.round(start, 3).tolist()} is {clearance:.3f} m from a surface, "
-                             f"closer than the cage radius {cfg.flight.radius} m")
+        if clearance < self.start_clearance - 1e-9:
+            raise ValueError(f"start {np.round(start, 3).tolist()} is {clearance:.3f} m from a surface; starts need "
+                             f"{self.start_clearance:.2f} m (flight.radius + env.start_margin): explorers rely on it")
         if self.world is None or scene is not self.scene:  # a new layout needs a new model
             if self.world is not None:
                 self.world.close()

@@ -8,7 +8,7 @@ hall size, number and reach of partitions). ``docs/simulator.md`` tabulates the 
 
 Every generator is a pure function of its seed. Each scene is *verified*: its free space for a
 0.2 m-radius UAV in the flight band is a single 6-connected component (clutter that breaks this
-is removed), and its start pose has at least 0.3 m of margin around the cage.
+is removed), and its start pose has at least 0.5 m of margin around the cage.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ CHECK_RADIUS = 0.2  # m, UAV cage radius the connectivity guarantee is made for
 CHECK_BAND = (0.5, 2.0)  # m above the floor
 CHECK_VOXEL = 0.1  # m
 START_HEIGHT = 1.2  # m above the floor
-START_MARGIN = 0.3  # m of clearance beyond the cage radius
+START_MARGIN = 0.5  # m of clearance beyond the cage radius (the environment's default start margin)
 
 
 def _rng(family: str, seed: int) -> np.random.Generator:
@@ -84,7 +84,7 @@ def check_space(scene: Scene, radius: float = CHECK_RADIUS) -> FreeSpace:
     lo, hi = scene.bounds
     z0, z1 = scene.floor_z + CHECK_BAND[0], scene.floor_z + CHECK_BAND[1]
     return FreeSpace.compute(scene, np.array([lo[0], lo[1], z0]), np.array([hi[0], hi[1], z1]),
-                             CHECK_VOXEL, radius, cap=radius + START_MARGIN + 0.2)
+                             CHECK_VOXEL, radius, cap=radius + START_MARGIN + CHECK_VOXEL)
 
 
 def _repair(scene: Scene, plan: Plan, boxes, items: list[Item], openings) -> FreeSpace:

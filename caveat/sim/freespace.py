@@ -77,12 +77,15 @@ class FreeSpace:
         """
         region = self.largest_component() if region is None else region
         k = int(np.clip(np.floor((z - self.grid.origin[2]) / self.grid.voxel), 0, self.grid.shape[2] - 1))
-        ok = region[:, :, k] & (self.clearance[:, :, k] >= self.radius + margin)
+        # the start is the voxel centre moved up to half a voxel to height z: the clearance bound must
+        # hold there too (the distance field is 1-Lipschitz)
+        need = self.radius + margin + 0.5 * self.grid.voxel
+        if self.cap < need:
+            raise ValueError(f"free space computed with cap {self.cap} m cannot certify {need:.2f} m of clearance")
+        ok = region[:, :, k] & (self.clearance[:, :, k] >= need)
         cand = np.argwhere(ok)
         if len(cand) == 0:
-            raise RuntimeError(
-                f"no feasible start: no voxel at z~{z:.2f} m has clearance >= {self.radius + margin:.2f} m")
+            raise RuntimeError(f"no feasible start: no voxel at z~{z:.2f} m has clearance >= {need:.2f} m")
         i, j = cand[rng.integers(len(cand))]
         c = self.grid.center_of(np.array([i, j, k]))
-        # the layer centre is within half a voxel of z; the clearance margin absorbs the offset
         return float(c[0]), float(c[1]), float(z), float(rng.uniform(-np.pi, np.pi))

@@ -138,7 +138,7 @@ def choose_start(scene: Scene, radius: float, margin: float, seed: int, voxel: f
     return (float(p[0]), float(p[1]), float(p[2]), float(rng.uniform(-np.pi, np.pi))), floor
 
 
-def load_mesh_scene(cfg: MeshEnvConfig, radius: float = 0.2, seed: int = 0, margin: float = 0.3) -> Scene:
+def load_mesh_scene(cfg: MeshEnvConfig, radius: float = 0.2, seed: int = 0, margin: float = 0.5) -> Scene:
     """Scene from ``cfg.path``: up-axis fix, scaling, optional crop, start and floor height."""
     m = read_mesh(cfg.path)
     verts = transform_vertices(m.vertices, cfg.up_axis, cfg.scale)

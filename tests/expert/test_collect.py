@@ -51,6 +51,14 @@ def test_layout_and_attributes(reference):
         assert f["data/demo_0/obs/image"].chunks == (1, 40, 64)
 
 
+def test_any_episode_can_be_regenerated_alone(reference):
+    ep = C.regenerate(tiny(episodes=3, seed=5), 2)
+    stored = read_episodes(reference)[2]
+    np.testing.assert_array_equal(ep.actions, stored.actions)
+    np.testing.assert_array_equal(ep.image, stored.image)
+    assert ep.attrs["scene_seed"] == stored.attrs["scene_seed"]
+
+
 def test_runner_equivalence(reference, tmp_path):
     two = tmp_path / "pool.h5"
     C.collect(tiny(episodes=3, seed=5, out=str(two), workers=2))

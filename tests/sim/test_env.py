@@ -88,5 +88,5 @@ def test_every_family_steps_without_nan(family, fast_cfg):
 
 def test_bad_start_is_rejected(fast_cfg):
     env = CaveatEnv(fast_cfg)
-    with pytest.raises(ValueError, match="closer than the cage radius"):
+    with pytest.raises(ValueError, match="starts need"):
         env.reset(seed=0, options={"scene_seed": 0, "start": [0.05, 0.05, 1.2, 0.0]})

@@ -17,7 +17,7 @@ def assert_valid(scene):
     lo, hi = scene.bounds
     assert np.all(start > lo) and np.all(start < hi)
     clearance = scene.clearance(start[None], cap=5.0)[0]
-    assert clearance >= CHECK_RADIUS + START_MARGIN - 0.06  # margin minus half a voxel
+    assert clearance >= CHECK_RADIUS + START_MARGIN
     assert free.component_at(start).any()
 
 
