@@ -1,0 +1,190 @@
+"""The HDF5 demonstration format (robomimic-like), one file per environment family.
+
+```
+/data                      attrs: format_version, env_family, config (resolved YAML), created_by, total
+/data/demo_<i>/obs/points  (T, N, 3) float32 (or float16)   OS-2 after FPS, sensor frame
+/data/demo_<i>/obs/image   (T, H, W) uint8, one frame per chunk, gzip
+/data/demo_<i>/obs/pose    (T, 7) float32                   odometry frame
+/data/demo_<i>/actions     (T, 4) float32                   expert command issued at each step
+/data/demo_<i>/coverage    (T,) float32                     % after each step (simulation-side)
+/data/demo_<i>/distance    (T,) float32                     m flown after each step
+/data/demo_<i>             attrs: num_samples, episode, episode_seed, scene_seed, start_pose,
+                                  coverage, distance, collisions, expert, done
+```
+
+Episode ``i`` always holds the episode of index ``i`` of the collection run (its seed derives
+from the run seed and ``i``), so files are comparable across runs. Writes are deterministic (no
+timestamps, ``track_times=False``, fixed chunking): the same episodes give the same bytes.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+FORMAT_VERSION = 1
+CREATED_BY = "caveat"
+OBS_KEYS = ("points", "image", "pose")
+
+
+class DemoFormatError(ValueError):
+    """A file is not a valid caveat demo file (foreign, corrupt, truncated or wrong layout)."""
+
+
+@dataclass
+class Episode:
+    """One demonstration in memory (arrays as in the file)."""
+
+    points: np.ndarray  # (T, N, 3)
+    image: np.ndarray  # (T, H, W) uint8
+    pose: np.ndarray  # (T, 7)
+    actions: np.ndarray  # (T, 4)
+    coverage: np.ndarray  # (T,)
+    distance: np.ndarray  # (T,)
+    attrs: dict[str, Any]
+
+    @property
+    def num_samples(self) -> int:
+        return len(self.actions)
+
+    def validate(self) -> None:
+        t = len(self.actions)
+        checks = [
+            (self.points.ndim == 3 and self.points.shape[0] == t and self.points.shape[2] == 3, "points (T, N, 3)"),
+            (self.image.ndim == 3 and self.image.shape[0] == t and self.image.dtype == np.uint8, "image (T, H, W) uint8"),
+            (self.pose.shape == (t, 7), "pose (T, 7)"),
+            (self.actions.shape == (t, 4), "actions (T, 4)"),
+            (self.coverage.shape == (t,) and self.distance.shape == (t,), "coverage/distance (T,)"),
+        ]
+        for ok, what in checks:
+            if not ok:
+                raise DemoFormatError(f"episode {self.attrs.get('episode')}: expected {what}, got points "
+                                      f"{self.points.shape}, image {self.image.shape}, pose {self.pose.shape}, "
+                                      f"actions {self.actions.shape}")
+        for name in ("points", "pose", "actions"):
+            if not np.all(np.isfinite(getattr(self, name))):
+                raise DemoFormatError(f"episode {self.attrs.get('episode')}: {name} contains NaN or inf")
+
+
+def _write_group(g: h5py.Group, ep: Episode, points_dtype: str = "float32") -> None:
+    t = ep.num_samples
+    obs = g.create_group("obs", track_order=True)
+    kw = {"track_times": False}
+    obs.create_dataset("points", data=ep.points.astype(points_dtype), chunks=(1, *ep.points.shape[1:]) if t else None,
+                       compression="gzip", compression_opts=1, shuffle=True, **kw)
+    obs.create_dataset("image", data=ep.image, chunks=(1, *ep.image.shape[1:]) if t else None,
+                       compression="gzip", compression_opts=1, **kw)
+    obs.create_dataset("pose", data=ep.pose.astype(np.float32), **kw)
+    g.create_dataset("actions", data=ep.actions.astype(np.float32), **kw)
+    g.create_dataset("coverage", data=ep.coverage.astype(np.float32), **kw)
+    g.create_dataset("distance", data=ep.distance.astype(np.float32), **kw)
+    g.attrs["num_samples"] = t
+    for k, v in ep.attrs.items():
+        g.attrs[k] = v
+
+
+def _read_group(g: h5py.Group, where: str) -> Episode:
+    try:
+        obs = g["obs"]
+        ep = Episode(points=obs["points"][()], image=obs["image"][()], pose=obs["pose"][()], actions=g["actions"][()],
+                     coverage=g["coverage"][()], distance=g["distance"][()], attrs=dict(g.attrs))
+    except KeyError as e:
+        raise DemoFormatError(f"{where}: missing dataset ({e})") from e
+    except OSError as e:
+        raise DemoFormatError(f"{where}: unreadable data, the file is truncated or corrupt ({e})") from e
+    ep.validate()
+    return ep
+
+
+def write_part(path: Path, ep: Episode, points_dtype: str = "float32") -> None:
+    """Write one episode to its own file, atomically (a temporary file, fsync, rename)."""
+    ep.validate()
+    path = Path(path)
+    tmp = path.with_suffix(".tmp")
+    with h5py.File(tmp, "w", track_order=True) as f:
+        _write_group(f.create_group("demo", track_order=True), ep, points_dtype)
+    with open(tmp, "rb") as fh:
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def read_part(path: Path) -> Episode:
+    try:
+        with h5py.File(path, "r") as f:
+            return _read_group(f["demo"], str(path))
+    except (OSError, KeyError) as e:
+        raise DemoFormatError(f"{path}: not a readable episode part ({e})") from e
+
+
+def check_file(path: str | Path) -> dict[str, Any]:
+    """Open ``path`` as a caveat demo file and return its ``/data`` attributes, or raise
+    :class:`DemoFormatError` saying what is wrong with it."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no such demo file: {path}")
+    if not h5py.is_hdf5(path):
+        raise DemoFormatError(f"{path} is not an HDF5 file (corrupt, truncated, or another format)")
+    try:
+        with h5py.File(path, "r") as f:
+            if "data" not in f:
+                raise DemoFormatError(f"{path} is an HDF5 file but not a caveat demo file (no /data group)")
+            attrs = dict(f["data"].attrs)
+            if attrs.get("created_by") != CREATED_BY or "format_version" not in attrs:
+                raise DemoFormatError(f"{path}: /data was not written by caveat (attrs {sorted(attrs)})")
+            if int(attrs["format_version"]) != FORMAT_VERSION:
+                raise DemoFormatError(f"{path}: format_version {attrs['format_version']}, this caveat reads "
+                                      f"{FORMAT_VERSION}")
+            for name in f["data"]:
+                if not name.startswith("demo_"):
+                    raise DemoFormatError(f"{path}: unexpected group /data/{name}")
+            return attrs
+    except OSError as e:
+        raise DemoFormatError(f"{path}: cannot be read ({e}); the file is truncated or corrupt") from e
+
+
+def demo_names(path: str | Path) -> list[str]:
+    with h5py.File(path, "r") as f:
+        return sorted(f["data"], key=lambda n: int(n.split("_")[1]))
+
+
+def read_episode(path: str | Path, name: str) -> Episode:
+    with h5py.File(path, "r") as f:
+        return _read_group(f["data"][name], f"{path}:/data/{name}")
+
+
+def read_episodes(path: str | Path) -> dict[int, Episode]:
+    """All episodes of a demo file, keyed by episode index (validated)."""
+    check_file(path)
+    with h5py.File(path, "r") as f:
+        return {int(n.split("_")[1]): _read_group(f["data"][n], f"{path}:/data/{n}") for n in f["data"]}
+
+
+def write_file(path: str | Path, episodes: dict[int, Callable[[], Episode]], attrs: dict[str, Any],
+               points_dtype: str = "float32") -> None:
+    """Write a whole demo file atomically, replacing ``path``: ``episodes`` maps episode index to a
+    loader, called one at a time in index order (episodes are streamed, never all in memory)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with h5py.File(tmp, "w", track_order=True) as f:
+        data = f.create_group("data", track_order=True)
+        data.attrs["format_version"] = FORMAT_VERSION
+        data.attrs["created_by"] = CREATED_BY
+        for k, v in attrs.items():
+            data.attrs[k] = v
+        total = 0
+        for i in sorted(episodes):
+            ep = episodes[i]()
+            ep.validate()
+            total += ep.num_samples
+            _write_group(data.create_group(f"demo_{i}", track_order=True), ep, points_dtype)
+        data.attrs["total"] = total
+    with open(tmp, "rb") as fh:
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
