@@ -57,7 +57,8 @@ class Episode:
         t = len(self.actions)
         checks = [
             (self.points.ndim == 3 and self.points.shape[0] == t and self.points.shape[2] == 3, "points (T, N, 3)"),
-            (self.image.ndim == 3 and self.image.shape[0] == t and self.image.dtype == np.uint8, "image (T, H, W) uint8"),
+            (self.image.ndim == 3 and self.image.shape[0] == t and self.image.dtype == np.uint8,
+             "image (T, H, W) uint8"),
             (self.pose.shape == (t, 7), "pose (T, 7)"),
             (self.actions.shape == (t, 4), "actions (T, 4)"),
             (self.coverage.shape == (t,) and self.distance.shape == (t,), "coverage/distance (T,)"),
