@@ -23,72 +23,9 @@ import math
 import numba as nb
 import numpy as np
 
+from caveat.geometry.voxel import _walk
+
 UNKNOWN, FREE, OCCUPIED = np.uint8(0), np.uint8(1), np.uint8(2)
-
-
-@nb.njit(cache=True)
-def _clip(o, e, nx, ny, nz):
-    t0, t1 = 0.0, 1.0
-    hi = (nx - 1e-9, ny - 1e-9, nz - 1e-9)
-    for a in range(3):
-        d = e[a] - o[a]
-        if abs(d) < 1e-12:
-            if o[a] < 0.0 or o[a] > hi[a]:
-                return 1.0, 0.0
-        else:
-            ta, tb = (0.0 - o[a]) / d, (hi[a] - o[a]) / d
-            if ta > tb:
-                ta, tb = tb, ta
-            t0, t1 = max(t0, ta), min(t1, tb)
-    return t0, t1
-
-
-@nb.njit(cache=True)
-def _walk(o, e, nx, ny, nz, out):
-    """Voxels (flat indices into out, in order) crossed by segment o->e in grid units; returns count
-    and, per voxel, nothing else. The voxel holding e is last when e lies inside the grid."""
-    t0, t1 = _clip(o, e, nx, ny, nz)
-    if t0 > t1:
-        return 0
-    sx, sy, sz = o[0] + t0 * (e[0] - o[0]), o[1] + t0 * (e[1] - o[1]), o[2] + t0 * (e[2] - o[2])
-    dx, dy, dz = (e[0] - o[0]) * (t1 - t0), (e[1] - o[1]) * (t1 - t0), (e[2] - o[2]) * (t1 - t0)
-    ix = min(max(int(math.floor(sx)), 0), nx - 1)
-    iy = min(max(int(math.floor(sy)), 0), ny - 1)
-    iz = min(max(int(math.floor(sz)), 0), nz - 1)
-    stx, sty, stz = (1 if dx > 0 else -1), (1 if dy > 0 else -1), (1 if dz > 0 else -1)
-    big = 1e30
-    tdx = abs(1.0 / dx) if dx != 0 else big
-    tdy = abs(1.0 / dy) if dy != 0 else big
-    tdz = abs(1.0 / dz) if dz != 0 else big
-    tmx = ((ix + (stx > 0)) - sx) / dx if dx != 0 else big
-    tmy = ((iy + (sty > 0)) - sy) / dy if dy != 0 else big
-    tmz = ((iz + (stz > 0)) - sz) / dz if dz != 0 else big
-    n = 0
-    while n < out.shape[0]:
-        out[n] = (ix * ny + iy) * nz + iz
-        n += 1
-        if tmx <= tmy and tmx <= tmz:
-            if tmx > 1.0:
-                break
-            ix += stx
-            tmx += tdx
-            if ix < 0 or ix >= nx:
-                break
-        elif tmy <= tmz:
-            if tmy > 1.0:
-                break
-            iy += sty
-            tmy += tdy
-            if iy < 0 or iy >= ny:
-                break
-        else:
-            if tmz > 1.0:
-                break
-            iz += stz
-            tmz += tdz
-            if iz < 0 or iz >= nz:
-                break
-    return n
 
 
 @nb.njit(cache=True)

@@ -1,9 +1,9 @@
 """Axis-aligned voxel grids and ray traversal.
 
-:class:`VoxelGrid` maps between world coordinates and voxel indices. :func:`mark_segments` walks
-each sensor ray through the grid with the Amanatides-Woo 3-D DDA and marks every voxel it passes,
-the one holding the endpoint included; it is the kernel behind ground-truth coverage (and the
-free-space carving of the expert's map).
+:class:`VoxelGrid` maps between world coordinates and voxel indices. ``_walk`` is the Amanatides-Woo
+3-D DDA shared by every ray kernel; :func:`mark_segments` uses it to mark every voxel a sensor beam
+passes, the one holding the endpoint included (ground-truth coverage), and
+:mod:`caveat.geometry.occupancy` to carve the expert's map.
 """
 
 from __future__ import annotations
@@ -57,83 +57,89 @@ class VoxelGrid:
 
 
 @nb.njit(cache=True)
-def _clip_segment(o, e, lo, hi):
-    """Parametric [t0, t1] of segment o->e inside box [lo, hi]; t0 > t1 when it misses."""
+def _clip(o, e, nx, ny, nz):
     t0, t1 = 0.0, 1.0
+    hi = (nx - 1e-9, ny - 1e-9, nz - 1e-9)
     for a in range(3):
         d = e[a] - o[a]
         if abs(d) < 1e-12:
-            if o[a] < lo[a] or o[a] > hi[a]:
+            if o[a] < 0.0 or o[a] > hi[a]:
                 return 1.0, 0.0
         else:
-            ta = (lo[a] - o[a]) / d
-            tb = (hi[a] - o[a]) / d
+            ta, tb = (0.0 - o[a]) / d, (hi[a] - o[a]) / d
             if ta > tb:
                 ta, tb = tb, ta
-            t0 = max(t0, ta)
-            t1 = min(t1, tb)
+            t0, t1 = max(t0, ta), min(t1, tb)
     return t0, t1
 
 
 @nb.njit(cache=True)
+def _walk(o, e, nx, ny, nz, out):
+    """Amanatides-Woo walk: the voxels crossed by segment o -> e (grid units), in order, as flat indices
+    into ``out``; returns their number. The voxel holding e is last when e lies inside the grid."""
+    t0, t1 = _clip(o, e, nx, ny, nz)
+    if t0 > t1:
+        return 0
+    sx, sy, sz = o[0] + t0 * (e[0] - o[0]), o[1] + t0 * (e[1] - o[1]), o[2] + t0 * (e[2] - o[2])
+    dx, dy, dz = (e[0] - o[0]) * (t1 - t0), (e[1] - o[1]) * (t1 - t0), (e[2] - o[2]) * (t1 - t0)
+    ix = min(max(int(math.floor(sx)), 0), nx - 1)
+    iy = min(max(int(math.floor(sy)), 0), ny - 1)
+    iz = min(max(int(math.floor(sz)), 0), nz - 1)
+    stx, sty, stz = (1 if dx > 0 else -1), (1 if dy > 0 else -1), (1 if dz > 0 else -1)
+    big = 1e30
+    tdx = abs(1.0 / dx) if dx != 0 else big
+    tdy = abs(1.0 / dy) if dy != 0 else big
+    tdz = abs(1.0 / dz) if dz != 0 else big
+    tmx = ((ix + (stx > 0)) - sx) / dx if dx != 0 else big
+    tmy = ((iy + (sty > 0)) - sy) / dy if dy != 0 else big
+    tmz = ((iz + (stz > 0)) - sz) / dz if dz != 0 else big
+    n = 0
+    while n < out.shape[0]:
+        out[n] = (ix * ny + iy) * nz + iz
+        n += 1
+        if tmx <= tmy and tmx <= tmz:
+            if tmx > 1.0:
+                break
+            ix += stx
+            tmx += tdx
+            if ix < 0 or ix >= nx:
+                break
+        elif tmy <= tmz:
+            if tmy > 1.0:
+                break
+            iy += sty
+            tmy += tdy
+            if iy < 0 or iy >= ny:
+                break
+        else:
+            if tmz > 1.0:
+                break
+            iz += stz
+            tmz += tdz
+            if iz < 0 or iz >= nz:
+                break
+    return n
+
+
+@nb.njit(cache=True)
 def _mark_segments(marks, weight, origin, voxel, o, ends):
-    """Mark voxels along segments o -> ends[k] (grid units); return sum of weight over new marks."""
+    """Mark voxels along segments o -> ends[k] (world); return the summed weight of new marks."""
     nx, ny, nz = marks.shape
-    lo = np.zeros(3)
-    hi = np.array([nx, ny, nz], np.float64) - 1e-9
+    flat_m = marks.ravel()
+    flat_w = weight.ravel()
     og = (o - origin) / voxel
-    gained = 0
     e = np.empty(3)
+    buf = np.empty(4 * (nx + ny + nz) + 8, np.int64)
+    gained = 0
     for k in range(ends.shape[0]):
         for a in range(3):
             e[a] = (ends[k, a] - origin[a]) / voxel
-        t0, t1 = _clip_segment(og, e, lo, hi)
-        if t0 > t1:
-            continue
-        sx = og[0] + t0 * (e[0] - og[0])
-        sy = og[1] + t0 * (e[1] - og[1])
-        sz = og[2] + t0 * (e[2] - og[2])
-        dx = (e[0] - og[0]) * (t1 - t0)
-        dy = (e[1] - og[1]) * (t1 - t0)
-        dz = (e[2] - og[2]) * (t1 - t0)
-        ix = min(max(int(math.floor(sx)), 0), nx - 1)
-        iy = min(max(int(math.floor(sy)), 0), ny - 1)
-        iz = min(max(int(math.floor(sz)), 0), nz - 1)
-        stx = 1 if dx > 0 else -1
-        sty = 1 if dy > 0 else -1
-        stz = 1 if dz > 0 else -1
-        big = 1e30
-        tdx = abs(1.0 / dx) if dx != 0 else big
-        tdy = abs(1.0 / dy) if dy != 0 else big
-        tdz = abs(1.0 / dz) if dz != 0 else big
-        tmx = ((ix + (stx > 0)) - sx) / dx if dx != 0 else big
-        tmy = ((iy + (sty > 0)) - sy) / dy if dy != 0 else big
-        tmz = ((iz + (stz > 0)) - sz) / dz if dz != 0 else big
-        while True:
-            if marks[ix, iy, iz] == 0:
-                marks[ix, iy, iz] = 1
-                gained += weight[ix, iy, iz]
-            if tmx <= tmy and tmx <= tmz:
-                if tmx > 1.0:
-                    break
-                ix += stx
-                tmx += tdx
-                if ix < 0 or ix >= nx:
-                    break
-            elif tmy <= tmz:
-                if tmy > 1.0:
-                    break
-                iy += sty
-                tmy += tdy
-                if iy < 0 or iy >= ny:
-                    break
-            else:
-                if tmz > 1.0:
-                    break
-                iz += stz
-                tmz += tdz
-                if iz < 0 or iz >= nz:
-                    break
+        n = _walk(og, e, nx, ny, nz, buf)
+        for i in range(n):
+            v = buf[i]
+            if flat_m[v] == 0:
+                flat_m[v] = 1
+                gained += flat_w[v]
     return gained
 
 
