@@ -249,6 +249,86 @@ class SceneToolConfig(SimConfig):
     viewer: str = "auto"  # watch: auto (viewer if a display exists), viewer, frames
 
 
+@dataclass
+class ModelConfig:
+    """The recurrent multimodal diffusion policy (paper Sec. II-A); ``model=paper`` | ``model=small``."""
+
+    name: str = "small"
+    point_hidden: list[int] = field(default_factory=lambda: [32, 64, 128])  # per-point MLP widths
+    point_dim: int = 256  # paper: 512
+    image_channels: list[int] = field(default_factory=lambda: [16, 32, 32])  # three stages
+    image_dim: int = 256  # paper: 512
+    image_pool: int = 8  # adaptive average pooling to pool x pool
+    pose_dim: int = 64  # paper: 128
+    z_dim: int = 256  # n_z, paper: 512
+    h_dim: int = 256  # n_h (GRU), paper: 512
+    unet_dims: list[int] = field(default_factory=lambda: [32, 64, 128])  # paper preset: [256, 512, 1024]
+    unet_kernel: int = 5
+    unet_groups: int = 8
+    step_dim: int = 128  # diffusion-step embedding
+    window: int = 33  # observations: 32 history + current
+    horizon: int = 8  # H waypoints per plan
+    diffusion_steps: int = 100
+    beta_schedule: str = "squaredcos_cap_v2"
+    points_scale: float = 10.0  # m: points are divided by this before the encoder
+
+    def __post_init__(self) -> None:
+        _check(self.window >= 1 and self.horizon >= 1, "model.window and model.horizon must be positive")
+        _check(self.horizon % (2 ** (len(self.unet_dims) - 1)) == 0,
+               f"model.horizon {self.horizon} must be divisible by 2^(len(unet_dims) - 1)")
+        _check(len(self.image_channels) == 3, "model.image_channels needs three stages")
+        _check(self.diffusion_steps >= 10, "model.diffusion_steps must be >= 10")
+
+
+@dataclass
+class TrainConfig:
+    """Optimisation recipe; ``train=paper`` | ``train=cpu`` | ``train=quick``."""
+
+    name: str = "cpu"
+    lr: float = 1e-4
+    betas: list[float] = field(default_factory=lambda: [0.95, 0.999])
+    eps: float = 1e-8
+    weight_decay: float = 1e-6
+    warmup_steps: int = 500
+    batch: int = 96  # windows per optimisation step
+    epochs: float = 50.0
+    max_steps: int | None = None  # stop earlier (None: epochs decide)
+    segment_windows: int = 16  # windows that share one encoded segment (1: naive per-window encoding)
+    ema: bool = True
+    ema_power: float = 0.75  # decay = 1 - (1 + step / inv_gamma) ^ -power, clamped to [0, ema_max]
+    ema_inv_gamma: float = 1.0
+    ema_max: float = 0.9999
+    val_fraction: float = 0.02  # of trajectories
+    split_seed: int = 42
+    seed: int = 0
+    log_every: int = 25
+    val_every: int = 250
+    ckpt_every: int = 500
+    keep_checkpoints: int = 3
+    val_windows: int = 256  # validation windows evaluated (sampling error on the first 64)
+    workers: int = 2  # data-loading processes
+    device: str = "auto"
+
+    def __post_init__(self) -> None:
+        _check(self.lr > 0 and self.batch > 0 and self.epochs > 0, "train.lr, batch and epochs must be positive")
+        _check(self.segment_windows >= 1, "train.segment_windows must be >= 1")
+        _check(0 <= self.val_fraction < 1, "train.val_fraction must be in [0, 1)")
+        _check(min(self.log_every, self.val_every, self.ckpt_every) > 0, "train frequencies must be positive")
+
+
+@dataclass
+class TrainRunConfig:
+    """``python -m caveat.train``."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    data: list[str] = field(default_factory=lambda: [DEFAULT_DEMO_DIR])  # demo files or folders of them
+    runs_dir: str = "runs"  # run directories are created here
+    run_dir: str | None = None  # an explicit run directory (default: runs_dir/<time>_<model>_<train>)
+    resume: bool = False  # continue the run in run_dir, or the latest one in runs_dir
+    progress: bool = True
+
+
 DEFAULT_DEMO_DIR = "data/demos"  # where collection writes and training looks, relative to the working directory
 
 
@@ -308,6 +388,9 @@ def register_configs() -> None:
     cs.store(name="scene_tool_schema", node=SceneToolConfig)
     cs.store(name="collect_schema", node=CollectConfig)
     cs.store(name="demo_schema", node=DemoConfig)
+    cs.store(name="train_schema", node=TrainRunConfig)
+    cs.store(group="model", name="model_schema", node=ModelConfig)
+    cs.store(group="train", name="train_schema", node=TrainConfig)
     cs.store(group="expert", name="expert_schema", node=ExpertConfig)
     cs.store(group="dataset", name="dataset_schema", node=DatasetConfig)
     cs.store(group="env", name="env_schema", node=EnvConfig)

@@ -1,4 +1,5 @@
-"""``python -m caveat.bench sim|expert [--json] [--repeat N]``: hot-path benchmarks with in-run baselines."""
+"""``python -m caveat.bench sim|expert|train|inference [--json] [--repeat N]``: hot-path benchmarks with
+in-run baselines."""
 
 from __future__ import annotations
 
@@ -6,7 +7,8 @@ import argparse
 import json
 import sys
 
-BENCHES = {"sim": "caveat.bench.sim", "expert": "caveat.bench.expert"}
+BENCHES = {"sim": "caveat.bench.sim", "expert": "caveat.bench.expert", "train": "caveat.bench.train",
+           "inference": "caveat.bench.inference"}
 
 
 def main(argv: list[str] | None = None) -> int:

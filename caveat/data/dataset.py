@@ -1,0 +1,165 @@
+"""Training windows over demo files (paper Sec. II-D).
+
+A *window* ends at step t of an episode: the observations t - 32 .. t (W = 33; steps before the
+episode start are padding) and the expert commands t .. t + 7 (H = 8). Only windows whose eight
+commands all lie inside the episode are used (the paper's sampler "cannot create a full action
+sequence" past the end and stops), so an episode of T steps gives T - H + 1 windows.
+
+Windows are served in *segments* of K consecutive windows of one episode: the W - 1 + K
+observations they need and their K plans, so that the policy encodes each observation once
+(:mod:`caveat.models.policy`). K = 1 gives the naive per-window batches.
+
+The split is by trajectory: all episodes of all files are shuffled with ``split_seed`` (42) and a
+fraction ``val_fraction`` (2 %, at least one when there are two or more) is held out. HDF5 files
+are opened lazily in each data-loading process.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from caveat.data.format import DemoFormatError, check_file
+
+
+@dataclass(frozen=True)
+class EpisodeRef:
+    file: str
+    name: str  # demo_<i>
+    length: int  # T
+
+
+def find_demo_files(paths: list[str]) -> list[str]:
+    """Demo files named directly or found (recursively, *.h5 / *.hdf5) in folders; sorted."""
+    out: list[str] = []
+    for p in paths:
+        q = Path(p)
+        if q.is_dir():
+            out += [str(f) for f in sorted(q.rglob("*.h5")) + sorted(q.rglob("*.hdf5")) if ".parts" not in f.parts
+                    and not f.name.endswith(".tmp")]
+        elif q.is_file():
+            out.append(str(q))
+        else:
+            raise FileNotFoundError(f"no demo file or folder at {p}")
+    if not out:
+        raise FileNotFoundError(f"no demo files (*.h5) in {paths}; collect some with python -m caveat.expert.collect")
+    return sorted(dict.fromkeys(out))
+
+
+def list_episodes(files: list[str]) -> list[EpisodeRef]:
+    eps = []
+    for f in files:
+        check_file(f)
+        with h5py.File(f, "r") as h:
+            for name in sorted(h["data"], key=lambda n: int(n.split("_")[1])):
+                g = h["data"][name]
+                for key in ("obs/points", "obs/image", "obs/pose", "actions"):
+                    if key not in g:
+                        raise DemoFormatError(f"{f}:/data/{name} has no {key}: not the caveat demo layout")
+                t = int(g["actions"].shape[0])
+                if g["obs/points"].shape[0] != t or g["obs/image"].shape[0] != t or g["obs/pose"].shape != (t, 7):
+                    raise DemoFormatError(f"{f}:/data/{name}: observation and action lengths differ")
+                eps.append(EpisodeRef(f, name, t))
+    return eps
+
+
+def split_episodes(eps: list[EpisodeRef], val_fraction: float, seed: int) -> tuple[list[EpisodeRef], list[EpisodeRef]]:
+    """Trajectory-level split with a fixed seed (the paper: 2 % validation, seed 42)."""
+    order = np.random.default_rng(seed).permutation(len(eps))
+    n_val = 0 if val_fraction <= 0 or len(eps) < 2 else max(1, int(round(val_fraction * len(eps))))
+    val = sorted(order[:n_val].tolist())
+    train = sorted(order[n_val:].tolist())
+    return [eps[i] for i in train], [eps[i] for i in val]
+
+
+class SegmentDataset(Dataset):
+    """Item ``i``: a segment of K windows (see the module docstring) as numpy arrays."""
+
+    def __init__(self, episodes: list[EpisodeRef], window: int = 33, horizon: int = 8, k: int = 16) -> None:
+        self.episodes, self.window, self.horizon, self.k = episodes, int(window), int(horizon), int(k)
+        self.chunks: list[tuple[int, int]] = []  # (episode, first window end t0)
+        for e, ep in enumerate(episodes):
+            n = ep.length - self.horizon + 1
+            self.chunks += [(e, t0) for t0 in range(0, max(n, 0), self.k)]
+        self._files: dict[str, h5py.File] | None = None
+        self._shapes = None
+
+    @property
+    def num_windows(self) -> int:
+        return int(sum(max(ep.length - self.horizon + 1, 0) for ep in self.episodes))
+
+    def __len__(self) -> int:
+        return len(self.chunks)
+
+    def _group(self, ep: EpisodeRef) -> h5py.Group:
+        if self._files is None:
+            self._files = {}
+        if ep.file not in self._files:
+            self._files[ep.file] = h5py.File(ep.file, "r")
+        return self._files[ep.file]["data"][ep.name]
+
+    def __getitem__(self, i: int) -> dict[str, np.ndarray]:
+        e, t0 = self.chunks[i]
+        ep = self.episodes[e]
+        g = self._group(ep)
+        w, h, k = self.window, self.horizon, self.k
+        a, b = t0 - (w - 1), t0 + k  # observation steps [a, b)
+        lo, hi = max(a, 0), min(b, ep.length)
+        pts, img, pose = g["obs/points"], g["obs/image"], g["obs/pose"]
+        n_pts, ih, iw = pts.shape[1], img.shape[1], img.shape[2]
+        length = b - a
+        out = {
+            "points": np.zeros((length, n_pts, 3), np.float32),
+            "image": np.zeros((length, ih, iw), np.uint8),
+            "pose": np.zeros((length, 7), np.float32),
+            "obs_valid": np.zeros(length, bool),
+            "actions": np.zeros((k, h, 4), np.float32),
+            "window_valid": np.zeros(k, bool),
+        }
+        out["points"][lo - a:hi - a] = pts[lo:hi]
+        out["image"][lo - a:hi - a] = img[lo:hi]
+        out["pose"][lo - a:hi - a] = pose[lo:hi]
+        out["obs_valid"][lo - a:hi - a] = True
+        acts = g["actions"][t0:min(t0 + k + h - 1, ep.length)]
+        for j in range(k):
+            if t0 + j + h <= ep.length:
+                out["actions"][j] = acts[j:j + h]
+                out["window_valid"][j] = True
+        return out
+
+    def all_actions(self) -> np.ndarray:
+        """Every expert command of these episodes (N, 4), for the normalizer."""
+        acts = []
+        for ep in self.episodes:
+            with h5py.File(ep.file, "r") as f:
+                acts.append(f["data"][ep.name]["actions"][()])
+        return np.concatenate(acts) if acts else np.zeros((0, 4), np.float32)
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_files"] = None  # handles never cross process boundaries
+        return state
+
+
+def collate(items: list[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:
+    return {key: torch.from_numpy(np.stack([it[key] for it in items])) for key in items[0]}
+
+
+def naive_windows(batch: dict[str, torch.Tensor], window: int) -> dict[str, torch.Tensor]:
+    """Split a segment batch into one segment per window (K = 1): the naive per-window batch, used to
+    check the shared encoding and as the benchmark's baseline."""
+    s, k = batch["actions"].shape[:2]
+    out: dict[str, list] = {key: [] for key in batch}
+    for i in range(s):
+        for j in range(k):
+            sl = slice(j, j + window)
+            for key in ("points", "image", "pose", "obs_valid"):
+                out[key].append(batch[key][i, sl])
+            out["actions"].append(batch["actions"][i, j:j + 1])
+            out["window_valid"].append(batch["window_valid"][i, j:j + 1])
+    return {key: torch.stack(v) for key, v in out.items()}

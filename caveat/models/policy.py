@@ -1,0 +1,224 @@
+"""The CAVEAT policy: encoders -> fusion -> GRU -> FiLM U-Net diffusion over 8-waypoint plans.
+
+Interface (DESIGN "Policy API"): ``loss(batch) -> scalar`` and
+``sample(obs_window, init=None, guidance=None, sampler="ddim", steps=10) -> plan (B, H, 4)``.
+
+Batches are *segments*: ``L = W - 1 + K`` consecutive observations of one episode (W = 33) and the
+expert plans of the K windows that end at its last K steps. Each observation is encoded once and
+the K overlapping windows are formed from the shared features; the GRU still runs over each window
+from a zero state, so this is the same computation as encoding every window on its own (``K = 1``),
+with about ``K * W / L`` times fewer encoder passes. Observations before the episode start are
+left-padded with zeros in feature space (z = 0), in training and inference alike.
+
+Keys of a batch (tensors): ``points`` (S, L, N, 3) float (sensor frame, m), ``image`` (S, L, H, W)
+uint8, ``pose`` (S, L, 7), ``obs_valid`` (S, L) bool, ``actions`` (S, K, H, 4) (odometry frame),
+``window_valid`` (S, K) bool.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from diffusers import DDIMScheduler, DDPMScheduler
+from torch import nn
+
+from caveat.config import ModelConfig
+from caveat.models.encoders import ObservationEncoder
+from caveat.models.unet import ConditionalUnet1D
+
+ACTION_DIM = 4
+
+
+class ActionNormalizer(nn.Module):
+    """Per-dimension min/max of the training actions, mapped to [-1, 1] (part of the checkpoint)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.register_buffer("low", torch.full((ACTION_DIM,), -1.0))
+        self.register_buffer("high", torch.full((ACTION_DIM,), 1.0))
+
+    def fit(self, actions: torch.Tensor) -> None:
+        a = actions.reshape(-1, ACTION_DIM).double()
+        lo, hi = a.min(0).values, a.max(0).values
+        pad = torch.clamp(1e-4 - (hi - lo), min=0) / 2  # a constant dimension gets a tiny range
+        self.low.copy_((lo - pad).float())
+        self.high.copy_((hi + pad).float())
+
+    def normalize(self, a: torch.Tensor) -> torch.Tensor:
+        return 2 * (a - self.low) / (self.high - self.low) - 1
+
+    def unnormalize(self, x: torch.Tensor) -> torch.Tensor:
+        return (x + 1) / 2 * (self.high - self.low) + self.low
+
+    @property
+    def scale(self) -> torch.Tensor:
+        """Metres (radians) per normalized unit, per dimension."""
+        return (self.high - self.low) / 2
+
+
+def make_schedulers(cfg: ModelConfig) -> tuple[DDPMScheduler, DDIMScheduler]:
+    """The paper's diffusion: 100 steps, squared-cosine schedule, fixed-small variance, epsilon
+    prediction, clipped samples; DDIM shares the training schedule."""
+    ddpm = DDPMScheduler(num_train_timesteps=cfg.diffusion_steps, beta_schedule=cfg.beta_schedule,
+                         variance_type="fixed_small", clip_sample=True, prediction_type="epsilon")
+    ddim = DDIMScheduler(num_train_timesteps=cfg.diffusion_steps, beta_schedule=cfg.beta_schedule,
+                         clip_sample=True, prediction_type="epsilon", set_alpha_to_one=True, steps_offset=0)
+    return ddpm, ddim
+
+
+def preprocess(points: torch.Tensor, image: torch.Tensor, pose: torch.Tensor, points_scale: float):
+    """Raw observations -> encoder inputs: points / points_scale, image uint8 -> [-1, 1] with a
+    channel axis, pose as float."""
+    img = image.float().div(127.5).sub(1.0).unsqueeze(-3)
+    return points.float() / points_scale, img, pose.float()
+
+
+Guidance = Callable[[torch.Tensor, int, int], torch.Tensor]  # (x normalized, step index, steps) -> x
+
+
+class DiffusionPolicy(nn.Module):
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.encoder = ObservationEncoder(cfg.point_hidden, cfg.point_dim, cfg.image_channels, cfg.image_dim,
+                                          cfg.image_pool, cfg.pose_dim, cfg.z_dim)
+        self.gru = nn.GRU(cfg.z_dim, cfg.h_dim, batch_first=True)
+        self.unet = ConditionalUnet1D(ACTION_DIM, cfg.h_dim, cfg.unet_dims, cfg.unet_kernel, cfg.unet_groups,
+                                      cfg.step_dim)
+        self.normalizer = ActionNormalizer()
+        self.ddpm, self.ddim = make_schedulers(cfg)
+        self._traced: dict[int, torch.jit.ScriptModule] | None = None  # see optimize_for_inference
+
+    def optimize_for_inference(self) -> DiffusionPolicy:
+        """Trace and freeze the U-Net's denoising step (per batch size, on first use): the same numbers
+        with about half the per-step overhead on CPU. The trace holds the weights of this moment; call it
+        after loading them (``load_state_dict`` and ``train()`` drop the traces)."""
+        self.eval()
+        self._traced = {}
+        return self
+
+    def train(self, mode: bool = True):
+        if mode:
+            self._traced = None
+        return super().train(mode)
+
+    def load_state_dict(self, *args, **kwargs):
+        self._traced = None
+        return super().load_state_dict(*args, **kwargs)
+
+    def _denoiser(self, x: torch.Tensor, films: list[torch.Tensor]):
+        if self._traced is None or self.training:
+            return lambda xx, ff: self.unet(xx, None, None, films=ff)
+        b = x.shape[0]
+        if b not in self._traced:
+            import warnings
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # tracing warns about Python-level shape checks
+                traced = torch.jit.trace(_FilmStep(self.unet), (x, films), check_trace=False)
+                self._traced[b] = torch.jit.freeze(traced.eval())
+        return self._traced[b]
+
+    # -- conditioning ------------------------------------------------------------------------------
+    def encode(self, points, image, pose, valid: torch.Tensor | None = None) -> torch.Tensor:
+        """Observations (..., N, 3), (..., H, W), (..., 7) -> z (..., z_dim); invalid ones -> 0."""
+        lead = pose.shape[:-1]
+        p, i, q = preprocess(points.reshape(-1, *points.shape[-2:]), image.reshape(-1, *image.shape[-2:]),
+                             pose.reshape(-1, 7), self.cfg.points_scale)
+        if valid is None:
+            z = self.encoder(p, i, q)
+        else:
+            v = valid.reshape(-1)
+            z = torch.zeros(v.shape[0], self.cfg.z_dim, device=pose.device, dtype=torch.float32)
+            if v.any():
+                z[v] = self.encoder(p[v], i[v], q[v])
+        return z.reshape(*lead, self.cfg.z_dim)
+
+    def state(self, z_window: torch.Tensor) -> torch.Tensor:
+        """GRU over a window (B, W, z_dim) from a zero state -> h (B, h_dim)."""
+        return self.gru(z_window)[1][-1]
+
+    def windows(self, z: torch.Tensor, k: int) -> torch.Tensor:
+        """Segment features (S, L, z) -> the K windows ending at its last K steps (S * K, W, z)."""
+        w = self.cfg.window
+        return z.unfold(1, w, 1)[:, -k:].permute(0, 1, 3, 2).reshape(-1, w, z.shape[-1])
+
+    def condition(self, batch: dict) -> torch.Tensor:
+        """h (S * K, h_dim) for every window of a segment batch."""
+        z = self.encode(batch["points"], batch["image"], batch["pose"], batch["obs_valid"])
+        return self.state(self.windows(z, batch["actions"].shape[1]))
+
+    # -- training ----------------------------------------------------------------------------------
+    def loss(self, batch: dict, generator: torch.Generator | None = None, noise: torch.Tensor | None = None,
+             timesteps: torch.Tensor | None = None) -> torch.Tensor:
+        """Denoising loss (MSE on the predicted noise) over the valid windows of a segment batch."""
+        h = self.condition(batch)
+        x0 = self.normalizer.normalize(batch["actions"].reshape(-1, self.cfg.horizon, ACTION_DIM).float())
+        mask = batch["window_valid"].reshape(-1)
+        h, x0 = h[mask], x0[mask]
+        if noise is None:
+            noise = torch.randn(x0.shape, generator=generator, device=x0.device)
+        if timesteps is None:
+            timesteps = torch.randint(0, self.cfg.diffusion_steps, (x0.shape[0],), generator=generator,
+                                      device=x0.device)
+        xk = self.ddpm.add_noise(x0, noise, timesteps)
+        return nn.functional.mse_loss(self.unet(xk, timesteps, h), noise)
+
+    # -- sampling ----------------------------------------------------------------------------------
+    @torch.inference_mode()
+    def sample_from_state(self, h: torch.Tensor, init: torch.Tensor | None = None, guidance: Guidance | None = None,
+                          sampler: str = "ddim", steps: int = 10, generator: torch.Generator | None = None,
+                          ) -> torch.Tensor:
+        """Denoise plans for states h (B, h_dim). ``init`` (B, H, 4), normalized units, replaces the
+        initial Gaussian noise (rolling initialization); ``guidance(x, i, n)`` may adjust the sample
+        after denoising step i of n (normalized units). Returns plans (B, H, 4) in the odometry frame."""
+        if sampler not in ("ddim", "ddpm"):
+            raise ValueError(f"sampler must be ddim or ddpm, got {sampler!r}")
+        sched = self.ddim if sampler == "ddim" else self.ddpm
+        n = steps if sampler == "ddim" else self.cfg.diffusion_steps
+        if not 1 <= n <= self.cfg.diffusion_steps:
+            raise ValueError(f"steps must be in [1, {self.cfg.diffusion_steps}], got {n}")
+        sched.set_timesteps(n)
+        shape = (h.shape[0], self.cfg.horizon, ACTION_DIM)
+        x = init.to(h.device).float().clone() if init is not None else torch.randn(shape, generator=generator,
+                                                                                   device=h.device)
+        if x.shape != shape:
+            raise ValueError(f"init must have shape {tuple(shape)}, got {tuple(x.shape)}")
+        films = self.unet.prepare(h, sched.timesteps.to(h.device))
+        step = self._denoiser(x, films[0])
+        for i, t in enumerate(sched.timesteps):
+            eps = step(x, films[i])
+            kw = {"generator": generator} if sampler == "ddpm" else {}
+            x = sched.step(eps, t, x, **kw).prev_sample
+            if guidance is not None:
+                x = guidance(x, i, n)
+        return self.normalizer.unnormalize(x)
+
+    @torch.inference_mode()
+    def sample(self, obs_window: dict, init: torch.Tensor | None = None, guidance: Guidance | None = None,
+               sampler: str = "ddim", steps: int = 10, generator: torch.Generator | None = None) -> torch.Tensor:
+        """Plans (B, H, 4) for observation windows: ``points`` (B, W, N, 3), ``image`` (B, W, H, W),
+        ``pose`` (B, W, 7), optional ``obs_valid`` (B, W)."""
+        z = self.encode(obs_window["points"], obs_window["image"], obs_window["pose"], obs_window.get("obs_valid"))
+        return self.sample_from_state(self.state(z), init, guidance, sampler, steps, generator)
+
+
+class _FilmStep(nn.Module):
+    """U-Net call with precomputed FiLM parameters (what gets traced)."""
+
+    def __init__(self, unet: ConditionalUnet1D) -> None:
+        super().__init__()
+        self.unet = unet
+
+    def forward(self, x: torch.Tensor, films: list[torch.Tensor]) -> torch.Tensor:
+        return self.unet(x, None, None, films=films)
+
+
+def parameter_counts(policy: DiffusionPolicy) -> dict[str, int]:
+    def n(m):
+        return sum(p.numel() for p in m.parameters())
+
+    e = policy.encoder
+    return {"points": n(e.points), "image": n(e.image), "pose": n(e.pose), "fusion": n(e.fusion),
+            "gru": n(policy.gru), "unet": n(policy.unet), "total": n(policy)}

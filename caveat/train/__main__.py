@@ -1,0 +1,25 @@
+"""``python -m caveat.train [model=small|paper] [train=cpu|paper|quick] [data=[...]] [resume=true]``.
+
+With no arguments it trains ``model=small`` with ``train=cpu`` on every demo file under
+``data/demos`` (the collection entry point's default output). Multi-process:
+``torchrun --nproc_per_node=K -m caveat.train ...`` (DDP; gloo on CPU, nccl on GPU).
+"""
+
+from __future__ import annotations
+
+import hydra
+
+from caveat.config import CONFIG_DIR, register_configs, to_object
+
+
+@hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="train")
+def main(cfg) -> None:
+    from caveat.train.trainer import train
+
+    train(to_object(cfg))
+
+
+register_configs()
+
+if __name__ == "__main__":
+    main()

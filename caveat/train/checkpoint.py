@@ -1,0 +1,101 @@
+"""Self-describing checkpoints: weights, EMA weights, normalizer, resolved config, shapes and the
+training state, in ``<run>/checkpoints/step_<n>.pt`` with a ``last`` pointer file. Saved with
+``torch.save`` of plain containers (tensors, numbers, strings, lists, dicts) and always loaded with
+``torch.load(weights_only=True)``: no pickled code."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+FORMAT_VERSION = 1
+
+
+class CheckpointError(ValueError):
+    """A checkpoint is missing, unreadable, or does not fit the model or run it is loaded into."""
+
+
+def checkpoint_dir(run_dir: str | Path) -> Path:
+    return Path(run_dir) / "checkpoints"
+
+
+def save_checkpoint(run_dir: str | Path, step: int, payload: dict[str, Any], keep: int = 3) -> Path:
+    """Write ``payload`` as step ``step`` atomically, point ``last`` at it, keep the newest ``keep``."""
+    d = checkpoint_dir(run_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    path = d / f"step_{step:08d}.pt"
+    tmp = path.with_suffix(".tmp")
+    torch.save({"format_version": FORMAT_VERSION, "step": int(step), **payload}, tmp)
+    os.replace(tmp, path)
+    (d / "last.tmp").write_text(path.name)
+    os.replace(d / "last.tmp", d / "last")
+    for old in sorted(d.glob("step_*.pt"))[:-keep]:
+        old.unlink()
+    return path
+
+
+def resolve(path: str | Path) -> Path:
+    """A checkpoint file, a run directory (its ``last`` checkpoint) or its ``checkpoints`` folder."""
+    p = Path(path)
+    if p.is_dir():
+        d = p if (p / "last").exists() else checkpoint_dir(p)
+        if not (d / "last").exists():
+            raise CheckpointError(f"no checkpoint in {p} (no 'last' pointer)")
+        p = d / (d / "last").read_text().strip()
+    if not p.is_file():
+        raise CheckpointError(f"no checkpoint at {p}")
+    return p
+
+
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    p = resolve(path)
+    try:
+        ckpt = torch.load(p, map_location=map_location, weights_only=True)
+    except Exception as e:  # torch raises several kinds for truncated or foreign files
+        raise CheckpointError(f"cannot read checkpoint {p}: {e}") from e
+    if not isinstance(ckpt, dict) or ckpt.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(f"{p} is not a caveat checkpoint (format_version {FORMAT_VERSION})")
+    ckpt["path"] = str(p)
+    return ckpt
+
+
+def state_shapes(state: dict[str, torch.Tensor]) -> dict[str, list[int]]:
+    return {k: list(v.shape) for k, v in state.items()}
+
+
+def check_shapes(expected: dict[str, list[int]], state: dict[str, torch.Tensor], what: str) -> None:
+    got = state_shapes(state)
+    missing = sorted(set(expected) - set(got))
+    extra = sorted(set(got) - set(expected))
+    wrong = sorted(k for k in set(expected) & set(got) if expected[k] != got[k])
+    if missing or extra or wrong:
+        detail = "; ".join(filter(None, [
+            f"missing {missing[:4]}" if missing else "", f"unexpected {extra[:4]}" if extra else "",
+            ", ".join(f"{k}: checkpoint {got[k]} vs model {expected[k]}" for k in wrong[:4])]))
+        raise CheckpointError(f"{what} does not match the model: {detail}")
+
+
+def load_policy(path: str | Path, ema: bool = True, device: str | torch.device = "cpu"):
+    """Rebuild the policy a checkpoint was trained as, from the checkpoint alone (config, normalizer,
+    weights; the EMA weights when present and ``ema``). Returns it in eval mode."""
+    from omegaconf import OmegaConf
+
+    from caveat.config import ModelConfig
+    from caveat.models.policy import DiffusionPolicy
+
+    ckpt = load_checkpoint(path, map_location="cpu")
+    try:
+        mcfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(ModelConfig), ckpt["config"]["model"]))
+    except Exception as e:
+        raise CheckpointError(f"{ckpt['path']}: its model config does not fit this caveat ({e})") from e
+    policy = DiffusionPolicy(mcfg)
+    key = "ema" if ema and ckpt.get("ema") is not None else "model"
+    state = ckpt[key]
+    check_shapes({k: list(v.shape) for k, v in policy.state_dict().items()}, state, f"{ckpt['path']} [{key}]")
+    policy.load_state_dict(state)
+    policy.eval().to(device)
+    policy.checkpoint = {"path": ckpt["path"], "step": ckpt["step"], "weights": key, "data": ckpt.get("data", {})}
+    return policy

@@ -1,0 +1,346 @@
+"""The training loop (paper Sec. II-D), step-based and deterministic.
+
+The batch of step s is a pure function of (seed, s): segments are drawn from a per-epoch
+permutation seeded by (seed, epoch), and the diffusion noise and timesteps by (seed, s, rank). A
+run killed and resumed from its last checkpoint therefore ends with the same weights as an
+uninterrupted run (CPU). Under ``torchrun`` every rank takes its share of each step's segments and
+DDP averages the gradients (gloo on CPU, nccl on GPU); rank 0 logs and checkpoints.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from omegaconf import OmegaConf
+from torch import nn
+from torch.optim.swa_utils import AveragedModel
+from torch.utils.data import DataLoader, Sampler
+
+from caveat.config import TrainRunConfig
+from caveat.data.dataset import SegmentDataset, collate, find_demo_files, list_episodes, split_episodes
+from caveat.models.policy import DiffusionPolicy, parameter_counts
+from caveat.train.checkpoint import CheckpointError, check_shapes, load_checkpoint, save_checkpoint, state_shapes
+from caveat.utils import progress, resolve_device, step_seed
+
+# config keys that may change between a run and its resumption
+RESUME_FREE = {"progress", "workers", "device", "log_every", "val_every", "ckpt_every", "keep_checkpoints"}
+
+
+class StepBatches(Sampler):
+    """Segment indices of steps ``start .. total - 1`` (this rank's share of each step)."""
+
+    def __init__(self, n: int, per_step: int, seed: int, start: int, total: int, rank: int = 0, world: int = 1):
+        self.n, self.per_step, self.seed, self.start, self.total = n, per_step, seed, start, total
+        self.rank, self.world = rank, world
+        self.steps_per_epoch = max(1, math.ceil(n / per_step))
+
+    def indices(self, step: int) -> list[int]:
+        epoch, i = divmod(step, self.steps_per_epoch)
+        perm = np.random.default_rng(step_seed(self.seed, epoch)).permutation(self.n)
+        ids = perm[i * self.per_step:(i + 1) * self.per_step]
+        if len(ids) < self.per_step:  # the epoch's last, short step: top up from the next permutation
+            ids = np.concatenate([ids, np.random.default_rng(step_seed(self.seed, epoch + 1)).permutation(self.n)[
+                :self.per_step - len(ids)]])
+        return ids[self.rank::self.world].tolist()
+
+    def __iter__(self):
+        for s in range(self.start, self.total):
+            yield self.indices(s)
+
+    def __len__(self) -> int:
+        return self.total - self.start
+
+
+class LossModule(nn.Module):
+    """Wraps ``policy.loss`` as ``forward`` so that DDP can synchronise its gradients."""
+
+    def __init__(self, policy: DiffusionPolicy) -> None:
+        super().__init__()
+        self.policy = policy
+
+    def forward(self, batch, generator):
+        return self.policy.loss(batch, generator=generator)
+
+
+def ema_decay(n: int, power: float, inv_gamma: float, max_value: float) -> float:
+    """diffusion_policy's EMA warm-up: decay = 1 - (1 + n / inv_gamma) ^ -power, clamped to [0, max]
+    (0.999 after about 10 k updates with power 3/4, 0.9999 after 215 k)."""
+    if n <= 0:
+        return 0.0
+    return float(min(max(1.0 - (1.0 + n / inv_gamma) ** -power, 0.0), max_value))
+
+
+def make_ema(policy: DiffusionPolicy, cfg) -> AveragedModel:
+    def avg(avg_p, p, n):
+        d = ema_decay(int(n), cfg.ema_power, cfg.ema_inv_gamma, cfg.ema_max)
+        return d * avg_p + (1.0 - d) * p
+
+    return AveragedModel(policy, avg_fn=avg, use_buffers=True)
+
+
+def cosine_with_warmup(optimizer, warmup: int, total: int) -> torch.optim.lr_scheduler.LambdaLR:
+    """Linear warm-up then half-cosine decay to zero, stepped every batch (diffusers' 'cosine')."""
+    def f(step: int) -> float:
+        if step < warmup:
+            return step / max(1, warmup)
+        return max(0.0, 0.5 * (1.0 + math.cos(math.pi * (step - warmup) / max(1, total - warmup))))
+
+    return torch.optim.lr_scheduler.LambdaLR(optimizer, f)
+
+
+def _dist() -> tuple[int, int]:
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world > 1 and not dist.is_initialized():
+        dist.init_process_group(backend="nccl" if torch.cuda.is_available() else "gloo")
+    return (dist.get_rank(), dist.get_world_size()) if world > 1 else (0, 1)
+
+
+def _to(batch: dict, device) -> dict:
+    return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
+
+
+def _plain(c: TrainRunConfig) -> dict:
+    return OmegaConf.to_container(OmegaConf.structured(c), resolve=True)
+
+
+def _new_run_dir(c: TrainRunConfig) -> Path:
+    root = Path(c.runs_dir)
+    base = f"{datetime.now():%Y%m%d-%H%M%S}_{c.model.name}_{c.train.name}"
+    d, i = root / base, 1
+    while d.exists():
+        d, i = root / f"{base}_{i}", i + 1
+    return d
+
+
+def latest_run(runs_dir: str | Path) -> Path | None:
+    p = Path(runs_dir) / "latest"
+    if p.is_file() and (Path(runs_dir) / p.read_text().strip()).is_dir():
+        return Path(runs_dir) / p.read_text().strip()
+    return None
+
+
+def _check_resume(c: TrainRunConfig, saved: dict, files: list[str], saved_files: list[str]) -> None:
+    now = _plain(c)
+    diffs = []
+    for section in ("model", "train"):
+        for k in sorted(set(now[section]) | set(saved[section])):
+            if k not in RESUME_FREE and now[section].get(k) != saved[section].get(k):
+                diffs.append(f"{section}.{k}: run {saved[section].get(k)!r}, now {now[section].get(k)!r}")
+    if files != saved_files:
+        diffs.append(f"data files: run {saved_files}, now {files}")
+    if diffs:
+        raise CheckpointError("cannot resume: the configuration differs from the run's: " + "; ".join(diffs))
+
+
+class Trainer:
+    def __init__(self, c: TrainRunConfig) -> None:
+        self.c = c
+        self.rank, self.world = _dist()
+        self.device = resolve_device(c.train.device)
+        t = c.train
+        self.files = find_demo_files(c.data)
+        eps = list_episodes(self.files)
+        train_eps, val_eps = split_episodes(eps, t.val_fraction, t.split_seed)
+        if not train_eps:
+            raise ValueError(f"no training episodes in {self.files}")
+        m = c.model
+        self.train_ds = SegmentDataset(train_eps, m.window, m.horizon, t.segment_windows)
+        self.val_ds = SegmentDataset(val_eps, m.window, m.horizon, t.segment_windows) if val_eps else None
+        if len(self.train_ds) == 0:
+            raise ValueError(f"no training window: every episode is shorter than the horizon {m.horizon}")
+        torch.manual_seed(t.seed)
+        self.policy = DiffusionPolicy(m).to(self.device)
+        self.per_step = max(1, t.batch // t.segment_windows)  # segments per step
+        windows_per_epoch = self.train_ds.num_windows
+        self.total = t.max_steps if t.max_steps is not None else math.ceil(
+            t.epochs * windows_per_epoch / (self.per_step * t.segment_windows))
+        if t.max_steps is not None:
+            self.total = min(self.total, math.ceil(t.epochs * windows_per_epoch / (self.per_step * t.segment_windows)))
+        self.opt = torch.optim.AdamW(self.policy.parameters(), lr=t.lr, betas=tuple(t.betas), eps=t.eps,
+                                     weight_decay=t.weight_decay)
+        self.sched = cosine_with_warmup(self.opt, t.warmup_steps, self.total)
+        self.ema = make_ema(self.policy, t) if t.ema else None
+        self.start = 0
+        self.run_dir = self._setup_run(train_eps, val_eps)
+        model = LossModule(self.policy)
+        self.model = nn.parallel.DistributedDataParallel(model) if self.world > 1 else model
+
+    # -- run directory, resume ---------------------------------------------------------------------
+    def _setup_run(self, train_eps, val_eps) -> Path:
+        c = self.c
+        if c.resume:
+            run = Path(c.run_dir) if c.run_dir else latest_run(c.runs_dir)
+            if run is None:
+                raise CheckpointError(f"resume=true but no run to resume in {c.runs_dir} (and no run_dir)")
+            ckpt = load_checkpoint(run, map_location=self.device)
+            _check_resume(c, ckpt["config"], self.files, ckpt["data"]["files"])
+            check_shapes(state_shapes(self.policy.state_dict()), ckpt["model"], ckpt["path"])
+            self.policy.load_state_dict(ckpt["model"])
+            self.opt.load_state_dict(ckpt["optimizer"])
+            self.sched.load_state_dict(ckpt["scheduler"])
+            if self.ema is not None:
+                self.ema.load_state_dict({**{f"module.{k}": v for k, v in ckpt["ema"].items()},
+                                          "n_averaged": ckpt["ema_n_averaged"]})
+            torch.set_rng_state(ckpt["rng"]["torch"])
+            self.start = int(ckpt["step"])
+            return run
+        self.policy.normalizer.fit(torch.from_numpy(self.train_ds.all_actions()))
+        if self.ema is not None:
+            self.ema = make_ema(self.policy, c.train)
+        run = Path(c.run_dir) if c.run_dir else _new_run_dir(c)
+        if self.rank == 0:
+            run.mkdir(parents=True, exist_ok=True)
+            (run / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(c)))
+            Path(c.runs_dir).mkdir(parents=True, exist_ok=True)
+            try:
+                rel = run.resolve().relative_to(Path(c.runs_dir).resolve())
+                (Path(c.runs_dir) / "latest").write_text(str(rel))
+            except ValueError:
+                pass
+        return run
+
+    # -- one step ----------------------------------------------------------------------------------
+    def train_step(self, batch: dict, step: int) -> float:
+        gen = torch.Generator(device="cpu").manual_seed(step_seed(self.c.train.seed, step, self.rank))
+        self.policy.train()
+        loss = self.model(_to(batch, self.device), gen)
+        if not torch.isfinite(loss):
+            raise FloatingPointError(f"loss is {loss.item()} at step {step}: training diverged (lower train.lr, "
+                                     "or check the demonstrations)")
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.opt.step()
+        self.sched.step()
+        if self.ema is not None:
+            self.ema.update_parameters(self.policy)
+        return float(loss.item())
+
+    # -- validation --------------------------------------------------------------------------------
+    @torch.no_grad()
+    def validate(self, step: int) -> dict:
+        ds = self.val_ds or self.train_ds
+        net = self.ema.module if self.ema is not None else self.policy
+        net.eval()
+        gen = torch.Generator().manual_seed(step_seed(self.c.train.seed, 10**9))
+        n_seg = max(1, min(len(ds), math.ceil(self.c.train.val_windows / ds.k)))
+        losses, errors, finals, plans = [], [], [], []
+        for i in range(0, n_seg, 8):
+            batch = _to(collate([ds[j] for j in range(i, min(n_seg, i + 8))]), self.device)
+            losses.append(float(net.loss(batch, generator=gen)))
+            if len(errors) * ds.k < 64:
+                h = net.condition(batch)[batch["window_valid"].reshape(-1)]
+                truth = batch["actions"].reshape(-1, self.c.model.horizon, 4)[batch["window_valid"].reshape(-1)]
+                pred = net.sample_from_state(h, sampler="ddim", steps=10, generator=gen)
+                d = (pred[..., :3] - truth[..., :3]).norm(dim=-1)
+                errors.append(float(d.mean()))
+                finals.append(float(d[:, -1].mean()))
+                plans.append((pred[:6].cpu().numpy(), truth[:6].cpu().numpy()))
+        return {"val/loss": float(np.mean(losses)), "val/sample_error_m": float(np.mean(errors)),
+                "val/final_waypoint_error_m": float(np.mean(finals)), "plans": plans[0]}
+
+    def _figure(self, plans):
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        pred, truth = plans
+        n = len(pred)
+        fig, axes = plt.subplots(1, n, figsize=(2.6 * n, 2.8))
+        for ax, p, t in zip(np.atleast_1d(axes), pred, truth, strict=False):
+            ax.plot(t[:, 0], t[:, 1], "o-", color="#444444", ms=3, label="expert")
+            ax.plot(p[:, 0], p[:, 1], "o-", color="#1f3fbf", ms=3, label="policy")
+            ax.set_aspect("equal", adjustable="datalim")
+            ax.tick_params(labelsize=6)
+        np.atleast_1d(axes)[0].legend(fontsize=6)
+        fig.suptitle("validation plans, odometry frame x-y [m]", fontsize=8)
+        fig.tight_layout()
+        return fig
+
+    # -- checkpoints -------------------------------------------------------------------------------
+    def save(self, step: int) -> Path:
+        ema_state = ({k[len("module."):]: v for k, v in self.ema.state_dict().items() if k.startswith("module.")}
+                     if self.ema is not None else None)
+        payload = {
+            "model": self.policy.state_dict(),
+            "ema": ema_state,
+            "ema_n_averaged": self.ema.n_averaged.clone() if self.ema is not None else None,
+            "optimizer": self.opt.state_dict(),
+            "scheduler": self.sched.state_dict(),
+            "config": _plain(self.c),
+            "shapes": {"state": state_shapes(self.policy.state_dict())},
+            "normalizer": {"low": self.policy.normalizer.low.tolist(), "high": self.policy.normalizer.high.tolist()},
+            "data": {"files": self.files, "train_windows": self.train_ds.num_windows},
+            "rng": {"torch": torch.get_rng_state()},
+            "total_steps": self.total,
+        }
+        return save_checkpoint(self.run_dir, step, payload, self.c.train.keep_checkpoints)
+
+    # -- loop --------------------------------------------------------------------------------------
+    def run(self) -> Path:
+        c, t = self.c, self.c.train
+        main = self.rank == 0
+        if main:
+            counts = parameter_counts(self.policy)
+            print(f"run directory: {self.run_dir}")
+            print(f"demo files ({len(self.files)}): " + ", ".join(self.files))
+            print(f"windows: {self.train_ds.num_windows} train, {self.val_ds.num_windows if self.val_ds else 0} val;"
+                  f" model {c.model.name}: {counts['total'] / 1e6:.2f} M parameters; device {self.device}; "
+                  f"steps {self.start} -> {self.total}" + (f"; {self.world} processes" if self.world > 1 else ""))
+        sampler = StepBatches(len(self.train_ds), self.per_step, t.seed, self.start, self.total, self.rank, self.world)
+        loader = DataLoader(self.train_ds, batch_sampler=sampler, num_workers=t.workers, collate_fn=collate,
+                            persistent_workers=False)
+        writer = None
+        if main:
+            from torch.utils.tensorboard import SummaryWriter
+
+            writer = SummaryWriter(str(self.run_dir / "tb"), purge_step=self.start)
+        metrics = self.run_dir / "metrics.jsonl"
+        bar = progress(total=self.total, initial=self.start, desc="train", unit="step", enabled=c.progress and main)
+        step, t0, loss = self.start, time.perf_counter(), float("nan")
+        for step, batch in enumerate(loader, start=self.start):
+            loss = self.train_step(batch, step)
+            done = step + 1
+            bar.update()
+            if main and (done % t.log_every == 0 or done == self.total):
+                dt = (time.perf_counter() - t0) / max(1, done - self.start)
+                row = {"step": done, "train/loss": loss, "train/lr": self.sched.get_last_lr()[0],
+                       "train/ema_decay": ema_decay(int(self.ema.n_averaged) - 1, t.ema_power, t.ema_inv_gamma,
+                                                    t.ema_max) if self.ema is not None else 0.0,
+                       "time/step_ms": 1e3 * dt}
+                self._log(writer, metrics, row)
+                bar.set_postfix(loss=f"{loss:.4f}")
+            if main and (done % t.val_every == 0 or done == self.total):
+                v = self.validate(done)
+                writer.add_figure("val/plans", self._figure(v.pop("plans")), done)
+                self._log(writer, metrics, {"step": done, **v})
+            if main and (done % t.ckpt_every == 0 or done == self.total):
+                self.save(done)
+        bar.close()
+        if main:
+            writer.close()
+            print(f"finished at step {self.total}: train/loss {loss:.4f}; run directory: {self.run_dir}")
+        if self.world > 1:
+            dist.barrier()
+        return self.run_dir
+
+    @staticmethod
+    def _log(writer, metrics: Path, row: dict) -> None:
+        for k, v in row.items():
+            if k != "step":
+                writer.add_scalar(k, v, row["step"])
+        with open(metrics, "a") as f:
+            f.write(json.dumps(row) + "\n")
+
+
+def train(c: TrainRunConfig) -> Path:
+    """Train a policy as configured; returns the run directory."""
+    return Trainer(c).run()

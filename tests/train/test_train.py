@@ -1,0 +1,134 @@
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from caveat.data.dataset import SegmentDataset, collate, list_episodes
+from caveat.data.format import DemoFormatError
+from caveat.train.checkpoint import CheckpointError, load_checkpoint, load_policy
+from caveat.train.trainer import Trainer, ema_decay, train
+from tests.train.fixtures import tiny_run, write_synthetic
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    return write_synthetic(tmp_path_factory.mktemp("demo") / "synthetic.h5")
+
+
+def test_quick_run_logs_checkpoints_and_reloads(demo, tmp_path):
+    run = train(tiny_run([str(demo)], str(tmp_path / "runs")))
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    keys = set().union(*rows)
+    assert {"train/loss", "train/lr", "train/ema_decay", "val/loss", "val/sample_error_m"} <= keys
+    assert (run / "config.yaml").is_file() and list((run / "tb").glob("events.*"))
+    assert (run / "checkpoints" / "last").read_text() == "step_00000006.pt"
+    ckpt = load_checkpoint(run)
+    assert ckpt["step"] == 6 and set(ckpt) >= {"model", "ema", "optimizer", "scheduler", "config", "shapes",
+                                              "normalizer", "rng"}
+    policy = load_policy(run)  # rebuilt from the checkpoint alone
+    assert policy.checkpoint["weights"] == "ema"
+    torch.testing.assert_close(policy.normalizer.low, torch.tensor(ckpt["normalizer"]["low"]))
+    ds = SegmentDataset(list_episodes([str(demo)]), k=2)
+    batch = collate([ds[0]])
+    h = policy.condition(batch)
+    a = policy.sample_from_state(h, init=torch.zeros(h.shape[0], 8, 4))
+    b = load_policy(ckpt["path"]).sample_from_state(h, init=torch.zeros(h.shape[0], 8, 4))
+    torch.testing.assert_close(a, b)
+    assert (tmp_path / "runs" / "latest").read_text() == run.name
+
+
+def test_overfits_a_tiny_dataset(tmp_path):
+    demo = write_synthetic(tmp_path / "one.h5", lengths=(12,))
+    c = tiny_run([str(demo)], str(tmp_path / "runs"), max_steps=600, lr=2e-3, warmup_steps=20, batch=8,
+                 segment_windows=5, val_every=600, ckpt_every=600, log_every=50, val_fraction=0.0, ema=False)
+    trainer = Trainer(c)
+    ds = trainer.train_ds
+    batch = collate([ds[i] for i in range(len(ds))])
+    gen = torch.Generator().manual_seed(0)
+    before = float(trainer.policy.loss(batch, generator=gen))
+    trainer.run()
+    losses = [float(trainer.policy.loss(batch, generator=torch.Generator().manual_seed(s))) for s in range(5)]
+    assert np.mean(losses) < before / 10
+    policy = trainer.policy.eval()
+    h = policy.condition(batch)[batch["window_valid"].reshape(-1)]
+    truth = batch["actions"].reshape(-1, 8, 4)[batch["window_valid"].reshape(-1)]
+    pred = policy.sample_from_state(h, steps=10, generator=torch.Generator().manual_seed(0))
+    err = (policy.normalizer.normalize(pred) - policy.normalizer.normalize(truth)).abs()
+    assert err.mean() < 0.1
+
+
+def test_resume_after_a_crash_ends_with_the_uninterrupted_weights(demo, tmp_path, monkeypatch):
+    straight = train(tiny_run([str(demo)], str(tmp_path / "a")))
+    c = tiny_run([str(demo)], str(tmp_path / "b"))
+    real = Trainer.train_step
+
+    def crash(self, batch, step):
+        if step == 4:
+            raise KeyboardInterrupt("killed")
+        return real(self, batch, step)
+
+    monkeypatch.setattr(Trainer, "train_step", crash)
+    with pytest.raises(KeyboardInterrupt):
+        train(c)
+    monkeypatch.setattr(Trainer, "train_step", real)
+    assert load_checkpoint(tmp_path / "b" / os.listdir(tmp_path / "b")[0])["step"] == 3
+    c.resume = True
+    resumed = train(c)
+    a, b = load_checkpoint(straight), load_checkpoint(resumed)
+    for key in ("model", "ema"):
+        for name, v in a[key].items():
+            torch.testing.assert_close(b[key][name], v, atol=0, rtol=0)
+
+
+def test_clear_errors(demo, tmp_path, monkeypatch):
+    with pytest.raises(FileNotFoundError, match="no demo files"):
+        train(tiny_run([str(tmp_path / "empty")], str(tmp_path / "r")) if (tmp_path / "empty").mkdir() is None
+              else None)
+    junk = tmp_path / "junk.h5"
+    junk.write_bytes(b"junk")
+    with pytest.raises(DemoFormatError):
+        train(tiny_run([str(junk)], str(tmp_path / "r")))
+    run = train(tiny_run([str(demo)], str(tmp_path / "r2")))
+    other = tiny_run([str(demo)], str(tmp_path / "r2"), lr=1e-3)
+    other.resume = True
+    with pytest.raises(CheckpointError, match="train.lr"):
+        train(other)
+    ckpt = load_checkpoint(run)
+    ckpt["ema"]["unet.final.1.weight"] = torch.zeros(3, 3)
+    bad = tmp_path / "bad.pt"
+    torch.save({k: v for k, v in ckpt.items() if k != "path"}, bad)
+    with pytest.raises(CheckpointError, match="does not match"):
+        load_policy(bad)
+    from caveat.models.policy import DiffusionPolicy
+
+    monkeypatch.setattr(DiffusionPolicy, "loss", lambda self, batch, generator=None: torch.tensor(float("nan"),
+                                                                                                 requires_grad=True))
+    with pytest.raises(FloatingPointError, match="at step 0"):
+        train(tiny_run([str(demo)], str(tmp_path / "r3")))
+
+
+def test_ema_decay_schedule():
+    assert ema_decay(0, 0.75, 1.0, 0.9999) == 0.0
+    assert 0.998 < ema_decay(10_000, 0.75, 1.0, 0.9999) < 0.9991
+    assert ema_decay(10**9, 0.75, 1.0, 0.9999) == 0.9999
+
+
+def test_two_process_ddp_step(demo, tmp_path):
+    code = (
+        "import sys; sys.path.insert(0, %r)\n"
+        "from tests.train.fixtures import tiny_run\n"
+        "from caveat.train.trainer import train\n"
+        "train(tiny_run([%r], %r, max_steps=4, ckpt_every=4, val_every=4))\n"
+    ) % (os.getcwd(), str(demo), str(tmp_path / "ddp"))
+    script = tmp_path / "ddp_train.py"
+    script.write_text(code)
+    out = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_port=29531",
+                          str(script)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "2 processes" in out.stdout
+    ckpt = load_checkpoint(tmp_path / "ddp" / os.listdir(tmp_path / "ddp")[0])
+    assert ckpt["step"] == 4 and all(torch.isfinite(v).all() for v in ckpt["model"].values())
