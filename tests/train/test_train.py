@@ -10,7 +10,7 @@ import torch
 from caveat.data.dataset import SegmentDataset, collate, list_episodes
 from caveat.data.format import DemoFormatError
 from caveat.train.checkpoint import CheckpointError, load_checkpoint, load_policy
-from caveat.train.trainer import Trainer, ema_decay, train
+from caveat.train.trainer import Trainer, ema_decay, latest_run, train
 from tests.train.fixtures import tiny_run, write_synthetic
 
 
@@ -42,23 +42,31 @@ def test_quick_run_logs_checkpoints_and_reloads(demo, tmp_path):
 
 
 def test_overfits_a_tiny_dataset(tmp_path):
+    """Loss drops >= 10x and DDIM-10 samples (EMA weights) reproduce the training plans within 0.1 in
+    normalized units, averaged over windows and four sampling seeds."""
     demo = write_synthetic(tmp_path / "one.h5", lengths=(12,))
-    c = tiny_run([str(demo)], str(tmp_path / "runs"), max_steps=600, lr=2e-3, warmup_steps=20, batch=8,
-                 segment_windows=5, val_every=600, ckpt_every=600, log_every=50, val_fraction=0.0, ema=False)
+    c = tiny_run([str(demo)], str(tmp_path / "runs"), max_steps=2000, lr=1e-3, warmup_steps=20, batch=20,
+                 segment_windows=5, val_every=10**6, ckpt_every=10**6, log_every=10**6, val_fraction=0.0,
+                 epochs=1e6)
+    c.model.unet_dims, c.model.z_dim, c.model.h_dim = [64, 128], 64, 64
     trainer = Trainer(c)
     ds = trainer.train_ds
     batch = collate([ds[i] for i in range(len(ds))])
-    gen = torch.Generator().manual_seed(0)
-    before = float(trainer.policy.loss(batch, generator=gen))
+
+    def mean_loss(policy):
+        with torch.no_grad():
+            return np.mean([float(policy.loss(batch, generator=torch.Generator().manual_seed(s))) for s in range(5)])
+
+    before = mean_loss(trainer.policy)
     trainer.run()
-    losses = [float(trainer.policy.loss(batch, generator=torch.Generator().manual_seed(s))) for s in range(5)]
-    assert np.mean(losses) < before / 10
-    policy = trainer.policy.eval()
-    h = policy.condition(batch)[batch["window_valid"].reshape(-1)]
-    truth = batch["actions"].reshape(-1, 8, 4)[batch["window_valid"].reshape(-1)]
-    pred = policy.sample_from_state(h, steps=10, generator=torch.Generator().manual_seed(0))
-    err = (policy.normalizer.normalize(pred) - policy.normalizer.normalize(truth)).abs()
-    assert err.mean() < 0.1
+    policy = trainer.ema.module.eval()
+    assert mean_loss(policy) < before / 10
+    valid = batch["window_valid"].reshape(-1)
+    h = policy.condition(batch)[valid]
+    truth = policy.normalizer.normalize(batch["actions"].reshape(-1, 8, 4)[valid])
+    errors = [float((policy.normalizer.normalize(policy.sample_from_state(
+        h, steps=10, generator=torch.Generator().manual_seed(s))) - truth).abs().mean()) for s in range(4)]
+    assert np.mean(errors) < 0.1, errors
 
 
 def test_resume_after_a_crash_ends_with_the_uninterrupted_weights(demo, tmp_path, monkeypatch):
@@ -75,7 +83,7 @@ def test_resume_after_a_crash_ends_with_the_uninterrupted_weights(demo, tmp_path
     with pytest.raises(KeyboardInterrupt):
         train(c)
     monkeypatch.setattr(Trainer, "train_step", real)
-    assert load_checkpoint(tmp_path / "b" / os.listdir(tmp_path / "b")[0])["step"] == 3
+    assert load_checkpoint(latest_run(tmp_path / "b"))["step"] == 3
     c.resume = True
     resumed = train(c)
     a, b = load_checkpoint(straight), load_checkpoint(resumed)
@@ -118,17 +126,15 @@ def test_ema_decay_schedule():
 
 
 def test_two_process_ddp_step(demo, tmp_path):
-    code = (
-        "import sys; sys.path.insert(0, %r)\n"
-        "from tests.train.fixtures import tiny_run\n"
-        "from caveat.train.trainer import train\n"
-        "train(tiny_run([%r], %r, max_steps=4, ckpt_every=4, val_every=4))\n"
-    ) % (os.getcwd(), str(demo), str(tmp_path / "ddp"))
     script = tmp_path / "ddp_train.py"
-    script.write_text(code)
+    script.write_text("from tests.train.fixtures import tiny_run\n"
+                      "from caveat.train.trainer import train\n"
+                      f"train(tiny_run([{str(demo)!r}], {str(tmp_path / 'ddp')!r}, max_steps=4, ckpt_every=4, "
+                      "val_every=4))\n")
+    env = {**os.environ, "PYTHONPATH": os.getcwd()}  # the script imports the test fixtures
     out = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_port=29531",
-                          str(script)], capture_output=True, text=True, timeout=300)
+                          str(script)], capture_output=True, text=True, timeout=300, env=env)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "2 processes" in out.stdout
-    ckpt = load_checkpoint(tmp_path / "ddp" / os.listdir(tmp_path / "ddp")[0])
+    ckpt = load_checkpoint(latest_run(tmp_path / "ddp"))
     assert ckpt["step"] == 4 and all(torch.isfinite(v).all() for v in ckpt["model"].values())
