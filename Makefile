@@ -2,10 +2,15 @@
 # runner is part of the tests).
 PYTHON ?= python
 PIP ?= $(PYTHON) -m pip
+# An already-installed torch is kept. Otherwise this pin takes the CPU build these machines carry on
+# disk (an unpinned torch would pull a multi-GB CUDA build); override it elsewhere, e.g.
+# make TORCH_SPEC="torch --index-url https://download.pytorch.org/whl/cu124" demo
+TORCH_SPEC ?= torch==2.13.0
 
 .PHONY: install demo test test-fast lint bench clean
 
 install:
+	@$(PYTHON) -c "import torch" 2>/dev/null || $(PIP) install --quiet $(TORCH_SPEC)
 	$(PIP) install --quiet -e ".[dev,ray]"
 
 demo: install

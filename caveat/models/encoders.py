@@ -51,8 +51,7 @@ class ImageEncoder(nn.Module):
 
     def __init__(self, channels: list[int], out_dim: int, pool: int = 8) -> None:
         super().__init__()
-        self.stem = nn.Sequential(nn.Conv2d(1, channels[0], 3, padding=1), nn.ELU())
-        stages, c = [], channels[0]
+        stages, c = [], 1  # no stem at full resolution: each stage pools first, as in the paper
         for ch in channels:
             stages += [nn.MaxPool2d(2), ResidualBlock(c, ch)]
             c = ch
@@ -61,7 +60,7 @@ class ImageEncoder(nn.Module):
         self.proj = nn.Sequential(nn.Flatten(), nn.Linear(c * pool * pool, out_dim), nn.ELU())
 
     def forward(self, image: torch.Tensor) -> torch.Tensor:  # (B, 1, H, W) -> (B, out_dim)
-        return self.proj(self.pool(self.stages(self.stem(image))))
+        return self.proj(self.pool(self.stages(image)))
 
 
 class ObservationEncoder(nn.Module):
