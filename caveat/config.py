@@ -329,6 +329,97 @@ class TrainRunConfig:
     progress: bool = True
 
 
+@dataclass
+class RollingConfig:
+    """Rolling initialisation (paper Eq. 2, DESIGN interpretation 3)."""
+
+    enabled: bool = True  # false: every plan starts from fresh Gaussian noise
+    n_fixed: int = 3  # N_fixed: shifted waypoints kept as they are
+    amplitudes: list[float] = field(default_factory=lambda: [0.1, 0.325, 0.55, 0.775])  # alpha_j on the next ones
+
+    def __post_init__(self) -> None:
+        _check(self.n_fixed >= 0 and all(a >= 0 for a in self.amplitudes),
+               "rolling needs n_fixed >= 0 and amplitudes >= 0")
+
+
+@dataclass
+class GuidanceConfig:
+    """Local SDF guidance (paper Eq. 3, DESIGN interpretation 4)."""
+
+    enabled: bool = True
+    d_min: float = 0.5  # m: waypoints closer than this to the scan's obstacles are pushed away
+    last_steps: int = 4  # applied during the final denoising steps
+    factor: float = 0.5  # the correction is applied with this factor
+    cell: float = 0.05  # m, SDF grid
+    extent: float = 6.0  # m, half-size of the local SDF grid around the UAV
+    band: float = 0.5  # m: scan points within +-band of the flight altitude form the obstacles
+    segment_step: float = 0.025  # m, sampling of the current-position -> waypoint segments
+    robot_radius: float = 0.2  # m: a segment is blocked after 2 * this through SDF <= this
+
+    def __post_init__(self) -> None:
+        _check(self.d_min > 0 and self.cell > 0 and self.extent > 0, "guidance.d_min, cell, extent must be positive")
+        _check(self.last_steps >= 0 and 0 < self.factor <= 1, "guidance.last_steps >= 0 and 0 < factor <= 1")
+
+
+@dataclass
+class PlannerConfig:
+    """Receding-horizon planner (``caveat.inference``)."""
+
+    sampler: str = "ddim"  # ddim | ddpm
+    steps: int = 10  # DDIM steps (DDPM always uses all training steps)
+    rolling: RollingConfig = field(default_factory=RollingConfig)
+    guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    seed: int = 0
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        _check(self.sampler in ("ddim", "ddpm"), f"planner sampler must be ddim or ddpm, got {self.sampler!r}")
+        _check(self.steps >= 1, "planner steps must be >= 1")
+
+
+@dataclass
+class AblationConfig:
+    """Variants evaluated on the same trials: name -> dotted overrides of the eval config."""
+
+    name: str = ""
+    variants: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+
+@dataclass
+class EvalConfig(SimConfig):
+    """``python -m caveat.eval``: trials of one or more planners, coverage against distance."""
+
+    planner: str = "caveat"  # caveat | expert | nearest_frontier | random_walk
+    trials: int = 5
+    seed: int = 0  # trial i uses episode_seed(seed, i): scene (unless env.scene_seed) and start
+    checkpoint: str | None = None  # default: the last checkpoint of the latest run in runs_dir
+    runs_dir: str = "runs"
+    out_dir: str | None = None  # default: runs_dir/eval/<time>_<env>_<ablation or planner>
+    inference: PlannerConfig = field(default_factory=PlannerConfig)
+    expert: ExpertConfig = field(default_factory=ExpertConfig)
+    ablation: AblationConfig = field(default_factory=AblationConfig)
+    max_steps: int = 400  # a trial ends at this many decision steps ...
+    max_distance: float = 150.0  # ... or this distance (m) ...
+    stall_steps: int = 30  # ... or when coverage grew less than stall_gain (points) and the UAV moved less
+    stall_gain: float = 0.5  # than stall_move (m) over the last stall_steps steps (a local minimum) ...
+    stall_move: float = 1.0
+    min_steps: int = 5  # ... or when the parallel frontier map has no frontier with a viewpoint left (after this)
+    grid_step: float = 1.0  # m, the common distance grid of the curves
+    auc_cap: float | None = None  # m, AUC up to here (default max_distance)
+    runner: str = "local"  # local (process pool) | ray
+    workers: int = 2
+    trial_plots: int = 3  # top-down pictures of the first trials of each variant
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        _check(self.planner in ("caveat", "expert", "nearest_frontier", "random_walk"),
+               f"planner must be caveat, expert, nearest_frontier or random_walk, got {self.planner!r}")
+        _check(self.trials > 0 and self.max_steps > 0 and self.max_distance > 0, "eval needs positive trials and caps")
+        _check(self.runner in ("local", "ray") and self.workers >= 1, "eval runner must be local or ray, workers >= 1")
+        if self.env.max_steps < self.max_steps:
+            self.env.max_steps = self.max_steps
+
+
 DEFAULT_DEMO_DIR = "data/demos"  # where collection writes and training looks, relative to the working directory
 
 
@@ -389,6 +480,8 @@ def register_configs() -> None:
     cs.store(name="collect_schema", node=CollectConfig)
     cs.store(name="demo_schema", node=DemoConfig)
     cs.store(name="train_schema", node=TrainRunConfig)
+    cs.store(name="eval_schema", node=EvalConfig)
+    cs.store(group="ablation", name="ablation_schema", node=AblationConfig)
     cs.store(group="model", name="model_schema", node=ModelConfig)
     cs.store(group="train", name="train_schema", node=TrainConfig)
     cs.store(group="expert", name="expert_schema", node=ExpertConfig)

@@ -1,0 +1,136 @@
+"""Planners behind one interface for evaluation: CAVEAT, the FUEL-style expert, the nearest-frontier
+baseline and a random walk.
+
+``reset(env, info, seed)`` at the start of a trial; ``act(env, obs, info) -> (action, replaced)``
+returns the odometry-frame waypoint to execute and whether the invalid-motion fallback replaced the
+planner's own choice. The fallback and the random walk's collision test use the simulator's exact
+geometry through the flight layer (the evaluation controller's knowledge, never the planner's).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from caveat.config import EvalConfig
+from caveat.inference.fallback import fallback_waypoint
+from caveat.sim.env import CaveatEnv
+
+PLANNERS: dict[str, type] = {}
+
+
+def register(name: str):
+    def deco(cls):
+        PLANNERS[name] = cls
+        cls.name = name
+        return cls
+
+    return deco
+
+
+def would_collide(env: CaveatEnv, waypoint_odom: np.ndarray) -> bool:
+    """Would executing this waypoint for one decision period touch the scene (exact, no side effects)?"""
+    target, yaw = env.odom.to_world(waypoint_odom[:3], waypoint_odom[3])
+    return env.world.flight.step(env.world.state, target, yaw).collided
+
+
+def _current_odom(env: CaveatEnv) -> np.ndarray:
+    s = env.world.state
+    p, yaw = env.odom.to_odom(s.pos, s.yaw)
+    return np.array([*p, yaw])
+
+
+@register("caveat")
+class CaveatPlanner:
+    """The learned policy through :class:`RecedingHorizonPlanner`, with the protocol's fallback."""
+
+    def __init__(self, cfg: EvalConfig, policy) -> None:
+        from caveat.inference.planner import RecedingHorizonPlanner
+
+        self.cfg = cfg
+        self.planner = RecedingHorizonPlanner(policy, cfg.inference, tuple(cfg.sensors.os2.mount))
+
+    def reset(self, env: CaveatEnv, info: dict, seed: int) -> None:
+        self.planner.reset(seed)
+
+    def act(self, env: CaveatEnv, obs: dict, info: dict) -> tuple[np.ndarray, bool]:
+        plan = self.planner.act(obs)
+        step = self.cfg.flight.v_max * self.cfg.flight.decision_dt
+        return fallback_waypoint(_current_odom(env), plan, lambda w: would_collide(env, w), step)
+
+    @property
+    def latency_ms(self) -> list[float]:
+        return self.planner.latency_ms
+
+
+class _MapPlanner:
+    expert_kind = "fuel"
+
+    def __init__(self, cfg: EvalConfig, policy=None) -> None:
+        from omegaconf import OmegaConf
+
+        from caveat.expert.planner import make_expert
+
+        ec = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(cfg.expert), {"kind": self.expert_kind,
+                                                                                     "max_steps": cfg.max_steps}))
+        self.expert = make_expert(ec, cfg.flight, cfg.sensors.forward)
+        self.latency_ms: list[float] = []
+
+    def reset(self, env: CaveatEnv, info: dict, seed: int) -> None:
+        lo, hi = env.scene.bounds
+        self.expert.reset(lo, hi, env.scene.floor_z, info["pose_world"], env.start_clearance)
+        self.latency_ms = []
+
+    def act(self, env: CaveatEnv, obs: dict, info: dict) -> tuple[np.ndarray, bool]:
+        import time
+
+        t0 = time.perf_counter()
+        wp = self.expert.act(info["forward_scan"], info["pose_world"])
+        self.latency_ms.append(1e3 * (time.perf_counter() - t0))
+        p, yaw = env.odom.to_odom(wp[:3], wp[3])
+        return np.array([*p, yaw]), False
+
+    @property
+    def done(self) -> bool:
+        return self.expert.done
+
+
+@register("expert")
+class ExpertPlanner(_MapPlanner):
+    expert_kind = "fuel"
+
+
+@register("nearest_frontier")
+class NearestFrontierPlanner(_MapPlanner):
+    expert_kind = "nearest_frontier"
+
+
+@register("random_walk")
+class RandomWalkPlanner:
+    """Flies straight at 0.5 m per step in a random direction, at the start's altitude, and draws a new
+    direction (seeded) whenever the next step would collide, or after a random 3-10 steps."""
+
+    def __init__(self, cfg: EvalConfig, policy=None) -> None:
+        self.cfg = cfg
+        self.latency_ms: list[float] = []
+
+    def reset(self, env: CaveatEnv, info: dict, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.heading = float(self.rng.uniform(-math.pi, math.pi))
+        self.left = int(self.rng.integers(3, 11))
+
+    def act(self, env: CaveatEnv, obs: dict, info: dict) -> tuple[np.ndarray, bool]:
+        cur = _current_odom(env)
+        step = self.cfg.flight.v_max * self.cfg.flight.decision_dt
+        z = float(obs["pose"][2])
+        for attempt in range(32):
+            if self.left <= 0 or attempt > 0:
+                self.heading = float(self.rng.uniform(-math.pi, math.pi))
+                self.left = int(self.rng.integers(3, 11))
+            wp = np.array([cur[0] + step * math.cos(self.heading), cur[1] + step * math.sin(self.heading), z,
+                           self.heading])
+            if not would_collide(env, wp):
+                self.left -= 1
+                return wp, attempt > 0
+        return np.array([cur[0], cur[1], z, cur[3]]), True

@@ -1,0 +1,39 @@
+"""The evaluation protocol's invalid-motion fallback (paper Sec. III-A).
+
+If executing a plan's first waypoint would collide, the evaluation controller does not execute it:
+it picks, among neighbouring motions (``directions`` headings at the commanded step length, then at
+half of it), the collision-free one whose direction agrees best with the plan's predicted future
+motion. ``collides(waypoint) -> bool`` is supplied by the caller (the simulator knows the truth).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+
+def fallback_waypoint(current: np.ndarray, plan: np.ndarray, collides: Callable[[np.ndarray], bool],
+                      step: float, directions: int = 16, lookahead: int = 3) -> tuple[np.ndarray, bool]:
+    """``(waypoint, replaced)``: the plan's first waypoint if it is safe, else the best safe neighbour
+    (or hovering in place, the last resort). ``current`` is [x, y, z, yaw]; plan (H, 4)."""
+    wp = np.asarray(plan[0], float)
+    if not collides(wp):
+        return wp, False
+    cur = np.asarray(current, float)
+    future = plan[min(lookahead, len(plan) - 1), :2] - cur[:2]
+    if np.linalg.norm(future) < 1e-6:
+        future = wp[:2] - cur[:2]
+    if np.linalg.norm(future) < 1e-6:
+        future = np.array([np.cos(cur[3]), np.sin(cur[3])])
+    future = future / np.linalg.norm(future)
+    dist = float(np.clip(np.linalg.norm(wp[:2] - cur[:2]), 0.5 * step, step))
+    angles = 2 * np.pi * np.arange(directions) / directions
+    dirs = np.stack([np.cos(angles), np.sin(angles)], 1)
+    order = np.argsort(-(dirs @ future), kind="stable")
+    for d in (dist, 0.5 * dist):
+        for k in order:
+            cand = np.array([cur[0] + d * dirs[k, 0], cur[1] + d * dirs[k, 1], wp[2], wp[3]])
+            if not collides(cand):
+                return cand, True
+    return np.array([cur[0], cur[1], cur[2], wp[3]]), True

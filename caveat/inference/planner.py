@@ -1,0 +1,97 @@
+"""Receding-horizon planner (paper Sec. II-B): history, recurrent state, rolling init, SDF guidance.
+
+Per decision step: the new observation is encoded once and appended to a cache of the last 33
+features (left-padded with zeros at the episode start, as in training); the GRU runs over the cached
+window from a zero state; an 8-waypoint plan is sampled (DDIM-10 or DDPM-100), starting from the
+rolled previous plan (Eq. 2) and corrected by the local SDF during the final denoising steps
+(Eq. 3). Only the first waypoint is meant to be executed; the next call replans.
+
+API (DESIGN): ``reset()``, ``act(observation) -> plan (H, 4)`` in the odometry frame.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+
+from caveat.config import PlannerConfig, RollingConfig
+from caveat.inference.sdf import guide, local_sdf
+from caveat.models.policy import DiffusionPolicy
+
+
+def rolling_init(prev: torch.Tensor, cfg: RollingConfig, generator: torch.Generator) -> torch.Tensor:
+    """Eq. 2 on normalized plans (B, H, 4): shift the previous plan by the executed waypoint, keep the
+    first ``n_fixed``, add noise of the given amplitudes to the next ones, fresh noise for the rest."""
+    b, h, a = prev.shape
+    shifted = torch.cat([prev[:, 1:], torch.zeros(b, 1, a, dtype=prev.dtype)], dim=1)
+    noise = torch.randn(shifted.shape, generator=generator, dtype=prev.dtype)
+    amp = torch.ones(h, dtype=prev.dtype)
+    amp[: cfg.n_fixed] = 0.0
+    k = min(len(cfg.amplitudes), max(h - cfg.n_fixed, 0))
+    amp[cfg.n_fixed:cfg.n_fixed + k] = torch.tensor(cfg.amplitudes[:k], dtype=prev.dtype)
+    fresh = torch.zeros(h, dtype=torch.bool)
+    fresh[cfg.n_fixed + k:] = True  # the final waypoint(s): independently sampled Gaussian noise
+    out = shifted + amp[None, :, None] * noise
+    out[:, fresh] = noise[:, fresh]
+    return out
+
+
+class RecedingHorizonPlanner:
+    """Plans with a trained :class:`DiffusionPolicy` from raw observations (``points`` (N, 3), sensor
+    frame; ``image`` (H, W) uint8; ``pose`` (7,), odometry frame). ``mount`` is the OS-2's position on
+    the body (m), to place its points for the SDF."""
+
+    def __init__(self, policy: DiffusionPolicy, cfg: PlannerConfig | None = None,
+                 mount: tuple[float, float, float] = (0.0, 0.0, 0.12)) -> None:
+        self.cfg = cfg or PlannerConfig()
+        self.device = torch.device(self.cfg.device)
+        self.policy = policy.to(self.device).optimize_for_inference()
+        self.mount = np.asarray(mount, float)
+        self.reset()
+
+    def reset(self, seed: int | None = None) -> None:
+        m = self.policy.cfg
+        self.cache = torch.zeros(1, m.window, m.z_dim, device=self.device)
+        self.prev: torch.Tensor | None = None  # previous plan, normalized
+        self.generator = torch.Generator().manual_seed(self.cfg.seed if seed is None else int(seed))
+        self.latency_ms: list[float] = []
+        self.steps = 0
+
+    @torch.inference_mode()
+    def act(self, obs: dict) -> np.ndarray:
+        t0 = time.perf_counter()
+        pol, c = self.policy, self.cfg
+        pts = torch.as_tensor(obs["points"], dtype=torch.float32, device=self.device)[None]
+        img = torch.as_tensor(obs["image"], device=self.device)[None]
+        pose = torch.as_tensor(obs["pose"], dtype=torch.float32, device=self.device)[None]
+        z = pol.encode(pts, img, pose)
+        self.cache = torch.cat([self.cache[:, 1:], z[:, None]], dim=1)
+        h = pol.state(self.cache)
+        init = None
+        if c.rolling.enabled and self.prev is not None:
+            init = rolling_init(self.prev, c.rolling, self.generator)
+        callback = self._guidance(obs) if c.guidance.enabled else None
+        plan = pol.sample_from_state(h, init=init, guidance=callback, sampler=c.sampler, steps=c.steps,
+                                     generator=self.generator)
+        self.prev = pol.normalizer.normalize(plan)
+        self.steps += 1
+        self.latency_ms.append(1e3 * (time.perf_counter() - t0))
+        return plan[0].cpu().numpy()
+
+    def _guidance(self, obs: dict):
+        g = self.cfg.guidance
+        pose = np.asarray(obs["pose"], float)
+        sdf = local_sdf(np.asarray(obs["points"], float), pose, self.mount, g)
+        norm = self.policy.normalizer
+        scale, low = norm.scale.cpu().numpy().astype(float), norm.low.cpu().numpy().astype(float)
+        self.sdf = sdf
+
+        def callback(x: torch.Tensor, i: int, n: int) -> torch.Tensor:
+            if i < n - g.last_steps:
+                return x
+            out = guide(x.cpu().numpy(), sdf, pose[:2], scale, low, g)
+            return torch.as_tensor(out, dtype=x.dtype, device=x.device)
+
+        return callback

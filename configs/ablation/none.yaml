@@ -1,0 +1,3 @@
+# No ablation: one variant, the planner given by planner=...
+defaults:
+  - ablation_schema
