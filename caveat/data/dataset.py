@@ -68,6 +68,22 @@ def list_episodes(files: list[str]) -> list[EpisodeRef]:
     return eps
 
 
+def observation_shapes(eps: list[EpisodeRef]) -> dict[str, list[int]]:
+    """The per-step observation shapes of a set of episodes (``points``: [N, 3], ``image``: [H, W]);
+    all episodes must agree, since the policy is trained for (and deployed with) one sensor setup."""
+    seen: dict[tuple, str] = {}
+    for f in dict.fromkeys(ep.file for ep in eps):
+        with h5py.File(f, "r") as h:
+            for ep in (e for e in eps if e.file == f):
+                g = h["data"][ep.name]["obs"]
+                seen.setdefault((tuple(g["points"].shape[1:]), tuple(g["image"].shape[1:])), f"{f}:{ep.name}")
+    if len(seen) > 1:
+        detail = "; ".join(f"{where}: points {p}, image {i}" for (p, i), where in seen.items())
+        raise DemoFormatError(f"demo episodes disagree on observation shapes ({detail})")
+    (points, image), = seen
+    return {"points_shape": list(points), "image_shape": list(image)}
+
+
 def split_episodes(eps: list[EpisodeRef], val_fraction: float, seed: int) -> tuple[list[EpisodeRef], list[EpisodeRef]]:
     """Trajectory-level split with a fixed seed (the paper: 2 % validation, seed 42)."""
     order = np.random.default_rng(seed).permutation(len(eps))

@@ -30,9 +30,14 @@ def register(name: str):
 
 
 def would_collide(env: CaveatEnv, waypoint_odom: np.ndarray) -> bool:
-    """Would executing this waypoint for one decision period touch the scene (exact, no side effects)?"""
+    """Would executing this waypoint for one decision period touch the scene, or leave the UAV moving
+    so that even hovering next would (exact, no side effects)? The second test keeps every executed
+    motion recoverable: the flight layer limits acceleration, so a UAV that ends a step close to a
+    wall while still flying toward it cannot stop in time."""
+    flight = env.world.flight
     target, yaw = env.odom.to_world(waypoint_odom[:3], waypoint_odom[3])
-    return env.world.flight.step(env.world.state, target, yaw).collided
+    step = flight.step(env.world.state, target, yaw)
+    return step.collided or flight.step(step.state, step.state.pos, step.state.yaw).collided
 
 
 def _current_odom(env: CaveatEnv) -> np.ndarray:

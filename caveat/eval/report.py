@@ -19,6 +19,7 @@ def summarize(results: dict[str, list[dict]], max_distance: float, grid_step: fl
         aucs = [auc(c, grid, cap) for c in curves]
         v = {
             "trials": len(trials),
+            "distance_grid": out["distance_grid"],
             "coverage_mean": curves.mean(0).tolist(),
             "coverage_std": curves.std(0).tolist(),
             "auc": float(np.mean(aucs)), "auc_std": float(np.std(aucs)), "auc_per_trial": aucs,

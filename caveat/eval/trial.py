@@ -37,8 +37,11 @@ def run_trial(cfg: EvalConfig, index: int, policy=None, env: CaveatEnv | None = 
     fallbacks, reason, t0 = 0, "step_cap", time.perf_counter()
     for step in range(cfg.max_steps):
         action, replaced = planner.act(env, obs, info)
+        if getattr(planner, "done", False):  # a map-based planner has nothing left to explore
+            reason = "done"
+            break
         fallbacks += int(replaced)
-        obs, _, terminated, truncated, info = env.step(action)
+        obs, _, terminated, truncated, info = env.step(np.asarray(action, np.float32))
         scan = info["forward_scan"]
         frontiers.update(fmap.integrate(scan.origin, scan.endpoints, scan.hit))
         dist.append(info["distance"])
@@ -47,9 +50,6 @@ def run_trial(cfg: EvalConfig, index: int, policy=None, env: CaveatEnv | None = 
         n = len(cov)
         if step + 1 >= cfg.min_steps and not frontiers.active:
             reason = "explored"
-            break
-        if getattr(planner, "done", False):
-            reason = "done"
             break
         if info["distance"] >= cfg.max_distance:
             reason = "distance_cap"

@@ -49,6 +49,8 @@ class RecedingHorizonPlanner:
         self.device = torch.device(self.cfg.device)
         self.policy = policy.to(self.device).optimize_for_inference()
         self.mount = np.asarray(mount, float)
+        data = getattr(policy, "checkpoint", {}).get("data", {})  # what the policy was trained on, if known
+        self.expected = {k: tuple(data[f"{k}_shape"]) for k in ("points", "image") if f"{k}_shape" in data}
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
@@ -62,6 +64,7 @@ class RecedingHorizonPlanner:
     @torch.inference_mode()
     def act(self, obs: dict) -> np.ndarray:
         t0 = time.perf_counter()
+        self._check(obs)
         pol, c = self.policy, self.cfg
         pts = torch.as_tensor(obs["points"], dtype=torch.float32, device=self.device)[None]
         img = torch.as_tensor(obs["image"], device=self.device)[None]
@@ -79,6 +82,17 @@ class RecedingHorizonPlanner:
         self.steps += 1
         self.latency_ms.append(1e3 * (time.perf_counter() - t0))
         return plan[0].cpu().numpy()
+
+    def _check(self, obs: dict) -> None:
+        for k in ("points", "image", "pose"):
+            if k not in obs:
+                raise KeyError(f"observation has no {k!r} (has {sorted(obs)})")
+            if not np.all(np.isfinite(obs[k])):
+                raise ValueError(f"observation {k!r} contains NaN or inf values")
+        for k, shape in self.expected.items():
+            if tuple(np.shape(obs[k])) != shape:
+                raise ValueError(f"observation {k!r} has shape {tuple(np.shape(obs[k]))} but the policy was trained on "
+                                 f"{shape}: use the sensor settings of its demonstrations")
 
     def _guidance(self, obs: dict):
         g = self.cfg.guidance

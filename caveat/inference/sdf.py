@@ -105,7 +105,7 @@ def blocked_segments(sdf: LocalSDF, start: np.ndarray, ends: np.ndarray, cfg: Gu
     bad = (~inside) | (v <= 0.0) | (run >= 2 * cfg.robot_radius)
     blocked = bad.any(axis=1)
     first = np.where(blocked, bad.argmax(axis=1), n - 1)
-    last_ok = np.maximum(first - 1, 0)
+    last_ok = np.where(blocked, np.maximum(first - 1, 0), n - 1)
     safe = pts[np.arange(len(ends)), last_ok]
     return blocked, safe
 

@@ -38,8 +38,11 @@ def save_checkpoint(run_dir: str | Path, step: int, payload: dict[str, Any], kee
 
 
 def resolve(path: str | Path) -> Path:
-    """A checkpoint file, a run directory (its ``last`` checkpoint) or its ``checkpoints`` folder."""
+    """A checkpoint file, a run directory (its ``last`` checkpoint), its ``checkpoints`` folder, or a
+    runs directory (the run its ``latest`` pointer names)."""
     p = Path(path)
+    if p.is_dir() and (p / "latest").is_file() and not (p / "last").exists():
+        p = p / (p / "latest").read_text().strip()
     if p.is_dir():
         d = p if (p / "last").exists() else checkpoint_dir(p)
         if not (d / "last").exists():

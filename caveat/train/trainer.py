@@ -25,7 +25,14 @@ from torch.optim.swa_utils import AveragedModel
 from torch.utils.data import DataLoader, Sampler
 
 from caveat.config import TrainRunConfig
-from caveat.data.dataset import SegmentDataset, collate, find_demo_files, list_episodes, split_episodes
+from caveat.data.dataset import (
+    SegmentDataset,
+    collate,
+    find_demo_files,
+    list_episodes,
+    observation_shapes,
+    split_episodes,
+)
 from caveat.models.policy import DiffusionPolicy, parameter_counts
 from caveat.train.checkpoint import CheckpointError, check_shapes, load_checkpoint, save_checkpoint, state_shapes
 from caveat.utils import progress, resolve_device, step_seed
@@ -148,6 +155,7 @@ class Trainer:
         t = c.train
         self.files = find_demo_files(c.data)
         eps = list_episodes(self.files)
+        self.obs_shapes = observation_shapes(eps)
         train_eps, val_eps = split_episodes(eps, t.val_fraction, t.split_seed)
         if not train_eps:
             raise ValueError(f"no training episodes in {self.files}")
@@ -278,7 +286,7 @@ class Trainer:
             "config": _plain(self.c),
             "shapes": {"state": state_shapes(self.policy.state_dict())},
             "normalizer": {"low": self.policy.normalizer.low.tolist(), "high": self.policy.normalizer.high.tolist()},
-            "data": {"files": self.files, "train_windows": self.train_ds.num_windows},
+            "data": {"files": self.files, "train_windows": self.train_ds.num_windows, **self.obs_shapes},
             "rng": {"torch": torch.get_rng_state()},
             "total_steps": self.total,
         }

@@ -1,0 +1,201 @@
+import numpy as np
+import pytest
+import torch
+
+from caveat.config import GuidanceConfig, PlannerConfig, RollingConfig, sim_config
+from caveat.eval.planners import _current_odom, would_collide
+from caveat.inference.fallback import fallback_waypoint
+from caveat.inference.planner import RecedingHorizonPlanner, rolling_init
+from caveat.inference.sdf import LocalSDF, blocked_segments, guide, local_sdf
+from caveat.models.policy import DiffusionPolicy
+from caveat.sim.env import CaveatEnv
+from tests.train.fixtures import tiny_model
+
+CELL = 0.05
+
+
+def test_rolling_init_shifts_keeps_and_noises_with_the_papers_amplitudes():
+    b, h = 20000, 8
+    prev = torch.arange(h, dtype=torch.float32).repeat(b, 4, 1).permute(0, 2, 1).contiguous() / 10  # (B, H, 4)
+    cfg = RollingConfig()
+    out = rolling_init(prev, cfg, torch.Generator().manual_seed(0))
+    assert out.shape == (b, h, 4)
+    # the first N_fixed = 3 are the shifted previous plan, exactly
+    torch.testing.assert_close(out[:, :3], prev[:, 1:4])
+    # the next four: shifted plan plus noise of amplitude 0.1, 0.325, 0.55, 0.775
+    for j, amp in enumerate(cfg.amplitudes):
+        k = 3 + j
+        dev = out[:, k] - prev[:, k + 1]
+        assert abs(dev.mean()) < 0.02 and dev.std().item() == pytest.approx(amp, rel=0.03)
+    # the last one: fresh standard Gaussian noise, nothing of the old plan
+    last = out[:, 7]
+    assert abs(last.mean()) < 0.02 and last.std().item() == pytest.approx(1.0, rel=0.03)
+    # seeded
+    again = rolling_init(prev, cfg, torch.Generator().manual_seed(0))
+    torch.testing.assert_close(out, again)
+
+
+def wall_points(x0=2.0, x1=2.6, y=(-6.0, 6.0), step=0.02):
+    """A thick wall x in [x0, x1] as a dense 2-D point set."""
+    xs, ys = np.meshgrid(np.arange(x0, x1 + 1e-9, step), np.arange(y[0], y[1] + 1e-9, step), indexing="ij")
+    return np.stack([xs.ravel(), ys.ravel()], 1)
+
+
+@pytest.fixture(scope="module")
+def wall_sdf():
+    return LocalSDF.from_points(wall_points(), np.zeros(2), extent=6.0, cell=CELL)
+
+
+def test_sdf_sign_and_gradient_match_an_analytic_wall(wall_sdf):
+    x = np.linspace(-1.0, 1.8, 15)
+    pts = np.stack([x, np.linspace(-2, 2, 15)], 1)
+    v, g, inside = wall_sdf(pts)
+    assert inside.all()
+    np.testing.assert_allclose(v, 2.0 - x, atol=1.5 * CELL)  # distance to the wall face, metres
+    np.testing.assert_allclose(g, np.tile([-1.0, 0.0], (15, 1)), atol=0.05)  # unit, pointing away
+    v_in, _, _ = wall_sdf(np.array([[2.3, 0.0], [2.2, 1.0]]))
+    assert (v_in < 0).all()  # inside the obstacle: negative
+    _, _, inside = wall_sdf(np.array([[6.5, 0.0], [0.0, -6.5]]))
+    assert not inside.any()
+
+
+def test_local_sdf_keeps_only_the_flight_altitude_band():
+    pose = np.array([0.0, 0.0, 1.2, 1.0, 0.0, 0.0, 0.0])
+    wall = wall_points(y=(-2, 2))
+    at_altitude = np.c_[wall, np.full(len(wall), -0.12)]  # sensor frame; the sensor sits 0.12 m up
+    above = np.c_[wall - [1.5, 0.0], np.full(len(wall), 0.7)]  # a shelf 0.82 m higher: ignored
+    sdf = local_sdf(np.r_[at_altitude, above], pose, np.array([0.0, 0.0, 0.12]), GuidanceConfig())
+    v, _, _ = sdf(np.array([[0.0, 0.0], [1.0, 0.0]]))
+    np.testing.assert_allclose(v, [2.0, 1.0], atol=1.5 * CELL)
+
+
+def test_sdf_follows_the_pose_yaw():
+    yaw = np.pi / 2  # the sensor's +x points along odometry +y
+    pose = np.array([1.0, 0.5, 1.2, np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+    wall = wall_points(y=(-2, 2))
+    sdf = local_sdf(np.c_[wall, np.zeros(len(wall))], pose, np.zeros(3), GuidanceConfig())
+    v, _, _ = sdf(np.array([[1.0, 0.5 + 1.0]]))  # 1 m toward the wall, which lies 2 m ahead in y
+    assert v[0] == pytest.approx(1.0, abs=1.5 * CELL)
+
+
+SCALE, LOW = np.array([5.0, 5.0, 1.0, np.pi]), np.array([-5.0, -5.0, 0.0, -np.pi])  # metric = 5 x on x, y
+
+
+def to_norm(p):
+    p = np.asarray(p, float)
+    return (p - LOW) / SCALE - 1.0
+
+
+def to_metric(x):
+    return (np.asarray(x) + 1.0) * SCALE + LOW
+
+
+def test_guidance_pushes_close_waypoints_out_and_leaves_far_ones_untouched(wall_sdf):
+    cfg = GuidanceConfig()
+    plan = np.array([[1.0, 0.0, 1.2, 0.3], [1.7, 0.5, 1.1, 0.1], [1.8, -1.0, 1.3, -0.2], [0.2, 1.0, 1.2, 0.0]])
+    x = to_norm(plan)[None]
+    out = guide(x, wall_sdf, np.zeros(2), SCALE, LOW, cfg)
+    after = to_metric(out[0])
+    before_v, _, _ = wall_sdf(plan)
+    after_v, _, _ = wall_sdf(after)
+    near = before_v < cfg.d_min
+    assert near.tolist() == [False, True, True, False]
+    assert (after_v[near] > before_v[near] + 0.05).all()  # clearance grows ...
+    np.testing.assert_allclose(after_v[near], before_v[near] + cfg.factor * (cfg.d_min - before_v[near]), atol=0.03)
+    np.testing.assert_allclose(after[near, 1], plan[near, 1], atol=0.02)  # ... along the wall's normal
+    np.testing.assert_array_equal(out[0, ~near], x[0, ~near])  # beyond d_min: untouched
+    np.testing.assert_array_equal(out[0, :, 2:], x[0, :, 2:])  # z and yaw: never touched
+
+
+def test_blocked_segments_through_out_of_grid_and_along_a_wall(wall_sdf):
+    cfg = GuidanceConfig()
+    ends = np.array([[1.0, 0.5],     # free, far from everything
+                     [3.0, 0.0],     # through the wall
+                     [-6.5, 0.0],    # leaves the 6 m grid
+                     [1.7, 1.0]])    # ends 0.3 m from the wall: fine
+    blocked, safe = blocked_segments(wall_sdf, np.zeros(2), ends, cfg)
+    assert blocked.tolist() == [False, True, True, False]
+    assert safe[1, 0] < 2.0 and safe[1, 0] > 1.8  # last free sample before the wall face
+    np.testing.assert_allclose(safe[[0, 3]], ends[[0, 3]])
+    # running along the wall at 0.15 m clearance: blocked after 0.4 m, not before
+    start = np.array([1.85, 0.0])
+    along = np.array([[1.85, 1.0], [1.85, 0.3]])
+    blocked, _ = blocked_segments(wall_sdf, start, along, cfg)
+    assert blocked.tolist() == [True, False]
+
+
+def test_guidance_moves_blocked_waypoints_toward_the_uav(wall_sdf):
+    cfg = GuidanceConfig()
+    plan = np.array([[1.0, 0.0, 1.2, 0.0], [3.0, 0.0, 1.2, 0.0]])  # the second is beyond the wall
+    out = to_metric(guide(to_norm(plan)[None], wall_sdf, np.zeros(2), SCALE, LOW, cfg)[0])
+    assert np.linalg.norm(out[1, :2]) < np.linalg.norm(plan[1, :2]) - 0.4
+    assert abs(out[1, 1]) < 1e-6  # along its segment from the UAV
+
+
+def test_fallback_never_returns_a_colliding_motion():
+    rng = np.random.default_rng(0)
+
+    def collides(w):  # obstacles: x > 1 and y > 1, a corner
+        return bool(w[0] > 1.0 or w[1] > 1.0)
+
+    for _ in range(200):
+        cur = np.r_[rng.uniform(-1, 0.99, 2), 1.2, rng.uniform(-np.pi, np.pi)]
+        plan = np.c_[cur[:2] + np.cumsum(rng.normal(0, 0.5, (8, 2)), 0), np.full(8, 1.2), np.zeros(8)]
+        wp, replaced = fallback_waypoint(cur, plan, collides, step=0.5)
+        assert not collides(wp)
+        assert replaced == collides(plan[0])
+        if not replaced:
+            np.testing.assert_array_equal(wp, plan[0])
+
+
+def test_fallback_follows_the_predicted_motion():
+    cur = np.array([0.8, 0.0, 1.2, 0.0])
+    plan = np.array([[1.3, 0.0, 1.2, 0.0]] + [[0.8 + 0.3 * k, 0.4 * k, 1.2, 0.0] for k in range(2, 9)])
+
+    def collides(w):
+        return w[0] > 1.0
+
+    wp, replaced = fallback_waypoint(cur, plan, collides, step=0.5)
+    assert replaced and not collides(wp)
+    assert wp[1] > 0.3  # the plan turns left along the wall: so does the fallback
+
+
+def test_fallback_with_the_simulators_exact_collision_test():
+    cfg = sim_config(sensors={"os2": {"columns": 256}, "camera": {"enabled": False}}, env={"family": "two_rooms"})
+    env = CaveatEnv(cfg)
+    rng = np.random.default_rng(1)
+    replaced = 0
+    for seed in range(2):
+        _, info = env.reset(seed=seed)
+        heading = rng.uniform(-np.pi, np.pi)
+        for _ in range(25):  # fly straight until a wall is in the way, then keep pushing along it
+            cur = _current_odom(env)
+            direction = np.array([np.cos(heading), np.sin(heading)])
+            plan = np.c_[cur[:2] + 0.5 * np.arange(1, 9)[:, None] * direction, np.full(8, cur[2]),
+                         np.full(8, heading)]
+            wp, r = fallback_waypoint(cur, plan, lambda w: would_collide(env, w), step=0.5)
+            assert not would_collide(env, wp)
+            replaced += r
+            _, _, _, _, info = env.step(wp.astype(np.float32))
+        assert info["collisions"] == 0
+    assert replaced >= 5  # the walls were met: the fallback was exercised
+    env.close()
+
+
+def test_planner_caches_features_and_rolls_its_plans():
+    torch.manual_seed(0)
+    policy = DiffusionPolicy(tiny_model()).eval()
+    planner = RecedingHorizonPlanner(policy, PlannerConfig(guidance=GuidanceConfig(enabled=True)))
+    rng = np.random.default_rng(0)
+
+    def obs(k):
+        return {"points": rng.normal(0, 2, (64, 3)).astype(np.float32) + [3, 0, 0],
+                "image": rng.integers(0, 255, (24, 32), dtype=np.uint8),
+                "pose": np.array([0.1 * k, 0, 1.2, 1, 0, 0, 0], np.float32)}
+
+    plans = [planner.act(obs(k)) for k in range(3)]
+    assert all(p.shape == (8, 4) and np.isfinite(p).all() for p in plans)
+    assert planner.steps == 3 and len(planner.latency_ms) == 3
+    assert (planner.cache[0, :-3] == 0).all() and (planner.cache[0, -3:] != 0).any(dim=-1).all()
+    planner.reset(seed=5)
+    assert planner.prev is None and (planner.cache == 0).all()
