@@ -467,8 +467,21 @@ class CollectConfig(SimConfig):
 class DemoConfig(CollectConfig):
     """``python -m caveat.demo``: the main job on small defaults."""
 
-    out_dir: str = "demo_out"  # pictures, tables and the demo file go here
-    episodes: int = 2  # demonstrations collected into out_dir/demos/<family>.h5
+    out_dir: str = "demo_out"  # pictures, tables, demos, the training run and the evaluation go here
+    workers: int = 2  # collection and evaluation processes
+    stages: list[str] = field(default_factory=lambda: ["explore", "collect", "train", "eval"])
+    train_preset: str = "demo"  # train=... of python -m caveat.train (model=small)
+    eval_env: str = "complex_topology_test"  # env=... of python -m caveat.eval
+    eval_ablation: str = "baselines"  # ablation=...: CAVEAT, the expert and a random walk
+    trials: int = 4  # per evaluated variant
+    train_args: list[str] = field(default_factory=list)  # more overrides, e.g. '["train.max_steps=100"]'
+    eval_args: list[str] = field(default_factory=list)  # more overrides, e.g. '["max_steps=200"]'
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        known = {"explore", "collect", "train", "eval"}
+        _check(set(self.stages) <= known, f"demo stages must be among {sorted(known)}, got {self.stages}")
+        _check(self.trials > 0, "demo trials must be positive")
 
 
 def register_configs() -> None:

@@ -1,22 +1,28 @@
 """The main job, end to end on small defaults: ``python -m caveat.demo`` (``make demo``).
 
-Pipeline so far (simulator and expert milestones):
+Four stages (``stages=`` runs a subset), everything under ``out_dir``:
 
-1. the FUEL-style expert and the nearest-frontier baseline explore the same scene from the same
-   start (``env``, ``seed``), with every sensor running;
-2. ``episodes`` expert demonstrations of that family are collected into
-   ``out_dir/demos/<family>.h5`` (the HDF5 layout training will read), and their Table I is printed;
-3. a results table is printed, and ``out_dir`` gets ``topdown.png`` (the expert's path over the
-   coverage it observed), ``coverage_vs_distance.png`` (both explorers) and ``camera_frames.png``.
+1. ``explore``: the FUEL-style expert and the nearest-frontier baseline explore the same scene from
+   the same start (``env``, ``seed``), with every sensor running; a table and ``topdown.png``,
+   ``coverage_vs_distance.png``, ``camera_frames.png``;
+2. ``collect``: expert demonstrations of ``dataset`` (default ``dataset=demo``: six episodes of each
+   training family) into ``demos/`` (resumable), and their Table I;
+3. ``train``: a ``model=small`` policy on them: ``python -m caveat.train train=<train_preset>``
+   (default ``train=demo``) plus ``train_args``, into ``runs/``;
+4. ``eval``: ``python -m caveat.eval env=<eval_env> ablation=<eval_ablation> trials=<trials>`` plus
+   ``eval_args`` (default: CAVEAT, the expert and a random walk on the unseen
+   ``complex_topology_test``, 4 trials each) with the new checkpoint and the demonstrations' sensor
+   and flight settings into ``eval/``; prints the results table and the plot's path.
 
-Training and evaluation of the policy join this job with their milestones. Any key works, e.g.
-``python -m caveat.demo env=complex_topology_test seed=4 episodes=4 workers=2``.
+Any key works, e.g. ``python -m caveat.demo train_preset=cpu eval_ablation=rolling trials=10
+'eval_args=["max_steps=200"]'``.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from pathlib import Path
 
 import hydra
@@ -90,24 +96,79 @@ def print_table(rows: list[dict]) -> None:
         print(" | ".join(str(r[k]).ljust(w) for k, w in zip(keys, widths, strict=True)))
 
 
+def _compose(name: str, overrides: list[str]):
+    """An entry point's config with command-line style overrides (inside or outside a Hydra app)."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    register_configs()
+    if GlobalHydra.instance().is_initialized():
+        return compose(config_name=name, overrides=overrides)
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        return compose(config_name=name, overrides=overrides)
+
+
+def _stage(k: int, n: int, text: str) -> None:
+    print(f"\n[{k}/{n}] {text}", flush=True)
+
+
 def run_demo(c: DemoConfig) -> dict:
     from caveat.data.stats import dataset_stats, format_table
     from caveat.expert.collect import collect
 
     out = Path(c.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"1/2 exploring {c.env.family} (seed {c.seed}) with the FUEL-style expert and the nearest-frontier baseline")
-    rows, _ = explore(c, out)
-    print_table(rows)
-    demo_file = out / "demos" / f"{c.env.family}.h5"
-    print(f"\n2/2 collecting {c.episodes} expert demonstrations into {demo_file}")
-    fields = {f.name for f in dataclasses.fields(CollectConfig)}
-    plain = {k: v for k, v in OmegaConf.to_container(OmegaConf.structured(c)).items() if k in fields}
-    collect(OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(CollectConfig), plain,
-                                                {"out": str(demo_file)})))
-    print(format_table(dataset_stats([str(demo_file)])))
-    print(f"\nwrote {out}/topdown.png, coverage_vs_distance.png, camera_frames.png and {demo_file}")
-    return {"rows": rows, "demo_file": str(demo_file), "out": str(out)}
+    demos, runs = out / "demos", out / "runs"
+    stages = [s for s in ("explore", "collect", "train", "eval") if s in c.stages]
+    result: dict = {"out": str(out), "seconds": {}}
+    for k, name in enumerate(stages, 1):
+        t0 = time.perf_counter()
+        if name == "explore":
+            _stage(k, len(stages), f"exploring {c.env.family} (seed {c.seed}) with the FUEL-style expert and the "
+                   "nearest-frontier baseline")
+            rows, _ = explore(c, out)
+            print_table(rows)
+            print(f"wrote {out}/topdown.png, coverage_vs_distance.png, camera_frames.png")
+            result["rows"] = rows
+        elif name == "collect":
+            what = (f"dataset={c.dataset.name} ({sum(c.dataset.families.values())} episodes)" if c.dataset.families
+                    else f"{c.episodes} episodes of {c.env.family}")
+            _stage(k, len(stages), f"collecting expert demonstrations, {what}, into {demos}/")
+            fields = {f.name for f in dataclasses.fields(CollectConfig)}
+            plain = {f: v for f, v in OmegaConf.to_container(OmegaConf.structured(c)).items() if f in fields}
+            target = str(demos) if c.dataset.families else str(demos / f"{c.env.family}.h5")
+            results = collect(OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(CollectConfig), plain,
+                                                                  {"out": target})))
+            files = [str(r.out) for r in results]
+            print(format_table(dataset_stats(files)))
+            result["demo_files"] = files
+        elif name == "train":
+            from caveat.train.trainer import train
+
+            args = [f"train={c.train_preset}", *c.train_args]
+            _stage(k, len(stages), f"training a policy on {demos}/ ({' '.join(args)}) into {runs}/")
+            tc = _compose("train", [f"data=[{demos}]", f"runs_dir={runs}", f"progress={c.progress}", *args])
+            result["run"] = str(train(to_object(tc)))
+        else:
+            from caveat.eval.report import markdown
+            from caveat.eval.run import evaluate
+
+            args = [f"env={c.eval_env}", f"ablation={c.eval_ablation}", f"trials={c.trials}", *c.eval_args]
+            _stage(k, len(stages), f"evaluating ({' '.join(args)}) with the latest run in {runs}/")
+            ec = _compose("eval", [f"runs_dir={runs}", f"workers={c.workers}", f"progress={c.progress}",
+                                   f"out_dir={out / 'eval'}", *args])
+            same = {"sensors": OmegaConf.structured(c.sensors), "flight": OmegaConf.structured(c.flight)}
+            ev_dir, summary = evaluate(to_object(OmegaConf.merge(ec, same)))
+            print(markdown(summary, summary["env"]).split("\n", 2)[2])
+            print(f"\nplot: {ev_dir / 'coverage_vs_distance.png'} (table: {ev_dir / 'summary.md'}, "
+                  f"trajectories: {ev_dir / 'trajectories'}/)")
+            result["eval"] = str(ev_dir)
+            result["summary"] = summary
+        result["seconds"][name] = round(time.perf_counter() - t0, 1)
+    total = sum(result["seconds"].values())
+    print("\ndemo finished in " + f"{total / 60:.1f} min (" +
+          ", ".join(f"{k} {v / 60:.1f}" for k, v in result["seconds"].items()) + f"); outputs in {out}/")
+    return result
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="demo")

@@ -1,5 +1,11 @@
 """One planning step at batch 1: encode the new observation, GRU over the cached 33-step window of
-features, full denoising (DDIM-10 and DDPM-100), for ``model=small`` and ``model=paper``."""
+features, full denoising (DDIM-10 and DDPM-100), for ``model=small`` and ``model=paper``.
+
+Then the full receding-horizon planner step of ``caveat.inference`` (``plan_step_ms_median``: checks,
+encode, GRU, DDIM-10 from the rolled previous plan, local SDF from the scan and guidance in the final
+denoising steps) on real observations of ``complex_topology_test``, against the same planner that
+re-encodes the whole 33-observation window at every step instead of caching features (the in-run
+baseline, ``plan_step_nocache_ms_median``)."""
 
 from __future__ import annotations
 
@@ -10,6 +16,7 @@ import torch
 from omegaconf import OmegaConf
 
 from caveat.config import ModelConfig
+from caveat.inference.planner import RecedingHorizonPlanner
 from caveat.models.policy import DiffusionPolicy
 
 PAPER = dict(name="paper", point_hidden=[64, 128, 256], point_dim=512, image_channels=[32, 64, 128], image_dim=512,
@@ -49,4 +56,56 @@ def run(repeat: int = 20, seed: int = 0) -> dict:
                                                             max(3, repeat // 4)), 2)
     out["ddim10_ms_median"] = out["small_ddim10_ms_median"]
     out["ddpm100_ms_median"] = out["small_ddpm100_ms_median"]
+    out.update(planner_step(repeat, seed))
+    return out
+
+
+class _NoCachePlanner(RecedingHorizonPlanner):
+    """The baseline: keeps raw observations and encodes all of the window at every step."""
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        self.raw: list[tuple] = []
+
+    def _window_features(self, pts, img, pose):
+        self.raw = (self.raw + [(pts, img, pose)])[-self.policy.cfg.window:]
+        n = len(self.raw)
+        z = self.policy.encode(*(torch.cat([r[k] for r in self.raw])[None] for k in range(3)))
+        return torch.cat([torch.zeros(1, self.policy.cfg.window - n, z.shape[-1]), z], dim=1)
+
+
+def planner_step(repeat: int, seed: int) -> dict:
+    """Full planner steps on a recorded stream of observations (the first 33 fill the window)."""
+    import numpy as np
+
+    from caveat.config import PlannerConfig, sim_config
+    from caveat.inference.sdf import local_sdf
+    from caveat.sim.env import CaveatEnv
+
+    cfg = sim_config(env={"family": "complex_topology_test"})
+    env = CaveatEnv(cfg)
+    obs, _ = env.reset(seed=seed)
+    stream, rng = [obs], np.random.default_rng(seed)
+    for _ in range(7):  # a short random flight for distinct observations
+        p = obs["pose"]
+        obs, *_ = env.step(np.array([p[0] + rng.uniform(-0.3, 0.3), p[1] + rng.uniform(-0.3, 0.3), p[2], 0.0],
+                                    np.float32))
+        stream.append(obs)
+    env.close()
+    torch.manual_seed(seed)
+    model = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(ModelConfig), {"name": "small"}))
+    policy = DiffusionPolicy(model)
+    pc = PlannerConfig()
+    out = {}
+    n = max(repeat, 10)
+    for key, cls in (("plan_step", RecedingHorizonPlanner), ("plan_step_nocache", _NoCachePlanner)):
+        planner = cls(policy, pc, tuple(cfg.sensors.os2.mount))
+        for k in range(model.window + n):
+            planner.act(stream[k % len(stream)])
+        out[f"{key}_ms_median"] = round(statistics.median(planner.latency_ms[-n:]), 2)
+    out["plan_step_cache_speedup"] = round(out["plan_step_nocache_ms_median"] / out["plan_step_ms_median"], 1)
+    pose = np.asarray(stream[0]["pose"], float)
+    out["local_sdf_ms_median"] = round(_median_ms(lambda: local_sdf(np.asarray(stream[0]["points"], float), pose,
+                                                                    np.asarray(cfg.sensors.os2.mount), pc.guidance),
+                                                  repeat), 2)
     return out

@@ -69,9 +69,7 @@ class RecedingHorizonPlanner:
         pts = torch.as_tensor(obs["points"], dtype=torch.float32, device=self.device)[None]
         img = torch.as_tensor(obs["image"], device=self.device)[None]
         pose = torch.as_tensor(obs["pose"], dtype=torch.float32, device=self.device)[None]
-        z = pol.encode(pts, img, pose)
-        self.cache = torch.cat([self.cache[:, 1:], z[:, None]], dim=1)
-        h = pol.state(self.cache)
+        h = pol.state(self._window_features(pts, img, pose))
         init = None
         if c.rolling.enabled and self.prev is not None:
             init = rolling_init(self.prev, c.rolling, self.generator)
@@ -82,6 +80,13 @@ class RecedingHorizonPlanner:
         self.steps += 1
         self.latency_ms.append(1e3 * (time.perf_counter() - t0))
         return plan[0].cpu().numpy()
+
+    def _window_features(self, pts: torch.Tensor, img: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+        """Features (1, window, z) of the last ``window`` observations: the new one is encoded once and
+        appended to the cache (older features are reused, never recomputed)."""
+        z = self.policy.encode(pts, img, pose)
+        self.cache = torch.cat([self.cache[:, 1:], z[:, None]], dim=1)
+        return self.cache
 
     def _check(self, obs: dict) -> None:
         for k in ("points", "image", "pose"):

@@ -49,23 +49,32 @@ def test_watch_saves_frames_without_a_display(tmp_path, monkeypatch):
     assert (out / "topdown.png").stat().st_size > 1000
 
 
-def test_demo_runs_the_pipeline_and_reports(tmp_path, capsys):
+def test_demo_runs_the_whole_pipeline_and_reports(tmp_path, capsys):
     from caveat.demo import run_demo
 
+    room = ["+env.params.length=[6.0,6.5]", "+env.params.width=[4.0,4.5]"]
     register_configs()
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
         cfg = compose(config_name="demo", overrides=[
-            "env=two_rooms", "+env.params.length=[6.0,6.5]", "+env.params.width=[4.0,4.5]", "env.max_steps=40",
-            "episodes=1", f"out_dir={tmp_path}", "sensors.os2.columns=256", "sensors.os2.num_points=128",
-            "progress=false"])
+            "env=two_rooms", *room, "env.max_steps=30", "dataset=none", "episodes=2", f"out_dir={tmp_path}",
+            "sensors.os2.columns=256", "sensors.os2.num_points=128", "progress=false", "train_preset=quick",
+            "eval_env=two_rooms", "trials=1", "eval_args=[" + ",".join(f'"{a}"' for a in [*room, "max_steps=5",
+                                                                                       "trial_plots=1"]) + "]"])
     result = run_demo(load_tool_config(cfg))
     rows = {r["explorer"]: r for r in result["rows"]}
     assert set(rows) == {"fuel", "nearest_frontier"}
     assert rows["fuel"]["collisions"] == 0 and rows["fuel"]["coverage_pct"] > 50
-    for name in ("topdown.png", "coverage_vs_distance.png", "camera_frames.png", "demos/two_rooms.h5"):
-        assert (tmp_path / name).is_file()
+    for name in ("topdown.png", "coverage_vs_distance.png", "camera_frames.png", "demos/two_rooms.h5",
+                 "eval/summary.json", "eval/summary.md", "eval/coverage_vs_distance.png"):
+        assert (tmp_path / name).is_file(), name
+    assert result["run"].startswith(str(tmp_path / "runs"))
+    variants = result["summary"]["variants"]
+    assert set(variants) == {"caveat", "expert", "random_walk"}
+    assert all(v["collisions"] == 0 for v in variants.values())
+    assert result["summary"]["checkpoint"].startswith(result["run"])
     out = capsys.readouterr().out
-    assert "Trajectory statistic" in out and "nearest_frontier" in out
+    assert "Trajectory statistic" in out and "nearest_frontier" in out and "| random_walk |" in out
+    assert f"plot: {tmp_path / 'eval' / 'coverage_vs_distance.png'}" in out
 
 
 def test_config_errors_name_the_problem():
