@@ -271,9 +271,12 @@ class ModelConfig:
     diffusion_steps: int = 100
     beta_schedule: str = "squaredcos_cap_v2"
     points_scale: float = 10.0  # m: points are divided by this before the encoder
+    action_frame: str = "odometry"  # odometry (the paper) | local (relative to the current pose; model=small)
 
     def __post_init__(self) -> None:
         _check(self.window >= 1 and self.horizon >= 1, "model.window and model.horizon must be positive")
+        _check(self.action_frame in ("odometry", "local"),
+               f"model.action_frame must be odometry or local, got {self.action_frame!r}")
         _check(self.horizon % (2 ** (len(self.unet_dims) - 1)) == 0,
                f"model.horizon {self.horizon} must be divisible by 2^(len(unet_dims) - 1)")
         _check(len(self.image_channels) == 3, "model.image_channels needs three stages")

@@ -27,7 +27,7 @@ PAPER = dict(name="paper", point_hidden=[64, 128, 256], point_dim=512, image_cha
 def plan_step(policy: DiffusionPolicy, cache: torch.Tensor, obs: dict, sampler: str, steps: int) -> torch.Tensor:
     z = policy.encode(obs["points"], obs["image"], obs["pose"])  # (1, z)
     cache = torch.cat([cache[:, 1:], z[:, None]], dim=1)  # the rolling 33-step feature window
-    return policy.sample_from_state(policy.state(cache), sampler=sampler, steps=steps)
+    return policy.sample_from_state(policy.state(cache), sampler=sampler, steps=steps, pose=obs["pose"])
 
 
 def _median_ms(fn, repeat: int) -> float:

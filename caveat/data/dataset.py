@@ -148,13 +148,22 @@ class SegmentDataset(Dataset):
                 out["window_valid"][j] = True
         return out
 
-    def all_actions(self) -> np.ndarray:
-        """Every expert command of these episodes (N, 4), for the normalizer."""
-        acts = []
+    def all_plans(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every full-horizon expert plan of these episodes (M, H, 4) with its current pose (M, 7), for
+        the normalizer."""
+        plans, poses = [], []
         for ep in self.episodes:
+            if ep.length < self.horizon:
+                continue
             with h5py.File(ep.file, "r") as f:
-                acts.append(f["data"][ep.name]["actions"][()])
-        return np.concatenate(acts) if acts else np.zeros((0, 4), np.float32)
+                g = f["data"][ep.name]
+                acts, pose = g["actions"][()], g["obs/pose"][()]
+            n = ep.length - self.horizon + 1
+            plans.append(np.lib.stride_tricks.sliding_window_view(acts, (self.horizon, 4))[:n, 0])
+            poses.append(pose[:n])
+        if not plans:
+            return np.zeros((0, self.horizon, 4), np.float32), np.zeros((0, 7), np.float32)
+        return np.concatenate(plans), np.concatenate(poses)
 
     def __getstate__(self):
         state = self.__dict__.copy()

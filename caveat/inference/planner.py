@@ -56,7 +56,7 @@ class RecedingHorizonPlanner:
     def reset(self, seed: int | None = None) -> None:
         m = self.policy.cfg
         self.cache = torch.zeros(1, m.window, m.z_dim, device=self.device)
-        self.prev: torch.Tensor | None = None  # previous plan, normalized
+        self.prev: torch.Tensor | None = None  # previous plan (1, H, 4), odometry frame
         self.generator = torch.Generator().manual_seed(self.cfg.seed if seed is None else int(seed))
         self.latency_ms: list[float] = []
         self.steps = 0
@@ -71,12 +71,13 @@ class RecedingHorizonPlanner:
         pose = torch.as_tensor(obs["pose"], dtype=torch.float32, device=self.device)[None]
         h = pol.state(self._window_features(pts, img, pose))
         init = None
-        if c.rolling.enabled and self.prev is not None:
-            init = rolling_init(self.prev, c.rolling, self.generator)
+        if c.rolling.enabled and self.prev is not None:  # the previous plan, seen from the current pose
+            init = rolling_init(pol.normalizer.normalize(pol.plan_to_model(self.prev, pose)), c.rolling,
+                                self.generator)
         callback = self._guidance(obs) if c.guidance.enabled else None
         plan = pol.sample_from_state(h, init=init, guidance=callback, sampler=c.sampler, steps=c.steps,
-                                     generator=self.generator)
-        self.prev = pol.normalizer.normalize(plan)
+                                     generator=self.generator, pose=pose)
+        self.prev = plan  # odometry frame
         self.steps += 1
         self.latency_ms.append(1e3 * (time.perf_counter() - t0))
         return plan[0].cpu().numpy()
@@ -105,12 +106,16 @@ class RecedingHorizonPlanner:
         sdf = local_sdf(np.asarray(obs["points"], float), pose, self.mount, g)
         norm = self.policy.normalizer
         scale, low = norm.scale.cpu().numpy().astype(float), norm.low.cpu().numpy().astype(float)
+        local = self.policy.cfg.action_frame == "local"
+        origin = pose[:2] if local else np.zeros(2)  # the model frame's origin and heading in odometry
+        yaw = float(np.arctan2(2 * (pose[3] * pose[6] + pose[4] * pose[5]), 1 - 2 * (pose[5] ** 2 + pose[6] ** 2)))
+        yaw = yaw if local else 0.0
         self.sdf = sdf
 
         def callback(x: torch.Tensor, i: int, n: int) -> torch.Tensor:
             if i < n - g.last_steps:
                 return x
-            out = guide(x.cpu().numpy(), sdf, pose[:2], scale, low, g)
+            out = guide(x.cpu().numpy(), sdf, pose[:2], scale, low, g, origin, yaw)
             return torch.as_tensor(out, dtype=x.dtype, device=x.device)
 
         return callback

@@ -111,16 +111,20 @@ def blocked_segments(sdf: LocalSDF, start: np.ndarray, ends: np.ndarray, cfg: Gu
 
 
 def guide(x_norm: np.ndarray, sdf: LocalSDF, start: np.ndarray, scale: np.ndarray, low: np.ndarray,
-          cfg: GuidanceConfig) -> np.ndarray:
+          cfg: GuidanceConfig, origin: np.ndarray | None = None, yaw: float = 0.0) -> np.ndarray:
     """One guidance correction of normalized plans (B, H, 4) (paper Eq. 3).
 
     Waypoints with SDF < d_min move along the SDF gradient by lambda = d_min - SDF (to the d_min
-    contour), blocked ones toward the last unblocked point of their segment from the UAV; both
-    corrections are converted to normalized units with the action scale and applied with ``factor``;
-    z and yaw are untouched.
+    contour), blocked ones toward the last unblocked point of their segment from the UAV at ``start``;
+    both corrections are converted to normalized units with the action scale and applied with
+    ``factor``; z and yaw are untouched. The plans' frame sits at ``origin`` with heading ``yaw`` in
+    the odometry frame (the defaults: the odometry frame itself; the current pose for local plans).
     """
     x = np.array(x_norm, dtype=float, copy=True)
-    metric = (x[..., :2] + 1.0) * scale[:2] + low[:2]  # normalized -> metres (odometry frame)
+    c, s = np.cos(yaw), np.sin(yaw)
+    rot = np.array([[c, -s], [s, c]])  # model frame -> odometry
+    origin = np.zeros(2) if origin is None else np.asarray(origin, float)[:2]
+    metric = ((x[..., :2] + 1.0) * scale[:2] + low[:2]) @ rot.T + origin  # normalized -> odometry metres
     for b in range(x.shape[0]):  # plans are few (batch 1 at deployment): the waypoints are vectorised
         p = metric[b]
         v, g, _ = sdf(p)
@@ -129,5 +133,5 @@ def guide(x_norm: np.ndarray, sdf: LocalSDF, start: np.ndarray, scale: np.ndarra
         move[near] = (cfg.d_min - v[near])[:, None] * g[near]
         blocked, safe = blocked_segments(sdf, start, p, cfg)
         move[blocked] = safe[blocked] - p[blocked]
-        x[b, :, :2] += cfg.factor * move / scale[:2]
+        x[b, :, :2] += cfg.factor * (move @ rot) / scale[:2]  # odometry displacement -> model frame
     return np.clip(x, -1.0, 1.0)

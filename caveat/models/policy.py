@@ -13,6 +13,13 @@ left-padded with zeros in feature space (z = 0), in training and inference alike
 Keys of a batch (tensors): ``points`` (S, L, N, 3) float (sensor frame, m), ``image`` (S, L, H, W)
 uint8, ``pose`` (S, L, 7), ``obs_valid`` (S, L) bool, ``actions`` (S, K, H, 4) (odometry frame),
 ``window_valid`` (S, K) bool.
+
+Action frame (``model.action_frame``). Plans enter and leave the policy in the odometry frame (the
+DESIGN contract). Inside, ``odometry`` (the paper; ``model=paper``) diffuses them as they are;
+``local`` (``model=small``) diffuses them relative to the current pose: position offsets rotated into
+the current heading, altitude offset, yaw offset. In the odometry frame one normalized unit spans half
+the scene (about 14 m on the small dataset), so a waypoint 0.5 m away is a 0.04-unit detail; in the
+local frame it spans about 0.5 m, which is what makes a useful policy trainable on a CPU budget.
 """
 
 from __future__ import annotations
@@ -75,6 +82,34 @@ def preprocess(points: torch.Tensor, image: torch.Tensor, pose: torch.Tensor, po
 
 
 Guidance = Callable[[torch.Tensor, int, int], torch.Tensor]  # (x normalized, step index, steps) -> x
+
+
+def pose_yaw(pose: torch.Tensor) -> torch.Tensor:
+    """Yaw (...,) of poses (..., 7) [x, y, z, qw, qx, qy, qz]."""
+    w, x, y, z = pose[..., 3], pose[..., 4], pose[..., 5], pose[..., 6]
+    return torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def _wrap(a: torch.Tensor) -> torch.Tensor:
+    return torch.atan2(torch.sin(a), torch.cos(a))
+
+
+def to_local(plan: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+    """Odometry-frame plans (B, H, 4) -> relative to poses (B, 7): [forward, left, up, yaw offset]."""
+    yaw = pose_yaw(pose)[:, None]
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    dx, dy = plan[..., 0] - pose[:, None, 0], plan[..., 1] - pose[:, None, 1]
+    return torch.stack([c * dx + s * dy, -s * dx + c * dy, plan[..., 2] - pose[:, None, 2],
+                        _wrap(plan[..., 3] - yaw)], dim=-1)
+
+
+def to_odometry(local: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+    """Inverse of :func:`to_local`."""
+    yaw = pose_yaw(pose)[:, None]
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    fx, fy = local[..., 0], local[..., 1]
+    return torch.stack([pose[:, None, 0] + c * fx - s * fy, pose[:, None, 1] + s * fx + c * fy,
+                        pose[:, None, 2] + local[..., 2], _wrap(local[..., 3] + yaw)], dim=-1)
 
 
 class DiffusionPolicy(nn.Module):
@@ -149,12 +184,31 @@ class DiffusionPolicy(nn.Module):
         z = self.encode(batch["points"], batch["image"], batch["pose"], batch["obs_valid"])
         return self.state(self.windows(z, batch["actions"].shape[1]))
 
+    # -- action frame ------------------------------------------------------------------------------
+    def plan_to_model(self, plan: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+        """Odometry-frame plans (B, H, 4) -> the frame the model diffuses in, for current poses (B, 7)."""
+        return to_local(plan, pose.float()) if self.cfg.action_frame == "local" else plan
+
+    def plan_from_model(self, plan: torch.Tensor, pose: torch.Tensor | None) -> torch.Tensor:
+        if self.cfg.action_frame != "local":
+            return plan
+        if pose is None:
+            raise ValueError("a model with action_frame=local needs the current pose to return odometry plans")
+        return to_odometry(plan, pose.to(plan.device).float())
+
+    def fit_normalizer(self, plans: torch.Tensor, poses: torch.Tensor) -> None:
+        """Min/max of the training plans (M, H, 4) (odometry frame, current poses (M, 7)) in the model's frame."""
+        self.normalizer.fit(self.plan_to_model(plans.double(), poses.double()))
+
     # -- training ----------------------------------------------------------------------------------
     def loss(self, batch: dict, generator: torch.Generator | None = None, noise: torch.Tensor | None = None,
              timesteps: torch.Tensor | None = None) -> torch.Tensor:
         """Denoising loss (MSE on the predicted noise) over the valid windows of a segment batch."""
         h = self.condition(batch)
-        x0 = self.normalizer.normalize(batch["actions"].reshape(-1, self.cfg.horizon, ACTION_DIM).float())
+        k = batch["actions"].shape[1]
+        current = batch["pose"][:, -k:].reshape(-1, 7)  # window j ends at step L - K + j
+        plans = batch["actions"].reshape(-1, self.cfg.horizon, ACTION_DIM).float()
+        x0 = self.normalizer.normalize(self.plan_to_model(plans, current))
         mask = batch["window_valid"].reshape(-1)
         h, x0 = h[mask], x0[mask]
         if noise is None:
@@ -169,10 +223,11 @@ class DiffusionPolicy(nn.Module):
     @torch.inference_mode()
     def sample_from_state(self, h: torch.Tensor, init: torch.Tensor | None = None, guidance: Guidance | None = None,
                           sampler: str = "ddim", steps: int = 10, generator: torch.Generator | None = None,
-                          ) -> torch.Tensor:
-        """Denoise plans for states h (B, h_dim). ``init`` (B, H, 4), normalized units, replaces the
-        initial Gaussian noise (rolling initialization); ``guidance(x, i, n)`` may adjust the sample
-        after denoising step i of n (normalized units). Returns plans (B, H, 4) in the odometry frame."""
+                          pose: torch.Tensor | None = None) -> torch.Tensor:
+        """Denoise plans for states h (B, h_dim). ``init`` (B, H, 4), normalized model-frame units,
+        replaces the initial Gaussian noise (rolling initialization); ``guidance(x, i, n)`` may adjust
+        the sample after denoising step i of n (same units). ``pose`` (B, 7): the current poses (needed
+        by ``action_frame=local``). Returns plans (B, H, 4) in the odometry frame."""
         if sampler not in ("ddim", "ddpm"):
             raise ValueError(f"sampler must be ddim or ddpm, got {sampler!r}")
         sched = self.ddim if sampler == "ddim" else self.ddpm
@@ -193,7 +248,7 @@ class DiffusionPolicy(nn.Module):
             x = sched.step(eps, t, x, **kw).prev_sample
             if guidance is not None:
                 x = guidance(x, i, n)
-        return self.normalizer.unnormalize(x)
+        return self.plan_from_model(self.normalizer.unnormalize(x), pose)
 
     @torch.inference_mode()
     def sample(self, obs_window: dict, init: torch.Tensor | None = None, guidance: Guidance | None = None,
@@ -201,7 +256,8 @@ class DiffusionPolicy(nn.Module):
         """Plans (B, H, 4) for observation windows: ``points`` (B, W, N, 3), ``image`` (B, W, H, W),
         ``pose`` (B, W, 7), optional ``obs_valid`` (B, W)."""
         z = self.encode(obs_window["points"], obs_window["image"], obs_window["pose"], obs_window.get("obs_valid"))
-        return self.sample_from_state(self.state(z), init, guidance, sampler, steps, generator)
+        return self.sample_from_state(self.state(z), init, guidance, sampler, steps, generator,
+                                      pose=obs_window["pose"][:, -1])
 
 
 class _FilmStep(nn.Module):

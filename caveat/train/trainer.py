@@ -200,7 +200,7 @@ class Trainer:
             torch.set_rng_state(ckpt["rng"]["torch"])
             self.start = int(ckpt["step"])
             return run
-        self.policy.normalizer.fit(torch.from_numpy(self.train_ds.all_actions()))
+        self.policy.fit_normalizer(*(torch.from_numpy(a) for a in self.train_ds.all_plans()))
         if self.ema is not None:
             self.ema = make_ema(self.policy, c.train)
         run = Path(c.run_dir) if c.run_dir else _new_run_dir(c)
@@ -244,9 +244,11 @@ class Trainer:
             batch = _to(collate([ds[j] for j in range(i, min(n_seg, i + 8))]), self.device)
             losses.append(float(net.loss(batch, generator=gen)))
             if len(errors) * ds.k < 64:
-                h = net.condition(batch)[batch["window_valid"].reshape(-1)]
-                truth = batch["actions"].reshape(-1, self.c.model.horizon, 4)[batch["window_valid"].reshape(-1)]
-                pred = net.sample_from_state(h, sampler="ddim", steps=10, generator=gen)
+                valid = batch["window_valid"].reshape(-1)
+                h = net.condition(batch)[valid]
+                truth = batch["actions"].reshape(-1, self.c.model.horizon, 4)[valid]
+                current = batch["pose"][:, -batch["actions"].shape[1]:].reshape(-1, 7)[valid]
+                pred = net.sample_from_state(h, sampler="ddim", steps=10, generator=gen, pose=current)
                 d = (pred[..., :3] - truth[..., :3]).norm(dim=-1)
                 errors.append(float(d.mean()))
                 finals.append(float(d[:, -1].mean()))

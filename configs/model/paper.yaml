@@ -11,3 +11,4 @@ pose_dim: 128
 z_dim: 512
 h_dim: 512
 unet_dims: [256, 512, 1024]
+action_frame: odometry  # as in the paper

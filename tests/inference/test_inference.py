@@ -199,3 +199,16 @@ def test_planner_caches_features_and_rolls_its_plans():
     assert (planner.cache[0, :-3] == 0).all() and (planner.cache[0, -3:] != 0).any(dim=-1).all()
     planner.reset(seed=5)
     assert planner.prev is None and (planner.cache == 0).all()
+
+
+def test_guidance_in_the_local_frame_moves_waypoints_as_in_the_odometry_frame(wall_sdf):
+    cfg = GuidanceConfig()
+    plan = np.array([[1.0, 0.0], [1.7, 0.5], [1.8, -1.0], [3.0, 0.2]])  # odometry metres
+    odom_out = to_metric(guide(to_norm(np.c_[plan, np.zeros((4, 2))])[None], wall_sdf, np.zeros(2), SCALE, LOW,
+                               cfg)[0])[:, :2]
+    origin, yaw = np.array([0.3, -0.2]), 0.7
+    rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+    local = (plan - origin) @ rot  # odometry -> the frame of a pose at origin, heading yaw
+    out = guide(to_norm(np.c_[local, np.zeros((4, 2))])[None], wall_sdf, np.zeros(2), SCALE, LOW, cfg, origin, yaw)
+    np.testing.assert_allclose(to_metric(out[0])[:, :2] @ rot.T + origin, odom_out, atol=1e-9)
+    assert not np.allclose(odom_out, plan)  # the case moves waypoints at all

@@ -120,3 +120,45 @@ def test_traced_inference_gives_the_eager_samples():
     torch.testing.assert_close(fast, eager, atol=1e-5, rtol=1e-5)
     policy.train()
     assert policy._traced is None  # weights may change: traces are dropped
+
+
+def _pose(x, y, z, yaw):
+    return torch.tensor([[x, y, z, np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]], dtype=torch.float64)
+
+
+def test_local_action_frame_round_trip_and_values():
+    from caveat.models.policy import to_local, to_odometry
+
+    pose = _pose(1.0, 2.0, 1.2, np.pi / 2)
+    plan = torch.tensor([[[1.0, 3.0, 1.5, np.pi / 2 + 0.3], [0.0, 2.0, 1.2, -np.pi + 0.1]]], dtype=torch.float64)
+    local = to_local(plan, pose)
+    # heading +y: 1 m along +y is 1 m forward, 1 m along -x is 1 m to the left; yaw offsets wrap to (-pi, pi]
+    torch.testing.assert_close(local[0, 0], torch.tensor([1.0, 0.0, 0.3, 0.3], dtype=torch.float64))
+    torch.testing.assert_close(local[0, 1], torch.tensor([0.0, 1.0, 0.0, np.pi / 2 + 0.1], dtype=torch.float64))
+    g = torch.Generator().manual_seed(0)
+    plans = torch.randn(16, 8, 4, generator=g, dtype=torch.float64) * 3
+    plans[..., 3] = (torch.rand(16, 8, generator=g, dtype=torch.float64) * 2 - 1) * np.pi
+    poses = torch.cat([_pose(*torch.randn(3, generator=g).tolist(), float(y)) for y in torch.rand(16) * 6 - 3])
+    torch.testing.assert_close(to_odometry(to_local(plans, poses), poses), plans)
+
+
+def test_local_frame_policy_returns_odometry_plans_that_move_with_the_pose():
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(type(tiny_model())), OmegaConf.structured(
+        tiny_model()), {"action_frame": "local"}))
+    torch.manual_seed(0)
+    policy = DiffusionPolicy(cfg).eval()
+    plans = torch.randn(50, 8, 4) * 4
+    poses = torch.cat([_pose(*(torch.randn(3) * 4).tolist(), float(y)) for y in torch.rand(50) * 6 - 3]).float()
+    policy.fit_normalizer(plans, poses)
+    assert policy.normalizer.normalize(policy.plan_to_model(plans, poses)).abs().max() <= 1 + 1e-5
+    h = torch.randn(1, cfg.h_dim)
+    with pytest.raises(ValueError, match="needs the current pose"):
+        policy.sample_from_state(h, init=torch.zeros(1, 8, 4))
+    a = policy.sample_from_state(h, init=torch.zeros(1, 8, 4), pose=_pose(0.0, 0.0, 1.0, 0.0).float())
+    b = policy.sample_from_state(h, init=torch.zeros(1, 8, 4), pose=_pose(3.0, -2.0, 1.5, 0.0).float())
+    torch.testing.assert_close(b - a, torch.tensor([3.0, -2.0, 0.5, 0.0]).expand(1, 8, 4), atol=1e-5, rtol=0)
+    c = policy.sample_from_state(h, init=torch.zeros(1, 8, 4), pose=_pose(0.0, 0.0, 1.0, np.pi / 2).float())
+    torch.testing.assert_close(c[..., 0], -a[..., 1], atol=1e-5, rtol=0)  # turned by 90 degrees
+    torch.testing.assert_close(c[..., 1], a[..., 0], atol=1e-5, rtol=0)
