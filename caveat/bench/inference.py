@@ -93,7 +93,8 @@ def planner_step(repeat: int, seed: int) -> dict:
         stream.append(obs)
     env.close()
     torch.manual_seed(seed)
-    model = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(ModelConfig), {"name": "small"}))
+    model = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(ModelConfig),
+                                                {"name": "small", "action_frame": "local"}))  # as model=small
     policy = DiffusionPolicy(model)
     pc = PlannerConfig()
     out = {}
