@@ -225,6 +225,8 @@ class Trainer:
                                      "or check the demonstrations)")
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
+        if self.c.train.grad_clip:
+            nn.utils.clip_grad_norm_(self.policy.parameters(), self.c.train.grad_clip)
         self.opt.step()
         self.sched.step()
         if self.ema is not None:
@@ -239,7 +241,7 @@ class Trainer:
         net.eval()
         gen = torch.Generator().manual_seed(step_seed(self.c.train.seed, 10**9))
         n_seg = max(1, min(len(ds), math.ceil(self.c.train.val_windows / ds.k)))
-        losses, errors, finals, plans = [], [], [], []
+        losses, errors, finals, firsts, hovers, plans = [], [], [], [], [], []
         for i in range(0, n_seg, 8):
             batch = _to(collate([ds[j] for j in range(i, min(n_seg, i + 8))]), self.device)
             losses.append(float(net.loss(batch, generator=gen)))
@@ -252,9 +254,14 @@ class Trainer:
                 d = (pred[..., :3] - truth[..., :3]).norm(dim=-1)
                 errors.append(float(d.mean()))
                 finals.append(float(d[:, -1].mean()))
+                firsts.append(float(d[:, 0].mean()))
+                # the same error for a plan that hovers at the current pose: the scale to judge it by
+                hovers.append(float((truth[:, 0, :3] - current[:, :3]).norm(dim=-1).mean()))
                 plans.append((pred[:6].cpu().numpy(), truth[:6].cpu().numpy()))
         return {"val/loss": float(np.mean(losses)), "val/sample_error_m": float(np.mean(errors)),
-                "val/final_waypoint_error_m": float(np.mean(finals)), "plans": plans[0]}
+                "val/final_waypoint_error_m": float(np.mean(finals)),
+                "val/first_waypoint_error_m": float(np.mean(firsts)),
+                "val/first_waypoint_hover_error_m": float(np.mean(hovers)), "plans": plans[0]}
 
     def _figure(self, plans):
         import matplotlib

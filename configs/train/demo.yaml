@@ -4,6 +4,8 @@ defaults:
   - train_schema
 name: demo
 batch: 64
+lr: 1.0e-3
+grad_clip: 1.0
 warmup_steps: 50
 epochs: 1000
 max_steps: 700

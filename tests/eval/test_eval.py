@@ -110,3 +110,16 @@ def test_collect_train_eval_end_to_end(tmp_path):
     assert "| caveat |" in (ev / "summary.md").read_text()
     assert (ev / "coverage_vs_distance.png").stat().st_size > 10_000
     assert len(list((ev / "trajectories").glob("*.png"))) == 3
+
+
+@pytest.mark.slow
+def test_ray_runner_gives_the_local_runners_trials(tmp_path):
+    from caveat.eval.run import evaluate
+
+    c = config(EvalConfig, planner="random_walk", trials=2, max_steps=6, trial_plots=0, progress=False)
+    runs = {}
+    for runner in ("local", "ray"):
+        c.runner, c.out_dir = runner, str(tmp_path / runner)
+        _, summary = evaluate(c)
+        runs[runner] = summary["variants"]["random_walk"]["per_trial"]
+    assert [t["coverage"] for t in runs["local"]] == [t["coverage"] for t in runs["ray"]]

@@ -23,7 +23,8 @@ def test_quick_run_logs_checkpoints_and_reloads(demo, tmp_path):
     run = train(tiny_run([str(demo)], str(tmp_path / "runs")))
     rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
     keys = set().union(*rows)
-    assert {"train/loss", "train/lr", "train/ema_decay", "val/loss", "val/sample_error_m"} <= keys
+    assert {"train/loss", "train/lr", "train/ema_decay", "val/loss", "val/sample_error_m", "val/first_waypoint_error_m",
+            "val/first_waypoint_hover_error_m"} <= keys
     assert (run / "config.yaml").is_file() and list((run / "tb").glob("events.*"))
     assert (run / "checkpoints" / "last").read_text() == "step_00000006.pt"
     ckpt = load_checkpoint(run)
@@ -117,6 +118,31 @@ def test_clear_errors(demo, tmp_path, monkeypatch):
                                                                                                  requires_grad=True))
     with pytest.raises(FloatingPointError, match="at step 0"):
         train(tiny_run([str(demo)], str(tmp_path / "r3")))
+
+
+def test_sensor_shapes_are_recorded_checked_and_enforced(demo, tmp_path):
+    from caveat.data.format import write_file
+    from caveat.inference.planner import RecedingHorizonPlanner
+    from tests.train.fixtures import synthetic_episode
+
+    other = tmp_path / "other.h5"
+    ep = synthetic_episode(12, 7, hw=(30, 40))
+    write_file(other, {0: lambda: ep}, {"env_family": "synthetic", "config": ""})
+    with pytest.raises(DemoFormatError, match="disagree on observation shapes"):
+        train(tiny_run([str(demo), str(other)], str(tmp_path / "r")))
+    run = train(tiny_run([str(demo)], str(tmp_path / "r2")))
+    assert load_checkpoint(run)["data"]["image_shape"] == [24, 32]
+    planner = RecedingHorizonPlanner(load_policy(run))
+    obs = {"points": np.zeros((64, 3), np.float32), "image": np.zeros((30, 40), np.uint8),
+           "pose": np.array([0, 0, 1, 1, 0, 0, 0], np.float32)}
+    with pytest.raises(ValueError, match="trained on"):
+        planner.act(obs)
+    obs["image"] = np.zeros((24, 32), np.uint8)
+    obs["points"][3, 1] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        planner.act(obs)
+    obs["points"][3, 1] = 0.0
+    assert planner.act(obs).shape == (8, 4)
 
 
 def test_ema_decay_schedule():
