@@ -284,6 +284,34 @@ class ModelConfig:
 
 
 @dataclass
+class AugOp:
+    """One image augmentation: each image draws its own strength uniformly in [0, ``strength``] and is
+    changed with probability ``p``. Strength units: see :class:`AugmentConfig`."""
+
+    strength: float = 0.0
+    p: float = 0.5
+
+    def __post_init__(self) -> None:
+        _check(self.strength >= 0 and 0 <= self.p <= 1, f"augmentation needs strength >= 0, 0 <= p <= 1, got {self}")
+
+
+@dataclass
+class AugmentConfig:
+    """Camera augmentations applied on the fly to training images (``caveat.data.augment``), in this
+    order; every one is the identity at strength 0. ``enabled=false`` (default) leaves images as
+    they are."""
+
+    enabled: bool = False
+    seed: int = 0
+    brightness: AugOp = field(default_factory=lambda: AugOp(0.2))  # max shift, fraction of full range
+    contrast: AugOp = field(default_factory=lambda: AugOp(0.3))  # max relative change of the contrast
+    gaussian_blur: AugOp = field(default_factory=lambda: AugOp(1.5))  # max sigma, pixels
+    motion_blur: AugOp = field(default_factory=lambda: AugOp(7.0))  # max streak length, pixels (random angle)
+    distortion: AugOp = field(default_factory=lambda: AugOp(0.3))  # max |k1| of r' = r (1 + k1 r^2), r in [0, 1]
+    noise: AugOp = field(default_factory=lambda: AugOp(0.05))  # max std, fraction of full range
+
+
+@dataclass
 class TrainConfig:
     """Optimisation recipe; ``train=paper`` | ``train=cpu`` | ``train=quick``."""
 
