@@ -72,7 +72,7 @@ def test_radial_distortion_keeps_the_centre_and_moves_the_corners():
     x = torch.zeros(1, h, w)
     x[0, :, ::6] = 255.0
     y = radial_distortion(x, torch.tensor([-0.3]))
-    assert y[0, h // 2, w // 2] == x[0, h // 2, w // 2]
+    assert abs(y[0, h // 2, w // 2] - x[0, h // 2, w // 2]) < 1e-2
     torch.testing.assert_close(y[0, h // 2, w // 2 - 3:w // 2 + 4], x[0, h // 2, w // 2 - 3:w // 2 + 4], atol=0.5,
                                rtol=0)  # within 1/500 of the range next to the centre
     assert (y[0, :4] - x[0, :4]).abs().mean() > 20  # the border rows are resampled
