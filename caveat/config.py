@@ -322,6 +322,7 @@ class TrainConfig:
     weight_decay: float = 1e-6
     warmup_steps: int = 500
     grad_clip: float | None = None  # max global gradient norm (None: no clipping, as diffusion_policy)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)  # camera augmentations (off by default)
     batch: int = 96  # windows per optimisation step
     epochs: float = 50.0
     max_steps: int | None = None  # stop earlier (None: epochs decide)

@@ -25,6 +25,7 @@ from torch.optim.swa_utils import AveragedModel
 from torch.utils.data import DataLoader, Sampler
 
 from caveat.config import TrainRunConfig
+from caveat.data.augment import augment
 from caveat.data.dataset import (
     SegmentDataset,
     collate,
@@ -218,6 +219,9 @@ class Trainer:
     # -- one step ----------------------------------------------------------------------------------
     def train_step(self, batch: dict, step: int) -> float:
         gen = torch.Generator(device="cpu").manual_seed(step_seed(self.c.train.seed, step, self.rank))
+        if self.c.train.augment.enabled:  # on the fly, seeded by (augment seed, step, rank): resumable
+            aug = torch.Generator().manual_seed(step_seed(self.c.train.augment.seed, step, self.rank, 0xA06))
+            batch = {**batch, "image": augment(batch["image"], self.c.train.augment, aug)}
         self.policy.train()
         loss = self.model(_to(batch, self.device), gen)
         if not torch.isfinite(loss):

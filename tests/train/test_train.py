@@ -164,3 +164,29 @@ def test_two_process_ddp_step(demo, tmp_path):
     assert "2 processes" in out.stdout
     ckpt = load_checkpoint(latest_run(tmp_path / "ddp"))
     assert ckpt["step"] == 4 and all(torch.isfinite(v).all() for v in ckpt["model"].values())
+
+
+def test_training_augments_camera_images_on_the_fly_and_reproducibly(demo, tmp_path, monkeypatch):
+    from caveat.models.policy import DiffusionPolicy
+
+    seen = []
+    real = DiffusionPolicy.loss
+
+    def spy(self, batch, generator=None, **kw):
+        if self.training:
+            seen.append(batch["image"].clone())
+        return real(self, batch, generator, **kw)
+
+    monkeypatch.setattr(DiffusionPolicy, "loss", spy)
+    runs = {}
+    for name, enabled in (("plain", False), ("aug", True), ("aug2", True)):
+        seen.clear()
+        c = tiny_run([str(demo)], str(tmp_path / name), max_steps=2, val_every=10**6)
+        c.train.augment.enabled = enabled
+        c.train.augment.gaussian_blur.p = 1.0
+        train(c)
+        runs[name] = [s.clone() for s in seen]
+    assert len(runs["plain"]) == 2
+    for a, b, c in zip(runs["plain"], runs["aug"], runs["aug2"], strict=True):
+        assert a.shape == b.shape and a.dtype == b.dtype == torch.uint8
+        assert not torch.equal(a, b) and torch.equal(b, c)  # augmented, and the same on a rerun
