@@ -40,7 +40,23 @@ def summarize(results: dict[str, list[dict]], max_distance: float, grid_step: fl
                                              "steps", "reason", "plan_ms_median", "distance", "coverage")}
                           for t in trials]
         out["variants"][name] = v
+    out["comparisons"] = compare(out["variants"])
     return out
+
+
+def compare(variants: dict) -> list[dict]:
+    """AUC of the first variant against each other one: the gap, the gap in units of the other's
+    standard deviation over trials, and Welch's t (the gap over its standard error)."""
+    names = list(variants)
+    rows = []
+    for other in names[1:]:
+        a, b = variants[names[0]], variants[other]
+        gap = a["auc"] - b["auc"]
+        se = math.sqrt(a["auc_std"] ** 2 / max(a["trials"] - 1, 1) + b["auc_std"] ** 2 / max(b["trials"] - 1, 1))
+        rows.append({"variant": names[0], "against": other, "auc_gap": gap,
+                     "gap_in_std": gap / b["auc_std"] if b["auc_std"] > 0 else None,
+                     "welch_t": gap / se if se > 0 else None})
+    return rows
 
 
 def _fmt(x, nd=1) -> str:
@@ -60,6 +76,11 @@ def markdown(summary: dict, title: str) -> str:
             f"{v['final_coverage_std']:.1f} | {v['distance']:.1f} | {_fmt(v['distance_to_80'])} ({v['reached_80']}) | "
             f"{_fmt(v['distance_to_90'])} ({v['reached_90']}) | {_fmt(v['distance_to_95'])} ({v['reached_95']}) | "
             f"{v['collisions']} | {v['fallbacks']} | {v['plan_ms']:.1f} | {reasons} |")
+    if summary.get("comparisons"):
+        lines += ["", "| AUC gap | points | in std of the second | Welch t |", "|---|---|---|---|"]
+        for c in summary["comparisons"]:
+            lines.append(f"| {c['variant']} - {c['against']} | {c['auc_gap']:+.1f} | {_fmt(c['gap_in_std'])} | "
+                         f"{_fmt(c['welch_t'])} |")
     lines += ["", "dXX: mean distance to reach XX % coverage over the trials that reached it (their number in "
               "brackets). AUC: mean coverage over the distance grid up to the cap (held after a trial ends)."]
     return "\n".join(lines)

@@ -123,3 +123,19 @@ def test_ray_runner_gives_the_local_runners_trials(tmp_path):
         _, summary = evaluate(c)
         runs[runner] = summary["variants"]["random_walk"]["per_trial"]
     assert [t["coverage"] for t in runs["local"]] == [t["coverage"] for t in runs["ray"]]
+
+
+def test_comparisons_report_the_auc_gap_in_standard_deviations():
+    def trial(i, cov):
+        return {"index": i, "seed": i, "scene_seed": 0, "start": [0, 0, 1, 0], "distance": [0.0, 2.0, 4.0],
+                "coverage": [0.0, cov, cov], "collisions": 0, "fallbacks": 0, "steps": 2, "reason": "step_cap",
+                "plan_ms_median": 1.0}
+
+    s = report.summarize({"a": [trial(0, 80.0), trial(1, 90.0)], "b": [trial(0, 40.0), trial(1, 60.0)]}, 4.0, 1.0,
+                         4.0)
+    (c,) = s["comparisons"]
+    a, b = s["variants"]["a"], s["variants"]["b"]
+    assert c["against"] == "b" and c["auc_gap"] == pytest.approx(a["auc"] - b["auc"])
+    assert c["gap_in_std"] == pytest.approx(c["auc_gap"] / b["auc_std"])
+    assert c["welch_t"] == pytest.approx(c["auc_gap"] / np.sqrt(a["auc_std"] ** 2 + b["auc_std"] ** 2))  # n - 1 = 1
+    assert "| a - b |" in report.markdown(s, "t")
