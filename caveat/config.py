@@ -436,7 +436,9 @@ class EvalConfig(SimConfig):
     stall_steps: int = 30  # ... or when coverage grew less than stall_gain (points) and the UAV moved less
     stall_gain: float = 0.5  # than stall_move (m) over the last stall_steps steps (a local minimum) ...
     stall_move: float = 1.0
-    min_steps: int = 5  # ... or when the parallel frontier map has no frontier with a viewpoint left (after this)
+    # ... or when the parallel frontier map has no frontier with a viewpoint left, after this many steps (a UAV
+    # that faces a wall at the start sees too little free space for any frontier cluster: not "explored")
+    min_steps: int = 30
     grid_step: float = 1.0  # m, the common distance grid of the curves
     auc_cap: float | None = None  # m, AUC up to here (default max_distance)
     runner: str = "local"  # local (process pool) | ray

@@ -1,5 +1,5 @@
 # python -m caveat.eval [env=complex_topology_test] [planner=caveat|expert|nearest_frontier|random_walk]
-#   [ablation=rolling|sdf|expert|sampler] [trials=N] [seed=S] [checkpoint=PATH] [out_dir=DIR] [runner=ray]
+#   [ablation=rolling|sdf|expert|sampler|baselines] [trials=N] [seed=S] [checkpoint=PATH] [out_dir=DIR] [runner=ray]
 defaults:
   - eval_schema
   - env: complex_topology_test

@@ -45,15 +45,18 @@ def summarize(results: dict[str, list[dict]], max_distance: float, grid_step: fl
 
 
 def compare(variants: dict) -> list[dict]:
-    """AUC of the first variant against each other one: the gap, the gap in units of the other's
-    standard deviation over trials, and Welch's t (the gap over its standard error)."""
+    """AUC of the first variant against each other one: the gap; the gap in pooled standard deviations
+    over trials (Cohen's d) and in the other variant's own standard deviation; and Welch's t (the gap
+    over its standard error)."""
     names = list(variants)
     rows = []
     for other in names[1:]:
         a, b = variants[names[0]], variants[other]
         gap = a["auc"] - b["auc"]
         se = math.sqrt(a["auc_std"] ** 2 / max(a["trials"] - 1, 1) + b["auc_std"] ** 2 / max(b["trials"] - 1, 1))
+        pooled = math.sqrt((a["auc_std"] ** 2 + b["auc_std"] ** 2) / 2)
         rows.append({"variant": names[0], "against": other, "auc_gap": gap,
+                     "gap_in_pooled_std": gap / pooled if pooled > 0 else None,
                      "gap_in_std": gap / b["auc_std"] if b["auc_std"] > 0 else None,
                      "welch_t": gap / se if se > 0 else None})
     return rows
@@ -77,10 +80,11 @@ def markdown(summary: dict, title: str) -> str:
             f"{_fmt(v['distance_to_90'])} ({v['reached_90']}) | {_fmt(v['distance_to_95'])} ({v['reached_95']}) | "
             f"{v['collisions']} | {v['fallbacks']} | {v['plan_ms']:.1f} | {reasons} |")
     if summary.get("comparisons"):
-        lines += ["", "| AUC gap | points | in std of the second | Welch t |", "|---|---|---|---|"]
+        lines += ["", "| AUC gap | points | in pooled std (Cohen's d) | in std of the second | Welch t |",
+                  "|---|---|---|---|---|"]
         for c in summary["comparisons"]:
-            lines.append(f"| {c['variant']} - {c['against']} | {c['auc_gap']:+.1f} | {_fmt(c['gap_in_std'])} | "
-                         f"{_fmt(c['welch_t'])} |")
+            lines.append(f"| {c['variant']} - {c['against']} | {c['auc_gap']:+.1f} | {_fmt(c['gap_in_pooled_std'])} | "
+                         f"{_fmt(c['gap_in_std'])} | {_fmt(c['welch_t'])} |")
     lines += ["", "dXX: mean distance to reach XX % coverage over the trials that reached it (their number in "
               "brackets). AUC: mean coverage over the distance grid up to the cap (held after a trial ends)."]
     return "\n".join(lines)
@@ -114,3 +118,21 @@ def write(out_dir: Path, summary: dict, title: str) -> None:
     (out_dir / "summary.json").write_text(json.dumps(summary))
     (out_dir / "summary.md").write_text(markdown(summary, title) + "\n")
     plot_curves(summary, out_dir / "coverage_vs_distance.png", title)
+
+
+def rerender(out_dir: Path) -> None:
+    """Rewrite ``summary.md`` and the plot of an evaluation from its ``summary.json`` (comparisons
+    recomputed), e.g. after changing the report."""
+    summary = json.loads((Path(out_dir) / "summary.json").read_text())
+    summary["comparisons"] = compare(summary["variants"])
+    n = next(iter(summary["variants"].values()))["trials"]
+    title = summary.get("title") or f"{summary.get('env')}: {Path(out_dir).name} ({n} trials, seed {summary['seed']})"
+    write(Path(out_dir), summary, title)
+
+
+if __name__ == "__main__":
+    import sys
+
+    for d in sys.argv[1:] or ["."]:
+        rerender(Path(d))
+        print(f"rewrote {d}/summary.md, coverage_vs_distance.png")

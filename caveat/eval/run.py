@@ -108,6 +108,7 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
     summary["checkpoint"] = checkpoint
     summary["seed"] = c.seed
     title = f"{c.env.family}: {label} ({c.trials} trials, seed {c.seed})"
+    summary["title"] = title
     report.write(out, summary, title)
     if c.trial_plots:
         _trial_pictures(c, vs, results, out)

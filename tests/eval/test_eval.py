@@ -137,5 +137,6 @@ def test_comparisons_report_the_auc_gap_in_standard_deviations():
     a, b = s["variants"]["a"], s["variants"]["b"]
     assert c["against"] == "b" and c["auc_gap"] == pytest.approx(a["auc"] - b["auc"])
     assert c["gap_in_std"] == pytest.approx(c["auc_gap"] / b["auc_std"])
+    assert c["gap_in_pooled_std"] == pytest.approx(c["auc_gap"] / np.sqrt((a["auc_std"] ** 2 + b["auc_std"] ** 2) / 2))
     assert c["welch_t"] == pytest.approx(c["auc_gap"] / np.sqrt(a["auc_std"] ** 2 + b["auc_std"] ** 2))  # n - 1 = 1
     assert "| a - b |" in report.markdown(s, "t")
