@@ -17,6 +17,8 @@ import time
 
 import numpy as np
 
+from caveat.bench import median_seconds
+
 
 def _python_carve(state, origin_g, ends_g):
     """Reference carving: per beam, walk voxels in small steps and mark free / the end occupied."""
@@ -63,13 +65,7 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
     def carve():
         m.integrate(scan.origin, scan.endpoints, scan.hit)
 
-    carve()
-    ts = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        carve()
-        ts.append(time.perf_counter() - t0)
-    t_carve = statistics.median(ts)
+    t_carve = median_seconds(carve, repeat)
     sub = scan.endpoints[:: max(1, n_beams // 256)]
     scratch = np.zeros(m.grid.shape, np.uint8)
     t0 = time.perf_counter()
@@ -79,13 +75,8 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
     free = np.argwhere(~m.blocked)
     d = np.linalg.norm(free[:, None, :2] - free[None, :1, :2], axis=2)[:, 0] if len(free) else np.zeros(0)
     start, goal = free[0], free[int(np.argmax(d))]
-    path = shortest_path(m.blocked, start, goal)
-    ta = []
-    for _ in range(max(3, repeat // 5)):
-        t0 = time.perf_counter()
-        shortest_path(m.blocked, start, goal)
-        ta.append(time.perf_counter() - t0)
-    t_astar = statistics.median(ta)
+    path = shortest_path(m.blocked, start, goal)  # also the warm-up of the timed calls
+    t_astar = median_seconds(lambda: shortest_path(m.blocked, start, goal), max(3, repeat // 5), warmup=0)
     idx = -np.ones(m.grid.shape, np.int64)
     idx[tuple(free.T)] = np.arange(len(free))
     rows, cols, w = [], [], []

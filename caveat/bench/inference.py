@@ -10,11 +10,11 @@ baseline, ``plan_step_nocache_ms_median``)."""
 from __future__ import annotations
 
 import statistics
-import time
 
 import torch
 from omegaconf import OmegaConf
 
+from caveat.bench import median_seconds
 from caveat.config import ModelConfig
 from caveat.inference.planner import RecedingHorizonPlanner
 from caveat.models.policy import DiffusionPolicy
@@ -30,14 +30,16 @@ def plan_step(policy: DiffusionPolicy, cache: torch.Tensor, obs: dict, sampler: 
     return policy.sample_from_state(policy.state(cache), sampler=sampler, steps=steps, pose=obs["pose"])
 
 
+def _scheduler_steps(ddpm) -> None:
+    """The 100 ``DDPMScheduler.step`` calls of one DDPM plan, without the network (its share of DDPM-100)."""
+    x, eps, g = torch.zeros(1, 8, 4), torch.zeros(1, 8, 4), torch.Generator().manual_seed(0)
+    ddpm.set_timesteps(100)
+    for t in ddpm.timesteps:
+        x = ddpm.step(eps, t, x, generator=g).prev_sample
+
+
 def _median_ms(fn, repeat: int) -> float:
-    fn()
-    ts = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(ts)
+    return 1e3 * median_seconds(fn, repeat)
 
 
 def run(repeat: int = 20, seed: int = 0) -> dict:
@@ -54,6 +56,7 @@ def run(repeat: int = 20, seed: int = 0) -> dict:
                                                            repeat), 2)
         out[f"{name}_ddpm100_ms_median"] = round(_median_ms(lambda p=policy, c=cache: plan_step(p, c, obs, "ddpm", 100),
                                                             max(3, repeat // 4)), 2)
+    out["ddpm100_scheduler_only_ms_median"] = round(_median_ms(lambda: _scheduler_steps(policy.ddpm), repeat), 2)
     out["ddim10_ms_median"] = out["small_ddim10_ms_median"]
     out["ddpm100_ms_median"] = out["small_ddpm100_ms_median"]
     out.update(planner_step(repeat, seed))

@@ -22,16 +22,7 @@ import time
 
 import numpy as np
 
-
-def _median_s(fn, repeat: int, warmup: int = 2) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+from caveat.bench import median_seconds
 
 
 def _mesh_case(cfg, repeat: int) -> dict:
@@ -57,11 +48,12 @@ def _mesh_case(cfg, repeat: int) -> dict:
     origin = world.os2.origin(world.state.pos, world.state.yaw)
     dirs = world.os2.dirs
     n = len(dirs)
-    t_cast = _median_s(lambda: world.caster.cast(origin, dirs, 50.0, world.os2.groups), repeat)
+    t_cast = median_seconds(lambda: world.caster.cast(origin, dirs, 50.0, world.os2.groups), repeat, warmup=2)
     geomid, dist = np.zeros(n, np.int32), np.zeros(n)
     flat = np.ascontiguousarray(dirs.ravel())
-    t_mj = _median_s(lambda: mujoco.mj_multiRay(world.model, world.data, origin, flat, None, 1,
-                                                world.handles.uav_body, geomid, dist, None, n, 50.0), repeat)
+    t_mj = median_seconds(lambda: mujoco.mj_multiRay(world.model, world.data, origin, flat, None, 1,
+                                                     world.handles.uav_body, geomid, dist, None, n, 50.0),
+                          repeat, warmup=2)
     return {"mesh_triangles": int(len(scene.meshes[0].faces)), "mesh_lidar_rays_per_s": round(n / t_cast),
             "mesh_mujoco_multiray_rays_per_s": round(n / t_mj), "mesh_lidar_speedup": round(t_mj / t_cast, 2)}
 
@@ -84,13 +76,14 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
     dirs = os2.dirs @ np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]).T
     n = len(dirs)
 
-    t_cast = _median_s(lambda: world.caster.cast(origin, dirs, cfg.sensors.os2.max_range, os2.groups), repeat)
+    t_cast = median_seconds(lambda: world.caster.cast(origin, dirs, cfg.sensors.os2.max_range, os2.groups), repeat,
+                            warmup=2)
     geomid = np.zeros(n, np.int32)
     dist = np.zeros(n)
     flat = np.ascontiguousarray(dirs.ravel())
     body = world.handles.uav_body
-    t_mj = _median_s(lambda: mujoco.mj_multiRay(world.model, world.data, origin, flat, None, 1, body, geomid,
-                                                dist, None, n, cfg.sensors.os2.max_range), repeat)
+    t_mj = median_seconds(lambda: mujoco.mj_multiRay(world.model, world.data, origin, flat, None, 1, body, geomid,
+                                                     dist, None, n, cfg.sensors.os2.max_range), repeat, warmup=2)
     sub = dirs[:: max(1, n // 1024)]
     gid = np.zeros(1, np.int32)
 
@@ -98,14 +91,14 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
         for d in sub:
             mujoco.mj_ray(world.model, world.data, origin, d, None, 1, body, gid, None)
 
-    t_loop = _median_s(ray_loop, max(3, repeat // 5), warmup=1)
+    t_loop = median_seconds(ray_loop, max(3, repeat // 5), warmup=1)
 
     scan = world.scan_os2()
     pts = scan.points[scan.hit]
-    t_fps = _median_s(lambda: farthest_point_sample(pts, 1024, ordered=True), repeat)
-    t_fps_naive = _median_s(lambda: farthest_point_sample_naive(pts, 1024), max(3, repeat // 5), warmup=1)
+    t_fps = median_seconds(lambda: farthest_point_sample(pts, 1024, ordered=True), repeat, warmup=2)
+    t_fps_naive = median_seconds(lambda: farthest_point_sample_naive(pts, 1024), max(3, repeat // 5), warmup=1)
 
-    t_cam = _median_s(world.render, repeat)
+    t_cam = median_seconds(world.render, repeat, warmup=2)
 
     env.reset(seed=seed, options={"scene_seed": seed})
     start = np.asarray(env.start)

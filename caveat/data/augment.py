@@ -91,22 +91,8 @@ def augment(images: torch.Tensor, cfg: AugmentConfig, generator: torch.Generator
         if not on.any():
             continue
         idx = on.nonzero()[:, 0]
-        xi, si, ei = x[idx], s[idx], extra[idx]
-        sign = torch.where(ei < 0.5, -1.0, 1.0)
-        if name == "brightness":
-            yi = xi + sign[:, None, None] * si[:, None, None] * 255.0
-        elif name == "contrast":
-            mean = xi.mean((1, 2), keepdim=True)
-            yi = (xi - mean) * (1 + sign * si)[:, None, None] + mean
-        elif name == "gaussian_blur":
-            yi = gaussian_blur(xi, si)
-        elif name == "motion_blur":
-            yi = motion_blur(xi, si, ei * math.pi)
-        elif name == "distortion":
-            yi = radial_distortion(xi, sign * si)
-        else:
-            noise = torch.randn(xi.shape, generator=generator)
-            yi = xi + noise * si[:, None, None] * 255.0
+        ei = extra[idx]
+        yi = apply(name, x[idx], s[idx], torch.where(ei < 0.5, -1.0, 1.0), ei * math.pi, generator)
         x = x.index_copy(0, idx, yi.clamp(0, 255))
     if dtype == torch.uint8:
         x = x.round()
@@ -114,32 +100,39 @@ def augment(images: torch.Tensor, cfg: AugmentConfig, generator: torch.Generator
 
 
 def strength_grid(image: torch.Tensor, cfg: AugmentConfig, levels: int = 4) -> torch.Tensor:
-    """(len(ORDER), levels + 1, H, W): row i is operation i alone, at strength 0 and then at exactly
-    1/levels .. 1 times its configured maximum (positive sign, motion along x)."""
+    """(len(ORDER), levels + 1, H, W): row i is operation i alone (:func:`fixed`), at strength 0 and
+    then at exactly 1/levels .. 1 times its configured maximum."""
     return torch.stack([torch.stack([fixed(image, name, getattr(cfg, name).strength * j / levels)
                                      for j in range(levels + 1)]) for name in ORDER])
 
 
 def fixed(image: torch.Tensor, name: str, s: float) -> torch.Tensor:
-    """Operation ``name`` at exactly strength ``s`` on one image (H, W), as float in [0, 255]."""
+    """Operation ``name`` at exactly strength ``s`` on one image (H, W), as float in [0, 255]
+    (positive sign, barrel distortion, motion along x, noise seeded with 0)."""
     x = image.float()[None]
-    one = torch.tensor([float(s)])
     if s == 0:
-        y = x
-    elif name == "brightness":
-        y = x + s * 255.0
-    elif name == "contrast":
-        m = x.mean((1, 2), keepdim=True)
-        y = (x - m) * (1 + s) + m
-    elif name == "gaussian_blur":
-        y = gaussian_blur(x, one)
-    elif name == "motion_blur":
-        y = motion_blur(x, one, torch.tensor([0.0]))
-    elif name == "distortion":
-        y = radial_distortion(x, -one)
-    else:
-        y = x + torch.randn(x.shape, generator=torch.Generator().manual_seed(0)) * s * 255.0
-    return y.clamp(0, 255)[0]
+        return x[0]
+    one = torch.ones(1)
+    sign = -one if name == "distortion" else one
+    return apply(name, x, s * one, sign, 0 * one, torch.Generator().manual_seed(0)).clamp(0, 255)[0]
+
+
+def apply(name: str, x: torch.Tensor, s: torch.Tensor, sign: torch.Tensor, angle: torch.Tensor,
+          generator: torch.Generator) -> torch.Tensor:
+    """Operation ``name`` on images (B, H, W) (float, 0-255) with per-image strength, sign and angle
+    (B,); unclamped."""
+    if name == "brightness":
+        return x + (sign * s)[:, None, None] * 255.0
+    if name == "contrast":
+        mean = x.mean((1, 2), keepdim=True)
+        return (x - mean) * (1 + sign * s)[:, None, None] + mean
+    if name == "gaussian_blur":
+        return gaussian_blur(x, s)
+    if name == "motion_blur":
+        return motion_blur(x, s, angle)
+    if name == "distortion":
+        return radial_distortion(x, sign * s)
+    return x + torch.randn(x.shape, generator=generator) * s[:, None, None] * 255.0
 
 
 def main(argv: list[str] | None = None) -> int:

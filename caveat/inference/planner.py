@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from caveat.config import PlannerConfig, RollingConfig
+from caveat.geometry.transforms import quat_to_yaw
 from caveat.inference.sdf import guide, local_sdf
 from caveat.models.policy import DiffusionPolicy
 
@@ -49,6 +50,8 @@ class RecedingHorizonPlanner:
         self.device = torch.device(self.cfg.device)
         self.policy = policy.to(self.device).optimize_for_inference()
         self.mount = np.asarray(mount, float)
+        norm = self.policy.normalizer  # constant: the guidance's conversions to normalized units
+        self._scale, self._low = norm.scale.cpu().numpy().astype(float), norm.low.cpu().numpy().astype(float)
         data = getattr(policy, "checkpoint", {}).get("data", {})  # what the policy was trained on, if known
         self.expected = {k: tuple(data[f"{k}_shape"]) for k in ("points", "image") if f"{k}_shape" in data}
         self.reset()
@@ -104,18 +107,14 @@ class RecedingHorizonPlanner:
         g = self.cfg.guidance
         pose = np.asarray(obs["pose"], float)
         sdf = local_sdf(np.asarray(obs["points"], float), pose, self.mount, g)
-        norm = self.policy.normalizer
-        scale, low = norm.scale.cpu().numpy().astype(float), norm.low.cpu().numpy().astype(float)
         local = self.policy.cfg.action_frame == "local"
         origin = pose[:2] if local else np.zeros(2)  # the model frame's origin and heading in odometry
-        yaw = float(np.arctan2(2 * (pose[3] * pose[6] + pose[4] * pose[5]), 1 - 2 * (pose[5] ** 2 + pose[6] ** 2)))
-        yaw = yaw if local else 0.0
-        self.sdf = sdf
+        yaw = quat_to_yaw(pose[3:7]) if local else 0.0
 
         def callback(x: torch.Tensor, i: int, n: int) -> torch.Tensor:
             if i < n - g.last_steps:
                 return x
-            out = guide(x.cpu().numpy(), sdf, pose[:2], scale, low, g, origin, yaw)
+            out = guide(x.cpu().numpy(), sdf, pose[:2], self._scale, self._low, g, origin, yaw)
             return torch.as_tensor(out, dtype=x.dtype, device=x.device)
 
         return callback

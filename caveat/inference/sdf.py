@@ -15,6 +15,7 @@ import numpy as np
 from scipy import ndimage
 
 from caveat.config import GuidanceConfig
+from caveat.geometry.transforms import quat_to_yaw, rot_z
 
 
 @dataclass
@@ -70,10 +71,7 @@ class LocalSDF:
 
 def scan_points_odom(points: np.ndarray, pose: np.ndarray, mount: np.ndarray) -> np.ndarray:
     """OS-2 points (N, 3) in the sensor frame -> odometry frame, with the pose (7,) [p, q(w,x,y,z)]."""
-    w, x, y, z = pose[3:7]
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    c, s = np.cos(yaw), np.sin(yaw)
-    r = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    r = rot_z(quat_to_yaw(pose[3:7]))
     return (np.asarray(points, float) + np.asarray(mount, float)) @ r.T + pose[:3]
 
 
@@ -121,8 +119,7 @@ def guide(x_norm: np.ndarray, sdf: LocalSDF, start: np.ndarray, scale: np.ndarra
     the odometry frame (the defaults: the odometry frame itself; the current pose for local plans).
     """
     x = np.array(x_norm, dtype=float, copy=True)
-    c, s = np.cos(yaw), np.sin(yaw)
-    rot = np.array([[c, -s], [s, c]])  # model frame -> odometry
+    rot = rot_z(yaw)[:2, :2]  # model frame -> odometry
     origin = np.zeros(2) if origin is None else np.asarray(origin, float)[:2]
     metric = ((x[..., :2] + 1.0) * scale[:2] + low[:2]) @ rot.T + origin  # normalized -> odometry metres
     for b in range(x.shape[0]):  # plans are few (batch 1 at deployment): the waypoints are vectorised

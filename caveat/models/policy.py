@@ -196,6 +196,11 @@ class DiffusionPolicy(nn.Module):
             raise ValueError("a model with action_frame=local needs the current pose to return odometry plans")
         return to_odometry(plan, pose.to(plan.device).float())
 
+    @staticmethod
+    def current_poses(batch: dict) -> torch.Tensor:
+        """The current pose (S * K, 7) of every window of a segment batch: window j ends at step L - K + j."""
+        return batch["pose"][:, -batch["actions"].shape[1]:].reshape(-1, 7)
+
     def fit_normalizer(self, plans: torch.Tensor, poses: torch.Tensor) -> None:
         """Min/max of the training plans (M, H, 4) (odometry frame, current poses (M, 7)) in the model's frame."""
         self.normalizer.fit(self.plan_to_model(plans.double(), poses.double()))
@@ -205,10 +210,8 @@ class DiffusionPolicy(nn.Module):
              timesteps: torch.Tensor | None = None) -> torch.Tensor:
         """Denoising loss (MSE on the predicted noise) over the valid windows of a segment batch."""
         h = self.condition(batch)
-        k = batch["actions"].shape[1]
-        current = batch["pose"][:, -k:].reshape(-1, 7)  # window j ends at step L - K + j
         plans = batch["actions"].reshape(-1, self.cfg.horizon, ACTION_DIM).float()
-        x0 = self.normalizer.normalize(self.plan_to_model(plans, current))
+        x0 = self.normalizer.normalize(self.plan_to_model(plans, self.current_poses(batch)))
         mask = batch["window_valid"].reshape(-1)
         h, x0 = h[mask], x0[mask]
         if noise is None:

@@ -253,7 +253,7 @@ class Trainer:
                 valid = batch["window_valid"].reshape(-1)
                 h = net.condition(batch)[valid]
                 truth = batch["actions"].reshape(-1, self.c.model.horizon, 4)[valid]
-                current = batch["pose"][:, -batch["actions"].shape[1]:].reshape(-1, 7)[valid]
+                current = net.current_poses(batch)[valid]
                 pred = net.sample_from_state(h, sampler="ddim", steps=10, generator=gen, pose=current)
                 d = (pred[..., :3] - truth[..., :3]).norm(dim=-1)
                 errors.append(float(d.mean()))
