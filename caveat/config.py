@@ -183,7 +183,7 @@ class ExpertConfig:
     ``flight.yaw_rate_max``), so the planner and the flight layer cannot disagree.
     """
 
-    kind: str = "fuel"  # fuel | nearest_frontier
+    kind: str = "fuel"  # fuel | nearest_frontier | servoing (the tag-approach expert of task=servoing)
     voxel: float = 0.1  # map resolution (m)
     p_hit: float = 0.65
     p_miss: float = 0.35
@@ -215,8 +215,8 @@ class ExpertConfig:
     max_steps: int = 400
 
     def __post_init__(self) -> None:
-        _check(self.kind in ("fuel", "nearest_frontier"),
-               f"expert.kind must be fuel or nearest_frontier, got {self.kind!r}")
+        _check(self.kind in ("fuel", "nearest_frontier", "servoing"),
+               f"expert.kind must be fuel, nearest_frontier or servoing, got {self.kind!r}")
         _check(self.voxel > 0 and self.inflate >= 0 and self.unknown_margin >= 0, "expert voxel/margins out of range")
         for name in ("p_hit", "p_miss", "p_min", "p_max", "p_occ", "p_first"):
             _check(0 < getattr(self, name) < 1, f"expert.{name} must be a probability in (0, 1)")
@@ -229,6 +229,38 @@ class ExpertConfig:
         _check(1 <= self.exact_tsp <= 13, "expert.exact_tsp must be within 1..13 (Held-Karp is exponential)")
 
 
+TASKS = ("exploration", "servoing")
+
+
+@dataclass
+class ServoingConfig:
+    """Target-directed visual servoing (``task=servoing``, paper Sec. III-C): the close view that counts
+    as success, how starts are drawn, and the expert's standoff. Used with scenes that carry a tag
+    (``env=servoing``); exploration ignores it."""
+
+    standoff: float = 1.2  # m: the expert stops this far in front of the tag's centre, facing it
+    success_distance: float = 1.5  # m: close view = camera within this of the tag's centre, whole tag in view
+    z_band: list[float] = field(default_factory=lambda: [0.6, 1.8])  # m above floor for the standoff point
+    start_distance: list[float] = field(default_factory=lambda: [2.5, 6.0])  # m, horizontal, tag to start
+    start_angle_deg: float = 55.0  # starts lie within this angle of the tag's normal
+    start_yaw_deg: float = 25.0  # start heading: toward the tag +- this (the tag is always in view at the start)
+    path_margin: float = 0.15  # m beyond the cage radius along the straight start -> standoff segment
+    yaw_gain: float = 1.0  # expert: fraction of the bearing error corrected per step (within yaw limits)
+    hold_steps: int = 8  # expert: hovers at the standoff this many steps, then the episode ends
+    max_steps: int = 60  # decision steps of a servoing episode / trial
+
+    def __post_init__(self) -> None:
+        _check(0 < self.standoff < self.success_distance + 0.5, "servoing needs 0 < standoff")
+        _check(self.success_distance > 0, "servoing.success_distance must be positive")
+        _check(len(self.z_band) == 2 and self.z_band[0] < self.z_band[1], "servoing.z_band must be [low, high]")
+        _check(len(self.start_distance) == 2 and 0 < self.start_distance[0] < self.start_distance[1],
+               "servoing.start_distance must be [near, far] with 0 < near < far")
+        _check(0 < self.start_angle_deg < 90 and 0 <= self.start_yaw_deg < 45,
+               "servoing needs 0 < start_angle_deg < 90 and 0 <= start_yaw_deg < 45")
+        _check(0 < self.yaw_gain <= 1 and self.hold_steps >= 0 and self.max_steps > 0,
+               "servoing needs 0 < yaw_gain <= 1, hold_steps >= 0, max_steps > 0")
+
+
 @dataclass
 class SimConfig:
     """Everything an environment needs."""
@@ -237,6 +269,11 @@ class SimConfig:
     sensors: SensorsConfig = field(default_factory=SensorsConfig)
     flight: FlightConfig = field(default_factory=FlightConfig)
     coverage: CoverageConfig = field(default_factory=CoverageConfig)
+    task: str = "exploration"  # exploration | servoing (``task=servoing`` also picks its scenes and expert)
+    servoing: ServoingConfig = field(default_factory=ServoingConfig)
+
+    def __post_init__(self) -> None:
+        _check(self.task in TASKS, f"task must be one of {TASKS}, got {self.task!r}")
 
 
 @dataclass
@@ -281,6 +318,9 @@ class ModelConfig:
                f"model.horizon {self.horizon} must be divisible by 2^(len(unet_dims) - 1)")
         _check(len(self.image_channels) == 3, "model.image_channels needs three stages")
         _check(self.diffusion_steps >= 10, "model.diffusion_steps must be >= 10")
+
+
+AUG_OPS = ("brightness", "contrast", "gaussian_blur", "motion_blur", "distortion", "noise")  # applied in this order
 
 
 @dataclass
@@ -355,11 +395,19 @@ class TrainRunConfig:
 
     model: ModelConfig = field(default_factory=ModelConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
-    data: list[str] = field(default_factory=lambda: [DEFAULT_DEMO_DIR])  # demo files or folders of them
-    runs_dir: str = "runs"  # run directories are created here
+    task: str = "exploration"  # exploration | servoing: picks the default data and runs folders
+    data: list[str] | None = None  # demo files or folders of them (default: the task's demo folder)
+    runs_dir: str | None = None  # run directories are created here (default: the task's runs folder)
     run_dir: str | None = None  # an explicit run directory (default: runs_dir/<time>_<model>_<train>)
     resume: bool = False  # continue the run in run_dir, or the latest one in runs_dir
     progress: bool = True
+
+    def __post_init__(self) -> None:
+        _check(self.task in TASKS, f"task must be one of {TASKS}, got {self.task!r}")
+        if self.data is None:
+            self.data = [DEMO_DIRS[self.task]]
+        if self.runs_dir is None:
+            self.runs_dir = RUNS_DIRS[self.task]
 
 
 @dataclass
@@ -422,11 +470,14 @@ class AblationConfig:
 class EvalConfig(SimConfig):
     """``python -m caveat.eval``: trials of one or more planners, coverage against distance."""
 
-    planner: str = "caveat"  # caveat | expert | nearest_frontier | random_walk
+    planner: str = "caveat"  # caveat | expert | nearest_frontier | random_walk (servoing: caveat | expert)
     trials: int = 5
     seed: int = 0  # trial i uses episode_seed(seed, i): scene (unless env.scene_seed) and start
     checkpoint: str | None = None  # default: the last checkpoint of the latest run in runs_dir
-    runs_dir: str = "runs"
+    checkpoints: dict[str, str] = field(default_factory=dict)  # named checkpoints (run dirs or files) ...
+    policy: str = ""  # ... of which a variant may pick one by name (empty: checkpoint)
+    degrade: dict[str, float] = field(default_factory=dict)  # test-time camera degradation: op -> strength
+    runs_dir: str | None = None  # default: the task's runs folder
     out_dir: str | None = None  # default: runs_dir/eval/<time>_<env>_<ablation or planner>
     inference: PlannerConfig = field(default_factory=PlannerConfig)
     expert: ExpertConfig = field(default_factory=ExpertConfig)
@@ -451,11 +502,24 @@ class EvalConfig(SimConfig):
                f"planner must be caveat, expert, nearest_frontier or random_walk, got {self.planner!r}")
         _check(self.trials > 0 and self.max_steps > 0 and self.max_distance > 0, "eval needs positive trials and caps")
         _check(self.runner in ("local", "ray") and self.workers >= 1, "eval runner must be local or ray, workers >= 1")
+        super().__post_init__()
+        if self.task == "servoing":
+            _check(self.planner in ("caveat", "expert"), f"task=servoing evaluates caveat or expert, not {self.planner}")
+            self.max_steps = min(self.max_steps, self.servoing.max_steps)
+        _check(not self.policy or self.policy in self.checkpoints,
+               f"policy={self.policy!r} names none of checkpoints {sorted(self.checkpoints)}")
+        unknown = sorted(set(self.degrade) - set(AUG_OPS))
+        _check(not unknown, f"degrade: unknown operations {unknown}; known: {list(AUG_OPS)}")
+        _check(all(v >= 0 for v in self.degrade.values()), "degrade strengths must be >= 0")
+        if self.runs_dir is None:
+            self.runs_dir = RUNS_DIRS[self.task]
         if self.env.max_steps < self.max_steps:
             self.env.max_steps = self.max_steps
 
 
 DEFAULT_DEMO_DIR = "data/demos"  # where collection writes and training looks, relative to the working directory
+DEMO_DIRS = {"exploration": DEFAULT_DEMO_DIR, "servoing": "data/servoing"}  # per task
+RUNS_DIRS = {"exploration": "runs", "servoing": "runs/servoing"}  # training runs per task
 
 
 @dataclass
@@ -494,6 +558,10 @@ class CollectConfig(SimConfig):
                f"on_error must be retry, skip or raise, got {self.on_error!r}")
         _check(self.retries >= 0, "retries must be >= 0")
         _check(self.points_dtype in ("float32", "float16"), "points_dtype must be float32 or float16")
+        super().__post_init__()
+        if self.task == "servoing":
+            _check(self.expert.kind == "servoing", f"task=servoing collects with expert=servoing, not {self.expert.kind}")
+            self.env.max_steps = min(self.env.max_steps, self.servoing.max_steps)
         if self.expert.max_steps > self.env.max_steps:
             self.expert.max_steps = self.env.max_steps  # the episode ends first anyway
 

@@ -1,15 +1,15 @@
-# python -m caveat.expert.collect env=four_rooms episodes=N seed=S workers=K out=PATH [runner=ray] [dataset=paper]
+# python -m caveat.expert.collect [task=exploration|servoing] env=four_rooms episodes=N seed=S workers=K out=PATH [runner=ray] [dataset=paper]
 defaults:
   - collect_schema
-  - env: four_rooms
   - sensors: default
   - flight: demo
   - coverage: default
-  - expert: fuel
   - dataset: none
+  - _self_
+  - task: exploration
+  - task_collect: ${task}
   - override hydra/job_logging: disabled
   - override hydra/hydra_logging: disabled
-  - _self_
 
 sensors:
   camera:

@@ -20,9 +20,9 @@ import sys
 import torch
 import torch.nn.functional as F
 
-from caveat.config import AugmentConfig, AugOp
+from caveat.config import AUG_OPS, AugmentConfig, AugOp
 
-ORDER = ("brightness", "contrast", "gaussian_blur", "motion_blur", "distortion", "noise")
+ORDER = AUG_OPS
 
 
 def _draw(op: AugOp, b: int, g: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:

@@ -33,7 +33,7 @@ import hydra
 import numpy as np
 from omegaconf import OmegaConf
 
-from caveat.config import CONFIG_DIR, DEFAULT_DEMO_DIR, CollectConfig, register_configs, to_object
+from caveat.config import CONFIG_DIR, DEMO_DIRS, CollectConfig, register_configs, to_object
 from caveat.data.format import (
     DemoFormatError,
     Episode,
@@ -285,14 +285,14 @@ def _total(path: Path) -> int:
 def collect(c: CollectConfig) -> list[CollectResult]:
     """Collect one family (``env``) or every family of ``dataset``; returns one result per file."""
     if c.dataset.families:
-        root = Path(c.out or Path(DEFAULT_DEMO_DIR) / c.dataset.name)
+        root = Path(c.out or Path(DEMO_DIRS[c.task]) / c.dataset.name)
         results = []
         for family, n in c.dataset.families.items():
             fc = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(c), {"env": {"family": family},
                                                                                 "episodes": n, "dataset": {}}))
             results.append(collect_family(fc, root / f"{family}.h5"))
         return results
-    out = Path(c.out or Path(DEFAULT_DEMO_DIR) / f"{c.env.family}.h5")
+    out = Path(c.out or Path(DEMO_DIRS[c.task]) / f"{c.env.family}.h5")
     if out.suffix not in (".h5", ".hdf5"):
         raise ValueError(f"out must be an .h5/.hdf5 file for a single family, got {out}")
     return [collect_family(c, out)]

@@ -16,6 +16,7 @@ import numpy as np
 
 from caveat.config import CameraConfig
 from caveat.geometry.transforms import mat_to_quat
+from caveat.sim.marker import tag_image
 from caveat.sim.scene import Scene
 from caveat.sim.textures import MATERIALS, SIZE, texture
 
@@ -94,6 +95,17 @@ def build_spec(scene: Scene, cage_radius: float, camera: CameraConfig) -> mujoco
         mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL  # open meshes have no volume
         mesh.maxhullvert = 4  # the hull is never used; keep its computation trivial
         wb.add_geom(name=f"mesh_g{i}", type=mesh_t, meshname=f"mesh_{i}", material=m.material,
+                    contype=0, conaffinity=0)
+    for tag in sorted({m.tag_id for m in scene.markers}):
+        img = tag_image(tag)
+        tex = spec.add_texture(name=f"tex_tag{tag}", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                               width=img.shape[1], height=img.shape[0], nchannel=3)
+        tex.data = img.tobytes()
+        mat = spec.add_material(name=f"tag{tag}", texrepeat=[1, 1], texuniform=False, specular=0.0)
+        mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"tex_tag{tag}"
+    for i, m in enumerate(scene.markers):  # a plane shows the tag once over its square, facing its normal
+        wb.add_geom(name=f"marker_{i}", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[m.size / 2, m.size / 2, 0.1],
+                    pos=list(m.center), quat=list(mat_to_quat(m.rot)), material=f"tag{m.tag_id}",
                     contype=0, conaffinity=0)
     lo, hi = scene.bounds
     center = 0.5 * (np.asarray(lo) + np.asarray(hi))

@@ -10,8 +10,10 @@ position projected to the floor, x along the initial heading):
 Action: float32 (4,) waypoint ``[x, y, z, yaw]`` in the odometry frame, executed by the flight
 layer for one decision period. Reward: coverage gained this step, in percentage points.
 ``info`` carries ``coverage`` (%), ``distance`` (m, cumulative), ``collision`` (this step),
-``collisions`` (count), ``forward_scan`` (:class:`ForwardScan`, world frame, for the expert) and
-the world pose. ``terminated`` on collision only if ``env.terminate_on_collision``; ``truncated``
+``collisions`` (count), ``forward_scan`` (:class:`ForwardScan`, world frame, for the expert), the
+world pose and, in scenes with a tag, ``target`` (:class:`~caveat.sim.marker.MarkerView`). With
+``task=servoing`` starts are drawn in front of the tag with it in view
+(:func:`caveat.sim.servoing.sample_servo_start`). ``terminated`` on collision only if ``env.terminate_on_collision``; ``truncated``
 after ``env.max_steps`` steps.
 """
 
@@ -24,6 +26,7 @@ import gymnasium as gym
 import numpy as np
 
 from caveat.config import SimConfig
+from caveat.geometry.raycast import RayCaster
 from caveat.geometry.transforms import rot_z, wrap_angle, yaw_to_quat
 from caveat.sim.coverage import CoverageReference, CoverageTracker, band_space
 from caveat.sim.flight import FlightState
@@ -112,6 +115,14 @@ class CaveatEnv(gym.Env):
                           cap=self.start_clearance + cfg.coverage.voxel)
         if "start" in options:
             start = tuple(float(v) for v in options["start"])
+        elif cfg.task == "servoing" and cfg.env.random_start:
+            if not scene.markers:
+                raise ValueError(f"task=servoing needs a scene with a tag (env=servoing), got family {scene.family!r}")
+            from caveat.sim.servoing import sample_servo_start
+
+            start = sample_servo_start(scene, free, self.np_random, cfg.servoing, cfg.sensors.camera,
+                                       cfg.flight.radius, cfg.env.start_margin,
+                                       scene.floor_z + cfg.env.start_height, caster=RayCaster(scene.primitives))
         elif cfg.env.random_start:
             # in the free component of the scene's own start (a mesh box may hold unreachable pockets)
             region = free.component_at(np.asarray(scene.start[:3]))
@@ -189,7 +200,15 @@ class CaveatEnv(gym.Env):
             "pose_world": np.array([*s.pos, s.yaw]),
             "path": path,
             "scene_seed": self.scene.seed,
+            **({"target": self.target_view()} if self.scene.markers else {}),
         }
+
+    def target_view(self):
+        """The scene's first tag as the camera sees it now (:class:`~caveat.sim.marker.MarkerView`)."""
+        from caveat.sim.marker import marker_view
+
+        s = self.world.state
+        return marker_view(self.scene.markers[0], s.pos, s.yaw, self.cfg.sensors.camera, self.world.caster)
 
     def render(self):
         if self.render_mode != "rgb_array" or self.world is None or self.world.camera is None:

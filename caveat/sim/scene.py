@@ -97,6 +97,7 @@ class Scene:
     cylinders: list[Cylinder] = field(default_factory=list)
     meshes: list[MeshGeom] = field(default_factory=list)
     openings: list[Opening] = field(default_factory=list)
+    markers: list = field(default_factory=list)  # caveat.sim.marker.Marker: visual only, on a wall's face
     params: dict[str, Any] = field(default_factory=dict)
 
     @cached_property
@@ -154,6 +155,7 @@ class Scene:
             "cylinders": len(self.cylinders),
             "mesh_triangles": int(sum(len(m.faces) for m in self.meshes)),
             "openings": len(self.openings),
+            "markers": len(self.markers),
             "start": [round(float(v), 3) for v in self.start],
         }
 
@@ -203,3 +205,4 @@ def _ensure_builtin_families() -> None:
     # the built-in generators register themselves on import; imported lazily to avoid cycles
     import caveat.sim.families  # noqa: F401
     import caveat.sim.mesh_scene  # noqa: F401
+    import caveat.sim.servoing  # noqa: F401

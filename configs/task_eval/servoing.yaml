@@ -1,0 +1,10 @@
+# @package _global_
+# What task=servoing selects for python -m caveat.eval: unseen tag scenes (a new layout, tag placement and
+# start per trial) and the two policies of the degradation sweep (ablation=degradation), trained with
+# python -m caveat.train task=servoing run_dir=runs/servoing/plain
+# python -m caveat.train task=servoing run_dir=runs/servoing/augmented train.augment.enabled=true
+defaults:
+  - /env: servoing_test
+checkpoints:
+  plain: runs/servoing/plain
+  augmented: runs/servoing/augmented
