@@ -504,7 +504,8 @@ class EvalConfig(SimConfig):
         _check(self.runner in ("local", "ray") and self.workers >= 1, "eval runner must be local or ray, workers >= 1")
         super().__post_init__()
         if self.task == "servoing":
-            _check(self.planner in ("caveat", "expert"), f"task=servoing evaluates caveat or expert, not {self.planner}")
+            _check(self.planner in ("caveat", "expert"),
+                   f"task=servoing evaluates caveat or expert, not {self.planner}")
             self.max_steps = min(self.max_steps, self.servoing.max_steps)
         _check(not self.policy or self.policy in self.checkpoints,
                f"policy={self.policy!r} names none of checkpoints {sorted(self.checkpoints)}")
@@ -560,7 +561,8 @@ class CollectConfig(SimConfig):
         _check(self.points_dtype in ("float32", "float16"), "points_dtype must be float32 or float16")
         super().__post_init__()
         if self.task == "servoing":
-            _check(self.expert.kind == "servoing", f"task=servoing collects with expert=servoing, not {self.expert.kind}")
+            _check(self.expert.kind == "servoing",
+                   f"task=servoing collects with expert=servoing, not {self.expert.kind}")
             self.env.max_steps = min(self.env.max_steps, self.servoing.max_steps)
         if self.expert.max_steps > self.env.max_steps:
             self.expert.max_steps = self.env.max_steps  # the episode ends first anyway

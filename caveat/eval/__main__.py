@@ -9,10 +9,17 @@ from caveat.config import CONFIG_DIR, register_configs, to_object
 
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="eval")
 def main(cfg) -> None:
-    from caveat.eval.report import markdown
     from caveat.eval.run import evaluate
 
     out, summary = evaluate(to_object(cfg))
+    if summary.get("task") == "servoing":
+        from caveat.eval.servo import markdown
+
+        print(markdown(summary, summary["env"]).split("\n", 2)[2])
+        print(f"\nwrote {out}/summary.json, summary.md, success.png, approaches.png")
+        return
+    from caveat.eval.report import markdown
+
     print(markdown(summary, f"{summary['env']}").split("\n", 2)[2])
     print(f"\nwrote {out}/summary.json, summary.md, coverage_vs_distance.png")
 

@@ -77,14 +77,16 @@ class _MapPlanner:
 
         from caveat.expert.planner import make_expert
 
-        ec = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(cfg.expert), {"kind": self.expert_kind,
+        kind = "servoing" if cfg.task == "servoing" else self.expert_kind  # task=servoing: the tag-approach expert
+        ec = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(cfg.expert), {"kind": kind,
                                                                                      "max_steps": cfg.max_steps}))
         self.expert = make_expert(ec, cfg.flight, cfg.sensors.forward)
         self.latency_ms: list[float] = []
 
     def reset(self, env: CaveatEnv, info: dict, seed: int) -> None:
         lo, hi = env.scene.bounds
-        self.expert.reset(lo, hi, env.scene.floor_z, info["pose_world"], env.start_clearance)
+        extra = {"env": env} if getattr(self.expert, "privileged", False) else {}
+        self.expert.reset(lo, hi, env.scene.floor_z, info["pose_world"], env.start_clearance, **extra)
         self.latency_ms = []
 
     def act(self, env: CaveatEnv, obs: dict, info: dict) -> tuple[np.ndarray, bool]:

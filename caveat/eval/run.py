@@ -30,6 +30,18 @@ def resolve_checkpoint(c: EvalConfig) -> str:
     return str(resolve(run))
 
 
+def checkpoint_of(c: EvalConfig) -> str | None:
+    """The checkpoint a variant evaluates: its named ``policy`` of ``checkpoints``, else ``checkpoint`` /
+    the latest run; None for planners without a policy."""
+    if c.planner != "caveat":
+        return None
+    if c.policy:
+        from caveat.train.checkpoint import resolve
+
+        return str(resolve(c.checkpoints[c.policy]))
+    return resolve_checkpoint(c)
+
+
 def variants(c: EvalConfig) -> dict[str, EvalConfig]:
     if not c.ablation.variants:
         return {c.planner: c}
@@ -61,20 +73,26 @@ def _task(cfg_yaml: str, name: str, index: int, checkpoint: str | None, threads:
     c = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(EvalConfig), OmegaConf.create(cfg_yaml)))
     if c.planner != "caveat":
         c.sensors.camera.enabled = False  # only the policy looks at images
+    if c.task == "servoing":
+        from caveat.eval.servo import run_servo_trial
+
+        return name, run_servo_trial(c, index, _policy(checkpoint))
     return name, run_trial(c, index, _policy(checkpoint if c.planner == "caveat" else None))
 
 
 def evaluate(c: EvalConfig) -> tuple[Path, dict]:
     vs = variants(c)
-    checkpoint = resolve_checkpoint(c) if any(v.planner == "caveat" for v in vs.values()) else None
+    ckpts = {name: checkpoint_of(v) for name, v in vs.items()}
+    checkpoint = next((k for k in ckpts.values() if k), None)
     label = c.ablation.name or c.planner
     out = Path(c.out_dir or Path(c.runs_dir) / "eval" / f"{datetime.now():%Y%m%d-%H%M%S}_{c.env.family}_{label}")
     out.mkdir(parents=True, exist_ok=True)
     print(f"evaluating {', '.join(vs)} on {c.env.family} ({c.trials} trials each) -> {out}")
-    if checkpoint:
-        print(f"checkpoint: {checkpoint}")
-    tasks = [(OmegaConf.to_yaml(OmegaConf.structured(v)), name, i, checkpoint) for name, v in vs.items()
-             for i in range(c.trials)]
+    for k in dict.fromkeys(x for x in ckpts.values() if x):
+        print(f"checkpoint: {k} ({', '.join(n for n, x in ckpts.items() if x == k)})")
+    # grouped by checkpoint, so that a worker loads each policy once
+    tasks = [(OmegaConf.to_yaml(OmegaConf.structured(v)), name, i, ckpts[name])
+             for name, v in sorted(vs.items(), key=lambda kv: str(ckpts[kv[0]])) for i in range(c.trials)]
     results: dict[str, list[dict]] = {name: [] for name in vs}
     bar = progress(total=len(tasks), desc="trials", unit="trial", enabled=c.progress)
     if c.runner == "ray":
@@ -103,6 +121,8 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
     bar.close()
     for trials in results.values():
         trials.sort(key=lambda r: r["index"])
+    if c.task == "servoing":
+        return out, _servo_report(c, vs, results, ckpts, out, label)
     summary = report.summarize(results, c.max_distance, c.grid_step, c.auc_cap or c.max_distance)
     summary["env"] = c.env.family
     summary["checkpoint"] = checkpoint
@@ -133,3 +153,15 @@ def _trial_pictures(c: EvalConfig, vs: dict, results: dict, out: Path) -> None:
                      f"({t['reason']})")
             fig = scene_figure(scene, trajectory=np.asarray(t["poses"]), start=t["start"], title=title)
             save_figure(fig, pics / f"{name}_{t['index']:02d}.png", dpi=70)
+
+
+def _servo_report(c: EvalConfig, vs: dict, results: dict, ckpts: dict, out: Path, label: str) -> dict:
+    from caveat.eval import servo
+
+    summary = servo.summarize(results, vs)
+    summary.update(env=c.env.family, seed=c.seed, checkpoints=ckpts,
+                   title=f"{c.env.family}: {label} ({c.trials} trials, seed {c.seed})")
+    servo.write(out, summary, summary["title"], c.servoing)
+    if c.trial_plots:
+        servo.trial_pictures(vs, results, out, c.trial_plots)
+    return summary

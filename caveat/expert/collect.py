@@ -84,6 +84,13 @@ def record_episode(c: CollectConfig, env, expert, index: int, seed: int) -> Epis
 
     ro = run_expert(env, expert, seed=seed)
     t = ro.steps
+    extra = {}
+    if ro.targets:  # servoing: the episode's ground-truth outcome
+        from caveat.sim.servoing import servo_outcome
+
+        out = servo_outcome(ro.targets, ro.distance, c.servoing, c.flight.decision_dt)
+        extra = {"task": c.task, "success": bool(out["success"]), "target_losses": out["target_losses"],
+                 "final_target_distance": out["final_distance"]}
     n, h, w = c.sensors.os2.num_points, c.sensors.camera.height, c.sensors.camera.width
     return Episode(
         points=np.asarray(ro.points, np.float32).reshape(t, n, 3),
@@ -95,7 +102,7 @@ def record_episode(c: CollectConfig, env, expert, index: int, seed: int) -> Epis
         attrs={"episode": index, "episode_seed": seed, "scene_seed": ro.scene_seed, "env_family": c.env.family,
                "start_pose": np.asarray(ro.start, np.float64), "coverage": float(ro.coverage[-1]),
                "distance": float(ro.distance[-1]), "collisions": int(ro.collisions), "expert": expert.name,
-               "done": bool(ro.done)},
+               "done": bool(ro.done), **extra},
     )
 
 

@@ -490,6 +490,10 @@ EXPERTS = {"fuel": FrontierExpert, "nearest_frontier": NearestFrontierExpert}
 
 
 def make_expert(cfg: ExpertConfig, flight: FlightConfig, forward: ForwardLidarConfig) -> MapExplorer:
+    if cfg.kind == "servoing":
+        from caveat.expert.servo import ServoExpert
+
+        return ServoExpert(cfg, flight, forward)
     if cfg.kind not in EXPERTS:
-        raise KeyError(f"unknown expert {cfg.kind!r}; known: {sorted(EXPERTS)}")
+        raise KeyError(f"unknown expert {cfg.kind!r}; known: {sorted(EXPERTS) + ['servoing']}")
     return EXPERTS[cfg.kind](cfg, flight, forward)

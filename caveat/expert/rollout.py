@@ -1,4 +1,5 @@
-"""Run a map-based explorer in a :class:`CaveatEnv` episode and record it at 1 Hz."""
+"""Run an expert (a map-based explorer, or the servoing expert) in a :class:`CaveatEnv` episode and
+record it at 1 Hz."""
 
 from __future__ import annotations
 
@@ -22,7 +23,8 @@ class Rollout:
     coverage: list[float] = field(default_factory=list)  # % after each step (index 0: after reset)
     distance: list[float] = field(default_factory=list)  # m, cumulative, same indexing
     collisions: int = 0
-    done: bool = False  # the expert finished (no frontier cluster with a viewpoint left)
+    done: bool = False  # the expert finished (explorers: no frontier cluster with a viewpoint left)
+    targets: list[dict] = field(default_factory=list)  # servoing: the tag's view after each step (index 0: reset)
     seconds: float = 0.0
     scene_seed: int = 0
     start: tuple = ()
@@ -44,8 +46,11 @@ def run_expert(env: CaveatEnv, expert, seed: int, max_steps: int | None = None, 
     obs, info = env.reset(seed=seed, options=options)
     lo, hi = env.scene.bounds
     pose = info["pose_world"]
-    expert.reset(lo, hi, env.scene.floor_z, pose, env.start_clearance)
+    extra = {"env": env} if getattr(expert, "privileged", False) else {}  # ground-truth experts see the env
+    expert.reset(lo, hi, env.scene.floor_z, pose, env.start_clearance, **extra)
     ro = Rollout(coverage=[info["coverage"]], distance=[0.0], scene_seed=env.scene.seed, start=tuple(env.start))
+    if "target" in info:
+        ro.targets.append(info["target"].as_dict())
     limit = max_steps or env.cfg.env.max_steps
     t0 = time.perf_counter()
     for _ in range(limit):
@@ -66,6 +71,8 @@ def run_expert(env: CaveatEnv, expert, seed: int, max_steps: int | None = None, 
         ro.coverage.append(info["coverage"])
         ro.distance.append(info["distance"])
         ro.collisions = info["collisions"]
+        if "target" in info:
+            ro.targets.append(info["target"].as_dict())
         if on_step is not None:
             on_step(env, expert, info)
         if terminated or truncated:

@@ -13,8 +13,8 @@ layer for one decision period. Reward: coverage gained this step, in percentage 
 ``collisions`` (count), ``forward_scan`` (:class:`ForwardScan`, world frame, for the expert), the
 world pose and, in scenes with a tag, ``target`` (:class:`~caveat.sim.marker.MarkerView`). With
 ``task=servoing`` starts are drawn in front of the tag with it in view
-(:func:`caveat.sim.servoing.sample_servo_start`). ``terminated`` on collision only if ``env.terminate_on_collision``; ``truncated``
-after ``env.max_steps`` steps.
+(:func:`caveat.sim.servoing.sample_servo_start`). ``terminated`` on collision only if
+``env.terminate_on_collision``; ``truncated`` after ``env.max_steps`` steps.
 """
 
 from __future__ import annotations

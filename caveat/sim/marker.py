@@ -31,12 +31,12 @@ ASSET = Path(__file__).resolve().parents[2] / "assets" / "markers"
 
 
 def tag_bits(tag_id: int = 0) -> np.ndarray:
-    """The 6 x 6 data bits (1: white) of tag ``tag_id``: seeded, and chosen so that no rotation of the
-    block matches itself in more than 24 of its 36 bits."""
+    """The 6 x 6 data bits (1: white) of tag ``tag_id``: seeded, 14-22 of them white, and chosen so that
+    no rotation of the block matches itself in more than 24 of its 36 bits."""
     rng = np.random.default_rng([0xCA7E, int(tag_id)])
     while True:
         bits = rng.integers(0, 2, (6, 6))
-        if all((np.rot90(bits, k) == bits).sum() <= 24 for k in (1, 2, 3)):
+        if 14 <= bits.sum() <= 22 and all((np.rot90(bits, k) == bits).sum() <= 24 for k in (1, 2, 3)):
             return bits.astype(np.uint8)
 
 
@@ -177,7 +177,7 @@ def read_cells(image: np.ndarray, corners: np.ndarray) -> np.ndarray:
     hmat = _homography(np.array([[0, 0], [n, 0], [n, n], [0, n]], float), np.asarray(corners, float))
     t = np.arange(n) + 0.5
     gx, gy = np.meshgrid(t, t)
-    q = np.stack([gx.ravel(), gy.ravel(), np.ones(n * n)]) 
+    q = np.stack([gx.ravel(), gy.ravel(), np.ones(n * n)])
     p = hmat @ q
     u, v = p[0] / p[2], p[1] / p[2]
     img = np.asarray(image, float)

@@ -129,3 +129,25 @@ def sample_servo_start(scene: Scene, free, rng: np.random.Generator, cfg: Servoi
             return float(p[0]), float(p[1]), float(z), float(yaw)
     raise RuntimeError(f"{scene.family} seed {scene.seed}: no start with a clear path and the tag in view "
                        f"after {tries} draws")
+
+
+def close_view(view: dict, cfg: ServoingConfig) -> bool:
+    """Success: the camera within ``cfg.success_distance`` of the tag's centre with the whole tag in view."""
+    return bool(view["visible"] and view["distance"] <= cfg.success_distance)
+
+
+def servo_outcome(views: list[dict], distance: list[float], cfg: ServoingConfig, dt: float) -> dict:
+    """Ground-truth outcome of a servoing episode from the tag's view after each step (index 0: the
+    start) and the cumulative distance flown: ``success`` (close view reached), ``success_step``,
+    ``time_to_success`` (s), ``distance_to_success`` (m) (None without success), ``target_losses``
+    (steps at which a tag that was in view left it) and the final / closest camera-tag distances."""
+    hits = [k for k, v in enumerate(views) if close_view(v, cfg)]
+    visible = [bool(v["visible"]) for v in views]
+    losses = sum(1 for a, b in zip(visible[:-1], visible[1:], strict=True) if a and not b)
+    first = hits[0] if hits else None
+    return {"success": first is not None, "success_step": first,
+            "time_to_success": None if first is None else first * dt,
+            "distance_to_success": None if first is None else float(distance[first]),
+            "target_losses": int(losses), "visible_fraction": float(np.mean(visible)) if visible else 0.0,
+            "final_distance": float(views[-1]["distance"]) if views else float("nan"),
+            "min_distance": float(min(v["distance"] for v in views)) if views else float("nan")}
