@@ -162,6 +162,7 @@ def _servo_report(c: EvalConfig, vs: dict, results: dict, ckpts: dict, out: Path
     summary.update(env=c.env.family, seed=c.seed, checkpoints=ckpts,
                    title=f"{c.env.family}: {label} ({c.trials} trials, seed {c.seed})")
     servo.write(out, summary, summary["title"], c.servoing)
+    servo.degradation_strip(vs, out / "degradations.png")
     if c.trial_plots:
         servo.trial_pictures(vs, results, out, c.trial_plots)
     return summary

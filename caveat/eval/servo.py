@@ -13,7 +13,8 @@ sweep (``ablation=degradation``) are stronger than anything the augmented policy
 The report has the summary table (``summary.md``, ``summary.json``), success rates per variant
 (``success.png``, grouped by degradation level when the variants form a policy x level grid) and
 top-down approach trajectories with headings in the tag's frame (``approaches.png``, paper Fig. 7),
-plus per-trial top-down pictures of the scene.
+the first trial's start image under each degradation level (``degradations.png``), and per-trial
+top-down pictures of the scene.
 """
 
 from __future__ import annotations
@@ -295,6 +296,34 @@ def write(out_dir: Path, summary: dict, title: str, servo_cfg) -> None:
     (out_dir / "summary.md").write_text(markdown(summary, title) + "\n")
     plot_success(summary, out_dir / "success.png", title)
     plot_approaches(summary, out_dir / "approaches.png", title, servo_cfg)
+
+
+def degradation_strip(cfgs: dict, path: Path) -> None:
+    """The first trial's start image under each distinct degradation level of the variants: what the
+    policies saw."""
+    import torch
+    from PIL import Image, ImageDraw
+
+    from caveat.expert.collect import episode_seed
+    from caveat.sim.env import CaveatEnv
+
+    levels = {}
+    for c in cfgs.values():
+        levels.setdefault(level_name(c.degrade), c)
+    first = next(iter(cfgs.values()))
+    env = CaveatEnv(first)
+    seed = episode_seed(first.seed, 0)
+    image = env.reset(seed=seed)[0]["image"]
+    env.close()
+    h, w = image.shape
+    scale, label = 2, 16
+    canvas = Image.new("L", (len(levels) * (scale * w + 4), scale * h + label), 255)
+    draw = ImageDraw.Draw(canvas)
+    for j, (name, c) in enumerate(levels.items()):
+        img = degrade(image, c.degrade, torch.Generator().manual_seed(seed))
+        canvas.paste(Image.fromarray(img).resize((scale * w, scale * h), Image.NEAREST), (j * (scale * w + 4), label))
+        draw.text((j * (scale * w + 4) + 2, 2), name, fill=0)
+    canvas.save(path)
 
 
 def trial_pictures(cfgs: dict, results: dict, out: Path, count: int) -> None:

@@ -54,7 +54,7 @@ def test_eval_config_checks_policies_and_degradations():
 def test_degradation_sweep_variants():
     e = _compose("eval", ["task=servoing", "ablation=degradation"])
     vs = variants(e)
-    assert len(vs) == 8
+    assert len(vs) == 9 and vs["expert"].planner == "expert"
     assert vs["plain_clean"].policy == "plain" and vs["plain_clean"].degrade == {}
     assert vs["augmented_blur"].degrade == {"gaussian_blur": 2.5} and vs["augmented_blur"].policy == "augmented"
     assert servo.level_name(vs["plain_noise"].degrade) == "noise 0.1"
@@ -120,10 +120,10 @@ def test_servoing_collect_train_eval_end_to_end(tmp_path):
                   "servoing.max_steps=4", "trial_plots=0", "out_dir=ev", "progress=false", *SMALL, cwd=tmp_path)
     assert "runs/servoing/plain" in stdout and "runs/servoing/augmented" in stdout
     summary = json.loads((tmp_path / "ev/summary.json").read_text())
-    assert len(summary["variants"]) == 8 and summary["task"] == "servoing"
+    assert len(summary["variants"]) == 9 and summary["task"] == "servoing"
     for name, v in summary["variants"].items():
         assert v["trials"] == 1 and v["collisions"] == 0 and v["plan_ms"] > 0, name
-        assert v["policy"] == name.split("_")[0]
+        assert v["policy"] == ("" if name == "expert" else name.split("_")[0])
         t = v["per_trial"][0]
         assert len(t["views"]) == t["steps"] + 1 <= 5
     same = {v["per_trial"][0]["seed"] for v in summary["variants"].values()}
