@@ -239,14 +239,21 @@ class ServoingConfig:
     (``env=servoing``); exploration ignores it."""
 
     standoff: float = 1.2  # m: the expert stops this far in front of the tag's centre, facing it
-    success_distance: float = 1.5  # m: close view = camera within this of the tag's centre, whole tag in view
+    success_distance: float = 1.5  # m: close view = camera within this of the tag's centre, centre in view
     z_band: list[float] = field(default_factory=lambda: [0.6, 1.8])  # m above floor for the standoff point
     start_distance: list[float] = field(default_factory=lambda: [2.5, 6.0])  # m, horizontal, tag to start
     start_angle_deg: float = 55.0  # starts lie within this angle of the tag's normal
-    start_yaw_deg: float = 25.0  # start heading: toward the tag +- this (the tag is always in view at the start)
+    start_yaw_deg: float = 25.0  # start heading: toward the tag +- this (the whole tag is in view at the start)
     path_margin: float = 0.15  # m beyond the cage radius along the straight start -> standoff segment
     yaw_gain: float = 1.0  # expert: fraction of the bearing error corrected per step (within yaw limits)
     hold_steps: int = 8  # expert: hovers at the standoff this many steps, then the episode ends
+    # demonstrations (DART-style noise injection): with probability demo_noise_p per approach step the UAV
+    # executes the expert's waypoint moved by N(0, demo_noise_pos) m in x, y and turned by N(0,
+    # demo_noise_yaw_deg); the expert's own waypoint stays the recorded label, so the demos show how to
+    # recover from heading and position errors (0: no noise)
+    demo_noise_p: float = 0.5
+    demo_noise_pos: float = 0.25
+    demo_noise_yaw_deg: float = 20.0
     max_steps: int = 60  # decision steps of a servoing episode / trial
 
     def __post_init__(self) -> None:
@@ -259,6 +266,8 @@ class ServoingConfig:
                "servoing needs 0 < start_angle_deg < 90 and 0 <= start_yaw_deg < 45")
         _check(0 < self.yaw_gain <= 1 and self.hold_steps >= 0 and self.max_steps > 0,
                "servoing needs 0 < yaw_gain <= 1, hold_steps >= 0, max_steps > 0")
+        _check(0 <= self.demo_noise_p <= 1 and self.demo_noise_pos >= 0 and self.demo_noise_yaw_deg >= 0,
+               "servoing needs 0 <= demo_noise_p <= 1 and non-negative demo noise")
 
 
 @dataclass

@@ -124,6 +124,13 @@ def rerender(out_dir: Path) -> None:
     """Rewrite ``summary.md`` and the plot of an evaluation from its ``summary.json`` (comparisons
     recomputed), e.g. after changing the report."""
     summary = json.loads((Path(out_dir) / "summary.json").read_text())
+    if summary.get("task") == "servoing":
+        from caveat.config import ServoingConfig
+        from caveat.eval import servo
+
+        cfg = ServoingConfig(**summary.get("servoing", {}))
+        servo.write(Path(out_dir), summary, summary["title"], cfg)
+        return
     summary["comparisons"] = compare(summary["variants"])
     n = next(iter(summary["variants"].values()))["trials"]
     title = summary.get("title") or f"{summary.get('env')}: {Path(out_dir).name} ({n} trials, seed {summary['seed']})"

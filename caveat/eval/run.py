@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from datetime import datetime
 from multiprocessing import get_context
@@ -36,9 +37,13 @@ def checkpoint_of(c: EvalConfig) -> str | None:
     if c.planner != "caveat":
         return None
     if c.policy:
-        from caveat.train.checkpoint import resolve
+        from caveat.train.checkpoint import CheckpointError, resolve
 
-        return str(resolve(c.checkpoints[c.policy]))
+        try:
+            return str(resolve(c.checkpoints[c.policy]))
+        except CheckpointError as e:
+            raise CheckpointError(f"checkpoints.{c.policy}: {e}; train it (docs/servoing.md) or set "
+                                  f"checkpoints.{c.policy}=RUN_DIR") from e
     return resolve_checkpoint(c)
 
 
@@ -159,7 +164,7 @@ def _servo_report(c: EvalConfig, vs: dict, results: dict, ckpts: dict, out: Path
     from caveat.eval import servo
 
     summary = servo.summarize(results, vs)
-    summary.update(env=c.env.family, seed=c.seed, checkpoints=ckpts,
+    summary.update(env=c.env.family, seed=c.seed, checkpoints=ckpts, servoing=dataclasses.asdict(c.servoing),
                    title=f"{c.env.family}: {label} ({c.trials} trials, seed {c.seed})")
     servo.write(out, summary, summary["title"], c.servoing)
     servo.degradation_strip(vs, out / "degradations.png")

@@ -90,7 +90,7 @@ def record_episode(c: CollectConfig, env, expert, index: int, seed: int) -> Epis
 
         out = servo_outcome(ro.targets, ro.distance, c.servoing, c.flight.decision_dt)
         extra = {"task": c.task, "success": bool(out["success"]), "target_losses": out["target_losses"],
-                 "final_target_distance": out["final_distance"]}
+                 "final_target_distance": out["final_distance"], "perturbed_steps": int(ro.perturbed)}
     n, h, w = c.sensors.os2.num_points, c.sensors.camera.height, c.sensors.camera.width
     return Episode(
         points=np.asarray(ro.points, np.float32).reshape(t, n, 3),

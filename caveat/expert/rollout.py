@@ -23,6 +23,7 @@ class Rollout:
     coverage: list[float] = field(default_factory=list)  # % after each step (index 0: after reset)
     distance: list[float] = field(default_factory=list)  # m, cumulative, same indexing
     collisions: int = 0
+    perturbed: int = 0  # steps that executed a perturbed waypoint (noise injection; the label is the expert's)
     done: bool = False  # the expert finished (explorers: no frontier cluster with a viewpoint left)
     targets: list[dict] = field(default_factory=list)  # servoing: the tag's view after each step (index 0: reset)
     seconds: float = 0.0
@@ -52,6 +53,8 @@ def run_expert(env: CaveatEnv, expert, seed: int, max_steps: int | None = None, 
     if "target" in info:
         ro.targets.append(info["target"].as_dict())
     limit = max_steps or env.cfg.env.max_steps
+    perturb = getattr(expert, "perturb", None) if record else None  # noise injection (collection only)
+    noise_rng = np.random.default_rng([int(seed), 0x5E7])
     t0 = time.perf_counter()
     for _ in range(limit):
         wp = expert.act(info["forward_scan"], pose)
@@ -66,7 +69,16 @@ def run_expert(env: CaveatEnv, expert, seed: int, max_steps: int | None = None, 
             ro.poses.append(obs["pose"])
             ro.world.append(pose.copy())
         ro.actions.append(action)
-        obs, _, terminated, truncated, info = env.step(action)
+        executed = action
+        moved = perturb(wp, noise_rng) if perturb is not None else None
+        if moved is not None:
+            flight = env.world.flight
+            step = flight.step(env.world.state, moved[:3], moved[3])
+            if not (step.collided or flight.step(step.state, step.state.pos, step.state.yaw).collided):
+                p, yaw = env.odom.to_odom(moved[:3], moved[3])
+                executed = np.array([*p, yaw], np.float32)
+                ro.perturbed += 1
+        obs, _, terminated, truncated, info = env.step(executed)
         pose = info["pose_world"]
         ro.coverage.append(info["coverage"])
         ro.distance.append(info["distance"])

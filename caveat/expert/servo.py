@@ -3,7 +3,10 @@
 Each decision step it moves up to ``flight.v_max * flight.decision_dt`` along the straight line to the
 close-view pose (``servoing.standoff`` m in front of the tag, at its height, facing it) and turns toward
 the tag's centre as seen from the new waypoint (yaw servoing: the tag stays in the camera's view all
-the way, ``servoing.yaw_gain`` of the bearing error per step). Starts are drawn with a free straight
+the way, ``servoing.yaw_gain`` of the bearing error per step). During collection the executed waypoint
+is perturbed now and then (:meth:`ServoExpert.perturb`, DART-style): the demos then also show the
+expert correcting heading and position errors, which its own straight approach never makes. Starts
+are drawn with a free straight
 path to the standoff (:func:`caveat.sim.servoing.sample_servo_start`), so the expert needs no map. At
 the standoff it hovers for ``servoing.hold_steps`` steps (the demonstrations teach the policy to stop)
 and is then done. It is *privileged*: :func:`caveat.expert.rollout.run_expert` hands it the
@@ -39,6 +42,17 @@ class ServoExpert:
         self.goal, self.goal_yaw = goal_pose(self.marker, self.servo, floor_z)
         self.held = 0
         self.done = False
+
+    def perturb(self, waypoint: np.ndarray, rng: np.random.Generator) -> np.ndarray | None:
+        """The waypoint the UAV executes instead of ``waypoint`` during collection (noise injection, see
+        ``servoing.demo_noise_*``), or None to execute it as it is (also while holding the standoff)."""
+        s = self.servo
+        if self.held > 0 or s.demo_noise_p <= 0 or rng.random() >= s.demo_noise_p:
+            return None
+        out = np.asarray(waypoint, float).copy()
+        out[:2] += rng.normal(0.0, s.demo_noise_pos, 2)
+        out[3] = wrap_angle(out[3] + math.radians(rng.normal(0.0, s.demo_noise_yaw_deg)))
+        return out
 
     def act(self, scan, pose: np.ndarray) -> np.ndarray:
         """The next waypoint ``[x, y, z, yaw]`` (world frame) from the UAV's pose ``[x, y, z, yaw]``."""

@@ -115,19 +115,21 @@ def project(points: np.ndarray, pos: np.ndarray, yaw: float, camera: CameraConfi
 class MarkerView:
     """Where the marker is relative to the UAV: ``distance`` (m, camera to centre), ``bearing`` (rad,
     horizontal angle of the centre off the optical axis, positive to the left), ``pixel`` (centre in the
-    policy image), ``in_fov`` (the whole tag inside the image, in front), ``visible`` (in view and the
-    line of sight to its centre is free), ``facing`` (rad, angle between the view ray and the normal)."""
+    policy image), ``in_fov`` (the centre inside the image, in front), ``whole`` (all four corners
+    too), ``visible`` (in the field of view, facing the camera, and the line of sight to its centre
+    free), ``facing`` (rad, angle between the view ray and the normal)."""
 
     distance: float
     bearing: float
     pixel: tuple[float, float]
     in_fov: bool
+    whole: bool
     visible: bool
     facing: float
 
     def as_dict(self) -> dict:
         return {"distance": self.distance, "bearing": self.bearing, "pixel": list(self.pixel),
-                "in_fov": self.in_fov, "visible": self.visible, "facing": self.facing}
+                "in_fov": self.in_fov, "whole": self.whole, "visible": self.visible, "facing": self.facing}
 
 
 def marker_view(marker: Marker, pos: np.ndarray, yaw: float, camera: CameraConfig, caster=None) -> MarkerView:
@@ -138,15 +140,16 @@ def marker_view(marker: Marker, pos: np.ndarray, yaw: float, camera: CameraConfi
     d = c - origin
     dist = float(np.linalg.norm(d))
     uv, depth = project(np.vstack([c, marker.corners()]), pos, yaw, camera)
-    inside = bool(np.all(depth > 0.05) and np.all((uv >= 0) & (uv <= [camera.width, camera.height])))
+    inside = (depth > 0.05) & np.all((uv >= 0) & (uv <= [camera.width, camera.height]), axis=-1)
+    whole, centre = bool(inside.all()), bool(inside[0])
     bearing = float(math.atan2(d[1], d[0]) - yaw)
     bearing = (bearing + math.pi) % (2 * math.pi) - math.pi
     facing = float(math.acos(np.clip(-d @ marker.normal / max(dist, 1e-9), -1.0, 1.0)))
-    visible = inside and facing < math.pi / 2
+    visible = centre and facing < math.pi / 2
     if visible and caster is not None:
         hit = caster.cast(origin, (d / dist)[None], dist + 1.0)[0]
         visible = bool(hit >= dist - 0.05)  # the tag is 2 mm in front of its wall
-    return MarkerView(dist, bearing, (float(uv[0, 0]), float(uv[0, 1])), inside, visible, facing)
+    return MarkerView(dist, bearing, (float(uv[0, 0]), float(uv[0, 1])), centre, whole, visible, facing)
 
 
 # ---------------------------------------------------------------------------------------------

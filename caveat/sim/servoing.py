@@ -125,14 +125,16 @@ def sample_servo_start(scene: Scene, free, rng: np.random.Generator, cfg: Servoi
         yaw = math.atan2(to_tag[1], to_tag[0]) + math.radians(rng.uniform(-1.0, 1.0) * cfg.start_yaw_deg)
         if not path_clear(scene, p, goal, radius + cfg.path_margin):
             continue
-        if marker_view(marker, p, yaw, camera, caster).visible:
+        view = marker_view(marker, p, yaw, camera, caster)
+        if view.visible and view.whole:
             return float(p[0]), float(p[1]), float(z), float(yaw)
     raise RuntimeError(f"{scene.family} seed {scene.seed}: no start with a clear path and the tag in view "
                        f"after {tries} draws")
 
 
 def close_view(view: dict, cfg: ServoingConfig) -> bool:
-    """Success: the camera within ``cfg.success_distance`` of the tag's centre with the whole tag in view."""
+    """Success: the camera within ``cfg.success_distance`` of the tag's centre, the centre in the field of
+    view and unoccluded (``visible``)."""
     return bool(view["visible"] and view["distance"] <= cfg.success_distance)
 
 

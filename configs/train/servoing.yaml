@@ -1,6 +1,6 @@
 # Servoing policies on a 2-core CPU (python -m caveat.train task=servoing train=servoing): train=cpu's
-# recipe with half the batch and 1000 steps, so that the policies with and without camera augmentation
-# train side by side in about half an hour.
+# recipe with batch 48 and 2000 steps, so that the policies with and without camera augmentation train
+# side by side in about 20 minutes.
 defaults:
   - train_schema
 name: servoing
@@ -9,7 +9,7 @@ grad_clip: 1.0
 batch: 48
 warmup_steps: 50
 epochs: 1000
-max_steps: 1500
+max_steps: 2000
 segment_windows: 16
 log_every: 25
 val_every: 250

@@ -96,8 +96,13 @@ def test_expert_servoing_evaluation_succeeds_and_reports(tmp_path):
     seeds = [t["seed"] for t in v["per_trial"]]
     assert len(set(seeds)) == 3 and len({t["scene_seed"] for t in v["per_trial"]}) == 3  # new layout per trial
     assert "| expert | clean | 3/3 (100%)" in (out / "summary.md").read_text()
-    for f in ("success.png", "approaches.png", "trajectories/expert_00.png"):
+    for f in ("success.png", "approaches.png", "degradations.png", "trajectories/expert_00.png"):
         assert (out / f).stat().st_size > 5_000, f
+    (out / "summary.md").unlink()
+    from caveat.eval.report import rerender
+
+    rerender(out)  # python -m caveat.eval.report DIR works on servoing evaluations too
+    assert "| expert | clean | 3/3 (100%)" in (out / "summary.md").read_text()
 
 
 def _run(*args, cwd):

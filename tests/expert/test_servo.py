@@ -15,7 +15,7 @@ SERVO = {"env": {"family": "servoing", "max_steps": 60}, "task": "servoing", "se
 
 @pytest.mark.parametrize("family", ["servoing", "servoing_test"])
 def test_expert_succeeds_from_seeded_starts_without_losing_the_tag(family):
-    cfg = sim_config(**{**SERVO, "env": {"family": family, "max_steps": 60}})
+    cfg = sim_config(**{**SERVO, "env": {"family": family, "max_steps": 60}, "servoing": {"demo_noise_p": 0.0}})
     cfg.sensors.camera.enabled = False  # the expert needs no images
     env = CaveatEnv(cfg)
     expert = make_expert(ExpertConfig(kind="servoing"), cfg.flight, cfg.sensors.forward)
@@ -34,6 +34,31 @@ def test_expert_succeeds_from_seeded_starts_without_losing_the_tag(family):
         # speed limit: at most v_max * dt per step
         steps = np.linalg.norm(np.diff(np.asarray(ro.world)[:, :3], axis=0), axis=1)
         assert steps.max() <= cfg.flight.v_max * cfg.flight.decision_dt + 1e-6
+    env.close()
+
+
+def test_noise_injection_perturbs_execution_but_records_the_experts_waypoints():
+    cfg = sim_config(**SERVO)
+    cfg.sensors.camera.enabled = False
+    env = CaveatEnv(cfg)
+    expert = make_expert(ExpertConfig(kind="servoing"), cfg.flight, cfg.sensors.forward)
+    ro = run_expert(env, expert, seed=episode_seed(0, 1))
+    assert ro.perturbed > 0 and ro.done and ro.collisions == 0
+    out = servo_outcome(ro.targets, ro.distance, cfg.servoing, cfg.flight.decision_dt)
+    assert out["success"]
+    # every label is the expert's reply to the pose it saw: recompute it from the recorded world poses
+    check = make_expert(ExpertConfig(kind="servoing"), cfg.flight, cfg.sensors.forward)
+    check.reset(*env.scene.bounds, env.scene.floor_z, ro.world[0], env=env)
+    perturbed_somewhere = False
+    for pose, action, nxt in zip(ro.world[:-1], ro.actions[:-1], ro.world[1:], strict=True):
+        wp = check.act(None, pose)
+        p, yaw = env.odom.to_odom(wp[:3], wp[3])
+        np.testing.assert_allclose(action, [*p, yaw], atol=1e-4)
+        # where the executed waypoint differed, the next pose is off the expert's straight line
+        perturbed_somewhere |= np.linalg.norm(np.asarray(nxt[:2]) - wp[:2]) > 0.05
+    assert perturbed_somewhere
+    again = run_expert(env, expert, seed=episode_seed(0, 1))
+    np.testing.assert_array_equal(np.asarray(again.actions), np.asarray(ro.actions))  # seeded
     env.close()
 
 

@@ -80,7 +80,7 @@ def test_tag_is_visible_and_detected_at_its_projected_pixel():
     for seed in range(3):
         obs, info = env.reset(seed=seed)
         view = info["target"]
-        assert view.visible and view.in_fov
+        assert view.visible and view.in_fov and view.whole
         cfg = env.cfg.servoing
         assert cfg.start_distance[0] - 0.2 < view.distance < cfg.start_distance[1] + 0.5
         dets = detect(obs["image"])
