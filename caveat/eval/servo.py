@@ -125,6 +125,16 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return max(0.0, mid - half), min(1.0, mid + half)
 
 
+def mcnemar(a: list[bool], b: list[bool]) -> dict:
+    """Paired comparison of two variants on the same trials: ``a_only`` / ``b_only`` successes and the
+    exact two-sided McNemar p-value (binomial test on the discordant pairs)."""
+    a_only = sum(x and not y for x, y in zip(a, b, strict=True))
+    b_only = sum(y and not x for x, y in zip(a, b, strict=True))
+    n, k = a_only + b_only, min(a_only, b_only)
+    p = 1.0 if n == 0 else min(1.0, 2 * sum(math.comb(n, i) for i in range(k + 1)) / 2**n)
+    return {"a_only": a_only, "b_only": b_only, "p": p}
+
+
 def summarize(results: dict[str, list[dict]], cfgs: dict[str, EvalConfig]) -> dict:
     variants = {}
     for name, trials in results.items():
@@ -168,13 +178,21 @@ def markdown(summary: dict, title: str) -> str:
     grid = _grid(summary)
     if grid:
         levels, policies, table = grid
-        rows += ["", "Success rate by camera degradation (rows) and policy (columns):", "",
-                 "| degradation | " + " | ".join(policies) + " |", "|---|" + "---|" * len(policies)]
+        full = [p for p in policies if all((lv, p) in table for lv in levels)]
+        pair = full[-2:] if len(full) >= 2 else []
+        head = f" | {pair[1]} vs {pair[0]}: paired (McNemar p)" if pair else ""
+        rows += ["", "Success rate by camera degradation (rows) and policy (columns), same starts in every cell:", "",
+                 "| degradation | " + " | ".join(policies) + head + " |",
+                 "|---|" + "---|" * (len(policies) + bool(pair))]
         for lv in levels:
             cells = []
             for p in policies:
                 v = table.get((lv, p))
                 cells.append("-" if v is None else f"{v['successes']}/{v['trials']} ({100 * v['success_rate']:.0f}%)")
+            if pair:
+                a, b = ([bool(t["success"]) for t in table[(lv, p)]["per_trial"]] for p in pair)
+                m = mcnemar(b, a)
+                cells.append(f"{m['a_only']} won, {m['b_only']} lost (p = {m['p']:.2f})")
             rows.append(f"| {lv} | " + " | ".join(cells) + " |")
     return "\n".join(rows)
 

@@ -135,3 +135,13 @@ def test_servoing_collect_train_eval_end_to_end(tmp_path):
     assert len(same) == 1  # every variant flies from the same start
     text = (tmp_path / "ev/summary.md").read_text()
     assert "Success rate by camera degradation" in text and "| gaussian_blur 2.5 |" in text
+
+
+def test_mcnemar_exact_p_values():
+    a = [True] * 6 + [False] * 4
+    b = [False] * 6 + [False] * 4
+    m = servo.mcnemar(a, b)
+    assert (m["a_only"], m["b_only"]) == (6, 0) and m["p"] == pytest.approx(2 / 64)
+    assert servo.mcnemar(a, a)["p"] == 1.0
+    m = servo.mcnemar([True, False, True], [False, True, True])
+    assert (m["a_only"], m["b_only"], m["p"]) == (1, 1, 1.0)
