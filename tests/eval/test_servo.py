@@ -58,6 +58,9 @@ def test_degradation_sweep_variants():
     assert vs["plain_clean"].policy == "plain" and vs["plain_clean"].degrade == {}
     assert vs["augmented_blur"].degrade == {"gaussian_blur": 2.5} and vs["augmented_blur"].policy == "augmented"
     assert servo.level_name(vs["plain_noise"].degrade) == "noise 0.1"
+    pol = variants(_compose("eval", ["task=servoing", "ablation=policies"]))
+    assert {n: (v.planner, v.policy, v.degrade) for n, v in pol.items()} == {
+        "expert": ("expert", "", {}), "plain": ("caveat", "plain", {}), "augmented": ("caveat", "augmented", {})}
     # held out: every test-time level is stronger than the training maximum of that operation
     for v in vs.values():
         for op, s in v.degrade.items():
