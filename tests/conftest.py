@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -38,3 +43,14 @@ def cfg() -> SimConfig:
 def fast_cfg() -> SimConfig:
     """Defaults with a 512-column OS-2 (same code paths, less work)."""
     return sim_config(sensors={"os2": {"columns": 512}})
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_module(*args: str, cwd) -> str:
+    """``python -m ...`` from ``cwd`` with this checkout importable; asserts success, returns stdout."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
+    out = subprocess.run([sys.executable, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
+    return out.stdout

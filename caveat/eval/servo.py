@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from caveat.config import EvalConfig
+from caveat.eval.report import _fmt
 
 
 def degrade(image: np.ndarray, levels: dict[str, float], generator) -> np.ndarray:
@@ -114,15 +115,14 @@ def _mean(xs) -> float | None:
     return float(np.mean(xs)) if xs else None
 
 
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+def wilson(k: int, n: int) -> tuple[float, float]:
     """95 % Wilson score interval of a success rate ``k / n``."""
     if n == 0:
         return 0.0, 1.0
-    p = k / n
-    den = 1 + z * z / n
-    mid = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return max(0.0, mid - half), min(1.0, mid + half)
+    from scipy.stats import binomtest
+
+    ci = binomtest(k, n).proportion_ci(0.95, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def mcnemar(a: list[bool], b: list[bool]) -> dict:
@@ -130,8 +130,9 @@ def mcnemar(a: list[bool], b: list[bool]) -> dict:
     exact two-sided McNemar p-value (binomial test on the discordant pairs)."""
     a_only = sum(x and not y for x, y in zip(a, b, strict=True))
     b_only = sum(y and not x for x, y in zip(a, b, strict=True))
-    n, k = a_only + b_only, min(a_only, b_only)
-    p = 1.0 if n == 0 else min(1.0, 2 * sum(math.comb(n, i) for i in range(k + 1)) / 2**n)
+    from scipy.stats import binomtest
+
+    p = 1.0 if a_only + b_only == 0 else float(binomtest(a_only, a_only + b_only, 0.5).pvalue)
     return {"a_only": a_only, "b_only": b_only, "p": p}
 
 
@@ -157,10 +158,6 @@ def summarize(results: dict[str, list[dict]], cfgs: dict[str, EvalConfig]) -> di
             "per_trial": trials,
         }
     return {"task": "servoing", "variants": variants}
-
-
-def _fmt(x, nd=1) -> str:
-    return "-" if x is None else f"{x:.{nd}f}"
 
 
 def markdown(summary: dict, title: str) -> str:

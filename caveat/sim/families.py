@@ -56,16 +56,20 @@ def _finish(family: str, seed: int, rng: np.random.Generator, plan: Plan, p: Com
             extra_walls: list | None = None) -> Scene:
     """Plan -> boxes, clutter, connectivity repair, start pose."""
     boxes, openings = plan.boxes(rng)
-    boxes += extra_walls or []
+    return _furnish(family, seed, rng, plan, p, boxes + (extra_walls or []), openings)
+
+
+def _furnish(family: str, seed: int, rng: np.random.Generator, plan: Plan, p: CommonParams, boxes, openings,
+             keepouts: list[Rect] | None = None) -> Scene:
+    """Boxes -> clutter (outside ``keepouts``), connectivity repair, start pose."""
     lo, hi = plan.lo, plan.hi
     area = (hi[0] - lo[0]) * (hi[1] - lo[1])
-    placer = ClutterPlacer(rng, boxes, openings, lo, hi, plan.height)
+    placer = ClutterPlacer(rng, boxes, openings, lo, hi, plan.height, keepouts=keepouts)
     items = scatter(placer, int(rng.poisson(p.clutter_density * area)))
     scene = _assemble(family, seed, plan, boxes, items, openings)
     free = _repair(scene, plan, boxes, items, openings)
     scene = _assemble(family, seed, plan, boxes, items, openings)
-    start = free.sample_start(rng, START_HEIGHT, START_MARGIN, region=free.largest_component())
-    scene.start = start
+    scene.start = free.sample_start(rng, START_HEIGHT, START_MARGIN, region=free.largest_component())
     return scene
 
 

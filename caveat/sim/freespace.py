@@ -75,6 +75,16 @@ class FreeSpace:
 
         ``region`` restricts the choice (e.g. to one component); default: the largest component.
         """
+        cand = self.start_cells(z, margin, region)
+        if len(cand) == 0:
+            need = self.radius + margin + 0.5 * self.grid.voxel
+            raise RuntimeError(f"no feasible start: no voxel at z~{z:.2f} m has clearance >= {need:.2f} m")
+        c = cand[rng.integers(len(cand))]
+        return float(c[0]), float(c[1]), float(z), float(rng.uniform(-np.pi, np.pi))
+
+    def start_cells(self, z: float, margin: float, region: np.ndarray | None = None) -> np.ndarray:
+        """Centres (M, 3) of the voxels on the layer nearest ``z`` (inside ``region``, default the largest
+        component) where a start at height ``z`` has clearance >= radius + margin."""
         region = self.largest_component() if region is None else region
         k = int(np.clip(np.floor((z - self.grid.origin[2]) / self.grid.voxel), 0, self.grid.shape[2] - 1))
         # the start is the voxel centre moved up to half a voxel to height z: the clearance bound must
@@ -82,10 +92,5 @@ class FreeSpace:
         need = self.radius + margin + 0.5 * self.grid.voxel
         if self.cap < need:
             raise ValueError(f"free space computed with cap {self.cap} m cannot certify {need:.2f} m of clearance")
-        ok = region[:, :, k] & (self.clearance[:, :, k] >= need)
-        cand = np.argwhere(ok)
-        if len(cand) == 0:
-            raise RuntimeError(f"no feasible start: no voxel at z~{z:.2f} m has clearance >= {need:.2f} m")
-        i, j = cand[rng.integers(len(cand))]
-        c = self.grid.center_of(np.array([i, j, k]))
-        return float(c[0]), float(c[1]), float(z), float(rng.uniform(-np.pi, np.pi))
+        ij = np.argwhere(region[:, :, k] & (self.clearance[:, :, k] >= need))
+        return self.grid.center_of(np.column_stack([ij, np.full(len(ij), k)]))

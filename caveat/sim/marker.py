@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from caveat.config import CameraConfig
-from caveat.geometry.transforms import rot_z
+from caveat.geometry.transforms import rot_z, wrap_angle
 
 CELLS = 10  # quiet zone + black border + 6 x 6 bits + black border + quiet zone
 CELL_PX = 24  # pixels per cell of the texture image
@@ -142,8 +142,7 @@ def marker_view(marker: Marker, pos: np.ndarray, yaw: float, camera: CameraConfi
     uv, depth = project(np.vstack([c, marker.corners()]), pos, yaw, camera)
     inside = (depth > 0.05) & np.all((uv >= 0) & (uv <= [camera.width, camera.height]), axis=-1)
     whole, centre = bool(inside.all()), bool(inside[0])
-    bearing = float(math.atan2(d[1], d[0]) - yaw)
-    bearing = (bearing + math.pi) % (2 * math.pi) - math.pi
+    bearing = float(wrap_angle(math.atan2(d[1], d[0]) - yaw))
     facing = float(math.acos(np.clip(-d @ marker.normal / max(dist, 1e-9), -1.0, 1.0)))
     visible = centre and facing < math.pi / 2
     if visible and caster is not None:

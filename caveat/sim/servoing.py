@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from caveat.config import CameraConfig, ServoingConfig
-from caveat.sim.clutter import ClutterPlacer, Rect, scatter
-from caveat.sim.families import START_HEIGHT, START_MARGIN, CommonParams, _assemble, _i, _repair, _rng, _u
+from caveat.sim.clutter import Rect
+from caveat.sim.families import CommonParams, _furnish, _i, _rng, _u
 from caveat.sim.layout import Plan
 from caveat.sim.marker import Marker, marker_view
 from caveat.sim.scene import Scene, register_family
@@ -64,13 +64,8 @@ def _servoing(family: str, seed: int, p: ServoingParams) -> Scene:
     far = c + p.keepout * n
     keep = Rect(min(c[0], far[0]) - (half if n[1] else 0), min(c[1], far[1]) - (half if n[0] else 0),
                 max(c[0], far[0]) + (half if n[1] else 0), max(c[1], far[1]) + (half if n[0] else 0))
-    placer = ClutterPlacer(rng, boxes, openings, plan.lo, plan.hi, plan.height, keepouts=[keep])
-    items = scatter(placer, int(rng.poisson(p.clutter_density * length * width)))
-    scene = _assemble(family, seed, plan, boxes, items, openings)
-    free = _repair(scene, plan, boxes, items, openings)
-    scene = _assemble(family, seed, plan, boxes, items, openings)
+    scene = _furnish(family, seed, rng, plan, p, boxes, openings, keepouts=[keep])
     scene.markers = [marker]
-    scene.start = free.sample_start(rng, START_HEIGHT, START_MARGIN, region=free.largest_component())
     return scene
 
 
@@ -105,10 +100,7 @@ def sample_servo_start(scene: Scene, free, rng: np.random.Generator, cfg: Servoi
     """A seeded start for servoing (see the module docstring); raises if none of ``tries`` draws fits."""
     marker = scene.markers[0]
     goal, _ = goal_pose(marker, cfg, scene.floor_z)
-    k = int(np.clip(np.floor((z - free.grid.origin[2]) / free.grid.voxel), 0, free.grid.shape[2] - 1))
-    need = radius + margin + 0.5 * free.grid.voxel
-    cand = np.argwhere(free.largest_component()[:, :, k] & (free.clearance[:, :, k] >= need))
-    centers = free.grid.center_of(np.column_stack([cand, np.full(len(cand), k)])) if len(cand) else np.zeros((0, 3))
+    centers = free.start_cells(z, margin)
     rel = centers[:, :2] - np.asarray(marker.center[:2])
     dist = np.linalg.norm(rel, axis=1)
     cos = rel @ marker.normal[:2] / np.maximum(dist, 1e-9)

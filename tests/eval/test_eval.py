@@ -1,9 +1,5 @@
 import json
 import math
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +11,7 @@ from caveat.eval.metrics import auc, distance_to, on_grid
 from caveat.eval.run import variants
 from caveat.eval.trial import run_trial
 from caveat.expert.collect import regenerate
+from tests.conftest import run_module
 
 SMALL = {"sensors": {"os2": {"columns": 256}}, "env": {"family": "two_rooms", "max_steps": 30}}
 
@@ -79,24 +76,16 @@ def test_random_walk_never_collides_and_trials_are_seeded():
     assert run_trial(c, 1)["start"] != a["start"]
 
 
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def _run(*args, cwd):
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
-    out = subprocess.run([sys.executable, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
-    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
-    return out.stdout
 
 
 @pytest.mark.slow
 def test_collect_train_eval_end_to_end(tmp_path):
     small = ["sensors.os2.columns=256", "env.max_steps=24"]
-    _run("-m", "caveat.expert.collect", "env=two_rooms", "episodes=2", "seed=0", "progress=false", *small,
+    run_module("-m", "caveat.expert.collect", "env=two_rooms", "episodes=2", "seed=0", "progress=false", *small,
          cwd=tmp_path)  # default output: data/demos/two_rooms.h5, where training looks by default
-    stdout = _run("-m", "caveat.train", "train=quick", "progress=false", cwd=tmp_path)
+    stdout = run_module("-m", "caveat.train", "train=quick", "progress=false", cwd=tmp_path)
     assert "demo files (1): data/demos/two_rooms.h5" in stdout
-    stdout = _run("-m", "caveat.eval", "env=two_rooms", "ablation=baselines", "trials=2", "workers=2",
+    stdout = run_module("-m", "caveat.eval", "env=two_rooms", "ablation=baselines", "trials=2", "workers=2",
                   "max_steps=6", "trial_plots=1", "out_dir=ev", "progress=false", *small, cwd=tmp_path)
     assert "checkpoint: runs/" in stdout  # the latest run's last checkpoint, named
     ev = tmp_path / "ev"

@@ -2,10 +2,6 @@
 and the whole servoing pipeline from the command line."""
 
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,8 +13,8 @@ from caveat.config import CONFIG_DIR, AugmentConfig, EvalConfig, register_config
 from caveat.data.augment import fixed
 from caveat.eval import servo
 from caveat.eval.run import evaluate, variants
+from tests.conftest import run_module
 
-ROOT = Path(__file__).resolve().parents[2]
 SMALL = ["sensors.os2.columns=256"]
 
 
@@ -108,23 +104,16 @@ def test_expert_servoing_evaluation_succeeds_and_reports(tmp_path):
     assert "| expert | clean | 3/3 (100%)" in (out / "summary.md").read_text()
 
 
-def _run(*args, cwd):
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
-    out = subprocess.run([sys.executable, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
-    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
-    return out.stdout
-
-
 @pytest.mark.slow
 def test_servoing_collect_train_eval_end_to_end(tmp_path):
-    _run("-m", "caveat.expert.collect", "task=servoing", "episodes=3", "seed=0", "progress=false", *SMALL,
+    run_module("-m", "caveat.expert.collect", "task=servoing", "episodes=3", "seed=0", "progress=false", *SMALL,
          cwd=tmp_path)
     assert (tmp_path / "data/servoing/servoing.h5").is_file()  # the task's demo folder
     for name, extra in (("plain", []), ("augmented", ["train.augment.enabled=true"])):
-        stdout = _run("-m", "caveat.train", "task=servoing", "train=quick", f"run_dir=runs/servoing/{name}",
+        stdout = run_module("-m", "caveat.train", "task=servoing", "train=quick", f"run_dir=runs/servoing/{name}",
                       "progress=false", *extra, cwd=tmp_path)
         assert "demo files (1): data/servoing/servoing.h5" in stdout
-    stdout = _run("-m", "caveat.eval", "task=servoing", "ablation=degradation", "trials=1", "workers=2",
+    stdout = run_module("-m", "caveat.eval", "task=servoing", "ablation=degradation", "trials=1", "workers=2",
                   "servoing.max_steps=4", "trial_plots=0", "out_dir=ev", "progress=false", *SMALL, cwd=tmp_path)
     assert "runs/servoing/plain" in stdout and "runs/servoing/augmented" in stdout
     summary = json.loads((tmp_path / "ev/summary.json").read_text())
