@@ -16,12 +16,14 @@ from typing import Any
 
 from omegaconf import OmegaConf
 
+from caveat.errors import ConfigError
+
 CONFIG_DIR = str(Path(__file__).resolve().parent.parent / "configs")
 
 
 def _check(cond: bool, msg: str) -> None:
     if not cond:
-        raise ValueError(msg)
+        raise ConfigError(msg)
 
 
 @dataclass
@@ -37,7 +39,8 @@ class MeshEnvConfig:
 
     def __post_init__(self) -> None:
         _check(self.up_axis.lstrip("+-") in ("x", "y", "z"), f"mesh.up_axis must be x, y or z, got {self.up_axis!r}")
-        _check(self.scale > 0, f"mesh.scale must be positive, got {self.scale}")
+        _check(math.isfinite(self.scale) and self.scale > 0,
+               f"mesh.scale must be a positive finite number, got {self.scale}")
         _check(self.bbox is None or len(self.bbox) == 6, "mesh.bbox must have 6 numbers")
         if self.bbox is not None:
             _check(all(self.bbox[i] < self.bbox[i + 3] for i in range(3)), f"mesh.bbox is empty: {self.bbox}")
@@ -461,10 +464,19 @@ class PlannerConfig:
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
     seed: int = 0
     device: str = "cpu"
+    # a plan with NaN or inf values (corrupt weights, inputs far outside the training data): "error" raises
+    # caveat.errors.PlanError; "hover" returns a plan that holds the current pose and counts the event
+    # (RecedingHorizonPlanner.invalid_plans), and the next plan starts afresh
+    on_invalid_plan: str = "error"
+    world_bound: float = 1e4  # m: observation positions (pose, scan points) beyond this are rejected as absurd
+    quat_tol: float = 1e-3  # the pose quaternion's norm must lie within 1 +- this
 
     def __post_init__(self) -> None:
         _check(self.sampler in ("ddim", "ddpm"), f"planner sampler must be ddim or ddpm, got {self.sampler!r}")
         _check(self.steps >= 1, "planner steps must be >= 1")
+        _check(self.on_invalid_plan in ("error", "hover"),
+               f"inference.on_invalid_plan must be error or hover, got {self.on_invalid_plan!r}")
+        _check(self.world_bound > 0 and 0 < self.quat_tol < 1, "inference needs world_bound > 0, 0 < quat_tol < 1")
 
 
 @dataclass
@@ -619,12 +631,49 @@ def register_configs() -> None:
     cs.store(group="coverage", name="coverage_schema", node=CoverageConfig)
 
 
+def nonfinite_keys(node: Any, path: str = "") -> list[str]:
+    """Dotted keys of every NaN or infinite number in a config (a DictConfig, dict, list or dataclass)."""
+    if OmegaConf.is_config(node) or hasattr(node, "__dataclass_fields__"):
+        node = OmegaConf.to_container(OmegaConf.structured(node) if not OmegaConf.is_config(node) else node,
+                                      resolve=True, throw_on_missing=False)
+    if isinstance(node, float):
+        return [] if math.isfinite(node) else [path or "<value>"]
+    if isinstance(node, dict):
+        return [k for key, v in node.items() for k in nonfinite_keys(v, f"{path}.{key}" if path else str(key))]
+    if isinstance(node, list | tuple):
+        return [k for i, v in enumerate(node) for k in nonfinite_keys(v, f"{path}[{i}]")]
+    return []
+
+
+def check_finite(cfg: Any) -> None:
+    """Every number of a configuration must be finite: a NaN or inf size, limit or rate would pass the
+    range checks (``inf > 0``) and fail far away, in numerical code."""
+    bad = nonfinite_keys(cfg)
+    if bad:
+        raise ConfigError(f"{', '.join(bad)}: must be a finite number (got NaN or inf)")
+
+
 def to_object(cfg: Any) -> Any:
-    """A DictConfig backed by a schema -> the dataclass instance (runs every ``__post_init__``)."""
+    """A DictConfig backed by a schema -> the dataclass instance (checks every number is finite, then
+    runs every ``__post_init__``)."""
+    check_finite(cfg)
     return OmegaConf.to_object(cfg)
+
+
+def compose(schema: type, *overrides: Any) -> Any:
+    """The dataclass ``schema`` with nested-dict or DictConfig ``overrides`` merged in, validated. A wrong
+    type or an unknown key is a :class:`ConfigError` naming the key."""
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        merged = OmegaConf.merge(OmegaConf.structured(schema), *(OmegaConf.create(o) if isinstance(o, dict) else o
+                                                                  for o in overrides))
+    except OmegaConfBaseException as e:
+        raise ConfigError(str(e).split("\n")[0] + (f" (key {e.full_key})" if getattr(e, "full_key", None) else "")
+                          ) from e
+    return to_object(merged)
 
 
 def sim_config(**overrides: Any) -> SimConfig:
     """A :class:`SimConfig` from nested keyword overrides, e.g. ``sim_config(env={"family": "two_rooms"})``."""
-    base = OmegaConf.structured(SimConfig)
-    return OmegaConf.to_object(OmegaConf.merge(base, OmegaConf.create(overrides)))
+    return compose(SimConfig, overrides)

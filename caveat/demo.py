@@ -30,6 +30,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from caveat.config import CONFIG_DIR, CollectConfig, DemoConfig, register_configs, to_object
+from caveat.errors import user_errors
 
 
 def _coverage_plot(runs: dict, path: Path) -> None:
@@ -172,6 +173,7 @@ def run_demo(c: DemoConfig) -> dict:
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="demo")
+@user_errors
 def main(cfg) -> None:
     run_demo(to_object(cfg))
 

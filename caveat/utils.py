@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from contextlib import contextmanager, suppress
+from pathlib import Path
+
 from tqdm.auto import tqdm
 
 
@@ -29,3 +32,41 @@ def step_seed(*parts: int) -> int:
     import numpy as np
 
     return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(2, np.uint64)[0] >> np.uint64(1))
+
+
+@contextmanager
+def exclusive_lock(target: str | Path, what: str = "another process"):
+    """Hold an exclusive advisory lock (``fcntl.flock``) on ``<target>.lock`` for the ``with`` block;
+    the lock file holds the owner's pid. A second holder gets a :class:`~caveat.errors.LockedError`
+    naming ``target`` and that pid, at once (no waiting). The lock dies with its process, so a
+    ``kill -9`` never leaves a stale lock behind."""
+    import fcntl
+    import os
+
+    from caveat.errors import LockedError
+
+    path = Path(str(target) + ".lock")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            owner = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            raise LockedError(f"{what} is writing {target} (pid {owner}); wait for it to finish, or choose "
+                              "another output") from None
+        try:  # the file may have been removed by its previous owner after we opened it: lock the new one
+            if os.fstat(fd).st_ino == os.stat(path).st_ino:
+                break
+        except FileNotFoundError:
+            pass
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        with suppress(FileNotFoundError):
+            path.unlink()  # still holding the lock: a waiter that opened the old file retries on the new one
+        os.close(fd)

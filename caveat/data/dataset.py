@@ -16,6 +16,7 @@ are opened lazily in each data-loading process.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +26,7 @@ import torch
 from torch.utils.data import Dataset
 
 from caveat.data.format import DemoFormatError, check_file
+from caveat.errors import DataNotFoundError
 
 
 @dataclass(frozen=True)
@@ -34,20 +36,35 @@ class EpisodeRef:
     length: int  # T
 
 
+def _is_collection_scratch(f: Path) -> bool:
+    """Files a collection in progress owns: its per-episode parts (``<out>.parts/``), the temporary
+    file of an atomic write, and the lock file. Training never reads them."""
+    return any(part.endswith(".parts") for part in f.parts[:-1]) or f.name.endswith((".tmp", ".lock"))
+
+
 def find_demo_files(paths: list[str]) -> list[str]:
-    """Demo files named directly or found (recursively, *.h5 / *.hdf5) in folders; sorted."""
+    """Demo files named directly or found (recursively, *.h5 / *.hdf5) in folders; sorted. The parts of
+    an interrupted collection (``<out>.parts/episode_*.h5``) are skipped: rerunning the collection
+    assembles them into ``<out>``."""
     out: list[str] = []
+    scratch: list[Path] = []
     for p in paths:
         q = Path(p)
         if q.is_dir():
-            out += [str(f) for f in sorted(q.rglob("*.h5")) + sorted(q.rglob("*.hdf5")) if ".parts" not in f.parts
-                    and not f.name.endswith(".tmp")]
+            found = sorted(q.rglob("*.h5")) + sorted(q.rglob("*.hdf5"))
+            out += [str(f) for f in found if not _is_collection_scratch(f)]
+            scratch += [f.parent for f in found if _is_collection_scratch(f)]
         elif q.is_file():
             out.append(str(q))
         else:
-            raise FileNotFoundError(f"no demo file or folder at {p}")
+            raise DataNotFoundError(f"no demo file or folder at {p}")
     if not out:
-        raise FileNotFoundError(f"no demo files (*.h5) in {paths}; collect some with python -m caveat.expert.collect")
+        hint = "; collect some with python -m caveat.expert.collect"
+        if scratch:
+            folders = ", ".join(sorted({str(f) for f in scratch}))
+            hint = (f"; {folders} holds the episodes of an interrupted collection: rerun the same collect "
+                    "command to finish its file")
+        raise DataNotFoundError(f"no demo files (*.h5) in {paths}{hint}")
     return sorted(dict.fromkeys(out))
 
 
@@ -55,17 +72,55 @@ def list_episodes(files: list[str]) -> list[EpisodeRef]:
     eps = []
     for f in files:
         check_file(f)
-        with h5py.File(f, "r") as h:
-            for name in sorted(h["data"], key=lambda n: int(n.split("_")[1])):
-                g = h["data"][name]
-                for key in ("obs/points", "obs/image", "obs/pose", "actions"):
-                    if key not in g:
-                        raise DemoFormatError(f"{f}:/data/{name} has no {key}: not the caveat demo layout")
-                t = int(g["actions"].shape[0])
-                if g["obs/points"].shape[0] != t or g["obs/image"].shape[0] != t or g["obs/pose"].shape != (t, 7):
-                    raise DemoFormatError(f"{f}:/data/{name}: observation and action lengths differ")
-                eps.append(EpisodeRef(f, name, t))
+        try:
+            with h5py.File(f, "r") as h:
+                for name in sorted(h["data"], key=lambda n: int(n.split("_")[1])):
+                    g = h["data"][name]
+                    for key in ("obs/points", "obs/image", "obs/pose", "actions"):
+                        if key not in g:
+                            raise DemoFormatError(f"{f}:/data/{name} has no {key}: not the caveat demo layout")
+                    t = int(g["actions"].shape[0])
+                    if g["obs/points"].shape[0] != t or g["obs/image"].shape[0] != t or g["obs/pose"].shape != (t, 7):
+                        raise DemoFormatError(f"{f}:/data/{name}: observation and action lengths differ")
+                    eps.append(EpisodeRef(f, name, t))
+        except (OSError, KeyError, ValueError) as e:
+            if isinstance(e, DemoFormatError):
+                raise
+            raise DemoFormatError(f"{f}: cannot be read ({e}); the file is truncated or corrupt") from e
     return eps
+
+
+def data_fingerprint(eps: list[EpisodeRef]) -> dict[str, dict]:
+    """What a training run saw of each demo file: episode count, total steps, and a digest of every
+    episode's name, length and seeds (``episode_seed``, ``scene_seed`` where recorded). A resumed run
+    compares it with the files' present content (the same paths may hold other episodes)."""
+    out: dict[str, dict] = {}
+    for f in dict.fromkeys(ep.file for ep in eps):
+        mine = [e for e in eps if e.file == f]
+        h = hashlib.sha256()
+        with h5py.File(f, "r") as hf:
+            h.update(str(hf["data"].attrs.get("config", "")).encode())
+            for e in mine:
+                a = hf["data"][e.name].attrs
+                h.update(f"{e.name}:{e.length}:{a.get('episode_seed', '')}:{a.get('scene_seed', '')};".encode())
+        out[f] = {"episodes": len(mine), "steps": int(sum(e.length for e in mine)), "digest": h.hexdigest()[:16]}
+    return out
+
+
+def fingerprint_changes(saved: dict[str, dict], now: dict[str, dict]) -> list[str]:
+    """Human-readable differences between two :func:`data_fingerprint` results (empty: same data)."""
+    diffs = []
+    for f in sorted(set(saved) | set(now)):
+        a, b = saved.get(f), now.get(f)
+        if a is None or b is None:
+            continue  # a file added or removed: the file lists differ, reported by the caller
+        if (a["episodes"], a["steps"]) != (b["episodes"], b["steps"]):
+            diffs.append(f"{f}: {a['episodes']} episodes / {a['steps']} steps when the run started, now "
+                         f"{b['episodes']} / {b['steps']}")
+        elif a["digest"] != b["digest"]:
+            diffs.append(f"{f}: same size ({a['episodes']} episodes / {a['steps']} steps) but other episodes "
+                         "(lengths, seeds or collection config differ)")
+    return diffs
 
 
 def observation_shapes(eps: list[EpisodeRef]) -> dict[str, list[int]]:

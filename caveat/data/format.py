@@ -28,13 +28,11 @@ from typing import Any
 import h5py
 import numpy as np
 
+from caveat.errors import DataNotFoundError, DemoFormatError
+
 FORMAT_VERSION = 1
 CREATED_BY = "caveat"
 OBS_KEYS = ("points", "image", "pose")
-
-
-class DemoFormatError(ValueError):
-    """A file is not a valid caveat demo file (foreign, corrupt, truncated or wrong layout)."""
 
 
 @dataclass
@@ -128,7 +126,7 @@ def check_file(path: str | Path) -> dict[str, Any]:
     :class:`DemoFormatError` saying what is wrong with it."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"no such demo file: {path}")
+        raise DataNotFoundError(f"no such demo file: {path}")
     if not h5py.is_hdf5(path):
         raise DemoFormatError(f"{path} is not an HDF5 file (corrupt, truncated, or another format)")
     try:

@@ -5,9 +5,11 @@ from __future__ import annotations
 import hydra
 
 from caveat.config import CONFIG_DIR, register_configs, to_object
+from caveat.errors import user_errors
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="eval")
+@user_errors
 def main(cfg) -> None:
     from caveat.eval.run import evaluate
 

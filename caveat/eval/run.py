@@ -91,7 +91,29 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
     checkpoint = next((k for k in ckpts.values() if k), None)
     label = c.ablation.name or c.planner
     out = Path(c.out_dir or Path(c.runs_dir) / "eval" / f"{datetime.now():%Y%m%d-%H%M%S}_{c.env.family}_{label}")
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
+    try:
+        results = _run_trials(c, vs, ckpts, out)
+    finally:  # an evaluation that failed before writing anything leaves no empty folder behind
+        if created and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()
+    if c.task == "servoing":
+        return out, _servo_report(c, vs, results, ckpts, out, label)
+    summary = report.summarize(results, c.max_distance, c.grid_step, c.auc_cap or c.max_distance)
+    summary["env"] = c.env.family
+    summary["checkpoint"] = checkpoint
+    summary["seed"] = c.seed
+    title = f"{c.env.family}: {label} ({c.trials} trials, seed {c.seed})"
+    summary["title"] = title
+    report.write(out, summary, title)
+    if c.trial_plots:
+        _trial_pictures(c, vs, results, out)
+    return out, summary
+
+
+def _run_trials(c: EvalConfig, vs: dict, ckpts: dict, out: Path) -> dict[str, list[dict]]:
+    """Every variant's trials (in parallel per ``runner``/``workers``), sorted by trial index."""
     print(f"evaluating {', '.join(vs)} on {c.env.family} ({c.trials} trials each) -> {out}")
     for k in dict.fromkeys(x for x in ckpts.values() if x):
         print(f"checkpoint: {k} ({', '.join(n for n, x in ckpts.items() if x == k)})")
@@ -126,18 +148,7 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
     bar.close()
     for trials in results.values():
         trials.sort(key=lambda r: r["index"])
-    if c.task == "servoing":
-        return out, _servo_report(c, vs, results, ckpts, out, label)
-    summary = report.summarize(results, c.max_distance, c.grid_step, c.auc_cap or c.max_distance)
-    summary["env"] = c.env.family
-    summary["checkpoint"] = checkpoint
-    summary["seed"] = c.seed
-    title = f"{c.env.family}: {label} ({c.trials} trials, seed {c.seed})"
-    summary["title"] = title
-    report.write(out, summary, title)
-    if c.trial_plots:
-        _trial_pictures(c, vs, results, out)
-    return out, summary
+    return results
 
 
 def _trial_pictures(c: EvalConfig, vs: dict, results: dict, out: Path) -> None:

@@ -44,7 +44,8 @@ from caveat.data.format import (
     write_file,
     write_part,
 )
-from caveat.utils import progress
+from caveat.errors import ConfigError, user_errors
+from caveat.utils import exclusive_lock, progress
 
 IDENTITY_EXCLUDE = ("workers", "runner", "out", "progress", "episodes", "on_error", "retries", "dataset")
 
@@ -173,7 +174,7 @@ class RayRunner:
         try:
             import ray
         except ImportError as e:
-            raise RuntimeError("runner=ray needs Ray: pip install 'caveat[ray]'") from e
+            raise ConfigError("runner=ray needs Ray: pip install 'caveat[ray]'") from e
         self.ray = ray
         if not ray.is_initialized():
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, configure_logging=False)
@@ -218,11 +219,23 @@ def _existing(out: Path, ident: str) -> dict[int, str]:
 
 
 def collect_family(c: CollectConfig, out: Path) -> CollectResult:
+    """Collect the episodes of ``c`` missing from ``out`` (resuming from ``<out>.parts``), holding an
+    exclusive lock on ``out`` meanwhile: a second collection into the same file is refused at once."""
+    with exclusive_lock(out, "another collection"):
+        parts = Path(str(out) + ".parts")
+        try:
+            return _collect_locked(c, out, parts)
+        finally:  # a collection that failed before finishing an episode leaves nothing behind
+            if parts.is_dir() and not any(parts.iterdir()):
+                parts.rmdir()
+
+
+def _collect_locked(c: CollectConfig, out: Path, parts: Path) -> CollectResult:
     ident = identity(c)
     existing = _existing(out, ident)
     if any(i >= c.episodes for i in existing):
-        raise ValueError(f"{out} already holds episodes up to {max(existing)}, more than episodes={c.episodes}")
-    parts = Path(str(out) + ".parts")
+        raise ConfigError(f"{out} already holds {len(existing)} episodes, the last of index {max(existing)}, beyond "
+                          f"episodes={c.episodes}; ask for episodes={max(existing) + 1} or more, or another out=")
     parts.mkdir(parents=True, exist_ok=True)
     for tmp in parts.glob("*.tmp"):  # an interrupted write; the episode is collected again
         tmp.unlink()
@@ -301,11 +314,12 @@ def collect(c: CollectConfig) -> list[CollectResult]:
         return results
     out = Path(c.out or Path(DEMO_DIRS[c.task]) / f"{c.env.family}.h5")
     if out.suffix not in (".h5", ".hdf5"):
-        raise ValueError(f"out must be an .h5/.hdf5 file for a single family, got {out}")
+        raise ConfigError(f"out must be an .h5/.hdf5 file for a single family, got {out}")
     return [collect_family(c, out)]
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="collect")
+@user_errors
 def main(cfg) -> None:
     c = to_object(cfg)
     results = collect(c)

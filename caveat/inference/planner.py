@@ -12,11 +12,13 @@ API (DESIGN): ``reset()``, ``act(observation) -> plan (H, 4)`` in the odometry f
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 
 import numpy as np
 import torch
 
 from caveat.config import PlannerConfig, RollingConfig
+from caveat.errors import ObservationError, PlanError
 from caveat.geometry.transforms import quat_to_yaw
 from caveat.inference.sdf import guide, local_sdf
 from caveat.models.policy import DiffusionPolicy
@@ -63,15 +65,19 @@ class RecedingHorizonPlanner:
         self.generator = torch.Generator().manual_seed(self.cfg.seed if seed is None else int(seed))
         self.latency_ms: list[float] = []
         self.steps = 0
+        self.invalid_plans = 0  # non-finite plans replaced by a hover (on_invalid_plan=hover)
 
     @torch.inference_mode()
     def act(self, obs: dict) -> np.ndarray:
+        """The plan (H, 4) ``[x, y, z, yaw]`` for this observation, odometry frame. Raises
+        :class:`~caveat.errors.ObservationError` naming the field of a malformed observation, and
+        :class:`~caveat.errors.PlanError` for a non-finite plan (unless ``on_invalid_plan=hover``)."""
         t0 = time.perf_counter()
         self._check(obs)
         pol, c = self.policy, self.cfg
-        pts = torch.as_tensor(obs["points"], dtype=torch.float32, device=self.device)[None]
-        img = torch.as_tensor(obs["image"], device=self.device)[None]
-        pose = torch.as_tensor(obs["pose"], dtype=torch.float32, device=self.device)[None]
+        pts = torch.as_tensor(np.asarray(obs["points"], np.float32), device=self.device)[None]
+        img = torch.as_tensor(np.array(obs["image"]), device=self.device)[None]  # a copy: env images are read-only
+        pose = torch.as_tensor(np.asarray(obs["pose"], np.float32), device=self.device)[None]
         h = pol.state(self._window_features(pts, img, pose))
         init = None
         if c.rolling.enabled and self.prev is not None:  # the previous plan, seen from the current pose
@@ -80,10 +86,27 @@ class RecedingHorizonPlanner:
         callback = self._guidance(obs) if c.guidance.enabled else None
         plan = pol.sample_from_state(h, init=init, guidance=callback, sampler=c.sampler, steps=c.steps,
                                      generator=self.generator, pose=pose)
-        self.prev = plan  # odometry frame
+        if not bool(torch.isfinite(plan).all()):
+            plan = self._invalid_plan(plan, obs)
+        self.prev = plan  # odometry frame; None after an invalid plan
         self.steps += 1
         self.latency_ms.append(1e3 * (time.perf_counter() - t0))
-        return plan[0].cpu().numpy()
+        return (plan if plan is not None else self._hover(obs))[0].cpu().numpy()
+
+    def _invalid_plan(self, plan: torch.Tensor, obs: dict) -> None:
+        n = int((~torch.isfinite(plan)).sum())
+        msg = (f"the policy produced a non-finite plan ({n} of {plan.numel()} values NaN/inf) at step {self.steps}: "
+               "its weights are corrupt, or the observation lies far outside its training data")
+        if self.cfg.on_invalid_plan == "error":
+            raise PlanError(msg + " (inference.on_invalid_plan=hover holds the pose instead)")
+        self.invalid_plans += 1
+        return None
+
+    def _hover(self, obs: dict) -> torch.Tensor:
+        """A plan that holds the current pose: H copies of [x, y, z, yaw]."""
+        pose = np.asarray(obs["pose"], float)
+        wp = np.r_[pose[:3], quat_to_yaw(pose[3:7])]
+        return torch.as_tensor(np.tile(wp, (1, self.policy.cfg.horizon, 1)), dtype=torch.float32)
 
     def _window_features(self, pts: torch.Tensor, img: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
         """Features (1, window, z) of the last ``window`` observations: the new one is encoded once and
@@ -93,15 +116,42 @@ class RecedingHorizonPlanner:
         return self.cache
 
     def _check(self, obs: dict) -> None:
+        """Reject what the policy cannot have been trained on, naming the field (DESIGN contract: points
+        (N, 3) float, sensor frame; image (H, W) uint8; pose (7,) position + unit quaternion w, x, y, z)."""
+        if not isinstance(obs, Mapping):
+            raise ObservationError(f"an observation is a dict with points, image and pose, got {type(obs).__name__}")
+        arrays = {}
         for k in ("points", "image", "pose"):
             if k not in obs:
-                raise KeyError(f"observation has no {k!r} (has {sorted(obs)})")
-            if not np.all(np.isfinite(obs[k])):
-                raise ValueError(f"observation {k!r} contains NaN or inf values")
+                raise ObservationError(f"observation has no {k!r} (has {sorted(map(str, obs))})")
+            a = np.asarray(obs[k])
+            if a.dtype.kind not in "iuf":
+                raise ObservationError(f"observation {k!r} has dtype {a.dtype}: expected numbers")
+            if not np.all(np.isfinite(a)):
+                raise ObservationError(f"observation {k!r} contains NaN or inf values")
+            arrays[k] = a
+        pts, img, pose = arrays["points"], arrays["image"], arrays["pose"]
+        if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0:
+            raise ObservationError(f"observation 'points' has shape {pts.shape}: expected (N, 3), N > 0")
+        if img.dtype != np.uint8 or img.ndim != 2:
+            raise ObservationError(f"observation 'image' is {img.dtype} of shape {img.shape}: expected a (H, W) uint8 "
+                                   "mono image (0..255)")
+        if pose.shape != (7,):
+            raise ObservationError(f"observation 'pose' has shape {pose.shape}: expected (7,) "
+                                   "[x, y, z, qw, qx, qy, qz]")
+        bound = self.cfg.world_bound
+        if np.abs(pose[:3]).max() > bound or np.abs(pts).max() > bound:
+            what = "'pose' position" if np.abs(pose[:3]).max() > bound else "'points'"
+            raise ObservationError(f"observation {what} lies beyond {bound:g} m (inference.world_bound): not a "
+                                   "position in this odometry frame")
+        norm = float(np.linalg.norm(pose[3:7].astype(float)))
+        if abs(norm - 1.0) > self.cfg.quat_tol:
+            raise ObservationError(f"observation 'pose' quaternion {pose[3:7].tolist()} has norm {norm:.4f}: "
+                                   f"expected a unit quaternion (w, x, y, z), within {self.cfg.quat_tol:g}")
         for k, shape in self.expected.items():
             if tuple(np.shape(obs[k])) != shape:
-                raise ValueError(f"observation {k!r} has shape {tuple(np.shape(obs[k]))} but the policy was trained on "
-                                 f"{shape}: use the sensor settings of its demonstrations")
+                raise ObservationError(f"observation {k!r} has shape {tuple(np.shape(obs[k]))} but the policy was "
+                                       f"trained on {shape}: use the sensor settings of its demonstrations")
 
     def _guidance(self, obs: dict):
         g = self.cfg.guidance

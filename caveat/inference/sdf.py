@@ -33,9 +33,10 @@ class LocalSDF:
         origin = np.asarray(center, float)[:2] - extent
         occ = np.zeros((n, n), bool)
         if len(points_xy):
-            idx = np.floor((np.asarray(points_xy)[:, :2] - origin) / cell).astype(np.int64)
-            ok = np.all((idx >= 0) & (idx < n), axis=1)
-            occ[idx[ok, 0], idx[ok, 1]] = True
+            g = (np.asarray(points_xy, float)[:, :2] - origin) / cell
+            ok = np.all(np.isfinite(g) & (g >= 0) & (g < n), axis=1)  # in float first: no overflowing casts
+            idx = np.floor(g[ok]).astype(np.int64)
+            occ[idx[:, 0], idx[:, 1]] = True
         if occ.any():
             outside = ndimage.distance_transform_edt(~occ) * cell
             inside = ndimage.distance_transform_edt(occ) * cell
@@ -49,8 +50,8 @@ class LocalSDF:
     def _coords(self, p: np.ndarray):
         g = (np.asarray(p, float)[..., :2] - self.origin) / self.cell - 0.5  # cell centres at integers
         n = np.array(self.values.shape)
-        inside = np.all((g >= 0) & (g <= n - 1), axis=-1)
-        g = np.clip(g, 0, n - 1 - 1e-9)
+        inside = np.all(np.isfinite(g) & (g >= 0) & (g <= n - 1), axis=-1)
+        g = np.clip(np.nan_to_num(g, nan=0.0), 0, n - 1 - 1e-9)  # out-of-grid (or NaN) points read the border
         i0 = np.floor(g).astype(np.int64)
         f = g - i0
         return i0, f, inside
@@ -89,7 +90,14 @@ def blocked_segments(sdf: LocalSDF, start: np.ndarray, ends: np.ndarray, cfg: Gu
     2 * robot_radius through SDF <= robot_radius. Sampled every ``segment_step`` m."""
     start = np.asarray(start, float)[:2]
     ends = np.asarray(ends, float)[:, :2]
+    finite = np.all(np.isfinite(ends), axis=1)
+    ends = np.where(finite[:, None], ends, start)
+    # a segment longer than the grid's diagonal leaves the grid (blocked) wherever it starts inside it:
+    # shorten it to that length, so that sampling it every segment_step stays bounded
+    span = float(np.hypot(*sdf.values.shape)) * sdf.cell
     length = np.linalg.norm(ends - start, axis=1)
+    ends = start + (ends - start) * np.minimum(1.0, span / np.maximum(length, 1e-12))[:, None]
+    length = np.minimum(length, span)
     n = max(2, int(np.ceil(length.max() / cfg.segment_step)) + 1)
     t = np.linspace(0.0, 1.0, n)
     pts = start + (ends - start)[:, None, :] * t[None, :, None]  # (H, n, 2)
@@ -101,7 +109,7 @@ def blocked_segments(sdf: LocalSDF, start: np.ndarray, ends: np.ndarray, cfg: Gu
     reset = np.maximum.accumulate(np.where(~tight, cum, 0), axis=1)
     run = (cum - reset) * step
     bad = (~inside) | (v <= 0.0) | (run >= 2 * cfg.robot_radius)
-    blocked = bad.any(axis=1)
+    blocked = bad.any(axis=1) | ~finite
     first = np.where(blocked, bad.argmax(axis=1), n - 1)
     last_ok = np.where(blocked, np.maximum(first - 1, 0), n - 1)
     safe = pts[np.arange(len(ends)), last_ok]

@@ -26,6 +26,7 @@ import gymnasium as gym
 import numpy as np
 
 from caveat.config import SimConfig
+from caveat.errors import ActionError
 from caveat.geometry.raycast import RayCaster
 from caveat.geometry.transforms import rot_z, wrap_angle, yaw_to_quat
 from caveat.sim.coverage import CoverageReference, CoverageTracker, band_space
@@ -85,13 +86,13 @@ class CaveatEnv(gym.Env):
         self.world: World | None = None
         self.scene: Scene | None = None
         self._loaded = False  # self.scene came from load_scene (not from options), so it can be reused
+        self.coverage: CoverageTracker | None = None
+        self.odom: OdometryFrame | None = None
 
     @property
     def start_clearance(self) -> float:
         """Free radius (m) guaranteed around every start: the cage radius plus ``env.start_margin``."""
         return self.cfg.flight.radius + self.cfg.env.start_margin
-        self.coverage: CoverageTracker | None = None
-        self.odom: OdometryFrame | None = None
 
     # -- episode ---------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -155,11 +156,14 @@ class CaveatEnv(gym.Env):
     def step(self, action):
         if self.world is None:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(action, dtype=float).reshape(-1)
+        try:
+            a = np.asarray(action, dtype=float).reshape(-1)
+        except (TypeError, ValueError) as e:
+            raise ActionError(f"action must be a 4-D waypoint [x, y, z, yaw] of numbers, got {action!r:.80}") from e
         if a.shape != (4,):
-            raise ValueError(f"action must be a 4-D waypoint [x, y, z, yaw], got shape {a.shape}")
+            raise ActionError(f"action must be a 4-D waypoint [x, y, z, yaw], got shape {np.shape(action)}")
         if not np.all(np.isfinite(a)):
-            raise ValueError(f"action contains NaN or inf: {a.tolist()}")
+            raise ActionError(f"action contains NaN or inf: {a.tolist()}")
         target, target_yaw = self.odom.to_world(a[:3], a[3])
         result = self.world.fly(target, target_yaw)
         self.steps += 1

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import hydra
 
+from caveat.errors import user_errors
 from caveat.sim.tools import CONFIG_DIR, load_tool_config, register_configs, tool_scene
 
 
@@ -24,6 +25,7 @@ def export_scene(c, out: str, sections: int = 64) -> Path:
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="scene")
+@user_errors
 def main(cfg) -> None:
     c = load_tool_config(cfg)
     export_scene(c, c.out or f"{c.env.family}_{c.seed}.stl")

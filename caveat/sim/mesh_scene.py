@@ -19,6 +19,7 @@ import numba as nb
 import numpy as np
 
 from caveat.config import MeshEnvConfig
+from caveat.errors import ConfigError, DataNotFoundError
 from caveat.geometry.bvh import degenerate
 from caveat.geometry.raycast import RayCaster
 from caveat.sim.freespace import FreeSpace
@@ -40,22 +41,22 @@ def read_mesh(path: str | Path):
 
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"mesh file not found: {path}")
+        raise DataNotFoundError(f"mesh file not found: {path}")
     try:
         loaded = trimesh.load(path, force="mesh", process=False)
     except Exception as e:  # trimesh raises many types for unreadable files
-        raise ValueError(f"cannot read mesh {path}: {e}") from e
+        raise ConfigError(f"cannot read mesh {path}: {e}") from e
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise ValueError(f"mesh {path} has no triangles")
+        raise ConfigError(f"mesh {path} has no triangles")
     if not np.all(np.isfinite(loaded.vertices)):
-        raise ValueError(f"mesh {path} has non-finite vertex coordinates")
+        raise ConfigError(f"mesh {path} has non-finite vertex coordinates")
     return loaded
 
 
 def transform_vertices(vertices: np.ndarray, up_axis: str, scale: float) -> np.ndarray:
     key = up_axis if up_axis.startswith("-") else up_axis.lstrip("+")
     if key not in _UP:
-        raise ValueError(f"up_axis must be one of {sorted(_UP)}, got {up_axis!r}")
+        raise ConfigError(f"up_axis must be one of {sorted(_UP)}, got {up_axis!r}")
     return (np.asarray(vertices, dtype=float) * scale) @ _UP[key].T
 
 
@@ -99,7 +100,7 @@ def crop(vertices: np.ndarray, faces: np.ndarray, lo: np.ndarray, hi: np.ndarray
     clipped = _clip_kernel(tris, np.asarray(lo, dtype=float), np.asarray(hi, dtype=float))
     clipped = clipped[~degenerate(clipped)]
     if len(clipped) == 0:
-        raise ValueError(f"the bbox {np.r_[lo, hi].tolist()} contains no part of the mesh")
+        raise ConfigError(f"the bbox {np.r_[lo, hi].tolist()} contains no part of the mesh")
     return clipped.reshape(-1, 3), np.arange(3 * len(clipped)).reshape(-1, 3)
 
 
@@ -117,7 +118,7 @@ def choose_start(scene: Scene, radius: float, margin: float, seed: int, voxel: f
     free = FreeSpace.compute(scene, lo, hi, voxel, radius, cap=radius + margin + voxel)
     cand = np.argwhere(free.clearance >= radius + margin)
     if len(cand) == 0:
-        raise ValueError(f"no point of the mesh box has {radius + margin:.2f} m of clearance; "
+        raise ConfigError(f"no point of the mesh box has {radius + margin:.2f} m of clearance; "
                          "check mesh.scale (units) and mesh.bbox")
     rng = np.random.default_rng(seed)
     pick = cand[rng.choice(len(cand), size=min(400, len(cand)), replace=False)]
@@ -150,7 +151,7 @@ def load_mesh_scene(cfg: MeshEnvConfig, radius: float = 0.2, seed: int = 0, marg
     else:
         lo, hi = verts.min(axis=0), verts.max(axis=0)
     if np.any(hi - lo < 2 * radius):
-        raise ValueError(f"mesh box {np.round(lo, 3).tolist()}..{np.round(hi, 3).tolist()} is smaller than the "
+        raise ConfigError(f"mesh box {np.round(lo, 3).tolist()}..{np.round(hi, 3).tolist()} is smaller than the "
                          f"UAV; check mesh.scale={cfg.scale} (the file's units) and mesh.up_axis")
     scene = Scene(family="mesh", seed=int(seed), bounds=(lo, hi), floor_z=float(lo[2]),
                   start=(0.0, 0.0, 0.0, 0.0), meshes=[MeshGeom(verts, faces)],
@@ -159,7 +160,7 @@ def load_mesh_scene(cfg: MeshEnvConfig, radius: float = 0.2, seed: int = 0, marg
         start = tuple(float(v) for v in cfg.start)
         clearance = float(scene.clearance(np.array(start[:3])[None], cap=10.0)[0])
         if clearance < radius:
-            raise ValueError(f"mesh.start {list(start)} is {clearance:.3f} m from the mesh, closer than "
+            raise ConfigError(f"mesh.start {list(start)} is {clearance:.3f} m from the mesh, closer than "
                              f"the cage radius {radius} m")
         below = RayCaster(scene.primitives).cast(np.array(start[:3]), np.array([[0, 0, -1.0]]), 1e3)[0]
         floor = float(start[2] - below) if np.isfinite(below) else float(lo[2])

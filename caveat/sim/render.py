@@ -9,6 +9,7 @@ from __future__ import annotations
 import hydra
 import numpy as np
 
+from caveat.errors import user_errors
 from caveat.sim.tools import CONFIG_DIR, load_tool_config, register_configs, tool_scene
 
 
@@ -29,6 +30,7 @@ def render_scene(c, out: str) -> dict:
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="scene")
+@user_errors
 def main(cfg) -> None:
     c = load_tool_config(cfg)
     out = c.out or f"{c.env.family}_{c.seed}.png"

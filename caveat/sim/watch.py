@@ -14,6 +14,7 @@ from pathlib import Path
 import hydra
 import numpy as np
 
+from caveat.errors import user_errors
 from caveat.sim.tools import CONFIG_DIR, load_tool_config, register_configs
 
 
@@ -54,6 +55,7 @@ def watch(c) -> Path | None:
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="scene")
+@user_errors
 def main(cfg) -> None:
     watch(load_tool_config(cfg))
 

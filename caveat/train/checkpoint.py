@@ -6,16 +6,15 @@ training state, in ``<run>/checkpoints/step_<n>.pt`` with a ``last`` pointer fil
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from caveat.errors import CheckpointError
+
 FORMAT_VERSION = 1
-
-
-class CheckpointError(ValueError):
-    """A checkpoint is missing, unreadable, or does not fit the model or run it is loaded into."""
 
 
 def checkpoint_dir(run_dir: str | Path) -> Path:
@@ -53,16 +52,50 @@ def resolve(path: str | Path) -> Path:
     return p
 
 
-def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
-    p = resolve(path)
+def _read(p: Path, map_location) -> dict[str, Any]:
     try:
         ckpt = torch.load(p, map_location=map_location, weights_only=True)
     except Exception as e:  # torch raises several kinds for truncated or foreign files
         raise CheckpointError(f"cannot read checkpoint {p}: {e}") from e
     if not isinstance(ckpt, dict) or ckpt.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(f"{p} is not a caveat checkpoint (format_version {FORMAT_VERSION})")
+    for key in ("model", "ema"):
+        state = ckpt.get(key)
+        if state is None:
+            continue
+        if not isinstance(state, dict):
+            raise CheckpointError(f"{p}: [{key}] is not a state dict")
+        for name, v in state.items():
+            if torch.is_tensor(v) and v.is_floating_point() and not bool(torch.isfinite(v).all()):
+                n = int((~torch.isfinite(v)).sum())
+                raise CheckpointError(f"{p}: tensor {key}.{name} has {n} NaN/inf values of {v.numel()}: the "
+                                      "weights are corrupt (or training diverged before this save)")
     ckpt["path"] = str(p)
     return ckpt
+
+
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    """Read a checkpoint (see :func:`resolve` for what ``path`` may name), refusing foreign files and
+    non-finite weights. Where ``path`` names a run (not a file) and its newest checkpoint is
+    unreadable, e.g. truncated by a crash during the save, the newest intact one is used, and a
+    warning says so (``fallback_from`` in the result names the skipped file)."""
+    p = resolve(path)
+    try:
+        return _read(p, map_location)
+    except CheckpointError as e:
+        if Path(path).is_file():
+            raise
+        for older in sorted(p.parent.glob("step_*.pt"), reverse=True):
+            if older.name >= p.name:  # only checkpoints saved before the broken one
+                continue
+            try:
+                ckpt = _read(older, map_location)
+            except CheckpointError:
+                continue
+            print(f"warning: {e}; using the newest intact checkpoint, {older.name}", file=sys.stderr)
+            ckpt["fallback_from"] = str(p)
+            return ckpt
+        raise CheckpointError(f"{e}; no older intact checkpoint in {p.parent}") from e
 
 
 def state_shapes(state: dict[str, torch.Tensor]) -> dict[str, list[int]]:

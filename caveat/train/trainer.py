@@ -29,11 +29,15 @@ from caveat.data.augment import augment
 from caveat.data.dataset import (
     SegmentDataset,
     collate,
+    data_fingerprint,
     find_demo_files,
+    fingerprint_changes,
     list_episodes,
     observation_shapes,
     split_episodes,
 )
+from caveat.data.format import DemoFormatError
+from caveat.errors import TrainingDivergedError
 from caveat.models.policy import DiffusionPolicy, parameter_counts
 from caveat.train.checkpoint import CheckpointError, check_shapes, load_checkpoint, save_checkpoint, state_shapes
 from caveat.utils import progress, resolve_device, step_seed
@@ -135,7 +139,11 @@ def latest_run(runs_dir: str | Path) -> Path | None:
     return None
 
 
-def _check_resume(c: TrainRunConfig, saved: dict, files: list[str], saved_files: list[str]) -> None:
+def _check_resume(c: TrainRunConfig, saved: dict, files: list[str], saved_files: list[str],
+                  fingerprint: dict | None = None, saved_fingerprint: dict | None = None) -> None:
+    """Refuse to resume a run whose configuration or data changed: the promise is the weights of an
+    uninterrupted run, and the batches are a function of the episodes. Checkpoints older than the data
+    fingerprint only get the file-list check."""
     now = _plain(c)
     diffs = []
     for section in ("model", "train"):
@@ -144,8 +152,30 @@ def _check_resume(c: TrainRunConfig, saved: dict, files: list[str], saved_files:
                 diffs.append(f"{section}.{k}: run {saved[section].get(k)!r}, now {now[section].get(k)!r}")
     if files != saved_files:
         diffs.append(f"data files: run {saved_files}, now {files}")
+    elif saved_fingerprint is not None and fingerprint is not None:
+        changed = fingerprint_changes(saved_fingerprint, fingerprint)
+        if changed:
+            diffs.append("data changed: " + "; ".join(changed))
     if diffs:
         raise CheckpointError("cannot resume: the configuration differs from the run's: " + "; ".join(diffs))
+
+
+def _truncate_metrics(path: Path, step: int) -> None:
+    """Drop the rows logged after ``step`` (the resumed checkpoint): they are logged again, and a row
+    per step must stay unique. A torn last line (killed mid-write) is dropped too."""
+    if not path.is_file():
+        return
+    keep = []
+    for line in path.read_text().splitlines():
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if int(row.get("step", 0)) <= step:
+            keep.append(line)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text("".join(f"{line}\n" for line in keep))
+    os.replace(tmp, path)
 
 
 class Trainer:
@@ -156,15 +186,16 @@ class Trainer:
         t = c.train
         self.files = find_demo_files(c.data)
         eps = list_episodes(self.files)
+        self.fingerprint = data_fingerprint(eps)
         self.obs_shapes = observation_shapes(eps)
         train_eps, val_eps = split_episodes(eps, t.val_fraction, t.split_seed)
         if not train_eps:
-            raise ValueError(f"no training episodes in {self.files}")
+            raise DemoFormatError(f"no training episodes in {self.files}")
         m = c.model
         self.train_ds = SegmentDataset(train_eps, m.window, m.horizon, t.segment_windows)
         self.val_ds = SegmentDataset(val_eps, m.window, m.horizon, t.segment_windows) if val_eps else None
         if len(self.train_ds) == 0:
-            raise ValueError(f"no training window: every episode is shorter than the horizon {m.horizon}")
+            raise DemoFormatError(f"no training window: every episode is shorter than the horizon {m.horizon}")
         torch.manual_seed(t.seed)
         self.policy = DiffusionPolicy(m).to(self.device)
         self.per_step = max(1, t.batch // t.segment_windows)  # segments per step
@@ -190,7 +221,8 @@ class Trainer:
             if run is None:
                 raise CheckpointError(f"resume=true but no run to resume in {c.runs_dir} (and no run_dir)")
             ckpt = load_checkpoint(run, map_location=self.device)
-            _check_resume(c, ckpt["config"], self.files, ckpt["data"]["files"])
+            _check_resume(c, ckpt["config"], self.files, ckpt["data"]["files"], self.fingerprint,
+                          ckpt["data"].get("fingerprint"))
             check_shapes(state_shapes(self.policy.state_dict()), ckpt["model"], ckpt["path"])
             self.policy.load_state_dict(ckpt["model"])
             self.opt.load_state_dict(ckpt["optimizer"])
@@ -200,6 +232,8 @@ class Trainer:
                                           "n_averaged": ckpt["ema_n_averaged"]})
             torch.set_rng_state(ckpt["rng"]["torch"])
             self.start = int(ckpt["step"])
+            if self.rank == 0:
+                _truncate_metrics(run / "metrics.jsonl", self.start)
             return run
         self.policy.fit_normalizer(*(torch.from_numpy(a) for a in self.train_ds.all_plans()))
         if self.ema is not None:
@@ -225,7 +259,7 @@ class Trainer:
         self.policy.train()
         loss = self.model(_to(batch, self.device), gen)
         if not torch.isfinite(loss):
-            raise FloatingPointError(f"loss is {loss.item()} at step {step}: training diverged (lower train.lr, "
+            raise TrainingDivergedError(f"loss is {loss.item()} at step {step}: training diverged (lower train.lr, "
                                      "or check the demonstrations)")
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -299,7 +333,8 @@ class Trainer:
             "config": _plain(self.c),
             "shapes": {"state": state_shapes(self.policy.state_dict())},
             "normalizer": {"low": self.policy.normalizer.low.tolist(), "high": self.policy.normalizer.high.tolist()},
-            "data": {"files": self.files, "train_windows": self.train_ds.num_windows, **self.obs_shapes},
+            "data": {"files": self.files, "fingerprint": self.fingerprint, "train_windows": self.train_ds.num_windows,
+                     **self.obs_shapes},
             "rng": {"torch": torch.get_rng_state()},
             "total_steps": self.total,
         }
