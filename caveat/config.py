@@ -105,7 +105,8 @@ class ForwardLidarConfig:
     mount: list[float] = field(default_factory=lambda: [0.15, 0.0, 0.0])
 
     def __post_init__(self) -> None:
-        _check(0 < self.hfov_deg <= 360 and 0 < self.vfov_deg < 180, "forward lidar FOV out of range")
+        _check(0 < self.hfov_deg <= 360, f"forward.hfov_deg must be in (0, 360], got {self.hfov_deg}")
+        _check(0 < self.vfov_deg < 180, f"forward.vfov_deg must be in (0, 180), got {self.vfov_deg}")
         _check(self.columns > 0 and self.rows > 0, "forward lidar needs positive columns and rows")
         _check(self.max_range > 0, "forward lidar max_range must be positive")
         _check(len(self.mount) == 3, "forward.mount must be [x, y, z]")
@@ -130,9 +131,11 @@ class CameraConfig:
         return math.degrees(2 * math.atan(math.tan(half) * self.native_height / self.native_width))
 
     def __post_init__(self) -> None:
-        _check(min(self.native_width, self.native_height, self.width, self.height) > 0, "camera sizes must be positive")
+        for name in ("native_width", "native_height", "width", "height"):
+            _check(getattr(self, name) > 0, f"camera.{name} must be positive, got {getattr(self, name)}")
         _check(self.width <= self.native_width and self.height <= self.native_height,
-               "camera output size cannot exceed the native size")
+               f"camera output size width x height = {self.width} x {self.height} cannot exceed the native size "
+               f"native_width x native_height = {self.native_width} x {self.native_height}")
         _check(0 < self.hfov_deg < 170, f"camera.hfov_deg must be in (0, 170), got {self.hfov_deg}")
 
 
@@ -159,7 +162,8 @@ class FlightConfig:
     contact_tol: float = 1e-3  # m: contact means clearance within [radius, radius + contact_tol]
 
     def __post_init__(self) -> None:
-        _check(min(self.v_max, self.a_max, self.yaw_rate_max, self.yaw_acc_max) > 0, "flight limits must be positive")
+        for name in ("v_max", "a_max", "yaw_rate_max", "yaw_acc_max"):
+            _check(getattr(self, name) > 0, f"flight.{name} must be positive, got {getattr(self, name)}")
         _check(0 < self.control_dt <= self.decision_dt, "flight needs 0 < control_dt <= decision_dt")
         _check(self.radius > 0 and self.contact_tol > 0, "flight.radius and contact_tol must be positive")
         _check(self.z_min < self.z_max, "flight.z_min must be below z_max")
@@ -220,15 +224,17 @@ class ExpertConfig:
     def __post_init__(self) -> None:
         _check(self.kind in ("fuel", "nearest_frontier", "servoing"),
                f"expert.kind must be fuel, nearest_frontier or servoing, got {self.kind!r}")
-        _check(self.voxel > 0 and self.inflate >= 0 and self.unknown_margin >= 0, "expert voxel/margins out of range")
+        _check(self.voxel > 0, f"expert.voxel must be positive, got {self.voxel}")
+        _check(self.inflate >= 0 and self.unknown_margin >= 0, "expert.inflate and expert.unknown_margin must be >= 0")
         for name in ("p_hit", "p_miss", "p_min", "p_max", "p_occ", "p_first"):
             _check(0 < getattr(self, name) < 1, f"expert.{name} must be a probability in (0, 1)")
         _check(self.p_min < self.p_occ < self.p_max, "expert needs p_min < p_occ < p_max")
         _check(self.p_miss < 0.5 < self.p_hit, "expert needs p_miss < 0.5 < p_hit")
         _check(len(self.box_z) == 2 and self.box_z[0] < self.box_z[1], "expert.box_z must be [low, high]")
         _check(len(self.plan_z) == 2 and self.plan_z[0] < self.plan_z[1], "expert.plan_z must be [low, high]")
-        _check(self.cluster_min > 0 and self.down_sample > 0 and self.vp_bearings > 0, "expert counts must be positive")
-        _check(all(r > 0 for r in self.vp_radii) and self.vp_top > 0, "expert viewpoint rings must be positive")
+        for name in ("cluster_min", "down_sample", "vp_bearings", "vp_top"):
+            _check(getattr(self, name) > 0, f"expert.{name} must be positive, got {getattr(self, name)}")
+        _check(all(r > 0 for r in self.vp_radii), f"expert.vp_radii must be positive, got {self.vp_radii}")
         _check(1 <= self.exact_tsp <= 13, "expert.exact_tsp must be within 1..13 (Held-Karp is exponential)")
 
 
@@ -260,8 +266,9 @@ class ServoingConfig:
     max_steps: int = 60  # decision steps of a servoing episode / trial
 
     def __post_init__(self) -> None:
-        _check(0 < self.standoff < self.success_distance + 0.5, "servoing needs 0 < standoff")
-        _check(self.success_distance > 0, "servoing.success_distance must be positive")
+        _check(self.success_distance > 0, f"servoing.success_distance must be positive, got {self.success_distance}")
+        _check(0 < self.standoff < self.success_distance + 0.5,
+               f"servoing needs 0 < standoff < success_distance + 0.5, got {self.standoff}, {self.success_distance}")
         _check(len(self.z_band) == 2 and self.z_band[0] < self.z_band[1], "servoing.z_band must be [low, high]")
         _check(len(self.start_distance) == 2 and 0 < self.start_distance[0] < self.start_distance[1],
                "servoing.start_distance must be [near, far] with 0 < near < far")
@@ -269,8 +276,9 @@ class ServoingConfig:
                "servoing needs 0 < start_angle_deg < 90 and 0 <= start_yaw_deg < 45")
         _check(0 < self.yaw_gain <= 1 and self.hold_steps >= 0 and self.max_steps > 0,
                "servoing needs 0 < yaw_gain <= 1, hold_steps >= 0, max_steps > 0")
-        _check(0 <= self.demo_noise_p <= 1 and self.demo_noise_pos >= 0 and self.demo_noise_yaw_deg >= 0,
-               "servoing needs 0 <= demo_noise_p <= 1 and non-negative demo noise")
+        _check(0 <= self.demo_noise_p <= 1, f"servoing.demo_noise_p must be in [0, 1], got {self.demo_noise_p}")
+        _check(self.demo_noise_pos >= 0 and self.demo_noise_yaw_deg >= 0,
+               "servoing.demo_noise_pos and servoing.demo_noise_yaw_deg must be >= 0")
 
 
 @dataclass
@@ -398,7 +406,8 @@ class TrainConfig:
         _check(self.lr > 0 and self.batch > 0 and self.epochs > 0, "train.lr, batch and epochs must be positive")
         _check(self.segment_windows >= 1, "train.segment_windows must be >= 1")
         _check(0 <= self.val_fraction < 1, "train.val_fraction must be in [0, 1)")
-        _check(min(self.log_every, self.val_every, self.ckpt_every) > 0, "train frequencies must be positive")
+        for name in ("log_every", "val_every", "ckpt_every"):
+            _check(getattr(self, name) > 0, f"train.{name} must be positive, got {getattr(self, name)}")
 
 
 @dataclass
@@ -521,7 +530,8 @@ class EvalConfig(SimConfig):
     def __post_init__(self) -> None:
         _check(self.planner in ("caveat", "expert", "nearest_frontier", "random_walk"),
                f"planner must be caveat, expert, nearest_frontier or random_walk, got {self.planner!r}")
-        _check(self.trials > 0 and self.max_steps > 0 and self.max_distance > 0, "eval needs positive trials and caps")
+        for name in ("trials", "max_steps", "max_distance"):
+            _check(getattr(self, name) > 0, f"{name} must be positive, got {getattr(self, name)}")
         _check(self.runner in ("local", "ray") and self.workers >= 1, "eval runner must be local or ray, workers >= 1")
         super().__post_init__()
         if self.task == "servoing":
@@ -669,9 +679,17 @@ def compose(schema: type, *overrides: Any) -> Any:
         merged = OmegaConf.merge(OmegaConf.structured(schema), *(OmegaConf.create(o) if isinstance(o, dict) else o
                                                                   for o in overrides))
     except OmegaConfBaseException as e:
-        raise ConfigError(str(e).split("\n")[0] + (f" (key {e.full_key})" if getattr(e, "full_key", None) else "")
-                          ) from e
+        where = getattr(e, "full_key", None) or ", ".join(k for o in overrides for k in _dotted(o))
+        raise ConfigError(f"{str(e).splitlines()[0]} (key {where})") from e
     return to_object(merged)
+
+
+def _dotted(node: Any, prefix: str = "") -> list[str]:
+    if OmegaConf.is_config(node):
+        node = OmegaConf.to_container(node)
+    if not isinstance(node, dict) or not node:
+        return [prefix] if prefix else []
+    return [k for key, v in node.items() for k in _dotted(v, f"{prefix}.{key}" if prefix else str(key))]
 
 
 def sim_config(**overrides: Any) -> SimConfig:

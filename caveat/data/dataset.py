@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from caveat.data.format import DemoFormatError, check_file
+from caveat.data.format import DemoFormatError, check_file, reading
 from caveat.errors import DataNotFoundError
 
 
@@ -72,21 +72,16 @@ def list_episodes(files: list[str]) -> list[EpisodeRef]:
     eps = []
     for f in files:
         check_file(f)
-        try:
-            with h5py.File(f, "r") as h:
-                for name in sorted(h["data"], key=lambda n: int(n.split("_")[1])):
-                    g = h["data"][name]
-                    for key in ("obs/points", "obs/image", "obs/pose", "actions"):
-                        if key not in g:
-                            raise DemoFormatError(f"{f}:/data/{name} has no {key}: not the caveat demo layout")
-                    t = int(g["actions"].shape[0])
-                    if g["obs/points"].shape[0] != t or g["obs/image"].shape[0] != t or g["obs/pose"].shape != (t, 7):
-                        raise DemoFormatError(f"{f}:/data/{name}: observation and action lengths differ")
-                    eps.append(EpisodeRef(f, name, t))
-        except (OSError, KeyError, ValueError) as e:
-            if isinstance(e, DemoFormatError):
-                raise
-            raise DemoFormatError(f"{f}: cannot be read ({e}); the file is truncated or corrupt") from e
+        with reading(f), h5py.File(f, "r") as h:
+            for name in sorted(h["data"], key=lambda n: int(n.split("_")[1])):
+                g = h["data"][name]
+                for key in ("obs/points", "obs/image", "obs/pose", "actions"):
+                    if key not in g:
+                        raise DemoFormatError(f"{f}:/data/{name} has no {key}: not the caveat demo layout")
+                t = int(g["actions"].shape[0])
+                if g["obs/points"].shape[0] != t or g["obs/image"].shape[0] != t or g["obs/pose"].shape != (t, 7):
+                    raise DemoFormatError(f"{f}:/data/{name}: observation and action lengths differ")
+                eps.append(EpisodeRef(f, name, t))
     return eps
 
 
@@ -98,7 +93,7 @@ def data_fingerprint(eps: list[EpisodeRef]) -> dict[str, dict]:
     for f in dict.fromkeys(ep.file for ep in eps):
         mine = [e for e in eps if e.file == f]
         h = hashlib.sha256()
-        with h5py.File(f, "r") as hf:
+        with reading(f), h5py.File(f, "r") as hf:
             h.update(str(hf["data"].attrs.get("config", "")).encode())
             for e in mine:
                 a = hf["data"][e.name].attrs
@@ -128,7 +123,7 @@ def observation_shapes(eps: list[EpisodeRef]) -> dict[str, list[int]]:
     all episodes must agree, since the policy is trained for (and deployed with) one sensor setup."""
     seen: dict[tuple, str] = {}
     for f in dict.fromkeys(ep.file for ep in eps):
-        with h5py.File(f, "r") as h:
+        with reading(f), h5py.File(f, "r") as h:
             for ep in (e for e in eps if e.file == f):
                 g = h["data"][ep.name]["obs"]
                 seen.setdefault((tuple(g["points"].shape[1:]), tuple(g["image"].shape[1:])), f"{f}:{ep.name}")
@@ -177,6 +172,15 @@ class SegmentDataset(Dataset):
     def __getitem__(self, i: int) -> dict[str, np.ndarray]:
         e, t0 = self.chunks[i]
         ep = self.episodes[e]
+        where = f"{ep.file}:/data/{ep.name}, steps from {t0}"
+        with reading(where):
+            out = self._read(ep, t0)
+        for key in ("points", "pose", "actions"):
+            if not np.isfinite(out[key]).all():
+                raise DemoFormatError(f"{where}: {key} contains NaN or inf (a corrupt file)")
+        return out
+
+    def _read(self, ep: EpisodeRef, t0: int) -> dict[str, np.ndarray]:
         g = self._group(ep)
         w, h, k = self.window, self.horizon, self.k
         a, b = t0 - (w - 1), t0 + k  # observation steps [a, b)
@@ -210,9 +214,11 @@ class SegmentDataset(Dataset):
         for ep in self.episodes:
             if ep.length < self.horizon:
                 continue
-            with h5py.File(ep.file, "r") as f:
+            with reading(f"{ep.file}:/data/{ep.name}"), h5py.File(ep.file, "r") as f:
                 g = f["data"][ep.name]
                 acts, pose = g["actions"][()], g["obs/pose"][()]
+            if not (np.isfinite(acts).all() and np.isfinite(pose).all()):
+                raise DemoFormatError(f"{ep.file}:/data/{ep.name}: actions or pose contain NaN or inf")
             n = ep.length - self.horizon + 1
             plans.append(np.lib.stride_tricks.sliding_window_view(acts, (self.horizon, 4))[:n, 0])
             poses.append(pose[:n])

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -121,6 +122,18 @@ def read_part(path: Path) -> Episode:
         raise DemoFormatError(f"{path}: not a readable episode part ({e})") from e
 
 
+@contextmanager
+def reading(where: str):
+    """Turn what h5py raises on a damaged file (``OSError``, ``KeyError``, ``ValueError``, ``RuntimeError``:
+    truncation, bad checksums, corrupt chunks) into a :class:`DemoFormatError` naming ``where``."""
+    try:
+        yield
+    except DemoFormatError:
+        raise
+    except (OSError, KeyError, ValueError, RuntimeError) as e:
+        raise DemoFormatError(f"{where}: unreadable ({e}); the file is truncated or corrupt") from e
+
+
 def check_file(path: str | Path) -> dict[str, Any]:
     """Open ``path`` as a caveat demo file and return its ``/data`` attributes, or raise
     :class:`DemoFormatError` saying what is wrong with it."""
@@ -129,38 +142,35 @@ def check_file(path: str | Path) -> dict[str, Any]:
         raise DataNotFoundError(f"no such demo file: {path}")
     if not h5py.is_hdf5(path):
         raise DemoFormatError(f"{path} is not an HDF5 file (corrupt, truncated, or another format)")
-    try:
-        with h5py.File(path, "r") as f:
-            if "data" not in f:
-                raise DemoFormatError(f"{path} is an HDF5 file but not a caveat demo file (no /data group)")
-            attrs = dict(f["data"].attrs)
-            if attrs.get("created_by") != CREATED_BY or "format_version" not in attrs:
-                raise DemoFormatError(f"{path}: /data was not written by caveat (attrs {sorted(attrs)})")
-            if int(attrs["format_version"]) != FORMAT_VERSION:
-                raise DemoFormatError(f"{path}: format_version {attrs['format_version']}, this caveat reads "
-                                      f"{FORMAT_VERSION}")
-            for name in f["data"]:
-                if not name.startswith("demo_"):
-                    raise DemoFormatError(f"{path}: unexpected group /data/{name}")
-            return attrs
-    except OSError as e:
-        raise DemoFormatError(f"{path}: cannot be read ({e}); the file is truncated or corrupt") from e
+    with reading(str(path)), h5py.File(path, "r") as f:
+        if "data" not in f:
+            raise DemoFormatError(f"{path} is an HDF5 file but not a caveat demo file (no /data group)")
+        attrs = dict(f["data"].attrs)
+        if attrs.get("created_by") != CREATED_BY or "format_version" not in attrs:
+            raise DemoFormatError(f"{path}: /data was not written by caveat (attrs {sorted(attrs)})")
+        if int(attrs["format_version"]) != FORMAT_VERSION:
+            raise DemoFormatError(f"{path}: format_version {attrs['format_version']}, this caveat reads "
+                                  f"{FORMAT_VERSION}")
+        for name in f["data"]:
+            if not name.startswith("demo_"):
+                raise DemoFormatError(f"{path}: unexpected group /data/{name}")
+        return attrs
 
 
 def demo_names(path: str | Path) -> list[str]:
-    with h5py.File(path, "r") as f:
+    with reading(str(path)), h5py.File(path, "r") as f:
         return sorted(f["data"], key=lambda n: int(n.split("_")[1]))
 
 
 def read_episode(path: str | Path, name: str) -> Episode:
-    with h5py.File(path, "r") as f:
+    with reading(f"{path}:/data/{name}"), h5py.File(path, "r") as f:
         return _read_group(f["data"][name], f"{path}:/data/{name}")
 
 
 def read_episodes(path: str | Path) -> dict[int, Episode]:
     """All episodes of a demo file, keyed by episode index (validated)."""
     check_file(path)
-    with h5py.File(path, "r") as f:
+    with reading(str(path)), h5py.File(path, "r") as f:
         return {int(n.split("_")[1]): _read_group(f["data"][n], f"{path}:/data/{n}") for n in f["data"]}
 
 

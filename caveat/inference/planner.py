@@ -136,6 +136,10 @@ class RecedingHorizonPlanner:
         if img.dtype != np.uint8 or img.ndim != 2:
             raise ObservationError(f"observation 'image' is {img.dtype} of shape {img.shape}: expected a (H, W) uint8 "
                                    "mono image (0..255)")
+        smallest = 2 ** len(self.policy.cfg.image_channels)  # each encoder stage halves the image
+        if min(img.shape) < smallest:
+            raise ObservationError(f"observation 'image' of shape {img.shape} is too small for the image encoder "
+                                   f"(at least {smallest} x {smallest} pixels)")
         if pose.shape != (7,):
             raise ObservationError(f"observation 'pose' has shape {pose.shape}: expected (7,) "
                                    "[x, y, z, qw, qx, qy, qz]")

@@ -1,0 +1,312 @@
+"""The bad-input suite (docs/reliability.md): property-based over what a user hands caveat.
+
+Every input is either accepted, with finite results, or refused with one of the project's error types
+(:mod:`caveat.errors`), whose message names the field, key or file at fault. Nothing else may escape:
+no ``IndexError``, ``KeyError``, ``ZeroDivisionError``, h5py ``OSError`` or omegaconf error. Seeded
+(``derandomize``), so a failure reproduces; the example counts are the ``max_examples`` below.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from caveat.config import CollectConfig, DemoConfig, EvalConfig, PlannerConfig, SimConfig, TrainRunConfig, compose
+from caveat.data.dataset import SegmentDataset, list_episodes, observation_shapes
+from caveat.data.format import read_episodes
+from caveat.errors import ActionError, CheckpointError, ConfigError, DemoFormatError, ObservationError
+from caveat.inference.planner import RecedingHorizonPlanner
+from caveat.models.policy import DiffusionPolicy
+from caveat.sim.env import CaveatEnv
+from caveat.train.checkpoint import load_policy
+from caveat.train.trainer import train
+from tests.train.fixtures import tiny_model, tiny_run, write_synthetic
+
+SUITE = settings(derandomize=True, deadline=None, database=None,
+                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+
+
+def suite(examples: int) -> settings:
+    """The suite's settings with ``examples`` cases (the counts docs/reliability.md reports)."""
+    return settings(SUITE, max_examples=examples)
+SCHEMAS = (SimConfig, CollectConfig, TrainRunConfig, EvalConfig, DemoConfig)
+
+
+# -- configuration loaders ---------------------------------------------------------------------------
+def leaves(cls, prefix: str = "") -> list[str]:
+    """Dotted keys of every leaf field of a config schema."""
+    hints = typing.get_type_hints(cls)
+    out = []
+    for f in dataclasses.fields(cls):
+        if dataclasses.is_dataclass(hints[f.name]):
+            out += leaves(hints[f.name], f"{prefix}{f.name}.")
+        else:
+            out.append(prefix + f.name)
+    return out
+
+
+FIELDS = sorted({(schema, key) for schema in SCHEMAS for key in leaves(schema)}, key=lambda sk: (sk[0].__name__, sk[1]))
+VALUES = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**12, 10**12), st.sampled_from([0, -1, 1]),
+    st.text(max_size=6), st.booleans(), st.none(), st.lists(st.floats(-1e3, 1e3), max_size=7),
+    st.dictionaries(st.sampled_from(["a", "x"]), st.integers(-3, 3), max_size=2))
+
+
+def nested(key: str, value) -> dict:
+    for part in reversed(key.split(".")):
+        value = {part: value}
+    return value
+
+
+@suite(800)
+@given(field=st.sampled_from(FIELDS), value=VALUES)
+def test_config_values_are_accepted_or_refused_naming_the_key(field, value):
+    schema, key = field
+    try:
+        compose(schema, nested(key, value))
+    except ConfigError as e:
+        event("refused")
+        assert key.split(".")[-1] in str(e), (key, value, str(e))
+        return
+    event("accepted")
+
+
+# -- the demo reader -----------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def good_demo(tmp_path_factory) -> Path:
+    return write_synthetic(tmp_path_factory.mktemp("demo") / "good.h5", lengths=(12, 9))
+
+
+def read_everything(path: Path) -> None:
+    """What training does with a demo file: list, shapes, plans, every segment; plus a full read."""
+    eps = list_episodes([str(path)])
+    observation_shapes(eps)
+    ds = SegmentDataset(eps, k=4)
+    plans, poses = ds.all_plans()
+    assert np.isfinite(plans).all() and np.isfinite(poses).all()
+    for i in range(len(ds)):
+        item = ds[i]
+        assert all(np.isfinite(v).all() for v in item.values() if v.dtype.kind == "f")
+    read_episodes(path)
+
+
+@suite(200)
+@given(data=st.data())
+def test_damaged_demo_files_are_read_or_refused(good_demo, tmp_path_factory, data):
+    raw = bytearray(good_demo.read_bytes())
+    kind = data.draw(st.sampled_from(["truncate", "flip", "zero"]))
+    if kind == "truncate":
+        raw = raw[: data.draw(st.integers(0, len(raw) - 1))]
+    else:
+        for at in data.draw(st.lists(st.integers(0, len(raw) - 1), min_size=1, max_size=16)):
+            raw[at] = 0 if kind == "zero" else data.draw(st.integers(0, 255))
+    path = tmp_path_factory.mktemp("bad") / "demo.h5"
+    path.write_bytes(bytes(raw))
+    try:
+        read_everything(path)
+    except DemoFormatError as e:
+        event(f"{kind}: refused")
+        assert str(path) in str(e)
+        return
+    event(f"{kind}: accepted")
+
+
+# -- the checkpoint loader --------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("ckpt")
+    demo = write_synthetic(root / "demo.h5")
+    run = train(tiny_run([str(demo)], str(root / "runs"), max_steps=3))
+    return run / "checkpoints" / "step_00000003.pt"
+
+
+MUTATIONS = ["nan", "inf", "shape", "drop", "dtype", "version", "config", "type"]
+
+
+def mutate(ckpt: dict, how: str, which: int) -> dict:
+    ckpt = {k: v for k, v in ckpt.items() if k != "path"}
+    key = "ema" if which % 2 else "model"
+    names = sorted(ckpt[key])
+    name = names[which % len(names)]
+    state = dict(ckpt[key])
+    if how in ("nan", "inf") and state[name].is_floating_point():
+        t = state[name].clone().reshape(-1)
+        t[which % t.numel()] = float(how)
+        state[name] = t.reshape(state[name].shape)
+    elif how == "shape":
+        state[name] = torch.zeros(3, 5)
+    elif how == "drop":
+        state.pop(name)
+    elif how == "dtype":
+        state[name] = state[name].to(torch.int8)
+    elif how == "version":
+        ckpt["format_version"] = which
+    elif how == "config":
+        ckpt["config"] = {"model": {"unet_dims": "wide"}}
+    elif how == "type":
+        state = [1, 2, 3]
+    ckpt[key] = state
+    return ckpt
+
+
+@suite(120)
+@given(how=st.sampled_from(MUTATIONS + ["truncate", "flip"]), which=st.integers(0, 10**6), data=st.data())
+def test_damaged_checkpoints_load_or_are_refused(checkpoint, tmp_path_factory, how, which, data):
+    path = tmp_path_factory.mktemp("bad") / "bad.pt"
+    raw = bytearray(checkpoint.read_bytes())
+    if how == "truncate":
+        path.write_bytes(bytes(raw[: which % len(raw)]))
+    elif how == "flip":
+        for at in data.draw(st.lists(st.integers(0, len(raw) - 1), min_size=1, max_size=8)):
+            raw[at] = data.draw(st.integers(0, 255))
+        path.write_bytes(bytes(raw))
+    else:
+        torch.save(mutate(torch.load(checkpoint, weights_only=True), how, which), path)
+    try:
+        policy = load_policy(path)
+    except CheckpointError as e:
+        event(f"{how}: refused")
+        assert str(path) in str(e) or "checkpoint" in str(e)
+        return
+    event(f"{how}: accepted")
+    h = torch.zeros(1, policy.cfg.h_dim)
+    plan = policy.sample_from_state(h, steps=2, generator=torch.Generator().manual_seed(0))
+    assert torch.isfinite(plan).all()
+
+
+# -- the planner's observations ---------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def planner() -> RecedingHorizonPlanner:
+    torch.manual_seed(0)
+    policy = DiffusionPolicy(tiny_model()).eval()
+    policy.checkpoint = {"data": {"image_shape": [24, 32]}}  # as recorded by training (scans: any size)
+    return RecedingHorizonPlanner(policy, compose(PlannerConfig, {"steps": 2}))
+
+
+UNIT_QUATERNIONS = hnp.arrays(np.float64, 4, elements=st.floats(-1, 1)).map(
+    lambda q: q / np.linalg.norm(q) if np.linalg.norm(q) > 1e-3 else np.array([1.0, 0, 0, 0]))
+
+# what can go wrong with an observation (each drawn case applies up to two of these to a valid one)
+OBS_FAULTS = {
+    "points NaN": lambda o, v: _set(o, "points", _poke(o["points"], np.nan, v)),
+    "points inf": lambda o, v: _set(o, "points", _poke(o["points"], -np.inf, v)),
+    "points beyond the world": lambda o, v: _set(o, "points", _poke(o["points"], 3e4 * (1 + v), v)),
+    "points (N, 2)": lambda o, v: _set(o, "points", o["points"][:, :2]),
+    "points empty": lambda o, v: _set(o, "points", o["points"][:0]),
+    "points int16": lambda o, v: _set(o, "points", o["points"].astype(np.int16)),
+    "points strings": lambda o, v: _set(o, "points", o["points"].astype(str)),
+    "image float": lambda o, v: _set(o, "image", o["image"].astype(np.float32) / 255),
+    "image RGB": lambda o, v: _set(o, "image", np.repeat(o["image"][..., None], 3, -1)),
+    "image 1-D": lambda o, v: _set(o, "image", o["image"].reshape(-1)),
+    "image bool": lambda o, v: _set(o, "image", o["image"] > 127),
+    "image other size": lambda o, v: _set(o, "image", o["image"][: 1 + int(v * 23)]),
+    "pose short": lambda o, v: _set(o, "pose", o["pose"][: int(v * 6)]),
+    "pose zero quaternion": lambda o, v: _set(o, "pose", np.r_[o["pose"][:3], 0, 0, 0, 0]),
+    "pose scaled quaternion": lambda o, v: _set(o, "pose", np.r_[o["pose"][:3], o["pose"][3:] * (1.01 + 5 * v)]),
+    "pose beyond the world": lambda o, v: _set(o, "pose", np.r_[1e9 * (v - 0.5), o["pose"][1:]]),
+    "pose NaN": lambda o, v: _set(o, "pose", _poke(o["pose"], np.nan, v)),
+    "missing points": lambda o, v: {k: x for k, x in o.items() if k != "points"},
+    "missing pose": lambda o, v: {k: x for k, x in o.items() if k != "pose"},
+    "not a dict": lambda o, v: list(o.values()),
+}
+
+
+def _set(obs: dict, key: str, value) -> dict:
+    return {**obs, key: value} if isinstance(obs, dict) and key in obs else obs
+
+
+def _poke(a: np.ndarray, value, where: float) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    if a.size:
+        a.reshape(-1)[int(where * (a.size - 1))] = value
+    return a
+
+
+@st.composite
+def observations(draw):
+    """A valid observation (any size of scan, any position within 10 km, any unit quaternion), then up
+    to two faults of :data:`OBS_FAULTS`."""
+    n = draw(st.integers(1, 80))
+    obs = {"points": draw(hnp.arrays(np.float32, (n, 3), elements=st.floats(-60, 60, width=32))),
+           "image": draw(hnp.arrays(np.uint8, (24, 32))),
+           "pose": np.r_[draw(hnp.arrays(np.float64, 3, elements=st.floats(-1e4, 1e4))), draw(UNIT_QUATERNIONS)]}
+    faults = draw(st.lists(st.sampled_from(sorted(OBS_FAULTS)), max_size=2, unique=True))
+    for f in sorted(faults, key=lambda f: (f.startswith("missing"), f == "not a dict")):  # edits first
+        obs = OBS_FAULTS[f](obs, draw(st.floats(0, 1)))
+    return faults, obs
+
+
+@suite(400)
+@given(case=observations())
+def test_planner_observations_give_a_finite_plan_or_a_named_error(planner, case):
+    faults, obs = case
+    try:
+        plan = planner.act(obs)
+    except ObservationError as e:
+        event("refused" if faults else "refused a valid observation")
+        named = [k for k in ("points", "image", "pose") if f"'{k}'" in str(e)]
+        assert named or "observation" in str(e), str(e)
+        assert not faults or any(f.split()[-1] in ("dict",) or f.split()[0] in named or f.startswith("missing")
+                                 for f in faults), (faults, str(e))
+        return
+    event("accepted")
+    assert plan.shape == (8, 4) and np.isfinite(plan).all()
+    assert all(f in ("points int16",) for f in faults), faults  # every other fault must be refused
+
+
+# -- the environment's actions ----------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def env():
+    e = CaveatEnv(compose(SimConfig, {"env": {"family": "two_rooms", "max_steps": 10**6},
+                                      "sensors": {"os2": {"columns": 256, "num_points": 64},
+                                                  "camera": {"width": 32, "height": 24}}}))
+    e.reset(seed=3)
+    yield e
+    e.close()
+
+
+ACTION_FAULTS = {
+    "NaN": lambda a, v: _poke(a, np.nan, v),
+    "inf": lambda a, v: _poke(a, np.inf, v),
+    "far away (1e12 m)": lambda a, v: a * 0 + 1e12 * (v - 0.5),
+    "too short": lambda a, v: a[: int(v * 3)],
+    "too long": lambda a, v: np.r_[a, a],
+    "2-D": lambda a, v: a[None],
+    "strings": lambda a, v: [str(x) for x in a][:3] + ["up"],
+    "None": lambda a, v: None,
+}
+
+
+@st.composite
+def actions(draw):
+    """A waypoint within 40 m and any yaw, then up to one fault of :data:`ACTION_FAULTS`."""
+    a = draw(hnp.arrays(np.float64, 4, elements=st.floats(-40, 40)))
+    faults = draw(st.lists(st.sampled_from(sorted(ACTION_FAULTS)), max_size=1))
+    for f in faults:
+        a = ACTION_FAULTS[f](a, draw(st.floats(0, 1)))
+    return faults, a
+
+
+@suite(60)
+@given(case=actions())
+def test_env_actions_step_finitely_or_are_refused(env, case):
+    faults, action = case
+    try:
+        obs, reward, _, _, info = env.step(action)
+    except ActionError as e:
+        event("refused")
+        assert "action" in str(e) and faults and faults[0] not in ("far away (1e12 m)", "2-D"), (faults, str(e))
+        return
+    event("accepted")
+    assert not faults or faults[0] in ("far away (1e12 m)", "2-D"), faults  # a (1, 4) array is one waypoint
+    assert np.isfinite(reward) and 0 <= info["coverage"] <= 100 and np.isfinite(info["distance"])
+    assert all(np.isfinite(np.asarray(obs[k], float)).all() for k in ("points", "pose"))
+    assert abs(np.linalg.norm(obs["pose"][3:]) - 1) < 1e-5
