@@ -343,3 +343,37 @@ def test_unit_quaternions_from_the_env_pass_the_planner():
         assert np.isfinite(plan).all()
         obs, *_ = env.step(plan[0])
     env.close()
+
+
+# -- kill -9 during training (the matrix's training row, in small) ----------------------------------
+def test_training_killed_with_sigkill_resumes_to_the_uninterrupted_weights(demo, tmp_path):
+    import signal
+    import time
+
+    from tests.train.fixtures import TINY_MODEL
+
+    model = [f"model.{k}={v}".replace(" ", "") for k, v in TINY_MODEL.items()]
+    base = [sys.executable, "-m", "caveat.train", "train=quick", "train.max_steps=30", "train.ckpt_every=5",
+            "train.log_every=1", f"data=[{demo}]", "progress=false", *model]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    subprocess.run([*base, f"run_dir={tmp_path / 'a'}", f"runs_dir={tmp_path / 'ra'}"], env=env, check=True,
+                   capture_output=True, timeout=600)
+    cmd = [*base, f"run_dir={tmp_path / 'b'}", f"runs_dir={tmp_path / 'rb'}"]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    ckpts = tmp_path / "b" / "checkpoints"
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None and not list(ckpts.glob("step_*.pt")):
+        time.sleep(0.02)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL, "training finished before the kill"
+    assert load_checkpoint(tmp_path / "b")["step"] < 30
+    subprocess.run([*cmd, "resume=true"], env=env, check=True, capture_output=True, timeout=600)
+    a, b = load_checkpoint(tmp_path / "a"), load_checkpoint(tmp_path / "b")
+    assert a["step"] == b["step"] == 30
+    for key in ("model", "ema"):
+        for name, v in a[key].items():
+            torch.testing.assert_close(b[key][name], v, atol=0, rtol=0)
+    steps = [json.loads(line)["step"] for line in (tmp_path / "b" / "metrics.jsonl").read_text().splitlines()
+             if "train/loss" in line]
+    assert steps == list(range(1, 31))
