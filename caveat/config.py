@@ -17,6 +17,9 @@ from typing import Any
 from omegaconf import OmegaConf
 
 from caveat.errors import ConfigError
+from caveat.tasks import dotted, task
+
+RUNNERS = ("local", "ray")  # caveat.parallel.Runner kinds
 
 CONFIG_DIR = str(Path(__file__).resolve().parent.parent / "configs")
 
@@ -51,7 +54,7 @@ class MeshEnvConfig:
 class EnvConfig:
     """Which scenes an environment draws and how episodes run."""
 
-    family: str = "four_rooms"  # scene family (caveat.sim.scene.FAMILIES) or "mesh"
+    family: str = "four_rooms"  # scene family (caveat.sim.registry.FAMILIES), "mesh" among them
     params: dict[str, Any] = field(default_factory=dict)  # overrides of the family's parameters
     scene_seed: int | None = None  # fixed layout; None: a new layout per episode, from the reset seed
     random_start: bool = True  # draw a feasible start per episode (else the scene's default start)
@@ -72,7 +75,19 @@ class EnvConfig:
 
 @dataclass
 class Os2Config:
-    """Ouster OS-2 32-beam 360-degree LiDAR (the policy's point cloud)."""
+    """Ouster OS-2 32-beam 360-degree LiDAR (the policy's point cloud).
+
+    The paper's simulated sensor suite (Sec. III-A); its points are the policy's LiDAR input
+    (docs/design.md, interpretation 1) and feed the local SDF (Sec. II-B).
+
+    Args:
+        channels: the OS-2's 32 beams (Sec. III-A).
+        vfov_deg: vertical field of view; 22.5 deg (+-11.25 deg) is the OS-2's specification, which
+            the paper does not restate.
+        num_points: points kept by farthest-point sampling, the point encoder's input size (paper:
+            1024, Sec. II-A).
+    """
+
 
     channels: int = 32
     vfov_deg: float = 22.5  # +-11.25 deg
@@ -148,7 +163,18 @@ class SensorsConfig:
 
 @dataclass
 class FlightConfig:
-    """Waypoint flight layer: limits, timing and the UAV's collision cage."""
+    """Waypoint flight layer: limits, timing and the UAV's collision cage.
+
+    The paper interpolates the sparse waypoints under velocity, acceleration, angular-velocity and
+    angular-acceleration limits (Sec. II) without giving the limits, except the expert's speed.
+
+    Args:
+        v_max: maximum speed; the expert demonstrations fly at up to 0.5 m/s (Sec. III-A).
+        decision_dt: time between decision steps; demonstrations are recorded at 1 Hz (Sec. III-A).
+        radius: the UAV's clearance radius, the 0.2 m robot-clearance radius of the SDF guidance
+            (Sec. II-B).
+    """
+
 
     v_max: float = 0.5  # m/s (expert demonstrations: 0.5)
     a_max: float = 1.0  # m/s^2
@@ -171,7 +197,17 @@ class FlightConfig:
 
 @dataclass
 class CoverageConfig:
-    """Ground-truth coverage (DESIGN interpretation 2)."""
+    """Ground-truth coverage (docs/design.md, interpretation 2).
+
+    The paper reports coverage as the percentage of a reference set observed by the forward LiDAR,
+    against distance travelled (Sec. III-A), but defines neither the reference set nor its
+    resolution; both are this project's choice.
+
+    Args:
+        voxel: edge of the reference-set voxels (not given in the paper).
+        z_band: the altitude band of the reference set, above the floor (not given in the paper).
+    """
+
 
     voxel: float = 0.1  # m
     z_band: list[float] | None = field(default_factory=lambda: [0.5, 2.0])  # m above floor; None: whole box
@@ -222,8 +258,6 @@ class ExpertConfig:
     max_steps: int = 400
 
     def __post_init__(self) -> None:
-        _check(self.kind in ("fuel", "nearest_frontier", "servoing"),
-               f"expert.kind must be fuel, nearest_frontier or servoing, got {self.kind!r}")
         _check(self.voxel > 0, f"expert.voxel must be positive, got {self.voxel}")
         _check(self.inflate >= 0 and self.unknown_margin >= 0, "expert.inflate and expert.unknown_margin must be >= 0")
         for name in ("p_hit", "p_miss", "p_min", "p_max", "p_occ", "p_first"):
@@ -238,7 +272,6 @@ class ExpertConfig:
         _check(1 <= self.exact_tsp <= 13, "expert.exact_tsp must be within 1..13 (Held-Karp is exponential)")
 
 
-TASKS = ("exploration", "servoing")
 
 
 @dataclass
@@ -293,7 +326,7 @@ class SimConfig:
     servoing: ServoingConfig = field(default_factory=ServoingConfig)
 
     def __post_init__(self) -> None:
-        _check(self.task in TASKS, f"task must be one of {TASKS}, got {self.task!r}")
+        task(self.task)  # a known task (caveat.tasks.TASKS)
 
 
 @dataclass
@@ -308,7 +341,31 @@ class SceneToolConfig(SimConfig):
 
 @dataclass
 class ModelConfig:
-    """The recurrent multimodal diffusion policy (paper Sec. II-A); ``model=paper`` | ``model=small``."""
+    """The recurrent multimodal diffusion policy (paper Sec. II-A); ``model=paper`` | ``model=small``.
+
+    The defaults are ``model=small``'s sizes (``model=small`` also sets ``action_frame=local``); where
+    they differ from the paper, its value is given below and set by ``configs/model/paper.yaml``.
+
+    Args:
+        point_dim: width of the point-cloud feature (paper: 512, Sec. II-A).
+        image_channels: the image encoder's three ResNet-style stages (Sec. II-A; widths not given).
+        image_dim: width of the image feature (paper: 512, Sec. II-A).
+        image_pool: adaptive average pooling of the image features to an 8 x 8 grid (Sec. II-A).
+        pose_dim: width of the pose feature, from the 7-D pose (paper: 128, Sec. II-A).
+        z_dim: n_z, width of the fused observation feature z_t (paper: 512, Sec. II-A).
+        h_dim: n_h, width of the GRU's recurrent internal state h_t (paper: 512, Sec. II-A, Eq. 1).
+        unet_dims: widths of the 1-D temporal U-Net with FiLM conditioning (Sec. II-A; the paper gives
+            none, ``model=paper`` takes diffusion_policy's).
+        step_dim: width of the diffusion-step embedding that FiLM uses with h_t (Sec. II-A; not given).
+        window: observations per sequence, 32 history steps plus the current one (paper: 33,
+            Sec. II-A and II-C).
+        horizon: H, the number of waypoints x_{j|t} = [x, y, z, theta] per plan (paper: 8, Sec. II-A).
+        diffusion_steps: K, the number of training diffusion steps (paper: 100, Sec. II-A and II-C).
+        beta_schedule: the squared-cosine noise schedule (Sec. II-A).
+        action_frame: the frame the model diffuses plans in; ``odometry`` is the paper's (Sec. II),
+            ``local`` this project's (docs/design.md, interpretation 8).
+    """
+
 
     name: str = "small"
     point_hidden: list[int] = field(default_factory=lambda: [32, 64, 128])  # per-point MLP widths
@@ -373,7 +430,25 @@ class AugmentConfig:
 
 @dataclass
 class TrainConfig:
-    """Optimisation recipe; ``train=paper`` | ``train=cpu`` | ``train=quick``."""
+    """Optimisation recipe; ``train=paper`` | ``train=cpu`` | ``train=quick``.
+
+    The paper trains encoders, fusion, GRU and U-Net jointly with AdamW and a cosine learning-rate
+    schedule with warm-up, on the denoising objective (Sec. II-C).
+
+    Args:
+        lr: AdamW learning rate (paper: 1e-4, Sec. II-C).
+        betas: AdamW beta_1, beta_2 (paper: 0.95, 0.999, Sec. II-C).
+        eps: AdamW epsilon (paper: 1e-8, Sec. II-C).
+        weight_decay: AdamW weight decay (paper: 1e-6, Sec. II-C).
+        warmup_steps: warm-up steps of the cosine schedule (paper: 500, Sec. II-C).
+        batch: training batch size, in windows (paper: 96, Sec. II-C).
+        epochs: training epochs (paper: 50, Sec. II-C).
+        ema: keep an exponential moving average of the parameters (the paper does, Sec. II-C; its
+            decay schedule is not given).
+        val_fraction: share of trajectories held out for validation (paper: 2 %, Sec. III-A).
+        split_seed: seed of the trajectory-level train/validation split (paper: 42, Sec. III-A).
+    """
+
 
     name: str = "cpu"
     lr: float = 1e-4
@@ -424,16 +499,27 @@ class TrainRunConfig:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        _check(self.task in TASKS, f"task must be one of {TASKS}, got {self.task!r}")
+        spec = task(self.task)
         if self.data is None:
-            self.data = [DEMO_DIRS[self.task]]
+            self.data = [spec.demo_dir]
         if self.runs_dir is None:
-            self.runs_dir = RUNS_DIRS[self.task]
+            self.runs_dir = spec.runs_dir
 
 
 @dataclass
 class RollingConfig:
-    """Rolling initialisation (paper Eq. 2, DESIGN interpretation 3)."""
+    """Rolling initialisation (paper Eq. 2, docs/design.md, interpretation 3).
+
+    Args:
+        enabled: rolling initialisation instead of independent Gaussian initialisation at every step,
+            the two variants of the rolling ablation (Sec. II-B, Sec. III-B).
+        n_fixed: N_fixed, the shifted waypoints of the previous plan kept unchanged (paper: 3, Eq. 2,
+            Sec. II-B).
+        amplitudes: alpha_j, the noise amplitudes of the next waypoints, in normalized action units
+            (paper: 0.1, 0.325, 0.55, 0.775, Eq. 2, Sec. II-B); the paper's final 1.0 is the last
+            waypoint, which is replaced by fresh Gaussian noise.
+    """
+
 
     enabled: bool = True  # false: every plan starts from fresh Gaussian noise
     n_fixed: int = 3  # N_fixed: shifted waypoints kept as they are
@@ -446,7 +532,23 @@ class RollingConfig:
 
 @dataclass
 class GuidanceConfig:
-    """Local SDF guidance (paper Eq. 3, DESIGN interpretation 4)."""
+    """Local SDF guidance (paper Eq. 3, docs/design.md, interpretation 4).
+
+    Args:
+        d_min: d_min, the clearance threshold below which a waypoint is pushed along the SDF gradient
+            (paper: 0.5 m, 1.0 m in the threshold study; Eq. 3, Sec. II-B and III-B).
+        last_steps: guidance runs during the final denoising steps (paper: four, Sec. II-B).
+        factor: the factor the correction is applied with (paper: one half, Sec. II-B).
+        cell: SDF grid resolution (paper: 0.05 m, implied by segments sampled at half of it, Sec. II-B).
+        extent: half-size of the local grid around the UAV (not given in the paper).
+        band: scan points within +-band of the flight altitude form the planar obstacles (paper:
+            0.5 m, Sec. II-B).
+        segment_step: sampling of the segment from the UAV to each waypoint in the blocked-segment
+            test (paper: 0.025 m, Sec. II-B).
+        robot_radius: the robot-clearance radius of the blocked-segment test; a segment is blocked
+            after 2 x robot_radius through SDF <= robot_radius (paper: 0.2 m, Sec. II-B).
+    """
+
 
     enabled: bool = True
     d_min: float = 0.5  # m: waypoints closer than this to the scan's obstacles are pushed away
@@ -465,7 +567,16 @@ class GuidanceConfig:
 
 @dataclass
 class PlannerConfig:
-    """Receding-horizon planner (``caveat.inference``)."""
+    """Receding-horizon planner (``caveat.inference``).
+
+    Args:
+        sampler: DDIM or DDPM sampling, both used in the paper's real-world exploration (Sec. III-C).
+        steps: DDIM denoising steps (paper: 10, against DDPM's 100, Sec. III-C); DDPM always uses
+            all K training steps.
+        rolling: rolling initialisation (Eq. 2, Sec. II-B).
+        guidance: local SDF guidance (Eq. 3, Sec. II-B).
+    """
+
 
     sampler: str = "ddim"  # ddim | ddpm
     steps: int = 10  # DDIM steps (DDPM always uses all training steps)
@@ -528,30 +639,25 @@ class EvalConfig(SimConfig):
     progress: bool = True
 
     def __post_init__(self) -> None:
-        _check(self.planner in ("caveat", "expert", "nearest_frontier", "random_walk"),
-               f"planner must be caveat, expert, nearest_frontier or random_walk, got {self.planner!r}")
         for name in ("trials", "max_steps", "max_distance"):
             _check(getattr(self, name) > 0, f"{name} must be positive, got {getattr(self, name)}")
-        _check(self.runner in ("local", "ray") and self.workers >= 1, "eval runner must be local or ray, workers >= 1")
+        _check(self.runner in RUNNERS, f"runner must be one of {RUNNERS}, got {self.runner!r}")
+        _check(self.workers >= 1, f"workers must be >= 1, got {self.workers}")
         super().__post_init__()
-        if self.task == "servoing":
-            _check(self.planner in ("caveat", "expert"),
-                   f"task=servoing evaluates caveat or expert, not {self.planner}")
-            self.max_steps = min(self.max_steps, self.servoing.max_steps)
+        spec = task(self.task)
+        _check(spec.planners is None or self.planner in spec.planners,
+               f"task={self.task} evaluates planner {' or '.join(spec.planners or ())}, not {self.planner}")
+        if spec.max_steps:
+            self.max_steps = min(self.max_steps, dotted(self, spec.max_steps))
         _check(not self.policy or self.policy in self.checkpoints,
                f"policy={self.policy!r} names none of checkpoints {sorted(self.checkpoints)}")
         unknown = sorted(set(self.degrade) - set(AUG_OPS))
         _check(not unknown, f"degrade: unknown operations {unknown}; known: {list(AUG_OPS)}")
         _check(all(v >= 0 for v in self.degrade.values()), "degrade strengths must be >= 0")
         if self.runs_dir is None:
-            self.runs_dir = RUNS_DIRS[self.task]
+            self.runs_dir = spec.runs_dir
         if self.env.max_steps < self.max_steps:
             self.env.max_steps = self.max_steps
-
-
-DEFAULT_DEMO_DIR = "data/demos"  # where collection writes and training looks, relative to the working directory
-DEMO_DIRS = {"exploration": DEFAULT_DEMO_DIR, "servoing": "data/servoing"}  # per task
-RUNS_DIRS = {"exploration": "runs", "servoing": "runs/servoing"}  # training runs per task
 
 
 @dataclass
@@ -585,16 +691,17 @@ class CollectConfig(SimConfig):
     def __post_init__(self) -> None:
         _check(self.episodes > 0, f"episodes must be positive, got {self.episodes}")
         _check(self.workers >= 1, f"workers must be >= 1, got {self.workers}")
-        _check(self.runner in ("local", "ray"), f"runner must be local or ray, got {self.runner!r}")
+        _check(self.runner in RUNNERS, f"runner must be one of {RUNNERS}, got {self.runner!r}")
         _check(self.on_error in ("retry", "skip", "raise"),
                f"on_error must be retry, skip or raise, got {self.on_error!r}")
         _check(self.retries >= 0, "retries must be >= 0")
         _check(self.points_dtype in ("float32", "float16"), "points_dtype must be float32 or float16")
         super().__post_init__()
-        if self.task == "servoing":
-            _check(self.expert.kind == "servoing",
-                   f"task=servoing collects with expert=servoing, not {self.expert.kind}")
-            self.env.max_steps = min(self.env.max_steps, self.servoing.max_steps)
+        spec = task(self.task)
+        _check(spec.expert is None or self.expert.kind == spec.expert,
+               f"task={self.task} collects with expert={spec.expert}, not {self.expert.kind}")
+        if spec.max_steps:
+            self.env.max_steps = min(self.env.max_steps, dotted(self, spec.max_steps))
         if self.expert.max_steps > self.env.max_steps:
             self.expert.max_steps = self.env.max_steps  # the episode ends first anyway
 

@@ -70,3 +70,11 @@ def exclusive_lock(target: str | Path, what: str = "another process"):
         with suppress(FileNotFoundError):
             path.unlink()  # still holding the lock: a waiter that opened the old file retries on the new one
         os.close(fd)
+
+
+def episode_seed(run_seed: int, index: int) -> int:
+    """The seed of episode (or trial) ``index`` of a run with seed ``run_seed`` (stable across versions):
+    collection and evaluation derive every scene and start from it."""
+    import numpy as np
+
+    return int(np.random.SeedSequence([int(run_seed), int(index)]).generate_state(1)[0])

@@ -13,10 +13,11 @@ import pytest
 import caveat  # noqa: F401  (sets the headless GL default before MuJoCo is imported)
 from caveat.config import SimConfig, sim_config
 from caveat.sim.layout import Plan
+from caveat.sim.registry import names
 from caveat.sim.scene import Box, Scene
 
-TRAIN_FAMILIES = ["two_rooms", "four_rooms", "complex_topology", "occluded_long_room"]
-TEST_FAMILIES = ["complex_topology_test", "occluded_long_room_test"]
+TRAIN_FAMILIES = names("train")  # A_train..D_train
+TEST_FAMILIES = names("test")  # A_test, B_test
 FAMILIES = TRAIN_FAMILIES + TEST_FAMILIES
 
 

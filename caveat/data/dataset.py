@@ -1,4 +1,4 @@
-"""Training windows over demo files (paper Sec. II-D).
+"""Training windows over demo files (paper Sec. II-C).
 
 A *window* ends at step t of an episode: the observations t - 32 .. t (W = 33; steps before the
 episode start are padding) and the expert commands t .. t + 7 (H = 8). Only windows whose eight

@@ -12,18 +12,12 @@ from caveat.errors import user_errors
 @user_errors
 def main(cfg) -> None:
     from caveat.eval.run import evaluate
+    from caveat.eval.tasks import load
 
     out, summary = evaluate(to_object(cfg))
-    if summary.get("task") == "servoing":
-        from caveat.eval.servo import markdown
-
-        print(markdown(summary, summary["env"]).split("\n", 2)[2])
-        print(f"\nwrote {out}/summary.json, summary.md, success.png, approaches.png")
-        return
-    from caveat.eval.report import markdown
-
-    print(markdown(summary, f"{summary['env']}").split("\n", 2)[2])
-    print(f"\nwrote {out}/summary.json, summary.md, coverage_vs_distance.png")
+    task = load(summary["task"])
+    print(task.markdown(summary).split("\n", 2)[2])
+    print(f"\nwrote {out}/" + ", ".join(task.outputs))
 
 
 register_configs()

@@ -29,3 +29,8 @@ def distance_to(distance: np.ndarray, coverage: np.ndarray, pct: float) -> float
 
 def finite_or_none(v: float):
     return None if not math.isfinite(v) else float(v)
+
+
+def fmt(x, nd: int = 1) -> str:
+    """A number for a table cell with ``nd`` decimals; ``-`` for None."""
+    return "-" if x is None else f"{x:.{nd}f}"

@@ -14,8 +14,10 @@ import math
 import numpy as np
 
 from caveat.config import EvalConfig
+from caveat.errors import ConfigError
 from caveat.inference.fallback import fallback_waypoint
 from caveat.sim.env import CaveatEnv
+from caveat.tasks import task
 
 PLANNERS: dict[str, type] = {}
 
@@ -27,6 +29,13 @@ def register(name: str):
         return cls
 
     return deco
+
+
+def planner_class(name: str) -> type:
+    """The planner registered as ``name`` (``planner=``)."""
+    if name not in PLANNERS:
+        raise ConfigError(f"planner must be one of {sorted(PLANNERS)}, got {name!r}")
+    return PLANNERS[name]
 
 
 def would_collide(env: CaveatEnv, waypoint_odom: np.ndarray) -> bool:
@@ -77,7 +86,7 @@ class _MapPlanner:
 
         from caveat.expert.planner import make_expert
 
-        kind = "servoing" if cfg.task == "servoing" else self.expert_kind  # task=servoing: the tag-approach expert
+        kind = task(cfg.task).expert or self.expert_kind  # e.g. task=servoing: the tag-approach expert
         ec = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(cfg.expert), {"kind": kind,
                                                                                      "max_steps": cfg.max_steps}))
         self.expert = make_expert(ec, cfg.flight, cfg.sensors.forward)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from caveat.eval.metrics import THRESHOLDS, auc, distance_to, finite_or_none, on_grid
+from caveat.eval.metrics import THRESHOLDS, auc, distance_to, finite_or_none, fmt, on_grid
 
 
 def summarize(results: dict[str, list[dict]], max_distance: float, grid_step: float, cap: float) -> dict:
@@ -62,10 +62,6 @@ def compare(variants: dict) -> list[dict]:
     return rows
 
 
-def _fmt(x, nd=1) -> str:
-    return "-" if x is None else f"{x:.{nd}f}"
-
-
 def markdown(summary: dict, title: str) -> str:
     cap = summary["auc_cap_m"]
     lines = [f"# {title}", "",
@@ -76,15 +72,15 @@ def markdown(summary: dict, title: str) -> str:
         reasons = ", ".join(f"{k} {n}" for k, n in v["reasons"].items())
         lines.append(
             f"| {name} | {v['trials']} | {v['auc']:.1f} +- {v['auc_std']:.1f} | {v['final_coverage']:.1f} +- "
-            f"{v['final_coverage_std']:.1f} | {v['distance']:.1f} | {_fmt(v['distance_to_80'])} ({v['reached_80']}) | "
-            f"{_fmt(v['distance_to_90'])} ({v['reached_90']}) | {_fmt(v['distance_to_95'])} ({v['reached_95']}) | "
+            f"{v['final_coverage_std']:.1f} | {v['distance']:.1f} | {fmt(v['distance_to_80'])} ({v['reached_80']}) | "
+            f"{fmt(v['distance_to_90'])} ({v['reached_90']}) | {fmt(v['distance_to_95'])} ({v['reached_95']}) | "
             f"{v['collisions']} | {v['fallbacks']} | {v['plan_ms']:.1f} | {reasons} |")
     if summary.get("comparisons"):
         lines += ["", "| AUC gap | points | in pooled std (Cohen's d) | in std of the second | Welch t |",
                   "|---|---|---|---|---|"]
         for c in summary["comparisons"]:
-            lines.append(f"| {c['variant']} - {c['against']} | {c['auc_gap']:+.1f} | {_fmt(c['gap_in_pooled_std'])} | "
-                         f"{_fmt(c['gap_in_std'])} | {_fmt(c['welch_t'])} |")
+            lines.append(f"| {c['variant']} - {c['against']} | {c['auc_gap']:+.1f} | {fmt(c['gap_in_pooled_std'])} | "
+                         f"{fmt(c['gap_in_std'])} | {fmt(c['welch_t'])} |")
     lines += ["", "dXX: mean distance to reach XX % coverage over the trials that reached it (their number in "
               "brackets). AUC: mean coverage over the distance grid up to the cap (held after a trial ends)."]
     return "\n".join(lines)
@@ -121,20 +117,16 @@ def write(out_dir: Path, summary: dict, title: str) -> None:
 
 
 def rerender(out_dir: Path) -> None:
-    """Rewrite ``summary.md`` and the plot of an evaluation from its ``summary.json`` (comparisons
-    recomputed), e.g. after changing the report."""
-    summary = json.loads((Path(out_dir) / "summary.json").read_text())
-    if summary.get("task") == "servoing":
-        from caveat.config import ServoingConfig
-        from caveat.eval import servo
+    """Rewrite ``summary.md`` and the figures of an evaluation from its ``summary.json`` (what the task
+    derives from the trials, e.g. comparisons, recomputed), e.g. after changing the report."""
+    from caveat.eval.tasks import load
 
-        cfg = ServoingConfig(**summary.get("servoing", {}))
-        servo.write(Path(out_dir), summary, summary["title"], cfg)
-        return
-    summary["comparisons"] = compare(summary["variants"])
-    n = next(iter(summary["variants"].values()))["trials"]
-    title = summary.get("title") or f"{summary.get('env')}: {Path(out_dir).name} ({n} trials, seed {summary['seed']})"
-    write(Path(out_dir), summary, title)
+    summary = json.loads((Path(out_dir) / "summary.json").read_text())
+    if not summary.get("title"):
+        n = next(iter(summary["variants"].values()))["trials"]
+        summary["title"] = f"{summary.get('env')}: {Path(out_dir).name} ({n} trials, seed {summary['seed']})"
+    task = load(summary.get("task", "exploration"))
+    task.write(Path(out_dir), task.refresh(summary))
 
 
 if __name__ == "__main__":
@@ -142,4 +134,4 @@ if __name__ == "__main__":
 
     for d in sys.argv[1:] or ["."]:
         rerender(Path(d))
-        print(f"rewrote {d}/summary.md, coverage_vs_distance.png")
+        print(f"rewrote {d}/summary.md and its figures")

@@ -19,15 +19,17 @@ top-down pictures of the scene.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
-import time
 from pathlib import Path
 
 import numpy as np
 
 from caveat.config import EvalConfig
-from caveat.eval.report import _fmt
+from caveat.eval.metrics import fmt
+from caveat.eval.tasks import EvalTask
+from caveat.eval.trial import TrialHooks, fly
 
 
 def degrade(image: np.ndarray, levels: dict[str, float], generator) -> np.ndarray:
@@ -54,56 +56,52 @@ def level_name(levels: dict[str, float]) -> str:
     return "clean" if not on else " + ".join(f"{k} {v:g}" for k, v in sorted(on.items()))
 
 
-def run_servo_trial(cfg: EvalConfig, index: int, policy=None, env=None) -> dict:
-    import torch
+class ServoHooks(TrialHooks):
+    """Servoing's part of a trial: degraded images, the tag's view per step, success and stall rules."""
 
-    from caveat.eval.planners import PLANNERS
-    from caveat.expert.collect import episode_seed
-    from caveat.sim.env import CaveatEnv
-    from caveat.sim.servoing import close_view, servo_outcome
+    def __init__(self, cfg: EvalConfig) -> None:
+        self.cfg = cfg
 
-    seed = episode_seed(cfg.seed, index)
-    env = env or CaveatEnv(cfg)
-    planner = PLANNERS[cfg.planner](cfg, policy)
-    gen = torch.Generator().manual_seed(seed)
-    obs, info = env.reset(seed=seed)
-    obs["image"] = degrade(obs["image"], cfg.degrade, gen)
-    planner.reset(env, info, seed)
-    views, dist, poses = [info["target"].as_dict()], [0.0], [info["pose_world"].tolist()]
-    fallbacks, reason, t0 = 0, "step_cap", time.perf_counter()
-    for _ in range(cfg.max_steps):
-        if close_view(views[-1], cfg.servoing):
+    def begin(self, env, obs, info, seed) -> None:
+        import torch
+
+        self.generator = torch.Generator().manual_seed(seed)
+        self.views = [info["target"].as_dict()]
+
+    def observe(self, obs: dict) -> dict:
+        obs["image"] = degrade(obs["image"], self.cfg.degrade, self.generator)
+        return obs
+
+    def stop_before_act(self, info: dict) -> str | None:
+        from caveat.sim.servoing import close_view
+
+        return "success" if close_view(self.views[-1], self.cfg.servoing) else None
+
+    def stop_after_step(self, step: int, info: dict, trial: dict) -> str | None:
+        from caveat.sim.servoing import close_view
+
+        c, poses = self.cfg, trial["poses"]
+        self.views.append(info["target"].as_dict())
+        if len(poses) > c.stall_steps and not close_view(self.views[-1], c.servoing):
+            moved = np.linalg.norm(np.asarray(poses[-1][:3]) - np.asarray(poses[-1 - c.stall_steps][:3]))
+            if moved < c.stall_move:
+                return "stalled"
+        return None
+
+    def result(self, reason: str, trial: dict, env) -> dict:
+        from caveat.sim.servoing import close_view, servo_outcome
+
+        c = self.cfg
+        if reason != "success" and close_view(self.views[-1], c.servoing):
             reason = "success"
-            break
-        action, replaced = planner.act(env, obs, info)
-        if getattr(planner, "done", False):
-            reason = "done"
-            break
-        fallbacks += int(replaced)
-        obs, _, terminated, truncated, info = env.step(np.asarray(action, np.float32))
-        obs["image"] = degrade(obs["image"], cfg.degrade, gen)
-        views.append(info["target"].as_dict())
-        dist.append(info["distance"])
-        poses.append(info["pose_world"].tolist())
-        if len(poses) > cfg.stall_steps and not close_view(views[-1], cfg.servoing):
-            moved = np.linalg.norm(np.asarray(poses[-1][:3]) - np.asarray(poses[-1 - cfg.stall_steps][:3]))
-            if moved < cfg.stall_move:
-                reason = "stalled"
-                break
-        if terminated or truncated:
-            reason = "terminated" if terminated else "step_cap"
-            break
-    if reason != "success" and close_view(views[-1], cfg.servoing):
-        reason = "success"
-    lat = np.asarray(planner.latency_ms or [0.0])
-    out = servo_outcome(views, dist, cfg.servoing, cfg.flight.decision_dt)
-    m = env.scene.markers[0]
-    return {"index": index, "seed": seed, "scene_seed": env.scene.seed, "start": list(env.start),
-            "marker": {"center": list(m.center), "yaw": m.yaw, "size": m.size}, "distance": dist,
-            "poses": poses, "views": views, "collisions": int(info["collisions"]), "fallbacks": fallbacks,
-            "steps": len(poses) - 1, "reason": reason, **out,
-            "plan_ms_mean": float(lat.mean()), "plan_ms_median": float(np.median(lat)),
-            "seconds": time.perf_counter() - t0}
+        m = env.scene.markers[0]
+        return {"marker": {"center": list(m.center), "yaw": m.yaw, "size": m.size}, "views": self.views,
+                "reason": reason, **servo_outcome(self.views, trial["distance"], c.servoing, c.flight.decision_dt)}
+
+
+def run_servo_trial(cfg: EvalConfig, index: int, policy=None, env=None) -> dict:
+    """One servoing trial (see the module docstring)."""
+    return fly(cfg, index, policy if cfg.planner == "caveat" else None, ServoHooks(cfg), env)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -168,8 +166,8 @@ def markdown(summary: dict, title: str) -> str:
     for name, v in summary["variants"].items():
         lo, hi = v["success_ci95"]
         rows.append(f"| {name} | {v['degradation']} | {v['successes']}/{v['trials']} ({100 * v['success_rate']:.0f}%) "
-                    f"| {100 * lo:.0f}-{100 * hi:.0f}% | {_fmt(v['time_to_success_s'])} "
-                    f"| {_fmt(v['distance_to_success_m'], 2)} | {v['target_losses']:.2f} | {v['trials_with_loss']} "
+                    f"| {100 * lo:.0f}-{100 * hi:.0f}% | {fmt(v['time_to_success_s'])} "
+                    f"| {fmt(v['distance_to_success_m'], 2)} | {v['target_losses']:.2f} | {v['trials_with_loss']} "
                     f"| {100 * v['visible_fraction']:.0f}% | {v['collisions']} | {v['fallbacks']} "
                     f"| {v['plan_ms']:.0f} |")
     grid = _grid(summary)
@@ -305,7 +303,12 @@ def plot_approaches(summary: dict, path: Path, title: str, servo_cfg, per_varian
     plt.close(fig)
 
 
-def write(out_dir: Path, summary: dict, title: str, servo_cfg) -> None:
+def write(out_dir: Path, summary: dict) -> None:
+    """``summary.json``, ``summary.md``, ``success.png`` and ``approaches.png`` of a servoing summary."""
+    from caveat.config import ServoingConfig
+
+    out_dir = Path(out_dir)
+    title, servo_cfg = summary["title"], ServoingConfig(**summary.get("servoing", {}))
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "summary.json").write_text(json.dumps(summary))
     (out_dir / "summary.md").write_text(markdown(summary, title) + "\n")
@@ -319,8 +322,8 @@ def degradation_strip(cfgs: dict, path: Path) -> None:
     import torch
     from PIL import Image, ImageDraw
 
-    from caveat.expert.collect import episode_seed
     from caveat.sim.env import CaveatEnv
+    from caveat.utils import episode_seed
 
     levels = {}
     for c in cfgs.values():
@@ -343,7 +346,7 @@ def degradation_strip(cfgs: dict, path: Path) -> None:
 
 def trial_pictures(cfgs: dict, results: dict, out: Path, count: int) -> None:
     """Per-trial top-down pictures: the scene, the tag, the trajectory with headings."""
-    from caveat.sim.env import load_scene
+    from caveat.sim.registry import load_scene
     from caveat.sim.topdown import save_figure, scene_figure
 
     pics = out / "trajectories"
@@ -365,3 +368,19 @@ def trial_pictures(cfgs: dict, results: dict, out: Path, count: int) -> None:
                 ax.plot([x], [y], marker=heading_marker(h), ms=8, color="#1f3fbf", zorder=6)
             ax.legend(loc="upper right", fontsize=8)
             save_figure(fig, pics / f"{name}_{t['index']:02d}.png", dpi=70)
+
+
+def summarize_task(results: dict[str, list[dict]], cfgs: dict[str, EvalConfig], c: EvalConfig) -> dict:
+    summary = summarize(results, cfgs)
+    summary["servoing"] = dataclasses.asdict(c.servoing)
+    return summary
+
+
+def pictures(c: EvalConfig, cfgs: dict[str, EvalConfig], results: dict[str, list[dict]], out: Path) -> None:
+    degradation_strip(cfgs, Path(out) / "degradations.png")
+    if c.trial_plots:
+        trial_pictures(cfgs, results, Path(out), c.trial_plots)
+
+
+SERVOING = EvalTask("servoing", run_servo_trial, summarize_task, write, lambda s: markdown(s, s["env"]), pictures,
+                    ("summary.json", "summary.md", "success.png", "approaches.png"))

@@ -1,10 +1,10 @@
-"""One evaluation trial: a planner flies from a seeded random start until the episode ends.
+"""The trial loop every task shares: a planner flies from a seeded start until a stopping rule fires.
 
-A trial ends (``reason``) when a parallel FUEL-style map, fed the same forward-LiDAR scans (never
-given to the planner), has no frontier cluster with a viewpoint left (``explored``); when coverage
-grew by less than ``stall_gain`` points while the UAV moved less than ``stall_move`` m over the last
-``stall_steps`` steps (``local_minimum``); when a map-based planner declares itself done (``done``);
-or at ``max_steps`` / ``max_distance`` (``step_cap`` / ``distance_cap``).
+:func:`fly` resets the environment with the trial's seed (``episode_seed(cfg.seed, index)``: scene,
+unless ``env.scene_seed``, and start), builds the planner, and steps it; a task's
+:class:`TrialHooks` see every observation and decide when the trial ends (``reason``). Common ends:
+the planner declares itself done (``done``), the episode terminates (``terminated``, a collision with
+``env.terminate_on_collision``) or reaches its step cap (``step_cap``).
 """
 
 from __future__ import annotations
@@ -14,57 +14,70 @@ import time
 import numpy as np
 
 from caveat.config import EvalConfig
-from caveat.eval.planners import PLANNERS
-from caveat.expert.collect import episode_seed
+from caveat.eval.planners import planner_class
 from caveat.sim.env import CaveatEnv
+from caveat.utils import episode_seed
 
 
-def run_trial(cfg: EvalConfig, index: int, policy=None, env: CaveatEnv | None = None) -> dict:
-    from caveat.expert.frontiers import FrontierManager
-    from caveat.expert.map import ExplorationMap
+class TrialHooks:
+    """A task's part of a trial. ``begin`` sees the reset, ``observe`` may change what the planner sees
+    (e.g. degrade the image), ``stop_before_act`` / ``stop_after_step`` return a reason to end the trial
+    (or None), ``result`` adds the task's fields to the trial record."""
 
+    def begin(self, env: CaveatEnv, obs: dict, info: dict, seed: int) -> None:
+        pass
+
+    def observe(self, obs: dict) -> dict:
+        return obs
+
+    def stop_before_act(self, info: dict) -> str | None:
+        return None
+
+    def stop_after_step(self, step: int, info: dict, trial: dict) -> str | None:
+        return None
+
+    def result(self, reason: str, trial: dict, env: CaveatEnv) -> dict:
+        return {}
+
+
+def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv | None = None) -> dict:
+    """Trial ``index``: ``{index, seed, scene_seed, start, distance, poses, collisions, fallbacks, steps,
+    reason, plan_ms_mean, plan_ms_median, seconds}`` plus the hooks' fields."""
     seed = episode_seed(cfg.seed, index)
     env = env or CaveatEnv(cfg)
-    planner = PLANNERS[cfg.planner](cfg, policy)
+    planner = planner_class(cfg.planner)(cfg, policy)
     obs, info = env.reset(seed=seed)
+    hooks.begin(env, obs, info, seed)
+    obs = hooks.observe(obs)
     planner.reset(env, info, seed)
-    lo, hi = env.scene.bounds
-    fmap = ExplorationMap(lo, hi, env.scene.floor_z, cfg.expert)
-    frontiers = FrontierManager(fmap, cfg.expert, cfg.sensors.forward)
-    frontiers.update(fmap.integrate(info["forward_scan"].origin, info["forward_scan"].endpoints,
-                                    info["forward_scan"].hit))
-    dist, cov, poses = [0.0], [info["coverage"]], [info["pose_world"].tolist()]
+    trial = {"distance": [0.0], "poses": [info["pose_world"].tolist()]}
     fallbacks, reason, t0 = 0, "step_cap", time.perf_counter()
     for step in range(cfg.max_steps):
+        stop = hooks.stop_before_act(info)
+        if stop:
+            reason = stop
+            break
         action, replaced = planner.act(env, obs, info)
         if getattr(planner, "done", False):  # a map-based planner has nothing left to explore
             reason = "done"
             break
         fallbacks += int(replaced)
         obs, _, terminated, truncated, info = env.step(np.asarray(action, np.float32))
-        scan = info["forward_scan"]
-        frontiers.update(fmap.integrate(scan.origin, scan.endpoints, scan.hit))
-        dist.append(info["distance"])
-        cov.append(info["coverage"])
-        poses.append(info["pose_world"].tolist())
-        n = len(cov)
-        if step + 1 >= cfg.min_steps and not frontiers.active:
-            reason = "explored"
+        obs = hooks.observe(obs)
+        trial["distance"].append(info["distance"])
+        trial["poses"].append(info["pose_world"].tolist())
+        stop = hooks.stop_after_step(step, info, trial)
+        if stop:
+            reason = stop
             break
-        if info["distance"] >= cfg.max_distance:
-            reason = "distance_cap"
-            break
-        if n > cfg.stall_steps:
-            moved = np.linalg.norm(np.asarray(poses[-1][:3]) - np.asarray(poses[-1 - cfg.stall_steps][:3]))
-            if cov[-1] - cov[-1 - cfg.stall_steps] < cfg.stall_gain and moved < cfg.stall_move:
-                reason = "local_minimum"
-                break
         if terminated or truncated:
             reason = "terminated" if terminated else "step_cap"
             break
+    extra = hooks.result(reason, trial, env)
+    reason = extra.pop("reason", reason)
     lat = np.asarray(planner.latency_ms or [0.0])
     return {"index": index, "seed": seed, "scene_seed": env.scene.seed, "start": list(env.start),
-            "distance": dist, "coverage": cov, "poses": poses, "collisions": int(info["collisions"]),
-            "fallbacks": fallbacks, "steps": len(cov) - 1, "reason": reason,
-            "plan_ms_mean": float(lat.mean()), "plan_ms_median": float(np.median(lat)),
+            "distance": trial["distance"], **{k: v for k, v in trial.items() if k not in ("distance",)},
+            "collisions": int(info["collisions"]), "fallbacks": fallbacks, "steps": len(trial["poses"]) - 1,
+            "reason": reason, **extra, "plan_ms_mean": float(lat.mean()), "plan_ms_median": float(np.median(lat)),
             "seconds": time.perf_counter() - t0}

@@ -23,17 +23,14 @@ from __future__ import annotations
 
 import shutil
 import time
-import traceback
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 
 import hydra
 import numpy as np
 from omegaconf import OmegaConf
 
-from caveat.config import CONFIG_DIR, DEMO_DIRS, CollectConfig, register_configs, to_object
+from caveat.config import CONFIG_DIR, CollectConfig, register_configs, to_object
 from caveat.data.format import (
     DemoFormatError,
     Episode,
@@ -45,14 +42,11 @@ from caveat.data.format import (
     write_part,
 )
 from caveat.errors import ConfigError, user_errors
-from caveat.utils import exclusive_lock, progress
+from caveat.parallel import Failure, Runner
+from caveat.tasks import task
+from caveat.utils import episode_seed, exclusive_lock, progress
 
 IDENTITY_EXCLUDE = ("workers", "runner", "out", "progress", "episodes", "on_error", "retries", "dataset")
-
-
-def episode_seed(run_seed: int, index: int) -> int:
-    """The seed of episode ``index`` of a run with seed ``run_seed`` (stable across versions)."""
-    return int(np.random.SeedSequence([int(run_seed), int(index)]).generate_state(1)[0])
 
 
 def identity(c: CollectConfig) -> str:
@@ -124,75 +118,6 @@ def run_one(cfg_yaml: str, index: int, seed: int, part: str) -> dict:
             "collisions": ep.attrs["collisions"], "seconds": time.perf_counter() - t0}
 
 
-def _safe(cfg_yaml: str, index: int, seed: int, part: str) -> dict:
-    try:
-        return run_one(cfg_yaml, index, seed, part)
-    except Exception as e:  # reported to the parent with the seed, which decides what to do
-        return {"index": index, "error": f"{type(e).__name__}: {e}", "traceback": traceback.format_exc()}
-
-
-# ---------------------------------------------------------------------------------------------
-# runners
-
-
-class LocalRunner:
-    """In this process (workers=1) or a pool of spawned processes (each has its own GL context)."""
-
-    def __init__(self, workers: int) -> None:
-        self.pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn")) if workers > 1 else None
-
-    def submit(self, *args):
-        if self.pool is None:
-            return _Done(_safe(*args))
-        return self.pool.submit(_safe, *args)
-
-    def wait(self, pending) -> list:
-        if self.pool is None:
-            return list(pending)
-        return list(wait(pending, return_when=FIRST_COMPLETED)[0])
-
-    def result(self, fut) -> dict:
-        return fut.result()
-
-    def close(self) -> None:
-        if self.pool is not None:
-            self.pool.shutdown(cancel_futures=True)
-
-
-class _Done:
-    def __init__(self, value) -> None:
-        self.value = value
-
-    def result(self):
-        return self.value
-
-
-class RayRunner:
-    """Ray tasks on a local cluster (started here unless one is already initialised)."""
-
-    def __init__(self, workers: int) -> None:
-        try:
-            import ray
-        except ImportError as e:
-            raise ConfigError("runner=ray needs Ray: pip install 'caveat[ray]'") from e
-        self.ray = ray
-        if not ray.is_initialized():
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, configure_logging=False)
-        self.task = ray.remote(num_cpus=1)(_safe)
-
-    def submit(self, *args):
-        return self.task.remote(*args)
-
-    def wait(self, pending) -> list:
-        return self.ray.wait(list(pending), num_returns=1)[0]
-
-    def result(self, fut) -> dict:
-        return self.ray.get(fut)
-
-    def close(self) -> None:
-        pass
-
-
 # ---------------------------------------------------------------------------------------------
 # one family
 
@@ -248,7 +173,7 @@ def _collect_locked(c: CollectConfig, out: Path, parts: Path) -> CollectResult:
             p.unlink()
     todo = [i for i in range(c.episodes) if i not in existing and i not in done_parts]
     cfg_yaml = OmegaConf.to_yaml(OmegaConf.structured(c))
-    runner = (RayRunner if c.runner == "ray" else LocalRunner)(c.workers)
+    runner = Runner(c.runner, c.workers)
     attempts = {i: 0 for i in todo}
     skipped: list[int] = []
     t0 = time.perf_counter()
@@ -261,13 +186,13 @@ def _collect_locked(c: CollectConfig, out: Path, parts: Path) -> CollectResult:
             while queue and len(pending) < max(1, c.workers):
                 i = queue.pop(0)
                 attempts[i] += 1
-                fut = runner.submit(cfg_yaml, i, episode_seed(c.seed, i), str(parts / f"episode_{i:06d}.h5"))
+                fut = runner.submit(run_one, cfg_yaml, i, episode_seed(c.seed, i), str(parts / f"episode_{i:06d}.h5"))
                 pending[fut] = i
             for fut in runner.wait(set(pending)):
                 i = pending.pop(fut)
                 r = runner.result(fut)
-                if "error" in r:
-                    msg = f"episode {i} (seed {episode_seed(c.seed, i)}) failed: {r['error']}"
+                if isinstance(r, Failure):
+                    msg = f"episode {i} (seed {episode_seed(c.seed, i)}) failed: {r.error}"
                     if c.on_error == "retry" and attempts[i] <= c.retries:
                         print(f"{msg}; retrying ({attempts[i]}/{c.retries})")
                         queue.append(i)
@@ -276,7 +201,7 @@ def _collect_locked(c: CollectConfig, out: Path, parts: Path) -> CollectResult:
                         skipped.append(i)
                         bar.update()
                     else:
-                        raise RuntimeError(f"{msg}\n{r['traceback']}")
+                        raise RuntimeError(f"{msg}\n{r.traceback}")
                     continue
                 steps += r["steps"]
                 dt = time.perf_counter() - t0
@@ -304,15 +229,19 @@ def _total(path: Path) -> int:
 
 def collect(c: CollectConfig) -> list[CollectResult]:
     """Collect one family (``env``) or every family of ``dataset``; returns one result per file."""
+    from caveat.expert.planner import EXPERTS
+
+    if c.expert.kind not in EXPERTS:  # fail before any worker starts
+        raise ConfigError(f"expert.kind must be one of {sorted(EXPERTS)}, got {c.expert.kind!r}")
     if c.dataset.families:
-        root = Path(c.out or Path(DEMO_DIRS[c.task]) / c.dataset.name)
+        root = Path(c.out or Path(task(c.task).demo_dir) / c.dataset.name)
         results = []
         for family, n in c.dataset.families.items():
             fc = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(c), {"env": {"family": family},
                                                                                 "episodes": n, "dataset": {}}))
             results.append(collect_family(fc, root / f"{family}.h5"))
         return results
-    out = Path(c.out or Path(DEMO_DIRS[c.task]) / f"{c.env.family}.h5")
+    out = Path(c.out or Path(task(c.task).demo_dir) / f"{c.env.family}.h5")
     if out.suffix not in (".h5", ".hdf5"):
         raise ConfigError(f"out must be an .h5/.hdf5 file for a single family, got {out}")
     return [collect_family(c, out)]

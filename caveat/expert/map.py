@@ -114,10 +114,6 @@ class ExplorationMap:
         return surface_clearance(pts, self.state, self.hits, self.hit_lo, self.hit_hi,
                                  self.grid.origin.astype(np.float64), float(self.grid.voxel), k)
 
-    def known_fraction(self) -> float:
-        z0, z1 = self.box_layers
-        return float((self.state[:, :, z0:z1 + 1] != UNKNOWN).mean())
-
     def free(self) -> np.ndarray:
         return self.state == FREE
 

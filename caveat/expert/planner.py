@@ -15,8 +15,8 @@ known surface or enter unknown space. They differ only in the choice of target:
 * :class:`NearestFrontierExpert` (Yamauchi 1997): the frontier cell closest by path length.
 
 Frames: world (the expert consumes the forward scan, which is in the world frame); the caller
-converts the waypoint to the odometry frame. API (DESIGN): ``reset(lo, hi, floor_z, pose)``,
-``act(scan, pose) -> [x, y, z, yaw]``, ``done``.
+converts the waypoint to the odometry frame. API (docs/design.md, contracts):
+``reset(lo, hi, floor_z, pose)``, ``act(scan, pose) -> [x, y, z, yaw]``, ``done``.
 """
 
 from __future__ import annotations
@@ -27,21 +27,20 @@ import numpy as np
 from scipy import ndimage
 
 from caveat.config import ExpertConfig, FlightConfig, ForwardLidarConfig
+from caveat.errors import ConfigError
 from caveat.expert.frontiers import Cluster, FrontierManager
 from caveat.expert.map import ExplorationMap
+from caveat.expert.servo import ServoExpert
 from caveat.expert.tsp import solve_open_atsp
 from caveat.geometry.occupancy import FREE, UNKNOWN
 from caveat.geometry.search import distance_field, line_of_sight, shortest_path
+from caveat.geometry.transforms import wrap_angle
 from caveat.sim.flight import FlightState, interpolate
 
 COARSE = 2  # cost fields use cells of COARSE x COARSE voxels, in the plane
 SURFACE_MARGIN = 0.03  # m of the cage's clearance to known surfaces kept in flight (returns are ~3 cm apart at 2 m)
 UNKNOWN_MARGIN = 0.005  # m between the cage and unknown space in flight (planning keeps expert.unknown_margin)
 APPROACH = 0.7  # m: the nearest-frontier baseline flies to a free voxel this close to its frontier cell
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 class MapExplorer:
@@ -124,7 +123,7 @@ class MapExplorer:
             # away from); done only after a full turn still shows no target
             step = min(self.flight.yaw_rate_max * self.flight.decision_dt, 2 * math.pi - self.spun + 0.1)
             self.spun += step
-            return self._checked([pose[:3]], _wrap(pose[3] + step))[0]
+            return self._checked([pose[:3]], wrap_angle(pose[3] + step))[0]
         self.done = True
         return self._checked([pose[:3]], pose[3])[0]  # hold
 
@@ -133,7 +132,7 @@ class MapExplorer:
         """The UAV's state: the measured pose with the velocity the flight model predicted for it
         (the expert knows its own dynamics); after a collision or clipping, at rest."""
         p = self.predicted
-        if p is not None and np.linalg.norm(p.pos - pose[:3]) < 0.02 and abs(_wrap(p.yaw - pose[3])) < 0.02:
+        if p is not None and np.linalg.norm(p.pos - pose[:3]) < 0.02 and abs(wrap_angle(p.yaw - pose[3])) < 0.02:
             return FlightState(pose[:3].copy(), float(pose[3]), p.vel.copy(), p.yaw_rate)
         return FlightState(pose[:3].copy(), float(pose[3]))
 
@@ -161,11 +160,11 @@ class MapExplorer:
             samples, _, end = interpolate(self.flight, self.now, wp, yaw)
             if self._motion_ok(samples):
                 self.predicted = end
-                return np.array([*wp, _wrap(yaw)]), True
+                return np.array([*wp, wrap_angle(yaw)]), True
         wp = self.now.pos
         samples, _, self.predicted = interpolate(self.flight, self.now, wp, yaw)
         self.unsafe += int(not self._motion_ok(samples))
-        return np.array([*wp, _wrap(yaw)]), False
+        return np.array([*wp, wrap_angle(yaw)]), False
 
     # -- targets ---------------------------------------------------------------------------------
     def choose_target(self, pose: np.ndarray) -> tuple[np.ndarray, float, int] | None:
@@ -275,7 +274,7 @@ class MapExplorer:
         else:
             ahead = along(min(1.0, total)) - pose[:3]
             yaw = math.atan2(ahead[1], ahead[0]) if np.linalg.norm(ahead[:2]) > 1e-3 else pose[3]
-        if np.linalg.norm(pose[:3] - goal) <= self.cfg.reach_tol and abs(_wrap(pose[3] - goal_yaw)) < 0.3:
+        if np.linalg.norm(pose[:3] - goal) <= self.cfg.reach_tol and abs(wrap_angle(pose[3] - goal_yaw)) < 0.3:
             self.frontiers.spend(np.array([*pose[:3], pose[3]]))
         self.info = {"target": goal.tolist(), "cluster": cid, "path_length": total,
                      "clusters": len(self.frontiers.active), "dormant": len(self.frontiers.clusters)
@@ -308,7 +307,7 @@ class FrontierExpert(MapExplorer):
         if vel is not None and np.linalg.norm(vel) > 1e-3 and d is not None and np.linalg.norm(d) > 1e-6:
             cosang = float(np.dot(vel, d) / (np.linalg.norm(vel) * np.linalg.norm(d)))
             c += self.cfg.w_dir * math.acos(max(-1.0, min(1.0, cosang)))
-        return max(c, abs(_wrap(yaw_b - yaw_a)) / f.yaw_rate_max)
+        return max(c, abs(wrap_angle(yaw_b - yaw_a)) / f.yaw_rate_max)
 
     def _target_valid(self) -> bool:
         """FUEL replans when the target's cluster changed (clusters are rebuilt when any of their cells
@@ -421,7 +420,7 @@ class NearestFrontierExpert(MapExplorer):
             return None
         if self.target is not None and self.target[2] in self.frontiers.clusters:
             goal, yaw, cid, cell = self.target
-            if np.linalg.norm(pose[:3] - goal) > self.cfg.reach_tol or abs(_wrap(pose[3] - yaw)) > 0.3:
+            if np.linalg.norm(pose[:3] - goal) > self.cfg.reach_tol or abs(wrap_angle(pose[3] - yaw)) > 0.3:
                 return self.target  # committed until reached (and looked at) or its cluster is gone
             self.visited_cells.append(cell)
         free2d = self.coarse_free()
@@ -486,14 +485,11 @@ class NearestFrontierExpert(MapExplorer):
         super().reject(target[:3])
 
 
-EXPERTS = {"fuel": FrontierExpert, "nearest_frontier": NearestFrontierExpert}
+EXPERTS = {"fuel": FrontierExpert, "nearest_frontier": NearestFrontierExpert, "servoing": ServoExpert}
 
 
 def make_expert(cfg: ExpertConfig, flight: FlightConfig, forward: ForwardLidarConfig) -> MapExplorer:
-    if cfg.kind == "servoing":
-        from caveat.expert.servo import ServoExpert
-
-        return ServoExpert(cfg, flight, forward)
+    """The expert registered as ``cfg.kind`` (``expert=``)."""
     if cfg.kind not in EXPERTS:
-        raise KeyError(f"unknown expert {cfg.kind!r}; known: {sorted(EXPERTS) + ['servoing']}")
+        raise ConfigError(f"expert.kind must be one of {sorted(EXPERTS)}, got {cfg.kind!r}")
     return EXPERTS[cfg.kind](cfg, flight, forward)

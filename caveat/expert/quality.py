@@ -15,14 +15,15 @@ import json
 import math
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
 
-FAMILIES = ["two_rooms", "four_rooms", "complex_topology", "occluded_long_room", "complex_topology_test",
-            "occluded_long_room_test"]
+from caveat.config import RUNNERS
+from caveat.parallel import run_all
+from caveat.sim.registry import names
+
+FAMILIES = names("train", "test")  # the exploration families, training and test
 
 
 def run_case(family: str, seed: int, max_steps: int) -> dict:
@@ -87,16 +88,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=10, help="scenes per family (episode seeds 0..N-1)")
     ap.add_argument("--max-steps", type=int, default=600)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--runner", choices=RUNNERS, default="local", help="local process pool, or Ray tasks")
     ap.add_argument("--out", default=None, help="write the per-scene results and summary as JSON here")
     args = ap.parse_args(argv)
     cases = [(f, s, args.max_steps) for f in args.families for s in range(args.seeds)]
     t0 = time.perf_counter()
-    from caveat.utils import progress
-
-    rows = []
-    with ProcessPoolExecutor(args.workers, mp_context=get_context("spawn")) as pool:
-        for r in progress(pool.map(run_case, *zip(*cases, strict=True)), total=len(cases), desc="scenes"):
-            rows.append(r)
+    rows = run_all(run_case, cases, args.runner, args.workers, desc="scenes", unit="scene",
+                   label=lambda case: f"{case[0]} seed {case[1]}")
     fams = summarize(rows)
     print(table(fams))
     print(f"\n{len(cases)} scenes x 2 explorers in {time.perf_counter() - t0:.0f} s")

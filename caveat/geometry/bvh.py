@@ -19,8 +19,9 @@ _INF = np.inf
 
 
 @nb.njit(cache=True)
-def _select(keys, order, s, e, kth):
-    """Quickselect ``order[s:e]`` by ``keys[order]`` so that position ``kth`` holds its rank."""
+def quickselect(keys, order, s, e, kth):
+    """Quickselect ``order[s:e]`` by ``keys[order]`` so that position ``kth`` holds its rank (Hoare
+    partition, middle pivot; the BVH and the FPS k-d split share it)."""
     lo, hi = s, e - 1
     while lo < hi:
         pivot = keys[order[(lo + hi) // 2]]
@@ -87,7 +88,7 @@ def _build(tris, leaf_size):
         for i in range(s, e):
             keys[order[i]] = cent[order[i], axis]
         mid = (s + e) // 2
-        _select(keys, order, s, e, mid)
+        quickselect(keys, order, s, e, mid)
         stack.append((mid, e, node))  # right, patched into right[node] when created
         stack.append((s, mid, -1))  # left: popped next, so it is node + 1
     return lo[:nn].copy(), hi[:nn].copy(), right[:nn].copy(), start[:nn].copy(), count[:nn].copy(), order
@@ -166,7 +167,8 @@ def ray_triangle(ox, oy, oz, dx, dy, dz, a, b, c):
 
 
 @nb.njit(cache=True, inline="always")
-def _box_d2(lo, hi, k, px, py, pz):
+def box_d2(lo, hi, k, px, py, pz):
+    """Squared distance from p to box ``k`` of the boxes ``lo``/``hi`` (0 inside)."""
     dx = max(lo[k, 0] - px, 0.0, px - hi[k, 0])
     dy = max(lo[k, 1] - py, 0.0, py - hi[k, 1])
     dz = max(lo[k, 2] - pz, 0.0, pz - hi[k, 2])
@@ -185,7 +187,7 @@ def bvh_nearest_d2(px, py, pz, best2, tris, lo, hi, right, start, count, order):
     while sp > 0:
         sp -= 1
         k = stack[sp]
-        if _box_d2(lo, hi, k, px, py, pz) >= best2:
+        if box_d2(lo, hi, k, px, py, pz) >= best2:
             continue
         if count[k] > 0:
             for i in range(start[k], start[k] + count[k]):
@@ -195,7 +197,7 @@ def bvh_nearest_d2(px, py, pz, best2, tris, lo, hi, right, start, count, order):
                     best2 = d2
             continue
         a, b = k + 1, right[k]
-        da, db = _box_d2(lo, hi, a, px, py, pz), _box_d2(lo, hi, b, px, py, pz)
+        da, db = box_d2(lo, hi, a, px, py, pz), box_d2(lo, hi, b, px, py, pz)
         if da < db:  # visit the nearer child first: push it last
             a, b, da, db = b, a, db, da
         if da < best2:

@@ -13,39 +13,10 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from caveat.geometry.bvh import box_d2, quickselect
+
 _LEAF = 32
 _GROUP = 32
-
-
-@nb.njit(cache=True)
-def _swap(w, idx, i, j):
-    for a in range(3):
-        w[i, a], w[j, a] = w[j, a], w[i, a]
-    idx[i], idx[j] = idx[j], idx[i]
-
-
-@nb.njit(cache=True)
-def _select(w, idx, s, e, kth, axis):
-    """Quickselect on rows ``w[s:e]`` (moved with ``idx``) so that row ``kth`` has its rank on ``axis``."""
-    lo, hi = s, e - 1
-    while lo < hi:
-        pivot = w[(lo + hi) // 2, axis]
-        i, j = lo, hi
-        while i <= j:
-            while w[i, axis] < pivot:
-                i += 1
-            while w[j, axis] > pivot:
-                j -= 1
-            if i <= j:
-                _swap(w, idx, i, j)
-                i += 1
-                j -= 1
-        if kth <= j:
-            hi = j
-        elif kth >= i:
-            lo = i
-        else:
-            break
 
 
 @nb.njit(cache=True)
@@ -56,8 +27,8 @@ def _build_leaves(pts, leaf_size):
     reordered row, and the leaves' [start, end) rows in depth-first order (spatially coherent).
     """
     n = pts.shape[0]
-    w = pts.copy()
     idx = np.arange(n)
+    keys = np.empty(n)
     starts = np.empty(2 * n // leaf_size + 2, np.int64)
     ends = np.empty_like(starts)
     nleaf = 0
@@ -72,24 +43,22 @@ def _build_leaves(pts, leaf_size):
         mn0 = mn1 = mn2 = np.inf
         mx0 = mx1 = mx2 = -np.inf
         for i in range(s, e):
-            mn0, mx0 = min(mn0, w[i, 0]), max(mx0, w[i, 0])
-            mn1, mx1 = min(mn1, w[i, 1]), max(mx1, w[i, 1])
-            mn2, mx2 = min(mn2, w[i, 2]), max(mx2, w[i, 2])
+            r = idx[i]
+            mn0, mx0 = min(mn0, pts[r, 0]), max(mx0, pts[r, 0])
+            mn1, mx1 = min(mn1, pts[r, 1]), max(mx1, pts[r, 1])
+            mn2, mx2 = min(mn2, pts[r, 2]), max(mx2, pts[r, 2])
         ext0, ext1, ext2 = mx0 - mn0, mx1 - mn1, mx2 - mn2
         axis = 0 if (ext0 >= ext1 and ext0 >= ext2) else (1 if ext1 >= ext2 else 2)
         mid = (s + e) // 2
-        _select(w, idx, s, e, mid, axis)
+        for i in range(s, e):
+            keys[idx[i]] = pts[idx[i], axis]
+        quickselect(keys, idx, s, e, mid)
         stack.append((mid, e))
         stack.append((s, mid))
+    w = np.empty_like(pts)
+    for i in range(n):
+        w[i] = pts[idx[i]]
     return w, idx, starts[:nleaf], ends[:nleaf]
-
-
-@nb.njit(cache=True)
-def _box_d2(lo, hi, k, cx, cy, cz):
-    dx = max(lo[k, 0] - cx, 0.0, cx - hi[k, 0])
-    dy = max(lo[k, 1] - cy, 0.0, cy - hi[k, 1])
-    dz = max(lo[k, 2] - cz, 0.0, cz - hi[k, 2])
-    return dx * dx + dy * dy + dz * dz
 
 
 @nb.njit(cache=True)
@@ -135,11 +104,11 @@ def _fps_bucketed(pts, n_samples, first, leaf_size, group_size, ordered):
         out[it] = idx[cur]
         cx, cy, cz = p[cur, 0], p[cur, 1], p[cur, 2]
         for g in range(ngroup):
-            if _box_d2(glo, ghi, g, cx, cy, cz) >= group_max[g]:
+            if box_d2(glo, ghi, g, cx, cy, cz) >= group_max[g]:
                 continue  # no point of this group can get closer to the new sample
             gm, ga = -1.0, group_arg[g]
             for lf in range(g * group_size, min((g + 1) * group_size, nleaf)):
-                if _box_d2(lo, hi, lf, cx, cy, cz) < leaf_max[lf]:
+                if box_d2(lo, hi, lf, cx, cy, cz) < leaf_max[lf]:
                     bm, ba = -1.0, starts[lf]
                     for i in range(starts[lf], ends[lf]):
                         ex, ey, ez = p[i, 0] - cx, p[i, 1] - cy, p[i, 2] - cz

@@ -6,7 +6,8 @@ window from a zero state; an 8-waypoint plan is sampled (DDIM-10 or DDPM-100), s
 rolled previous plan (Eq. 2) and corrected by the local SDF during the final denoising steps
 (Eq. 3). Only the first waypoint is meant to be executed; the next call replans.
 
-API (DESIGN): ``reset()``, ``act(observation) -> plan (H, 4)`` in the odometry frame.
+API (docs/design.md, contracts): ``reset()``, ``act(observation) -> plan (H, 4)`` in the odometry
+frame.
 """
 
 from __future__ import annotations
@@ -116,8 +117,9 @@ class RecedingHorizonPlanner:
         return self.cache
 
     def _check(self, obs: dict) -> None:
-        """Reject what the policy cannot have been trained on, naming the field (DESIGN contract: points
-        (N, 3) float, sensor frame; image (H, W) uint8; pose (7,) position + unit quaternion w, x, y, z)."""
+        """Reject what the policy cannot have been trained on, naming the field (docs/design.md,
+        contracts: points (N, 3) float, sensor frame; image (H, W) uint8; pose (7,) position + unit
+        quaternion w, x, y, z)."""
         if not isinstance(obs, Mapping):
             raise ObservationError(f"an observation is a dict with points, image and pose, got {type(obs).__name__}")
         arrays = {}

@@ -1,7 +1,7 @@
 """Local 2-D signed distance field from one OS-2 scan, and the guidance that uses it (paper Eq. 3).
 
-Built fresh at every decision step from the current scan only (DESIGN interpretation 4): points
-within +-``band`` of the flight altitude are projected onto the plane and rasterised into
+Built fresh at every decision step from the current scan only (docs/design.md, interpretation 4):
+points within +-``band`` of the flight altitude are projected onto the plane and rasterised into
 ``cell``-sized cells of a grid of half-size ``extent`` around the UAV; the SDF is the Euclidean
 distance transform of the free cells minus that of the occupied ones (m, positive in free space).
 Everything is vectorised: no Python loop over cells or waypoints.

@@ -1,6 +1,6 @@
 """The CAVEAT policy: encoders -> fusion -> GRU -> FiLM U-Net diffusion over 8-waypoint plans.
 
-Interface (DESIGN "Policy API"): ``loss(batch) -> scalar`` and
+Interface (docs/design.md, contracts): ``loss(batch) -> scalar`` and
 ``sample(obs_window, init=None, guidance=None, sampler="ddim", steps=10) -> plan (B, H, 4)``.
 
 Batches are *segments*: ``L = W - 1 + K`` consecutive observations of one episode (W = 33) and the
@@ -15,11 +15,12 @@ uint8, ``pose`` (S, L, 7), ``obs_valid`` (S, L) bool, ``actions`` (S, K, H, 4) (
 ``window_valid`` (S, K) bool.
 
 Action frame (``model.action_frame``). Plans enter and leave the policy in the odometry frame (the
-DESIGN contract). Inside, ``odometry`` (the paper; ``model=paper``) diffuses them as they are;
-``local`` (``model=small``) diffuses them relative to the current pose: position offsets rotated into
-the current heading, altitude offset, yaw offset. In the odometry frame one normalized unit spans half
-the scene (about 14 m on the small dataset), so a waypoint 0.5 m away is a 0.04-unit detail; in the
-local frame it spans about 0.5 m, which is what makes a useful policy trainable on a CPU budget.
+contract in docs/design.md; interpretation 8 there). Inside, ``odometry`` (the paper;
+``model=paper``) diffuses them as they are; ``local`` (``model=small``) diffuses them relative to the
+current pose: position offsets rotated into the current heading, altitude offset, yaw offset. In the
+odometry frame one normalized unit spans half the scene (about 14 m on the small dataset), so a
+waypoint 0.5 m away is a 0.04-unit detail; in the local frame it spans about 0.5 m, which is what
+makes a useful policy trainable on a CPU budget.
 """
 
 from __future__ import annotations

@@ -3,6 +3,7 @@
 Headless rendering: see :mod:`caveat` (``MUJOCO_GL`` defaults to ``egl`` without a display).
 """
 
-from caveat.sim.scene import FAMILIES, Box, Cylinder, MeshGeom, Scene, make_scene
+from caveat.sim.registry import FAMILIES, load_scene, make_scene
+from caveat.sim.scene import Box, Cylinder, MeshGeom, Scene
 
-__all__ = ["FAMILIES", "Box", "Cylinder", "MeshGeom", "Scene", "make_scene"]
+__all__ = ["FAMILIES", "Box", "Cylinder", "MeshGeom", "Scene", "load_scene", "make_scene"]

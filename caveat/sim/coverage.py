@@ -1,4 +1,4 @@
-"""Ground-truth exploration coverage (DESIGN interpretation 2).
+"""Ground-truth exploration coverage (docs/design.md, interpretation 2).
 
 Reference set: voxels (default 0.1 m) of free space inside the exploration box and the altitude
 band (default 0.5-2.0 m above the floor) that the UAV's cage can reach. Concretely, let ``C`` be

@@ -1,7 +1,7 @@
 """Gymnasium environment: one exploration episode per reset, 1 Hz waypoint actions.
 
-Observation (DESIGN "Contracts"), all in the odometry frame of the episode (origin at the start
-position projected to the floor, x along the initial heading):
+Observation (docs/design.md, contracts), all in the odometry frame of the episode (origin at the
+start position projected to the floor, x along the initial heading: docs/design.md, interpretation 6):
 
 * ``points``: float32 (N, 3), the OS-2 scan after farthest-point sampling, sensor frame;
 * ``image``: uint8 (H, W), forward mono camera, rendered at 640 x 400 and resized;
@@ -11,9 +11,9 @@ Action: float32 (4,) waypoint ``[x, y, z, yaw]`` in the odometry frame, executed
 layer for one decision period. Reward: coverage gained this step, in percentage points.
 ``info`` carries ``coverage`` (%), ``distance`` (m, cumulative), ``collision`` (this step),
 ``collisions`` (count), ``forward_scan`` (:class:`ForwardScan`, world frame, for the expert), the
-world pose and, in scenes with a tag, ``target`` (:class:`~caveat.sim.marker.MarkerView`). With
-``task=servoing`` starts are drawn in front of the tag with it in view
-(:func:`caveat.sim.servoing.sample_servo_start`). ``terminated`` on collision only if
+world pose and, in scenes with a tag, ``target`` (:class:`~caveat.sim.marker.MarkerView`). A task may
+draw its own starts (``start`` in the task table, ``caveat/tasks.py``: ``task=servoing`` draws them
+in front of the tag, with it in view). ``terminated`` on collision only if
 ``env.terminate_on_collision``; ``truncated`` after ``env.max_steps`` steps.
 """
 
@@ -26,13 +26,14 @@ import gymnasium as gym
 import numpy as np
 
 from caveat.config import SimConfig
-from caveat.errors import ActionError
-from caveat.geometry.raycast import RayCaster
+from caveat.errors import ActionError, ConfigError
 from caveat.geometry.transforms import rot_z, wrap_angle, yaw_to_quat
 from caveat.sim.coverage import CoverageReference, CoverageTracker, band_space
 from caveat.sim.flight import FlightState
-from caveat.sim.scene import Scene, make_scene
+from caveat.sim.registry import load_scene
+from caveat.sim.scene import Scene
 from caveat.sim.world import World
+from caveat.tasks import resolve, task
 
 
 class OdometryFrame:
@@ -52,15 +53,6 @@ class OdometryFrame:
     def pose7(self, p_world: np.ndarray, yaw_world: float) -> np.ndarray:
         p, yaw = self.to_odom(p_world, yaw_world)
         return np.concatenate([p, yaw_to_quat(yaw)]).astype(np.float32)
-
-
-def load_scene(cfg: SimConfig, scene_seed: int) -> Scene:
-    """The scene an environment config asks for (a registered family, or ``mesh``)."""
-    if cfg.env.family == "mesh":
-        from caveat.sim.mesh_scene import load_mesh_scene
-
-        return load_mesh_scene(cfg.env.mesh, radius=cfg.flight.radius, seed=scene_seed)
-    return make_scene(cfg.env.family, scene_seed, cfg.env.params)
 
 
 class CaveatEnv(gym.Env):
@@ -116,14 +108,8 @@ class CaveatEnv(gym.Env):
                           cap=self.start_clearance + cfg.coverage.voxel)
         if "start" in options:
             start = tuple(float(v) for v in options["start"])
-        elif cfg.task == "servoing" and cfg.env.random_start:
-            if not scene.markers:
-                raise ValueError(f"task=servoing needs a scene with a tag (env=servoing), got family {scene.family!r}")
-            from caveat.sim.servoing import sample_servo_start
-
-            start = sample_servo_start(scene, free, self.np_random, cfg.servoing, cfg.sensors.camera,
-                                       cfg.flight.radius, cfg.env.start_margin,
-                                       scene.floor_z + cfg.env.start_height, caster=RayCaster(scene.primitives))
+        elif task(cfg.task).start and cfg.env.random_start:  # the task draws its own starts
+            start = resolve(task(cfg.task).start)(cfg, scene, free, self.np_random)
         elif cfg.env.random_start:
             # in the free component of the scene's own start (a mesh box may hold unreachable pockets)
             region = free.component_at(np.asarray(scene.start[:3]))
@@ -132,10 +118,10 @@ class CaveatEnv(gym.Env):
         else:
             start = tuple(scene.start)
         if len(start) != 4:
-            raise ValueError(f"start must be [x, y, z, yaw], got {start}")
+            raise ConfigError(f"start must be [x, y, z, yaw], got {start}")
         clearance = float(scene.clearance(np.array(start[:3])[None], cap=10.0)[0])
         if clearance < self.start_clearance - 1e-9:
-            raise ValueError(f"start {np.round(start, 3).tolist()} is {clearance:.3f} m from a surface; starts need "
+            raise ConfigError(f"start {np.round(start, 3).tolist()} is {clearance:.3f} m from a surface; starts need "
                              f"{self.start_clearance:.2f} m (flight.radius + env.start_margin): explorers rely on it")
         if self.world is None or scene is not self.scene:  # a new layout needs a new model
             if self.world is not None:

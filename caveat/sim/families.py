@@ -21,7 +21,7 @@ import numpy as np
 from caveat.sim.clutter import ClutterPlacer, Item, Rect, scatter
 from caveat.sim.freespace import FreeSpace
 from caveat.sim.layout import OPEN, Plan, WallRun, connect_grid, grid_plan
-from caveat.sim.scene import Scene, register_family
+from caveat.sim.scene import Scene
 
 CHECK_RADIUS = 0.2  # m, UAV cage radius the connectivity guarantee is made for
 CHECK_BAND = (0.5, 2.0)  # m above the floor
@@ -30,16 +30,19 @@ START_HEIGHT = 1.2  # m above the floor
 START_MARGIN = 0.5  # m of clearance beyond the cage radius (the environment's default start margin)
 
 
-def _rng(family: str, seed: int) -> np.random.Generator:
-    # the family name enters the seed, so seed k of two families gives unrelated draws
+def family_rng(family: str, seed: int) -> np.random.Generator:
+    """The random stream of scene ``seed`` of ``family``: the family name enters the seed, so seed k of
+    two families gives unrelated draws."""
     return np.random.default_rng([zlib.crc32(family.encode()), int(seed)])
 
 
-def _u(rng: np.random.Generator, r: tuple[float, float]) -> float:
+def draw(rng: np.random.Generator, r: tuple[float, float]) -> float:
+    """A float drawn uniformly from the parameter range ``r`` = (low, high)."""
     return float(rng.uniform(r[0], r[1]))
 
 
-def _i(rng: np.random.Generator, r: tuple[int, int]) -> int:
+def draw_int(rng: np.random.Generator, r: tuple[int, int]) -> int:
+    """An int drawn uniformly from the inclusive parameter range ``r`` = (low, high)."""
     return int(rng.integers(r[0], r[1] + 1))
 
 
@@ -56,10 +59,10 @@ def _finish(family: str, seed: int, rng: np.random.Generator, plan: Plan, p: Com
             extra_walls: list | None = None) -> Scene:
     """Plan -> boxes, clutter, connectivity repair, start pose."""
     boxes, openings = plan.boxes(rng)
-    return _furnish(family, seed, rng, plan, p, boxes + (extra_walls or []), openings)
+    return furnish(family, seed, rng, plan, p, boxes + (extra_walls or []), openings)
 
 
-def _furnish(family: str, seed: int, rng: np.random.Generator, plan: Plan, p: CommonParams, boxes, openings,
+def furnish(family: str, seed: int, rng: np.random.Generator, plan: Plan, p: CommonParams, boxes, openings,
              keepouts: list[Rect] | None = None) -> Scene:
     """Boxes -> clutter (outside ``keepouts``), connectivity repair, start pose."""
     lo, hi = plan.lo, plan.hi
@@ -122,13 +125,12 @@ class TwoRoomsParams(CommonParams):
     doors: tuple[int, int] = (1, 2)
 
 
-@register_family("two_rooms", TwoRoomsParams)
 def two_rooms(seed: int, p: TwoRoomsParams) -> Scene:
-    rng = _rng("two_rooms", seed)
-    length, width, h, t = _u(rng, p.length), _u(rng, p.width), _u(rng, p.height), _u(rng, p.thickness)
+    rng = family_rng("two_rooms", seed)
+    length, width, h, t = draw(rng, p.length), draw(rng, p.width), draw(rng, p.height), draw(rng, p.thickness)
     plan = Plan((0.0, 0.0), (length, width), h, t, door_height=p.door_height)
-    wall = WallRun("y", _u(rng, p.split) * length, 0.0, width)
-    widths = [_u(rng, p.door_width) for _ in range(_i(rng, p.doors))]
+    wall = WallRun("y", draw(rng, p.split) * length, 0.0, width)
+    widths = [draw(rng, p.door_width) for _ in range(draw_int(rng, p.doors))]
     while widths:  # one door per slot of the wall, so doors never overlap; fewer doors if they do not fit
         slots = np.linspace(0.0, width, len(widths) + 1)
         spans = [(slots[k] + 0.5 * t + 0.35 + 0.5 * w, slots[k + 1] - 0.5 * t - 0.35 - 0.5 * w)
@@ -155,12 +157,11 @@ class FourRoomsParams(CommonParams):
     p_loop: float = 0.5  # probability of the fourth door (a loop through all rooms)
 
 
-@register_family("four_rooms", FourRoomsParams)
 def four_rooms(seed: int, p: FourRoomsParams) -> Scene:
-    rng = _rng("four_rooms", seed)
-    length, width, h, t = _u(rng, p.length), _u(rng, p.width), _u(rng, p.height), _u(rng, p.thickness)
-    xs = np.array([0.0, _u(rng, p.split) * length, length])
-    ys = np.array([0.0, _u(rng, p.split) * width, width])
+    rng = family_rng("four_rooms", seed)
+    length, width, h, t = draw(rng, p.length), draw(rng, p.width), draw(rng, p.height), draw(rng, p.thickness)
+    xs = np.array([0.0, draw(rng, p.split) * length, length])
+    ys = np.array([0.0, draw(rng, p.split) * width, width])
     state = connect_grid(rng, 2, 2, p_loop=p.p_loop, p_open=0.0)
     plan = grid_plan(rng, xs, ys, state, h, t, p.door_width, p.door_height)
     return _finish("four_rooms", seed, rng, plan, p)
@@ -182,20 +183,20 @@ class ComplexParams(CommonParams):
 
 
 def _complex(family: str, seed: int, p: ComplexParams) -> Scene:
-    rng = _rng(family, seed)
-    nx, ny = _i(rng, p.cells), _i(rng, p.cells)
-    h, t = _u(rng, p.height), _u(rng, p.thickness)
+    rng = family_rng(family, seed)
+    nx, ny = draw_int(rng, p.cells), draw_int(rng, p.cells)
+    h, t = draw(rng, p.height), draw(rng, p.thickness)
     wx = rng.uniform(*p.cell_size, size=nx)
     wy = rng.uniform(*p.cell_size, size=ny)
     forced: set = set()
-    for _ in range(_i(rng, p.corridors)):
+    for _ in range(draw_int(rng, p.corridors)):
         if rng.random() < 0.5:  # a corridor row: narrow, open along x
             j = int(rng.integers(ny))
-            wy[j] = _u(rng, p.corridor_width)
+            wy[j] = draw(rng, p.corridor_width)
             forced |= {(i, j, 1, 0) for i in range(nx - 1)}
         else:
             i = int(rng.integers(nx))
-            wx[i] = _u(rng, p.corridor_width)
+            wx[i] = draw(rng, p.corridor_width)
             forced |= {(i, j, 0, 1) for j in range(ny - 1)}
     xs, ys = np.concatenate([[0.0], np.cumsum(wx)]), np.concatenate([[0.0], np.cumsum(wy)])
     state = connect_grid(rng, nx, ny, p.p_loop, p.p_open, forced_open=forced)
@@ -204,7 +205,6 @@ def _complex(family: str, seed: int, p: ComplexParams) -> Scene:
     return _finish(family, seed, rng, plan, p)
 
 
-@register_family("complex_topology", ComplexParams)
 def complex_topology(seed: int, p: ComplexParams) -> Scene:
     return _complex("complex_topology", seed, p)
 
@@ -223,7 +223,6 @@ class ComplexTestParams(ComplexParams):
     clutter_density: float = 0.13
 
 
-@register_family("complex_topology_test", ComplexTestParams)
 def complex_topology_test(seed: int, p: ComplexTestParams) -> Scene:
     return _complex("complex_topology_test", seed, p)
 
@@ -243,28 +242,27 @@ class LongRoomParams(CommonParams):
 
 
 def _long_room(family: str, seed: int, p: LongRoomParams) -> Scene:
-    rng = _rng(family, seed)
-    length, width, h, t = _u(rng, p.length), _u(rng, p.width), _u(rng, p.height), _u(rng, p.thickness)
+    rng = family_rng(family, seed)
+    length, width, h, t = draw(rng, p.length), draw(rng, p.width), draw(rng, p.height), draw(rng, p.thickness)
     plan = Plan((0.0, 0.0), (length, width), h, t, door_height=p.door_height)
-    n = _i(rng, p.partitions)
+    n = draw_int(rng, p.partitions)
     pitch = length / (n + 1)
     side = int(rng.integers(2))
     for k in range(n):
         x = pitch * (k + 1) + rng.uniform(-0.2, 0.2) * pitch
-        reach = _u(rng, p.reach) * width
+        reach = draw(rng, p.reach) * width
         a, b = (0.0, reach) if side == 0 else (width - reach, width)
         plan.walls.append(WallRun("y", float(x), a, b, kind="partition", material="panel"))
         side = 1 - side if rng.random() < 0.8 else side
-    for _ in range(_i(rng, p.islands)):  # panels standing free between partitions
+    for _ in range(draw_int(rng, p.islands)):  # panels standing free between partitions
         k = int(rng.integers(n + 1))
         x = pitch * (k + 0.5) + rng.uniform(-0.1, 0.1) * pitch
-        half = 0.5 * _u(rng, p.island_length)
+        half = 0.5 * draw(rng, p.island_length)
         y = rng.uniform(1.2 + half, width - 1.2 - half) if width > 2.4 + 2 * half else 0.5 * width
         plan.walls.append(WallRun("y", float(x), y - half, y + half, kind="partition", material="panel"))
     return _finish(family, seed, rng, plan, p)
 
 
-@register_family("occluded_long_room", LongRoomParams)
 def occluded_long_room(seed: int, p: LongRoomParams) -> Scene:
     return _long_room("occluded_long_room", seed, p)
 
@@ -281,6 +279,5 @@ class LongRoomTestParams(LongRoomParams):
     clutter_density: float = 0.13
 
 
-@register_family("occluded_long_room_test", LongRoomTestParams)
 def occluded_long_room_test(seed: int, p: LongRoomTestParams) -> Scene:
     return _long_room("occluded_long_room_test", seed, p)

@@ -13,6 +13,7 @@ surface below the start.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numba as nb
@@ -170,3 +171,17 @@ def load_mesh_scene(cfg: MeshEnvConfig, radius: float = 0.2, seed: int = 0, marg
     scene.start = start
     scene.floor_z = floor if cfg.floor_z is None else float(cfg.floor_z)
     return scene
+
+
+@dataclass
+class MeshParams(MeshEnvConfig):
+    """The ``mesh`` family's parameters: ``env.mesh`` and the UAV's cage radius (``flight.radius``)."""
+
+    radius: float = 0.2
+
+
+def mesh_family(seed: int, p: MeshParams) -> Scene:
+    """The registry's builder of ``env=mesh`` (:func:`load_mesh_scene` with the cage radius of ``p``)."""
+    if not p.path:
+        raise ConfigError("env=mesh needs env.mesh.path=<file> (STL, OBJ, PLY, ...)")
+    return load_mesh_scene(p, radius=p.radius, seed=seed)

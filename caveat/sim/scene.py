@@ -5,13 +5,11 @@ pose). The MuJoCo model (:mod:`caveat.sim.builder`), the exact distance field us
 and coverage (:class:`caveat.geometry.PrimitiveSet`) and the exported triangle mesh
 (:meth:`Scene.to_trimesh`) are all derived from it, so the three always agree.
 
-Scene families are registered with :func:`register_family` and built with :func:`make_scene`.
+Scene families live in :mod:`caveat.sim.registry` (``make_scene``, ``load_scene``).
 """
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -158,51 +156,3 @@ class Scene:
             "markers": len(self.markers),
             "start": [round(float(v), 3) for v in self.start],
         }
-
-
-# ---------------------------------------------------------------------------------------------
-# registry of scene families
-
-SceneFactory = Callable[..., Scene]
-FAMILIES: dict[str, tuple[SceneFactory, type]] = {}
-
-
-def register_family(name: str, params: type) -> Callable[[SceneFactory], SceneFactory]:
-    """Register ``factory(seed, params) -> Scene`` under ``name`` with its parameter dataclass."""
-
-    def deco(fn: SceneFactory) -> SceneFactory:
-        if name in FAMILIES:
-            raise ValueError(f"scene family {name!r} is already registered")
-        FAMILIES[name] = (fn, params)
-        return fn
-
-    return deco
-
-
-def family_params(name: str, overrides: dict[str, Any] | None = None):
-    """The parameter dataclass of family ``name`` with ``overrides`` applied (unknown keys raise)."""
-    _ensure_builtin_families()
-    if name not in FAMILIES:
-        raise KeyError(f"unknown scene family {name!r}; known: {sorted(FAMILIES)}")
-    cls = FAMILIES[name][1]
-    overrides = dict(overrides or {})
-    known = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(overrides) - known)
-    if unknown:
-        raise ValueError(f"unknown parameter(s) {unknown} for scene family {name!r}; known: {sorted(known)}")
-    return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in overrides.items()})
-
-
-def make_scene(name: str, seed: int, params: dict[str, Any] | None = None) -> Scene:
-    """Build scene family ``name`` for ``seed`` (deterministic), with parameter ``params`` overrides."""
-    p = family_params(name, params)
-    scene = FAMILIES[name][0](int(seed), p)
-    scene.params = dataclasses.asdict(p)
-    return scene
-
-
-def _ensure_builtin_families() -> None:
-    # the built-in generators register themselves on import; imported lazily to avoid cycles
-    import caveat.sim.families  # noqa: F401
-    import caveat.sim.mesh_scene  # noqa: F401
-    import caveat.sim.servoing  # noqa: F401

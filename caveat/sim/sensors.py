@@ -10,7 +10,6 @@ azimuth together), which lets the caster share work within a column.
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass
 
@@ -44,10 +43,6 @@ class Os2Lidar:
         A, E = np.meshgrid(az, el, indexing="ij")  # column-major: all channels of column 0 first
         self.dirs = np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], -1).reshape(-1, 3)
         self.groups = np.arange(0, len(self.dirs) + 1, cfg.channels)
-
-    @property
-    def num_beams(self) -> int:
-        return len(self.dirs)
 
     def origin(self, pos: np.ndarray, yaw: float) -> np.ndarray:
         return np.asarray(pos) + rot_z(yaw) @ np.asarray(self.cfg.mount, dtype=float)
@@ -189,10 +184,3 @@ class Camera:
 
     def close(self) -> None:
         self.renderer.close()
-
-
-def beam_spacing(cfg: ForwardLidarConfig) -> float:
-    """Largest gap (m) between neighbouring forward beams at ``max_range``."""
-    dh = math.radians(cfg.hfov_deg) / max(cfg.columns - 1, 1)
-    dv = math.radians(cfg.vfov_deg) / max(cfg.rows - 1, 1)
-    return cfg.max_range * max(dh, dv)

@@ -18,11 +18,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from caveat.config import CameraConfig, ServoingConfig
+from caveat.errors import ConfigError
+from caveat.geometry.raycast import RayCaster
 from caveat.sim.clutter import Rect
-from caveat.sim.families import CommonParams, _furnish, _i, _rng, _u
+from caveat.sim.families import CommonParams, draw, draw_int, family_rng, furnish
 from caveat.sim.layout import Plan
 from caveat.sim.marker import Marker, marker_view
-from caveat.sim.scene import Scene, register_family
+from caveat.sim.scene import Scene
 
 
 @dataclass(frozen=True)
@@ -47,34 +49,32 @@ class ServoingTestParams(ServoingParams):
 
 
 def _servoing(family: str, seed: int, p: ServoingParams) -> Scene:
-    rng = _rng(family, seed)
-    length, width, h, t = _u(rng, p.length), _u(rng, p.width), _u(rng, p.height), _u(rng, p.thickness)
+    rng = family_rng(family, seed)
+    length, width, h, t = draw(rng, p.length), draw(rng, p.width), draw(rng, p.height), draw(rng, p.thickness)
     plan = Plan((0.0, 0.0), (length, width), h, t, door_height=p.door_height)
     boxes, openings = plan.boxes(rng)
     side = int(rng.integers(4))  # wall: 0 y=0, 1 x=L, 2 y=W, 3 x=0; the tag faces into the room
     along = length if side in (0, 2) else width
-    s = _u(rng, (p.corner_gap, along - p.corner_gap))
-    z = _u(rng, p.marker_height)
+    s = draw(rng, (p.corner_gap, along - p.corner_gap))
+    z = draw(rng, p.marker_height)
     eps = 0.002  # the tag plane sits just in front of the wall's face
     center, yaw = {0: ((s, eps, z), math.pi / 2), 1: ((length - eps, s, z), math.pi),
                    2: ((length - s, width - eps, z), -math.pi / 2), 3: ((eps, width - s, z), 0.0)}[side]
-    marker = Marker(center, yaw, p.marker_size, _i(rng, p.tags))
+    marker = Marker(center, yaw, p.marker_size, draw_int(rng, p.tags))
     half = 0.5 * p.marker_size + 0.8
     c, n = np.asarray(center[:2]), marker.normal[:2]
     far = c + p.keepout * n
     keep = Rect(min(c[0], far[0]) - (half if n[1] else 0), min(c[1], far[1]) - (half if n[0] else 0),
                 max(c[0], far[0]) + (half if n[1] else 0), max(c[1], far[1]) + (half if n[0] else 0))
-    scene = _furnish(family, seed, rng, plan, p, boxes, openings, keepouts=[keep])
+    scene = furnish(family, seed, rng, plan, p, boxes, openings, keepouts=[keep])
     scene.markers = [marker]
     return scene
 
 
-@register_family("servoing", ServoingParams)
 def servoing(seed: int, p: ServoingParams) -> Scene:
     return _servoing("servoing", seed, p)
 
 
-@register_family("servoing_test", ServoingTestParams)
 def servoing_test(seed: int, p: ServoingTestParams) -> Scene:
     return _servoing("servoing_test", seed, p)
 
@@ -92,6 +92,16 @@ def path_clear(scene: Scene, a: np.ndarray, b: np.ndarray, clearance: float, ste
     n = max(2, int(math.ceil(np.linalg.norm(b - a) / step)) + 1)
     pts = a[None] + np.linspace(0.0, 1.0, n)[:, None] * (b - a)[None]
     return bool(np.all(scene.clearance(pts, cap=clearance + 0.1) >= clearance))
+
+
+def servoing_start(cfg, scene: Scene, free, rng: np.random.Generator) -> tuple[float, float, float, float]:
+    """``task=servoing``'s episode start (the task table's ``start``): :func:`sample_servo_start` with the
+    config's servoing, camera, cage and start settings."""
+    if not scene.markers:
+        raise ConfigError(f"task=servoing needs a scene with a tag (env=servoing), got family {scene.family!r}")
+    return sample_servo_start(scene, free, rng, cfg.servoing, cfg.sensors.camera, cfg.flight.radius,
+                              cfg.env.start_margin, scene.floor_z + cfg.env.start_height,
+                              caster=RayCaster(scene.primitives))
 
 
 def sample_servo_start(scene: Scene, free, rng: np.random.Generator, cfg: ServoingConfig, camera: CameraConfig,

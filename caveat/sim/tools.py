@@ -14,7 +14,7 @@ def load_tool_config(cfg) -> SceneToolConfig:
 
 def tool_scene(c: SceneToolConfig):
     """The scene the tool config names: family ``c.env.family`` at seed ``c.env.scene_seed`` or ``c.seed``."""
-    from caveat.sim.env import load_scene
+    from caveat.sim.registry import load_scene
 
     seed = c.seed if c.env.scene_seed is None else c.env.scene_seed
     return load_scene(c, int(seed))

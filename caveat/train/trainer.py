@@ -1,4 +1,4 @@
-"""The training loop (paper Sec. II-D), step-based and deterministic.
+"""The training loop (paper Sec. II-C), step-based and deterministic.
 
 The batch of step s is a pure function of (seed, s): segments are drawn from a per-epoch
 permutation seeded by (seed, epoch), and the diffusion noise and timesteps by (seed, s, rank). A

@@ -1,4 +1,4 @@
-# The paper's recipe (Sec. II-D): AdamW 1e-4, betas (0.95, 0.999), eps 1e-8, wd 1e-6, cosine with
+# The paper's recipe (Sec. II-C): AdamW 1e-4, betas (0.95, 0.999), eps 1e-8, wd 1e-6, cosine with
 # 500 warm-up steps, batch 96, 50 epochs, EMA of the weights.
 defaults:
   - train_schema

@@ -7,9 +7,9 @@ from omegaconf import OmegaConf
 
 from caveat.config import CollectConfig, EvalConfig
 from caveat.eval import report
+from caveat.eval.exploration import run_trial
 from caveat.eval.metrics import auc, distance_to, on_grid
 from caveat.eval.run import variants
-from caveat.eval.trial import run_trial
 from caveat.expert.collect import regenerate
 from tests.conftest import run_module
 

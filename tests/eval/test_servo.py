@@ -43,7 +43,7 @@ def test_eval_config_checks_policies_and_degradations():
         OmegaConf.to_object(OmegaConf.merge(base, {"policy": "augmented"}))
     with pytest.raises(ValueError, match="unknown operations"):
         OmegaConf.to_object(OmegaConf.merge(base, {"degrade": {"fog": 1.0}}))
-    with pytest.raises(ValueError, match="evaluates caveat or expert"):
+    with pytest.raises(ValueError, match="evaluates planner caveat or expert"):
         OmegaConf.to_object(OmegaConf.merge(base, {"task": "servoing", "planner": "random_walk"}))
 
 

@@ -44,6 +44,15 @@ def test_expert_rollouts_are_deterministic():
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
-def test_unknown_expert_kind_is_rejected():
-    with pytest.raises(ValueError, match="expert.kind"):
-        ExpertConfig(kind="rrt")
+def test_unknown_expert_kind_is_rejected(tmp_path):
+    from caveat.config import FlightConfig, ForwardLidarConfig
+    from caveat.errors import ConfigError
+    from caveat.expert.collect import collect
+    from caveat.expert.planner import make_expert
+    from tests.expert.test_collect import tiny
+
+    with pytest.raises(ConfigError, match="expert.kind must be one of .*'fuel'.*, got 'rrt'"):
+        make_expert(ExpertConfig(kind="rrt"), FlightConfig(), ForwardLidarConfig())
+    with pytest.raises(ConfigError, match="expert.kind"):  # before any episode is collected
+        collect(tiny(episodes=1, out=str(tmp_path / "x.h5"), **{"expert.kind": "rrt"}))
+    assert not list(tmp_path.iterdir())

@@ -8,7 +8,7 @@ from caveat.geometry.bvh import TriangleBVH
 from caveat.geometry.distance import PrimitiveSet
 from caveat.geometry.raycast import RayCaster
 from caveat.geometry.transforms import axis_rotation, rot_z
-from caveat.sim.scene import make_scene
+from caveat.sim.registry import make_scene
 from caveat.sim.world import World
 
 

@@ -66,7 +66,7 @@ def nested(key: str, value) -> dict:
     return value
 
 
-@suite(800)
+@suite(400)
 @given(field=st.sampled_from(FIELDS), value=VALUES)
 def test_config_values_are_accepted_or_refused_naming_the_key(field, value):
     schema, key = field

@@ -290,7 +290,7 @@ def test_failed_collection_and_evaluation_leave_no_empty_folders(tmp_path, monke
     from caveat.config import EvalConfig
     from caveat.eval import run as R
 
-    monkeypatch.setattr(R, "_task", boom)
+    monkeypatch.setattr(R, "_trial", boom)
     c = compose(EvalConfig, {"planner": "random_walk", "trials": 1, "workers": 1, "progress": False,
                              "out_dir": str(tmp_path / "ev")})
     with pytest.raises(RuntimeError, match="simulated crash"):

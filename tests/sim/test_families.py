@@ -3,8 +3,9 @@ import dataclasses
 import numpy as np
 import pytest
 
+from caveat.errors import ConfigError
 from caveat.sim.families import CHECK_RADIUS, START_MARGIN, check_space
-from caveat.sim.scene import FAMILIES, family_params, make_scene
+from caveat.sim.registry import FAMILIES, family_params, make_scene, names
 from tests.conftest import FAMILIES as ALL
 from tests.conftest import TEST_FAMILIES, TRAIN_FAMILIES
 
@@ -70,7 +71,7 @@ def test_test_variants_do_not_overlap_training_ranges(test_family, train_family)
 
 
 def test_unknown_family_or_parameter_is_a_clear_error():
-    with pytest.raises(KeyError, match="unknown scene family"):
+    with pytest.raises(ConfigError, match="unknown scene family 'five_rooms'"):
         make_scene("five_rooms", 0)
     with pytest.raises(ValueError, match="unknown parameter"):
         make_scene("two_rooms", 0, {"lenght": (5, 6)})
@@ -78,9 +79,18 @@ def test_unknown_family_or_parameter_is_a_clear_error():
     assert s.bounds[1][0] == pytest.approx(6.0)
 
 
-def test_registry_lists_all_families():
-    make_scene("two_rooms", 0)
-    assert set(TRAIN_FAMILIES + TEST_FAMILIES) <= set(FAMILIES)
+def test_registry_is_filled_at_import_and_knows_each_role():
+    import subprocess
+    import sys
+
+    code = "from caveat.sim.registry import FAMILIES; print(sorted(FAMILIES))"  # a fresh interpreter: no warm-up
+    listed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert eval(listed) == sorted(FAMILIES)
+    assert TRAIN_FAMILIES == ["two_rooms", "four_rooms", "complex_topology", "occluded_long_room"]
+    assert TEST_FAMILIES == ["complex_topology_test", "occluded_long_room_test"]
+    assert names("servoing") == ["servoing", "servoing_test"] and names("mesh") == ["mesh"]
+    scene = make_scene("mesh", 0, {"path": "assets/meshes/l_building.obj", "up_axis": "y"})
+    assert scene.family == "mesh" and len(scene.meshes) == 1
 
 
 @pytest.mark.slow

@@ -61,7 +61,7 @@ def test_forward_lidar_fov_and_range():
 
 
 def test_camera_image_is_structured_and_changes_with_pose():
-    from caveat.sim.scene import make_scene
+    from caveat.sim.registry import make_scene
 
     w = World(make_scene("four_rooms", 0), sim_config())
     a = w.render()

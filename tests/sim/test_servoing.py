@@ -21,7 +21,7 @@ from caveat.sim.marker import (
     tag_cells,
     tag_image,
 )
-from caveat.sim.scene import make_scene
+from caveat.sim.registry import make_scene
 from caveat.sim.servoing import close_view, goal_pose, path_clear, servo_outcome
 
 SERVO = {"env": {"family": "servoing", "max_steps": 60}, "task": "servoing", "sensors": {"os2": {"columns": 256}}}

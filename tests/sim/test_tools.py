@@ -80,7 +80,7 @@ def test_demo_runs_the_whole_pipeline_and_reports(tmp_path, capsys):
 def test_config_errors_name_the_problem():
     with pytest.raises(Exception, match="vmax"):
         tool_config("flight.vmax=1")
-    with pytest.raises(ValueError, match="flight limits must be positive"):
+    with pytest.raises(ValueError, match="flight.v_max must be positive"):
         tool_config("flight.v_max=-1")
     with pytest.raises(Exception, match="columns"):
         tool_config("sensors.os2.columns=abc")

@@ -1,0 +1,130 @@
+"""The package's shape: no import circles, imports that respect the layer order of
+docs/architecture.md (those inside functions included), and no unreachable statements."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parents[1] / "caveat"
+
+# docs/architecture.md, "Layers": a module may import from its own layer and the layers before it
+LAYERS = [
+    ["errors"],
+    ["utils", "tasks"],
+    ["config"],
+    ["parallel"],
+    ["geometry"],
+    ["sim"],
+    ["data"],
+    ["expert"],
+    ["models"],
+    ["train"],
+    ["inference"],
+    ["eval"],
+    ["demo", "bench"],
+]
+RANK = {name: i for i, layer in enumerate(LAYERS) for name in layer}
+
+
+def modules() -> dict[str, Path]:
+    out = {}
+    for f in PACKAGE.rglob("*.py"):
+        parts = f.relative_to(PACKAGE.parent).with_suffix("").parts
+        out[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = f
+    return out
+
+
+def imports(path: Path, mods: dict[str, Path]) -> set[str]:
+    """The caveat modules ``path`` imports, at module level or inside functions."""
+
+    def resolve(name: str) -> str | None:
+        parts = name.split(".")
+        for i in range(len(parts), 0, -1):
+            if ".".join(parts[:i]) in mods:
+                return ".".join(parts[:i])
+        return None
+
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out |= {resolve(a.name) for a in node.names if a.name.startswith("caveat")}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("caveat"):
+            out |= {resolve(f"{node.module}.{a.name}") or resolve(node.module) for a in node.names}
+    return {m for m in out if m}
+
+
+def graph() -> dict[str, set[str]]:
+    mods = modules()
+    return {m: imports(f, mods) - {m} for m, f in mods.items()}
+
+
+def layer(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else "errors"  # the package's __init__ sits at the bottom
+
+
+def test_every_package_has_a_layer():
+    assert {layer(m) for m in graph()} <= set(RANK), sorted({layer(m) for m in graph()} - set(RANK))
+
+
+def test_imports_respect_the_layer_order():
+    bad = [f"{a} -> {b}" for a, bs in graph().items() for b in bs
+           if layer(b) != "errors" and RANK[layer(b)] > RANK[layer(a)] and a != "caveat"]
+    assert not bad, "imports against the layer order of docs/architecture.md:\n" + "\n".join(sorted(bad))
+
+
+def test_no_import_circles():
+    g = graph()
+    index, low, stack, on, cycles, counter = {}, {}, [], set(), [], [0]
+
+    def visit(v):  # Tarjan's strongly connected components
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in g[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                cycles.append(sorted(comp))
+
+    for v in g:
+        if v not in index:
+            visit(v)
+    assert not cycles, f"import circles: {cycles}"
+
+
+def test_the_checks_catch_what_they_look_for():
+    code = "def f():\n    return 1\n    x = 2\n"
+    assert unreachable(ast.parse(code), "m.py") == ["m.py:3"]
+    assert layer("caveat.sim.env") == "sim" and RANK["eval"] > RANK["sim"]
+
+
+def unreachable(tree: ast.AST, where: str) -> list[str]:
+    out = []
+    for node in ast.walk(tree):
+        for field in ("body", "orelse", "finalbody"):
+            block = getattr(node, field, None)
+            if not isinstance(block, list):
+                continue
+            for stmt, nxt in zip(block, block[1:], strict=False):
+                if isinstance(stmt, ast.Return | ast.Raise | ast.Continue | ast.Break):
+                    out.append(f"{where}:{nxt.lineno}")
+    return out
+
+
+def test_no_unreachable_statements():
+    bad = [hit for f in sorted(PACKAGE.rglob("*.py")) for hit in unreachable(ast.parse(f.read_text()), str(f))]
+    assert not bad, "statements after return/raise/continue/break:\n" + "\n".join(bad)
