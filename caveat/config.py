@@ -38,6 +38,7 @@ class MeshEnvConfig:
     scale: float = 1.0  # multiply coordinates (e.g. 0.001 for millimetres)
     bbox: list[float] | None = None  # [xmin, ymin, zmin, xmax, ymax, zmax] crop after scale/up (m)
     start: list[float] | None = None  # [x, y, z, yaw] start; None: sampled in free space
+    start_in_largest: bool = True  # the sampled start lies in the largest free component (not a closet)
     floor_z: float | None = None  # floor height; None: ray cast down from the start
 
     def __post_init__(self) -> None:
@@ -612,8 +613,17 @@ class EvalConfig(SimConfig):
     """``python -m caveat.eval``: trials of one or more planners, coverage against distance."""
 
     planner: str = "caveat"  # caveat | expert | nearest_frontier | random_walk (servoing: caveat | expert)
-    trials: int = 5
-    seed: int = 0  # trial i uses episode_seed(seed, i): scene (unless env.scene_seed) and start
+    # protocol v2 (docs/evaluation.md): layouts x starts trials, the same for every variant. Trial i flies
+    # layout i // starts from start i % starts: its seed episode_seed(seed, i) draws the start (and resets the
+    # planner); its layout is scene seed first_layout + i // starts (layout_seeds=index), or drawn from the
+    # trial's own seed (layout_seeds=trial: a new layout per trial, task=servoing). env.scene_seed fixes one
+    # layout (layouts=1); a mesh is one layout.
+    layouts: int = 5
+    starts: int = 4
+    first_layout: int = 0
+    layout_seeds: str = "index"  # index | trial
+    trials: int | None = None  # protocol v1's key: trials=N means layouts=1 starts=N
+    seed: int = 0
     checkpoint: str | None = None  # default: the last checkpoint of the latest run in runs_dir
     checkpoints: dict[str, str] = field(default_factory=dict)  # named checkpoints (run dirs or files) ...
     policy: str = ""  # ... of which a variant may pick one by name (empty: checkpoint)
@@ -624,10 +634,15 @@ class EvalConfig(SimConfig):
     expert: ExpertConfig = field(default_factory=ExpertConfig)
     ablation: AblationConfig = field(default_factory=AblationConfig)
     max_steps: int = 400  # a trial ends at this many decision steps ...
-    max_distance: float = 150.0  # ... or this distance (m) ...
-    stall_steps: int = 30  # ... or when coverage grew less than stall_gain (points) and the UAV moved less
-    stall_gain: float = 0.5  # than stall_move (m) over the last stall_steps steps (a local minimum) ...
-    stall_move: float = 1.0
+    max_distance: float = 200.0  # ... or this distance (m) ...
+    # ... or when it stalled: over the last stall_distance m flown, or over the last stall_steps steps, coverage
+    # grew by less than stall_gain points and the UAV ended less than stall_move m from where that stretch
+    # began (so a planner still gaining coverage, or still travelling somewhere, is never stopped) ...
+    stall_distance: float = 30.0
+    stall_steps: int = 100
+    stall_gain: float = 0.5
+    stall_move: float = 2.0
+    full_coverage: float = 99.9  # ... or when the coverage reference is observed to this % (complete) ...
     # ... or when the parallel frontier map has no frontier with a viewpoint left, after this many steps (a UAV
     # that faces a wall at the start sees too little free space for any frontier cluster: not "explored")
     min_steps: int = 30
@@ -638,9 +653,31 @@ class EvalConfig(SimConfig):
     trial_plots: int = 3  # top-down pictures of the first trials of each variant
     progress: bool = True
 
+    @property
+    def n_trials(self) -> int:
+        return self.layouts * self.starts
+
+    def layout_of(self, index: int) -> int | None:
+        """The scene seed trial ``index`` flies (None: drawn from the trial's seed)."""
+        if self.layout_seeds == "trial":
+            return None
+        if self.env.scene_seed is not None:
+            return int(self.env.scene_seed)
+        return self.first_layout + index // self.starts
+
     def __post_init__(self) -> None:
-        for name in ("trials", "max_steps", "max_distance"):
+        if self.trials is not None:  # protocol v1: N starts on one layout
+            _check(self.trials > 0, f"trials must be positive, got {self.trials} (protocol v2: layouts= x starts=)")
+            self.layouts, self.starts = 1, self.trials
+        for name in ("layouts", "starts", "max_steps", "max_distance"):
             _check(getattr(self, name) > 0, f"{name} must be positive, got {getattr(self, name)}")
+        _check(self.layout_seeds in ("index", "trial"),
+               f"layout_seeds must be index or trial, got {self.layout_seeds!r}")
+        if self.env.family == "mesh":
+            self.layouts = 1  # one mesh, one layout: its starts vary
+        _check(self.env.scene_seed is None or self.layouts == 1,
+               f"env.scene_seed={self.env.scene_seed} fixes one layout, but layouts={self.layouts}: leave "
+               "env.scene_seed unset (layout j is scene seed first_layout + j) or set layouts=1")
         _check(self.runner in RUNNERS, f"runner must be one of {RUNNERS}, got {self.runner!r}")
         _check(self.workers >= 1, f"workers must be >= 1, got {self.workers}")
         super().__post_init__()

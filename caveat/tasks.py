@@ -8,8 +8,9 @@ higher layers is named by ``"module:attribute"`` targets, resolved when used (as
 task configs name their env runner and dataset), so this table sits below every layer that reads it.
 
 Adding a task: one module with its evaluation (trial hooks, summary, report; see
-``caveat/eval/servo.py``), one entry below, and its YAML defaults under ``configs/task*/``
-(docs/architecture.md, "Extending").
+``caveat/eval/servo.py``), one entry below, and ``configs/task/<name>.yaml`` (one line, ``task:
+<name>``, so that ``task=<name>`` selects it); its scene and expert defaults per entry point
+(``configs/task_collect/``, ``configs/task_eval/``) are optional (docs/architecture.md, "Extending").
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ from caveat.errors import ConfigError
 
 @dataclass(frozen=True)
 class Task:
-    """One task. ``evaluation`` and ``start`` are ``"module:attribute"`` targets (see the module docstring)."""
+    """One task. ``evaluation``, ``start`` and ``outcome`` are ``"module:attribute"`` targets (see the module
+    docstring)."""
 
     name: str
     demo_dir: str  # where collection writes and training reads (relative to the working directory)
@@ -33,13 +35,14 @@ class Task:
     planners: tuple[str, ...] | None = None  # evaluation planners that apply (None: all)
     start: str | None = None  # start(cfg, scene, free, rng) -> (x, y, z, yaw); None: any free start
     max_steps: str | None = None  # dotted config key of the task's own episode cap (None: env.max_steps)
+    outcome: str | None = None  # outcome(cfg, rollout) -> extra attributes of a collected episode
 
 
 TASKS: dict[str, Task] = {
     "exploration": Task("exploration", "data/demos", "runs", "caveat.eval.exploration:EXPLORATION"),
     "servoing": Task("servoing", "data/servoing", "runs/servoing", "caveat.eval.servo:SERVOING",
                      expert="servoing", planners=("caveat", "expert"), start="caveat.sim.servoing:servoing_start",
-                     max_steps="servoing.max_steps"),
+                     max_steps="servoing.max_steps", outcome="caveat.sim.servoing:episode_outcome"),
 }
 
 

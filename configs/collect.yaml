@@ -7,7 +7,7 @@ defaults:
   - dataset: none
   - _self_
   - task: exploration
-  - task_collect: ${task}
+  - optional task_collect: ${task}
   - override hydra/job_logging: disabled
   - override hydra/hydra_logging: disabled
 

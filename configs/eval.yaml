@@ -9,7 +9,7 @@ defaults:
   - ablation: none
   - _self_
   - task: exploration
-  - task_eval: ${task}
+  - optional task_eval: ${task}
   - override hydra/job_logging: disabled
   - override hydra/hydra_logging: disabled
 

@@ -74,9 +74,9 @@ def test_imports_respect_the_layer_order():
     assert not bad, "imports against the layer order of docs/architecture.md:\n" + "\n".join(sorted(bad))
 
 
-def test_no_import_circles():
-    g = graph()
-    index, low, stack, on, cycles, counter = {}, {}, [], set(), [], [0]
+def cycles(g: dict[str, set[str]]) -> list[list[str]]:
+    """The import circles of ``g``: its strongly connected components of more than one module (Tarjan)."""
+    index, low, stack, on, found, counter = {}, {}, [], set(), [], [0]
 
     def visit(v):  # Tarjan's strongly connected components
         index[v] = low[v] = counter[0]
@@ -98,18 +98,37 @@ def test_no_import_circles():
                 if w == v:
                     break
             if len(comp) > 1:
-                cycles.append(sorted(comp))
+                found.append(sorted(comp))
 
     for v in g:
         if v not in index:
             visit(v)
-    assert not cycles, f"import circles: {cycles}"
+    return found
 
 
-def test_the_checks_catch_what_they_look_for():
+def test_no_import_circles():
+    assert not cycles(graph()), f"import circles: {cycles(graph())}"
+
+
+def test_the_checks_catch_what_they_look_for(tmp_path):
     code = "def f():\n    return 1\n    x = 2\n"
     assert unreachable(ast.parse(code), "m.py") == ["m.py:3"]
     assert layer("caveat.sim.env") == "sim" and RANK["eval"] > RANK["sim"]
+    f = tmp_path / "m.py"  # an import inside a function is seen
+    f.write_text("def g():\n    from caveat.eval.run import evaluate\n    import caveat.sim.env\n")
+    assert imports(f, modules()) == {"caveat.eval.run", "caveat.sim.env"}
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_task_table_targets_resolve_to_the_layers_that_may_hold_them():
+    from caveat.eval.tasks import EvalTask
+    from caveat.tasks import TASKS, resolve
+
+    for t in TASKS.values():
+        assert isinstance(resolve(t.evaluation), EvalTask) and layer(t.evaluation.split(":")[0]) == "eval"
+        if t.start:
+            assert callable(resolve(t.start)) and layer(t.start.split(":")[0]) == "sim"
 
 
 def unreachable(tree: ast.AST, where: str) -> list[str]:

@@ -7,10 +7,13 @@ import argparse
 import json
 import sys
 
+from caveat.errors import user_errors
+
 BENCHES = {"sim": "caveat.bench.sim", "expert": "caveat.bench.expert", "train": "caveat.bench.train",
            "inference": "caveat.bench.inference"}
 
 
+@user_errors
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m caveat.bench", description=__doc__)
     ap.add_argument("name", choices=sorted(BENCHES), help="which benchmark")

@@ -36,10 +36,11 @@ class EpisodeRef:
     length: int  # T
 
 
-def _is_collection_scratch(f: Path) -> bool:
-    """Files a collection in progress owns: its per-episode parts (``<out>.parts/``), the temporary
-    file of an atomic write, and the lock file. Training never reads them."""
-    return any(part.endswith(".parts") for part in f.parts[:-1]) or f.name.endswith((".tmp", ".lock"))
+def _is_collection_scratch(f: Path, root: Path) -> bool:
+    """Files a collection in progress owns below ``root``: its per-episode parts (``<out>.parts/``), the
+    temporary file of an atomic write, and the lock file. Training never reads them."""
+    inner = f.relative_to(root).parts[:-1]
+    return any(part.endswith(".parts") for part in inner) or f.name.endswith((".tmp", ".lock"))
 
 
 def find_demo_files(paths: list[str]) -> list[str]:
@@ -52,8 +53,8 @@ def find_demo_files(paths: list[str]) -> list[str]:
         q = Path(p)
         if q.is_dir():
             found = sorted(q.rglob("*.h5")) + sorted(q.rglob("*.hdf5"))
-            out += [str(f) for f in found if not _is_collection_scratch(f)]
-            scratch += [f.parent for f in found if _is_collection_scratch(f)]
+            out += [str(f) for f in found if not _is_collection_scratch(f, q)]
+            scratch += [f.parent for f in found if _is_collection_scratch(f, q)]
         elif q.is_file():
             out.append(str(q))
         else:

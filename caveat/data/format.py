@@ -131,7 +131,17 @@ def reading(where: str):
     except DemoFormatError:
         raise
     except (OSError, KeyError, ValueError, RuntimeError) as e:
+        if not _from_h5py(e):  # caveat's own bug, not a damaged file: keep it as it is
+            raise
         raise DemoFormatError(f"{where}: unreadable ({e}); the file is truncated or corrupt") from e
+
+
+def _from_h5py(e: BaseException) -> bool:
+    """Whether ``e`` was raised inside h5py (its innermost frame), or is an OSError (file-level)."""
+    import traceback
+
+    frames = traceback.extract_tb(e.__traceback__)
+    return isinstance(e, OSError) or bool(frames and "h5py" in frames[-1].filename)
 
 
 def check_file(path: str | Path) -> dict[str, Any]:

@@ -1,10 +1,13 @@
 """The exploration task's evaluation (``task=exploration``): trial stopping rules, summary, pictures.
 
-A trial ends (``reason``) when a parallel FUEL-style map, fed the same forward-LiDAR scans (never
-given to the planner), has no frontier cluster with a viewpoint left (``explored``, after
-``min_steps``); when coverage grew by less than ``stall_gain`` points while the UAV moved less than
-``stall_move`` m over the last ``stall_steps`` steps (``local_minimum``); at ``max_distance``
-(``distance_cap``); or by the common rules of :func:`caveat.eval.trial.fly`.
+A trial ends (``reason``) when the coverage reference is observed (``complete``: ``full_coverage``
+%); when a parallel FUEL-style map, fed the same forward-LiDAR scans (never given to the planner),
+has no frontier cluster with a viewpoint left (``explored``, after ``min_steps``); at
+``max_distance`` (``distance_cap``); when the UAV stalled (:func:`stalled`: no coverage gain and no
+net displacement over the last ``stall_distance`` m flown or ``stall_steps`` steps); or by the
+common rules of :func:`caveat.eval.trial.fly`. None of these can stop a planner that still gains
+coverage, and the AUC holds a trial's final coverage to the cap, so the rules do not decide the
+result (docs/evaluation.md).
 """
 
 from __future__ import annotations
@@ -40,20 +43,39 @@ class ExplorationHooks(TrialHooks):
     def stop_after_step(self, step: int, info: dict, trial: dict) -> str | None:
         c = self.cfg
         self._integrate(info)
-        cov, poses = self.coverage, trial["poses"]
-        cov.append(info["coverage"])
+        self.coverage.append(info["coverage"])
+        if info["coverage"] >= c.full_coverage:
+            return "complete"
         if step + 1 >= c.min_steps and not self.frontiers.active:
             return "explored"
         if info["distance"] >= c.max_distance:
             return "distance_cap"
-        if len(cov) > c.stall_steps:
-            moved = np.linalg.norm(np.asarray(poses[-1][:3]) - np.asarray(poses[-1 - c.stall_steps][:3]))
-            if cov[-1] - cov[-1 - c.stall_steps] < c.stall_gain and moved < c.stall_move:
-                return "local_minimum"
+        if stalled(trial["distance"], self.coverage, trial["poses"], c):
+            return "stalled"
         return None
 
     def result(self, reason, trial, env) -> dict:
-        return {"coverage": self.coverage}
+        ref = env.coverage.reference
+        return {"coverage": self.coverage, "reference_m3": float(ref.count * ref.grid.voxel ** 3)}
+
+
+def stalled(distance: list[float], coverage: list[float], poses: list, c: EvalConfig) -> bool:
+    """Whether the trial's trailing stretch shows no progress: over the last ``c.stall_distance`` m flown
+    (once that much has been flown), or over the last ``c.stall_steps`` steps, coverage grew by less than
+    ``c.stall_gain`` points *and* the UAV ended less than ``c.stall_move`` m from where that stretch
+    began. ``distance``, ``coverage`` and ``poses`` (x, y, z, ...) are per step, oldest first."""
+    d = np.asarray(distance, float)
+    n = len(d)
+    starts = []
+    if n and d[-1] - d[0] >= c.stall_distance:  # the latest step from which at least stall_distance was flown
+        starts.append(int(np.flatnonzero(d[-1] - d >= c.stall_distance)[-1]))
+    if n > c.stall_steps:
+        starts.append(n - 1 - c.stall_steps)
+    for a in starts:
+        moved = float(np.linalg.norm(np.asarray(poses[-1][:3], float) - np.asarray(poses[a][:3], float)))
+        if coverage[-1] - coverage[a] < c.stall_gain and moved < c.stall_move:
+            return True
+    return False
 
 
 def run_trial(cfg: EvalConfig, index: int, policy=None, env=None) -> dict:

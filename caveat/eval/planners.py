@@ -69,13 +69,19 @@ class CaveatPlanner:
         self.planner.reset(seed)
 
     def act(self, env: CaveatEnv, obs: dict, info: dict) -> tuple[np.ndarray, bool]:
+        before = self.planner.invalid_plans
         plan = self.planner.act(obs)
         step = self.cfg.flight.v_max * self.cfg.flight.decision_dt
-        return fallback_waypoint(_current_odom(env), plan, lambda w: would_collide(env, w), step)
+        wp, replaced = fallback_waypoint(_current_odom(env), plan, lambda w: would_collide(env, w), step)
+        return wp, replaced or self.planner.invalid_plans > before  # a hover for a non-finite plan counts too
 
     @property
     def latency_ms(self) -> list[float]:
         return self.planner.latency_ms
+
+    @property
+    def invalid_plans(self) -> int:
+        return self.planner.invalid_plans
 
 
 class _MapPlanner:

@@ -7,83 +7,178 @@ import math
 from pathlib import Path
 
 import numpy as np
+from scipy import stats
 
+from caveat.errors import DataNotFoundError, user_errors
 from caveat.eval.metrics import THRESHOLDS, auc, distance_to, finite_or_none, fmt, on_grid
+
+PER_TRIAL = ("index", "seed", "layout", "start_index", "scene_seed", "start", "collisions", "fallbacks",
+             "invalid_plans", "steps", "reason", "plan_ms_median", "distance", "coverage", "reference_m3")
+
+
+def _std(x) -> float:
+    """Sample standard deviation (ddof 1); 0 for a single value."""
+    x = np.asarray(x, float)
+    return float(x.std(ddof=1)) if x.size > 1 else 0.0
+
+
+def ci95_halfwidth(x: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Half-width of the 95 % confidence interval of the mean (Student t, ddof 1) along ``axis``."""
+    x = np.asarray(x, float)
+    n = x.shape[axis]
+    if n < 2:
+        return np.zeros(np.delete(x.shape, axis))
+    return stats.t.ppf(0.975, n - 1) * x.std(axis=axis, ddof=1) / math.sqrt(n)
+
+
+def curve_distance_to(curve: np.ndarray, grid: np.ndarray, pct: float) -> float | None:
+    """The first grid distance at which ``curve`` reaches ``pct`` % (None: never)."""
+    hit = np.flatnonzero(np.asarray(curve) >= pct)
+    return float(grid[hit[0]]) if len(hit) else None
 
 
 def summarize(results: dict[str, list[dict]], max_distance: float, grid_step: float, cap: float) -> dict:
+    """Per variant: mean curve with its 95 % CI, AUC, final coverage, distances to 80/90/95 % (the fraction
+    of trials that got there, the distance at which the mean curve and the median trial get there),
+    collisions, fallbacks, end reasons, a per-layout breakdown and the per-trial records; then the paired
+    comparisons of the first variant against each other one (:func:`compare`)."""
     grid = np.arange(0.0, max_distance + 1e-9, grid_step)
     out = {"distance_grid": grid.tolist(), "auc_cap_m": cap, "variants": {}}
     for name, trials in results.items():
         curves = np.stack([on_grid(t["distance"], t["coverage"], grid) for t in trials])
         aucs = [auc(c, grid, cap) for c in curves]
+        mean = curves.mean(0)
         v = {
             "trials": len(trials),
             "distance_grid": out["distance_grid"],
-            "coverage_mean": curves.mean(0).tolist(),
-            "coverage_std": curves.std(0).tolist(),
-            "auc": float(np.mean(aucs)), "auc_std": float(np.std(aucs)), "auc_per_trial": aucs,
+            "coverage_mean": mean.tolist(),
+            "coverage_std": curves.std(0, ddof=1).tolist() if len(trials) > 1 else [0.0] * len(grid),
+            "coverage_ci95": ci95_halfwidth(curves).tolist(),
+            "auc": float(np.mean(aucs)), "auc_std": _std(aucs), "auc_per_trial": aucs,
             "final_coverage": float(np.mean([t["coverage"][-1] for t in trials])),
-            "final_coverage_std": float(np.std([t["coverage"][-1] for t in trials])),
+            "final_coverage_std": _std([t["coverage"][-1] for t in trials]),
             "distance": float(np.mean([t["distance"][-1] for t in trials])),
+            "steps": int(sum(t["steps"] for t in trials)),
             "collisions": int(sum(t["collisions"] for t in trials)),
             "fallbacks": int(sum(t["fallbacks"] for t in trials)),
+            "invalid_plans": int(sum(t.get("invalid_plans", 0) for t in trials)),
             "plan_ms": float(np.mean([t["plan_ms_median"] for t in trials])),
             "reasons": {r: sum(t["reason"] == r for t in trials) for r in sorted({t["reason"] for t in trials})},
         }
+        if all("reference_m3" in t for t in trials):
+            v["reference_m3"] = float(np.mean([t["reference_m3"] for t in trials]))
         for pct in THRESHOLDS:
-            d = [distance_to(t["distance"], t["coverage"], pct) for t in trials]
-            reached = [x for x in d if math.isfinite(x)]
-            v[f"distance_to_{int(pct)}"] = finite_or_none(float(np.mean(reached))) if reached else None
-            v[f"reached_{int(pct)}"] = len(reached)
-        v["per_trial"] = [{k: t[k] for k in ("index", "seed", "scene_seed", "start", "collisions", "fallbacks",
-                                             "steps", "reason", "plan_ms_median", "distance", "coverage")}
-                          for t in trials]
+            d = np.array([distance_to(t["distance"], t["coverage"], pct) for t in trials])
+            k = int(np.isfinite(d).sum())
+            v[f"reached_{int(pct)}"] = k
+            v[f"reached_{int(pct)}_fraction"] = k / len(trials)
+            v[f"mean_curve_distance_to_{int(pct)}"] = curve_distance_to(mean, grid, pct)
+            v[f"median_trial_distance_to_{int(pct)}"] = finite_or_none(float(np.median(d)))
+        layouts = {}
+        for t, a in zip(trials, aucs, strict=True):
+            layouts.setdefault(str(t["scene_seed"]), []).append((a, t["coverage"][-1]))
+        v["per_layout"] = {seed: {"trials": len(xs), "auc": float(np.mean([x[0] for x in xs])),
+                                  "final_coverage": float(np.mean([x[1] for x in xs]))} for seed, xs in layouts.items()}
+        v["per_trial"] = [{k: t[k] for k in PER_TRIAL if k in t} for t in trials]
         out["variants"][name] = v
     out["comparisons"] = compare(out["variants"])
     return out
 
 
+def _mean_diff(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
+    return np.mean(x - y, axis=axis)
+
+
+def paired(a: list[float], b: list[float], seed: int = 0) -> dict:
+    """Paired comparison of per-trial values ``a`` and ``b`` (the same trials): the mean difference
+    a - b with its 95 % bootstrap CI (``scipy.stats.bootstrap``, paired resampling of trials, BCa), the
+    paired t test and the Wilcoxon signed-rank test (two-sided p values), and the trials won, lost and
+    tied by ``a``."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    diff = a - b
+    out = {"n": int(len(diff)), "mean_diff": float(diff.mean()), "won": int((diff > 0).sum()),
+           "lost": int((diff < 0).sum()), "tied": int((diff == 0).sum()),
+           "ci95": [float(diff.mean())] * 2, "t": None, "t_p": None, "wilcoxon_p": None}
+    if len(diff) < 2:
+        return out
+    out["wilcoxon_p"] = float(stats.wilcoxon(a, b).pvalue) if np.any(diff != 0) else 1.0
+    if np.all(diff == diff[0]):  # every trial differs by the same amount: no spread for a t test or a CI
+        return out
+    res = stats.bootstrap((a, b), _mean_diff, paired=True, vectorized=True, n_resamples=9999,
+                          confidence_level=0.95, method="BCa", random_state=np.random.default_rng(seed))
+    lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+    t = stats.ttest_rel(a, b)
+    out.update(ci95=[lo, hi], t=float(t.statistic), t_p=float(t.pvalue))
+    return out
+
+
 def compare(variants: dict) -> list[dict]:
-    """AUC of the first variant against each other one: the gap; the gap in pooled standard deviations
-    over trials (Cohen's d) and in the other variant's own standard deviation; and Welch's t (the gap
-    over its standard error)."""
+    """AUC of the first variant against each other one, paired over the trials they share (the same
+    layouts and starts: trial index i of every variant): :func:`paired`."""
     names = list(variants)
     rows = []
     for other in names[1:]:
         a, b = variants[names[0]], variants[other]
-        gap = a["auc"] - b["auc"]
-        se = math.sqrt(a["auc_std"] ** 2 / max(a["trials"] - 1, 1) + b["auc_std"] ** 2 / max(b["trials"] - 1, 1))
-        pooled = math.sqrt((a["auc_std"] ** 2 + b["auc_std"] ** 2) / 2)
-        rows.append({"variant": names[0], "against": other, "auc_gap": gap,
-                     "gap_in_pooled_std": gap / pooled if pooled > 0 else None,
-                     "gap_in_std": gap / b["auc_std"] if b["auc_std"] > 0 else None,
-                     "welch_t": gap / se if se > 0 else None})
+        ia = {t["index"]: x for t, x in zip(a["per_trial"], a["auc_per_trial"], strict=True)}
+        ib = {t["index"]: x for t, x in zip(b["per_trial"], b["auc_per_trial"], strict=True)}
+        common = sorted(set(ia) & set(ib))
+        if not common:
+            continue
+        rows.append({"variant": names[0], "against": other, **paired([ia[i] for i in common], [ib[i] for i in common])})
     return rows
+
+
+def _p(x) -> str:
+    return "-" if x is None else ("< 0.001" if x < 0.001 else f"{x:.3f}")
+
+
+def _reach(v: dict, pct: int) -> str:
+    if f"mean_curve_distance_to_{pct}" not in v:  # a protocol v1 summary: mean over the trials that got there
+        return f"{fmt(v.get(f'distance_to_{pct}'))} ({v[f'reached_{pct}']})"
+    return (f"{fmt(v[f'mean_curve_distance_to_{pct}'], 0)} / {fmt(v[f'median_trial_distance_to_{pct}'], 0)} "
+            f"({v[f'reached_{pct}']}/{v['trials']})")
 
 
 def markdown(summary: dict, title: str) -> str:
     cap = summary["auc_cap_m"]
+    v2 = any("mean_curve_distance_to_80" in v for v in summary["variants"].values())
+    dxx = "mean curve / median trial (reached)" if v2 else "mean over reached (reached)"
     lines = [f"# {title}", "",
-             f"| variant | trials | AUC to {cap:.0f} m (%) | final coverage (%) | distance (m) | d80 (m) | d90 (m) | "
-             "d95 (m) | collisions | fallbacks | plan (ms) | ended by |",
+             f"| variant | trials | AUC to {cap:.0f} m (%) | final coverage (%) | distance (m) | d80 (m), {dxx} | "
+             "d90 (m) | d95 (m) | collisions | fallbacks | plan (ms) | ended by |",
              "|" + "---|" * 12]
     for name, v in summary["variants"].items():
         reasons = ", ".join(f"{k} {n}" for k, n in v["reasons"].items())
+        fb = str(v["fallbacks"])
+        if "steps" in v:  # and their share of the decision steps
+            fb += f" ({100 * v['fallbacks'] / max(v['steps'], 1):.1f} %)"
         lines.append(
             f"| {name} | {v['trials']} | {v['auc']:.1f} +- {v['auc_std']:.1f} | {v['final_coverage']:.1f} +- "
-            f"{v['final_coverage_std']:.1f} | {v['distance']:.1f} | {fmt(v['distance_to_80'])} ({v['reached_80']}) | "
-            f"{fmt(v['distance_to_90'])} ({v['reached_90']}) | {fmt(v['distance_to_95'])} ({v['reached_95']}) | "
-            f"{v['collisions']} | {v['fallbacks']} | {v['plan_ms']:.1f} | {reasons} |")
-    if summary.get("comparisons"):
-        lines += ["", "| AUC gap | points | in pooled std (Cohen's d) | in std of the second | Welch t |",
-                  "|---|---|---|---|---|"]
-        for c in summary["comparisons"]:
-            lines.append(f"| {c['variant']} - {c['against']} | {c['auc_gap']:+.1f} | {fmt(c['gap_in_pooled_std'])} | "
-                         f"{fmt(c['gap_in_std'])} | {fmt(c['welch_t'])} |")
-    lines += ["", "dXX: mean distance to reach XX % coverage over the trials that reached it (their number in "
-              "brackets). AUC: mean coverage over the distance grid up to the cap (held after a trial ends)."]
-    return "\n".join(lines)
+            f"{v['final_coverage_std']:.1f} | {v['distance']:.1f} | {_reach(v, 80)} | {_reach(v, 90)} | "
+            f"{_reach(v, 95)} | {v['collisions']} | {fb} | {v['plan_ms']:.1f} | {reasons} |")
+    comps = summary.get("comparisons") or []
+    if comps and "ci95" in comps[0]:
+        lines += ["", "| paired AUC difference | mean (points) | 95 % CI (bootstrap) | paired t (p) | Wilcoxon p | "
+                  "won / lost / tied |", "|---|---|---|---|---|---|"]
+        for c in comps:
+            t = "-" if c["t"] is None else f"{c['t']:.2f} ({_p(c['t_p'])})"
+            lines.append(f"| {c['variant']} - {c['against']} | {c['mean_diff']:+.1f} | [{c['ci95'][0]:+.1f}, "
+                         f"{c['ci95'][1]:+.1f}] | {t} | {_p(c['wilcoxon_p'])} | "
+                         f"{c['won']} / {c['lost']} / {c['tied']} |")
+    layouts = [v.get("per_layout") for v in summary["variants"].values()]
+    if all(layouts) and len(layouts[0]) > 1:
+        names = list(summary["variants"])
+        lines += ["", "| layout (scene seed) | " + " | ".join(f"{n} AUC / final (%)" for n in names) + " |",
+                  "|" + "---|" * (len(names) + 1)]
+        for seed in layouts[0]:
+            cells = [f"{lay[seed]['auc']:.1f} / {lay[seed]['final_coverage']:.1f}" if seed in lay else "-"
+                     for lay in layouts]
+            lines.append(f"| {seed} ({layouts[0][seed]['trials']} starts) | " + " | ".join(cells) + " |")
+    lines += ["", "+-: sample standard deviation over trials. AUC: mean coverage over the distance grid up to the "
+              "cap (a trial's final coverage held after it ends). dXX: the distance at which the mean curve and "
+              "the median trial reach XX % coverage, and the number of trials that did."
+              if v2 else "", ]
+    return "\n".join(lines).rstrip() + "\n"
 
 
 def plot_curves(summary: dict, path: Path, title: str) -> None:
@@ -95,13 +190,15 @@ def plot_curves(summary: dict, path: Path, title: str) -> None:
     grid = np.asarray(summary["distance_grid"])
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     for name, v in summary["variants"].items():
-        m, s = np.asarray(v["coverage_mean"]), np.asarray(v["coverage_std"])
+        m = np.asarray(v["coverage_mean"])
+        band = np.asarray(v["coverage_ci95"]) if "coverage_ci95" in v else np.asarray(v["coverage_std"])
         line, = ax.plot(grid, m, lw=2, label=f"{name} (n={v['trials']})")
-        ax.fill_between(grid, np.clip(m - s, 0, 100), np.clip(m + s, 0, 100), color=line.get_color(), alpha=0.2)
+        ax.fill_between(grid, np.clip(m - band, 0, 100), np.clip(m + band, 0, 100), color=line.get_color(), alpha=0.2)
     ax.set_xlabel("distance travelled [m]")
     ax.set_ylabel("coverage [%]")
     ax.set_ylim(0, 101)
-    ax.set_title(title, fontsize=10)
+    v2 = all("coverage_ci95" in v for v in summary["variants"].values())
+    ax.set_title(title + ("\nmean and 95 % CI of the mean" if v2 else "\nmean +- std"), fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
@@ -129,9 +226,18 @@ def rerender(out_dir: Path) -> None:
     task.write(Path(out_dir), task.refresh(summary))
 
 
-if __name__ == "__main__":
+@user_errors
+def main(argv: list[str] | None = None) -> int:
+    """``python -m caveat.eval.report DIR...``: re-render evaluation folders from their summary.json."""
     import sys
 
-    for d in sys.argv[1:] or ["."]:
+    for d in (sys.argv[1:] if argv is None else argv) or ["."]:
+        if not (Path(d) / "summary.json").is_file():
+            raise DataNotFoundError(f"{d} holds no summary.json: not an evaluation folder")
         rerender(Path(d))
         print(f"rewrote {d}/summary.md and its figures")
+    return 0
+
+
+if __name__ == "__main__":
+    main()

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from caveat.config import EvalConfig
+from caveat.config import EvalConfig, to_object
 from caveat.eval.planners import planner_class
 from caveat.eval.tasks import load
 from caveat.parallel import run_all
@@ -17,16 +17,16 @@ _POLICIES: dict = {}
 
 def resolve_checkpoint(c: EvalConfig) -> str:
     """The checkpoint to evaluate: ``checkpoint``, else the latest training run's last checkpoint."""
-    from caveat.train.checkpoint import CheckpointError, resolve
+    from caveat.train.checkpoint import CheckpointError, usable
     from caveat.train.trainer import latest_run
 
     if c.checkpoint:
-        return str(resolve(c.checkpoint))
+        return usable(c.checkpoint)
     run = latest_run(c.runs_dir)
     if run is None:
         raise CheckpointError(f"no checkpoint= given and no training run in {c.runs_dir}: train one with "
                               "python -m caveat.train, or pass checkpoint=PATH")
-    return str(resolve(run))
+    return usable(run)
 
 
 def checkpoint_of(c: EvalConfig) -> str | None:
@@ -35,10 +35,10 @@ def checkpoint_of(c: EvalConfig) -> str | None:
     if c.planner != "caveat":
         return None
     if c.policy:
-        from caveat.train.checkpoint import CheckpointError, resolve
+        from caveat.train.checkpoint import CheckpointError, usable
 
         try:
-            return str(resolve(c.checkpoints[c.policy]))
+            return usable(c.checkpoints[c.policy])
         except CheckpointError as e:
             raise CheckpointError(f"checkpoints.{c.policy}: {e}; train it (docs/servoing.md) or set "
                                   f"checkpoints.{c.policy}=RUN_DIR") from e
@@ -52,7 +52,7 @@ def variants(c: EvalConfig) -> dict[str, EvalConfig]:
     out = {}
     for name, over in c.ablation.variants.items():
         dot = OmegaConf.from_dotlist([f"{k}={v}" for k, v in over.items()])
-        out[name] = OmegaConf.to_object(OmegaConf.merge(base, dot))
+        out[name] = to_object(OmegaConf.merge(base, dot))
     return out
 
 
@@ -72,7 +72,7 @@ def _trial(cfg_yaml: str, name: str, index: int, checkpoint: str | None, threads
     import torch
 
     torch.set_num_threads(threads)
-    c = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(EvalConfig), OmegaConf.create(cfg_yaml)))
+    c = to_object(OmegaConf.merge(OmegaConf.structured(EvalConfig), OmegaConf.create(cfg_yaml)))
     if c.planner != "caveat":
         c.sensors.camera.enabled = False  # only the policy looks at images
     return name, load(c.task).run_trial(c, index, _policy(checkpoint))
@@ -96,21 +96,32 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
             out.rmdir()
     summary = task.summarize(results, vs, c)
     summary.update(task=c.task, env=c.env.family, seed=c.seed, checkpoint=next((k for k in ckpts.values() if k), None),
-                   checkpoints=ckpts, title=f"{c.env.family}: {label} ({c.trials} trials, seed {c.seed})")
+                   checkpoints=ckpts, title=f"{c.env.family}: {label} ({trials_label(c)}, seed {c.seed})",
+                   protocol={"layouts": c.layouts, "starts": c.starts, "first_layout": c.first_layout,
+                             "layout_seeds": c.layout_seeds, "max_distance": c.max_distance,
+                             "max_steps": c.max_steps})
     task.write(out, summary)
     task.pictures(c, vs, results, out)
     return out, summary
 
 
+def trials_label(c: EvalConfig) -> str:
+    if c.layouts == 1 and c.layout_seeds == "index":
+        return f"{c.starts} trials on layout {c.layout_of(0)}"
+    if c.layout_seeds == "trial":
+        return f"{c.n_trials} trials, a layout each"
+    return f"{c.layouts} layouts x {c.starts} starts"
+
+
 def _run_trials(c: EvalConfig, vs: dict, ckpts: dict, out: Path) -> dict[str, list[dict]]:
     """Every variant's trials (in parallel per ``runner``/``workers``), sorted by trial index."""
-    print(f"evaluating {', '.join(vs)} on {c.env.family} ({c.trials} trials each) -> {out}")
+    print(f"evaluating {', '.join(vs)} on {c.env.family} ({c.layouts} layouts x {c.starts} starts each) -> {out}")
     for k in dict.fromkeys(x for x in ckpts.values() if x):
         print(f"checkpoint: {k} ({', '.join(n for n, x in ckpts.items() if x == k)})")
     # grouped by checkpoint, so that a worker loads each policy once; one torch thread per worker process
     threads = 1 if c.workers > 1 or c.runner == "ray" else 2
     jobs = [(OmegaConf.to_yaml(OmegaConf.structured(v)), name, i, ckpts[name], threads)
-            for name, v in sorted(vs.items(), key=lambda kv: str(ckpts[kv[0]])) for i in range(c.trials)]
+            for name, v in sorted(vs.items(), key=lambda kv: str(ckpts[kv[0]])) for i in range(c.n_trials)]
     results: dict[str, list[dict]] = {name: [] for name in vs}
     for name, r in run_all(_trial, jobs, c.runner, c.workers, desc="trials", unit="trial", show=c.progress,
                            label=lambda j: f"{j[1]} trial {j[2]}"):

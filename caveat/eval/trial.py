@@ -46,7 +46,8 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
     seed = episode_seed(cfg.seed, index)
     env = env or CaveatEnv(cfg)
     planner = planner_class(cfg.planner)(cfg, policy)
-    obs, info = env.reset(seed=seed)
+    layout = cfg.layout_of(index)
+    obs, info = env.reset(seed=seed, options=None if layout is None else {"scene_seed": layout})
     hooks.begin(env, obs, info, seed)
     obs = hooks.observe(obs)
     planner.reset(env, info, seed)
@@ -76,8 +77,10 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
     extra = hooks.result(reason, trial, env)
     reason = extra.pop("reason", reason)
     lat = np.asarray(planner.latency_ms or [0.0])
-    return {"index": index, "seed": seed, "scene_seed": env.scene.seed, "start": list(env.start),
+    return {"index": index, "seed": seed, "layout": index // cfg.starts, "start_index": index % cfg.starts,
+            "scene_seed": env.scene.seed, "start": list(env.start),
             "distance": trial["distance"], **{k: v for k, v in trial.items() if k not in ("distance",)},
             "collisions": int(info["collisions"]), "fallbacks": fallbacks, "steps": len(trial["poses"]) - 1,
-            "reason": reason, **extra, "plan_ms_mean": float(lat.mean()), "plan_ms_median": float(np.median(lat)),
+            "reason": reason, **extra, "invalid_plans": int(getattr(planner, "invalid_plans", 0)),
+            "plan_ms_mean": float(lat.mean()), "plan_ms_median": float(np.median(lat)),
             "seconds": time.perf_counter() - t0}

@@ -41,9 +41,9 @@ from caveat.data.format import (
     write_file,
     write_part,
 )
-from caveat.errors import ConfigError, user_errors
+from caveat.errors import CaveatError, ConfigError, user_errors
 from caveat.parallel import Failure, Runner
-from caveat.tasks import task
+from caveat.tasks import resolve, task
 from caveat.utils import episode_seed, exclusive_lock, progress
 
 IDENTITY_EXCLUDE = ("workers", "runner", "out", "progress", "episodes", "on_error", "retries", "dataset")
@@ -79,13 +79,8 @@ def record_episode(c: CollectConfig, env, expert, index: int, seed: int) -> Epis
 
     ro = run_expert(env, expert, seed=seed)
     t = ro.steps
-    extra = {}
-    if ro.targets:  # servoing: the episode's ground-truth outcome
-        from caveat.sim.servoing import servo_outcome
-
-        out = servo_outcome(ro.targets, ro.distance, c.servoing, c.flight.decision_dt)
-        extra = {"task": c.task, "success": bool(out["success"]), "target_losses": out["target_losses"],
-                 "final_target_distance": out["final_distance"], "perturbed_steps": int(ro.perturbed)}
+    spec = task(c.task)
+    extra = resolve(spec.outcome)(c, ro) if spec.outcome else {}  # the task's own episode attributes
     n, h, w = c.sensors.os2.num_points, c.sensors.camera.height, c.sensors.camera.width
     return Episode(
         points=np.asarray(ro.points, np.float32).reshape(t, n, 3),
@@ -192,6 +187,8 @@ def _collect_locked(c: CollectConfig, out: Path, parts: Path) -> CollectResult:
                 i = pending.pop(fut)
                 r = runner.result(fut)
                 if isinstance(r, Failure):
+                    if isinstance(r.exception, CaveatError):  # a user error: retrying cannot help
+                        raise r.exception
                     msg = f"episode {i} (seed {episode_seed(c.seed, i)}) failed: {r.error}"
                     if c.on_error == "retry" and attempts[i] <= c.retries:
                         print(f"{msg}; retrying ({attempts[i]}/{c.retries})")

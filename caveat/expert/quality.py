@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from caveat.config import RUNNERS
+from caveat.errors import user_errors
 from caveat.parallel import run_all
 from caveat.sim.registry import names
 
@@ -82,6 +83,7 @@ def table(fams: dict) -> str:
     return "\n".join(lines)
 
 
+@user_errors
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m caveat.expert.quality", description=__doc__.splitlines()[0])
     ap.add_argument("--families", nargs="+", default=FAMILIES)

@@ -5,9 +5,11 @@ walls, no roof). Nothing here relies on MuJoCo contacts or on a closed volume: c
 unsigned distance to the triangles, LiDAR beams hit either side of a triangle, and the coverage
 reference is the free space reachable from the start (``caveat.sim.coverage``).
 
-Without an explicit start, one is chosen automatically: among free voxels with enough clearance,
-the one that looks most *indoors* (most of 34 probe beams hit something within 15 m, and a floor
-lies 0.5-3 m below), drawn with the scene seed among the best. The floor height is the first
+Without an explicit start, one is chosen automatically: among free voxels with enough clearance in
+the largest free component of the box (``mesh.start_in_largest``: never a closet or a sealed corner
+cell, which would report "100 % explored" after a few metres), the one that looks most *indoors*
+(most of 34 probe beams hit something within 15 m, and a floor lies 0.5-3 m below), drawn with the
+scene seed among the best. The floor height is the first
 surface below the start.
 """
 
@@ -113,11 +115,15 @@ def _probe_dirs() -> np.ndarray:
 
 
 def choose_start(scene: Scene, radius: float, margin: float, seed: int, voxel: float,
-                 height: float = 1.2) -> tuple[tuple[float, float, float, float], float]:
-    """An indoor-looking feasible start ``(x, y, z, yaw)`` and the floor height below it."""
+                 height: float = 1.2, largest: bool = True) -> tuple[tuple[float, float, float, float], float]:
+    """An indoor-looking feasible start ``(x, y, z, yaw)`` and the floor height below it, in the largest
+    free component of the mesh box (``largest``) or anywhere."""
     lo, hi = scene.bounds
     free = FreeSpace.compute(scene, lo, hi, voxel, radius, cap=radius + margin + voxel)
-    cand = np.argwhere(free.clearance >= radius + margin)
+    roomy = free.clearance >= radius + margin
+    if largest:  # not a closet or a sealed corner cell: the start's free component is the biggest one
+        roomy &= free.largest_component()
+    cand = np.argwhere(roomy)
     if len(cand) == 0:
         raise ConfigError(f"no point of the mesh box has {radius + margin:.2f} m of clearance; "
                          "check mesh.scale (units) and mesh.bbox")
@@ -167,7 +173,7 @@ def load_mesh_scene(cfg: MeshEnvConfig, radius: float = 0.2, seed: int = 0, marg
         floor = float(start[2] - below) if np.isfinite(below) else float(lo[2])
     else:
         voxel = float(np.clip(max(hi - lo) / 150.0, 0.1, 0.5))
-        start, floor = choose_start(scene, radius, margin, seed, voxel)
+        start, floor = choose_start(scene, radius, margin, seed, voxel, largest=cfg.start_in_largest)
     scene.start = start
     scene.floor_z = floor if cfg.floor_z is None else float(cfg.floor_z)
     return scene

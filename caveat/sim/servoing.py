@@ -140,6 +140,14 @@ def close_view(view: dict, cfg: ServoingConfig) -> bool:
     return bool(view["visible"] and view["distance"] <= cfg.success_distance)
 
 
+def episode_outcome(c, ro) -> dict:
+    """``task=servoing``'s attributes of a collected episode (the task table's ``outcome``): its
+    ground-truth success, target losses, final distance and noise-injected steps."""
+    out = servo_outcome(ro.targets, ro.distance, c.servoing, c.flight.decision_dt)
+    return {"task": c.task, "success": bool(out["success"]), "target_losses": out["target_losses"],
+            "final_target_distance": out["final_distance"], "perturbed_steps": int(ro.perturbed)}
+
+
 def servo_outcome(views: list[dict], distance: list[float], cfg: ServoingConfig, dt: float) -> dict:
     """Ground-truth outcome of a servoing episode from the tag's view after each step (index 0: the
     start) and the cumulative distance flown: ``success`` (close view reached), ``success_step``,

@@ -38,16 +38,32 @@ def draw_scene(ax, scene, band: tuple[float, float] | None = None) -> None:
             x, y = cyl.center[:2]
             ax.add_patch(Polygon([[x - hx, y - hy], [x + hx, y - hy], [x + hx, y + hy], [x - hx, y + hy]],
                                  color=color, lw=0, alpha=0.8, zorder=3))
-    for m in scene.meshes:
-        tris = m.triangles
-        if band is not None:
-            zs = tris[:, :, 2]
-            tris = tris[(zs.max(axis=1) > band[0]) & (zs.min(axis=1) < band[1])]
-        # vertical faces project to lines: draw triangle edges thinly
-        from matplotlib.collections import PolyCollection
+    if scene.meshes:
+        lo_z = band[0] if band is not None else scene.floor_z + 0.5
+        hi_z = band[1] if band is not None else scene.floor_z + 2.0
+        draw_sections(ax, scene, np.linspace(lo_z, hi_z, 3))
 
-        ax.add_collection(PolyCollection(tris[:, :, :2], facecolors="none", edgecolors=KIND_COLORS["mesh"],
-                                         linewidths=1.2, zorder=3))
+
+def mesh_sections(scene, heights) -> np.ndarray:
+    """Segments (K, 2, 2) of the scene's meshes cut by horizontal planes at ``heights`` (absolute z):
+    the walls as a floor plan shows them, not every triangle's edge."""
+    import trimesh
+    from trimesh.intersections import mesh_multiplane
+
+    out = []
+    for m in scene.meshes:
+        mesh = trimesh.Trimesh(np.asarray(m.vertices, float), np.asarray(m.faces), process=False)
+        z0 = float(np.min(heights))
+        lines, _, _ = mesh_multiplane(mesh, [0.0, 0.0, z0], [0.0, 0.0, 1.0], np.asarray(heights, float) - z0)
+        out += [seg[:, :, :2] for seg in lines if len(seg)]
+    return np.concatenate(out) if out else np.zeros((0, 2, 2))
+
+
+def draw_sections(ax, scene, heights) -> None:
+    from matplotlib.collections import LineCollection
+
+    segs = mesh_sections(scene, heights)
+    ax.add_collection(LineCollection(segs, colors=KIND_COLORS["mesh"], linewidths=1.6, zorder=3))
 
 
 def draw_pose(ax, x: float, y: float, yaw: float, color: str = "#d62728", label: str | None = None,

@@ -44,12 +44,25 @@ def resolve(path: str | Path) -> Path:
         p = p / (p / "latest").read_text().strip()
     if p.is_dir():
         d = p if (p / "last").exists() else checkpoint_dir(p)
-        if not (d / "last").exists():
+        steps = sorted(d.glob("step_*.pt"))
+        if not (d / "last").exists() and not steps:
             raise CheckpointError(f"no checkpoint in {p} (no 'last' pointer)")
-        p = d / (d / "last").read_text().strip()
+        name = (d / "last").read_text().strip() if (d / "last").exists() else ""
+        if not name or not (d / name).is_file():  # a torn or stale pointer: the newest checkpoint file
+            if not steps:
+                raise CheckpointError(f"no checkpoint in {p} ('last' names {name!r}, which does not exist)")
+            print(f"warning: {d / 'last'} names {name!r}, which does not exist; using {steps[-1].name}",
+                  file=sys.stderr)
+            name = steps[-1].name
+        p = d / name
     if not p.is_file():
         raise CheckpointError(f"no checkpoint at {p}")
     return p
+
+
+def usable(path: str | Path) -> str:
+    """The checkpoint file :func:`load_checkpoint` would use for ``path`` (a run: its newest intact one)."""
+    return load_checkpoint(path)["path"]
 
 
 def _read(p: Path, map_location) -> dict[str, Any]:

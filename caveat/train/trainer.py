@@ -37,9 +37,16 @@ from caveat.data.dataset import (
     split_episodes,
 )
 from caveat.data.format import DemoFormatError
-from caveat.errors import TrainingDivergedError
+from caveat.errors import CaveatError, ConfigError, TrainingDivergedError
 from caveat.models.policy import DiffusionPolicy, parameter_counts
-from caveat.train.checkpoint import CheckpointError, check_shapes, load_checkpoint, save_checkpoint, state_shapes
+from caveat.train.checkpoint import (
+    CheckpointError,
+    check_shapes,
+    checkpoint_dir,
+    load_checkpoint,
+    save_checkpoint,
+    state_shapes,
+)
 from caveat.utils import progress, resolve_device, step_seed
 
 # config keys that may change between a run and its resumption
@@ -160,6 +167,19 @@ def _check_resume(c: TrainRunConfig, saved: dict, files: list[str], saved_files:
         raise CheckpointError("cannot resume: the configuration differs from the run's: " + "; ".join(diffs))
 
 
+def _unwrapped(loader):
+    """The loader's batches; a project error raised in a data-loading worker (a damaged demo file) is
+    re-raised with its own message, not torch's wrapper around the worker's traceback."""
+    try:
+        yield from loader
+    except CaveatError as e:
+        text = str(e)
+        if "Original Traceback" not in text:
+            raise
+        last = [line for line in text.strip().splitlines() if line.strip()][-1]
+        raise type(e)(last.split(": ", 1)[1] if last.startswith(type(e).__name__) else last) from None
+
+
 def _truncate_metrics(path: Path, step: int) -> None:
     """Drop the rows logged after ``step`` (the resumed checkpoint): they are logged again, and a row
     per step must stay unique. A torn last line (killed mid-write) is dropped too."""
@@ -221,6 +241,9 @@ class Trainer:
             if run is None:
                 raise CheckpointError(f"resume=true but no run to resume in {c.runs_dir} (and no run_dir)")
             ckpt = load_checkpoint(run, map_location=self.device)
+            missing = sorted({"model", "optimizer", "scheduler", "config", "data", "rng", "step"} - set(ckpt))
+            if missing or "files" not in ckpt.get("data", {}):
+                raise CheckpointError(f"{ckpt['path']} cannot resume a run: it lacks {missing or ['data.files']}")
             _check_resume(c, ckpt["config"], self.files, ckpt["data"]["files"], self.fingerprint,
                           ckpt["data"].get("fingerprint"))
             check_shapes(state_shapes(self.policy.state_dict()), ckpt["model"], ckpt["path"])
@@ -239,8 +262,13 @@ class Trainer:
         if self.ema is not None:
             self.ema = make_ema(self.policy, c.train)
         run = Path(c.run_dir) if c.run_dir else _new_run_dir(c)
+        held = sorted(checkpoint_dir(run).glob("step_*.pt"))
+        if held:
+            raise ConfigError(f"run_dir {run} already holds checkpoints (up to {held[-1].name}): resume=true "
+                              "continues that run; choose another run_dir for a new one")
         if self.rank == 0:
             run.mkdir(parents=True, exist_ok=True)
+            (run / "metrics.jsonl").unlink(missing_ok=True)  # a run killed before its first checkpoint
             (run / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(c)))
             Path(c.runs_dir).mkdir(parents=True, exist_ok=True)
             try:
@@ -362,7 +390,7 @@ class Trainer:
         metrics = self.run_dir / "metrics.jsonl"
         bar = progress(total=self.total, initial=self.start, desc="train", unit="step", enabled=c.progress and main)
         step, t0, loss = self.start, time.perf_counter(), float("nan")
-        for step, batch in enumerate(loader, start=self.start):
+        for step, batch in enumerate(_unwrapped(loader), start=self.start):
             loss = self.train_step(batch, step)
             done = step + 1
             bar.update()

@@ -1,7 +1,5 @@
 # @package _global_
-# What task=exploration selects for python -m caveat.eval: the paper evaluates fixed test environments
-# (A_test here) from random starts.
+# What task=exploration selects for python -m caveat.eval: the unseen test family A_test, flown on
+# layouts x starts trials (protocol v2, docs/evaluation.md).
 defaults:
   - /env: complex_topology_test
-env:
-  scene_seed: 0

@@ -5,6 +5,9 @@
 # python -m caveat.train task=servoing run_dir=runs/servoing/augmented train.augment.enabled=true
 defaults:
   - /env: servoing_test
+layout_seeds: trial  # every trial draws its own layout, tag placement and start from its seed
+stall_steps: 30  # servoing stalls when the UAV moved less than stall_move m over stall_steps steps
+stall_move: 1.0
 checkpoints:
   plain: runs/servoing/plain
   augmented: runs/servoing/augmented

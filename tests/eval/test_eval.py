@@ -32,18 +32,31 @@ def test_coverage_on_a_distance_grid_auc_and_thresholds():
     assert math.isinf(distance_to(d, c, 99.0))
 
 
-def test_summary_statistics_per_variant():
-    trials = [{"index": i, "seed": i, "scene_seed": 0, "start": [0, 0, 1, 0], "distance": [0.0, 2.0, 4.0],
-               "coverage": [0.0, cov, cov], "collisions": 0, "fallbacks": i, "steps": 2, "reason": "step_cap",
-               "plan_ms_mean": 1.0, "plan_ms_median": 1.0}
-              for i, cov in enumerate([60.0, 90.0])]
+def synthetic_trial(i, cov, layout=0, steps=2):
+    return {"index": i, "seed": i, "layout": layout, "start_index": i, "scene_seed": layout, "start": [0, 0, 1, 0],
+            "distance": [0.0, 2.0, 4.0], "coverage": [0.0, cov, cov], "collisions": 0, "fallbacks": i,
+            "steps": steps, "reason": "step_cap", "plan_ms_mean": 1.0, "plan_ms_median": 1.0}
+
+
+def test_summary_statistics_per_variant_use_sample_std_and_count_unreached_trials():
+    trials = [synthetic_trial(i, cov, layout=i % 2) for i, cov in enumerate([60.0, 90.0, 85.0])]
     s = report.summarize({"a": trials}, max_distance=4.0, grid_step=1.0, cap=4.0)["variants"]["a"]
-    np.testing.assert_allclose(s["coverage_mean"], [0, 0, 75, 75, 75])  # coverage reached by each distance
-    np.testing.assert_allclose(s["coverage_std"], [0, 0, 15, 15, 15])
-    assert s["final_coverage"] == pytest.approx(75.0) and s["final_coverage_std"] == pytest.approx(15.0)
-    assert s["fallbacks"] == 1 and s["distance_grid"] == [0, 1, 2, 3, 4]
-    assert s["reached_80"] == 1 and s["distance_to_80"] == pytest.approx(2.0) and s["distance_to_95"] is None
-    assert s["auc"] == pytest.approx(np.mean([np.trapezoid([0, 0, c, c, c]) / 4 for c in (60, 90)]))
+    np.testing.assert_allclose(s["coverage_mean"], [0, 0, 235 / 3, 235 / 3, 235 / 3])  # reached by each distance
+    np.testing.assert_allclose(s["coverage_std"][2], np.std([60, 90, 85], ddof=1))  # ddof 1 everywhere
+    assert s["final_coverage_std"] == pytest.approx(np.std([60, 90, 85], ddof=1))
+    assert s["auc_std"] == pytest.approx(np.std(s["auc_per_trial"], ddof=1))
+    half = 4.302653 * np.std([60, 90, 85], ddof=1) / np.sqrt(3)  # t(0.975, 2) * s / sqrt(n)
+    assert s["coverage_ci95"][2] == pytest.approx(half, rel=1e-5)
+    assert s["fallbacks"] == 3 and s["distance_grid"] == [0, 1, 2, 3, 4]
+    # d80: 2 of 3 trials reach it (not an average over those two); the mean curve (78.3 %) never does
+    assert s["reached_80"] == 2 and s["reached_80_fraction"] == pytest.approx(2 / 3)
+    assert s["mean_curve_distance_to_80"] is None and s["median_trial_distance_to_80"] == pytest.approx(2.0)
+    assert report.curve_distance_to(np.asarray(s["coverage_mean"]), np.arange(5.0), 70.0) == 2.0
+    assert s["median_trial_distance_to_90"] is None  # only one of three trials got there
+    assert s["auc"] == pytest.approx(np.mean([np.trapezoid([0, 0, c, c, c]) / 4 for c in (60, 90, 85)]))
+    assert s["per_layout"]["0"] == {"trials": 2, "auc": pytest.approx(np.mean(s["auc_per_trial"][::2])),
+                                    "final_coverage": pytest.approx(72.5)}
+    assert "| 0 (2 starts) |" in report.markdown({"auc_cap_m": 4.0, "variants": {"a": s}}, "t")
 
 
 def test_ablation_variants_override_the_base_config():
@@ -58,8 +71,8 @@ def test_ablation_variants_override_the_base_config():
 
 def test_expert_planner_in_eval_reproduces_collection_on_the_same_seed():
     ep = regenerate(config(CollectConfig, seed=3), 1)
-    trial = run_trial(config(EvalConfig, planner="expert", seed=3, max_steps=30, min_steps=1000,
-                             stall_steps=1000), 1)
+    trial = run_trial(config(EvalConfig, planner="expert", seed=3, max_steps=30, min_steps=1000, stall_steps=1000,
+                             stall_distance=1e6, layout_seeds="trial"), 1)  # the layout from the seed, as collected
     assert trial["seed"] == ep.attrs["episode_seed"] and trial["scene_seed"] == ep.attrs["scene_seed"]
     n = min(len(ep.coverage), trial["steps"])
     assert n >= 20
@@ -114,18 +127,90 @@ def test_ray_runner_gives_the_local_runners_trials(tmp_path):
     assert [t["coverage"] for t in runs["local"]] == [t["coverage"] for t in runs["ray"]]
 
 
-def test_comparisons_report_the_auc_gap_in_standard_deviations():
-    def trial(i, cov):
-        return {"index": i, "seed": i, "scene_seed": 0, "start": [0, 0, 1, 0], "distance": [0.0, 2.0, 4.0],
-                "coverage": [0.0, cov, cov], "collisions": 0, "fallbacks": 0, "steps": 2, "reason": "step_cap",
-                "plan_ms_median": 1.0}
+def test_paired_comparison_equals_scipy_and_a_known_answer():
+    from scipy import stats
 
-    s = report.summarize({"a": [trial(0, 80.0), trial(1, 90.0)], "b": [trial(0, 40.0), trial(1, 60.0)]}, 4.0, 1.0,
-                         4.0)
+    rng = np.random.default_rng(1)
+    b = rng.uniform(30, 70, 20)
+    diff = np.r_[np.full(10, 1.5), np.full(10, 0.5)]  # mean difference exactly 1.0
+    a = b + diff
+    c = report.paired(a, b)
+    assert c["mean_diff"] == pytest.approx(1.0) and (c["won"], c["lost"], c["tied"]) == (20, 0, 0)
+    t_by_hand = 1.0 / (np.std(diff, ddof=1) / np.sqrt(20))
+    assert c["t"] == pytest.approx(t_by_hand) and c["t_p"] == pytest.approx(stats.ttest_rel(a, b).pvalue)
+    assert c["wilcoxon_p"] == pytest.approx(stats.wilcoxon(a, b).pvalue)
+    ref = stats.bootstrap((a, b), lambda x, y, axis=-1: np.mean(x - y, axis=axis), paired=True, vectorized=True,
+                          n_resamples=9999, method="BCa", random_state=np.random.default_rng(0)).confidence_interval
+    assert c["ci95"] == pytest.approx([ref.low, ref.high]) and 0.5 <= c["ci95"][0] < 1.0 < c["ci95"][1] <= 1.5
+    same = report.paired(b, b)
+    assert same["wilcoxon_p"] == 1.0 and same["tied"] == 20 and same["ci95"] == [0.0, 0.0]
+
+
+def test_comparisons_pair_the_trials_by_index():
+    a = [synthetic_trial(i, cov) for i, cov in enumerate([80.0, 90.0, 70.0])]
+    b = [synthetic_trial(i, cov) for i, cov in enumerate([40.0, 95.0, 60.0])]
+    s = report.summarize({"a": a, "b": b[::-1]}, 4.0, 1.0, 4.0)  # order of the trials must not matter
     (c,) = s["comparisons"]
-    a, b = s["variants"]["a"], s["variants"]["b"]
-    assert c["against"] == "b" and c["auc_gap"] == pytest.approx(a["auc"] - b["auc"])
-    assert c["gap_in_std"] == pytest.approx(c["auc_gap"] / b["auc_std"])
-    assert c["gap_in_pooled_std"] == pytest.approx(c["auc_gap"] / np.sqrt((a["auc_std"] ** 2 + b["auc_std"] ** 2) / 2))
-    assert c["welch_t"] == pytest.approx(c["auc_gap"] / np.sqrt(a["auc_std"] ** 2 + b["auc_std"] ** 2))  # n - 1 = 1
-    assert "| a - b |" in report.markdown(s, "t")
+    assert c["against"] == "b" and (c["won"], c["lost"]) == (2, 1)
+    assert c["mean_diff"] == pytest.approx(s["variants"]["a"]["auc"] - s["variants"]["b"]["auc"])
+    md = report.markdown(s, "t")
+    assert "| a - b |" in md and "won / lost / tied" in md and "Welch" not in md
+
+
+def test_the_stall_rule_never_fires_while_coverage_grows_within_its_window():
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from caveat.eval.exploration import stalled
+
+    c = config(EvalConfig)
+
+    @settings(max_examples=300, derandomize=True, deadline=None, database=None)
+    @given(st.lists(st.tuples(st.floats(0, 0.6), st.floats(0, 1.0), st.floats(-0.5, 0.5)), min_size=1, max_size=250))
+    def check(steps):
+        dist, cov, pos = [0.0], [0.0], [[0.0, 0.0, 1.2]]
+        for k, (dd, dc, dx) in enumerate(steps):
+            dist.append(dist[-1] + dd)
+            cov.append(cov[-1] + (c.stall_gain if k % 20 == 0 else dc * 0.01))  # a gain every 20 steps
+            pos.append([pos[-1][0] + dx, 0.0, 1.2])  # wandering back and forth
+            assert not stalled(dist, cov, pos, c)  # every window of >= 20 steps grew by >= stall_gain
+
+    check()
+    # a hovering UAV with no gain stops after stall_steps steps; one flying away is never stopped
+    n = c.stall_steps + 1
+    assert stalled([0.0] * n, [50.0] * n, [[0, 0, 1.2]] * n, c)
+    assert not stalled(list(np.arange(n) * 0.5), [50.0] * n, [[0.5 * k, 0, 1.2] for k in range(n)], c)
+    # back and forth over 30 m of flight without coverage: stalled by distance before stall_steps
+    m = 61
+    dist, pos = list(np.arange(m) * 0.5), [[(k % 2) * 0.5, 0, 1.2] for k in range(m)]
+    assert m <= c.stall_steps and stalled(dist, [50.0] * m, pos, c)
+
+
+def test_protocol_v2_layouts_and_starts_and_the_old_trials_key():
+    c = config(EvalConfig, layouts=3, starts=2)
+    assert c.n_trials == 6 and [c.layout_of(i) for i in range(6)] == [0, 0, 1, 1, 2, 2]
+    old = config(EvalConfig, trials=5)  # protocol v1: N starts on one layout
+    assert (old.layouts, old.starts, old.n_trials, old.layout_of(4)) == (1, 5, 5, 0)
+    with pytest.raises(ValueError, match="env.scene_seed=3 fixes one layout, but layouts=3"):
+        config(EvalConfig, layouts=3, env={"scene_seed": 3})
+    assert config(EvalConfig, layouts=1, env={"scene_seed": 3}).layout_of(0) == 3
+    assert config(EvalConfig, layout_seeds="trial").layout_of(3) is None
+    mesh = config(EvalConfig, env={"family": "mesh", "mesh": {"path": "m.obj"}})
+    assert mesh.layouts == 1 and mesh.layout_of(2) == 0
+
+
+def test_variants_fly_identical_scenes_and_starts(tmp_path):
+    from caveat.eval.run import evaluate
+
+    c = config(EvalConfig, layouts=2, starts=2, max_steps=3, trial_plots=0, progress=False, workers=1,
+               out_dir=str(tmp_path / "ev"), ablation={"name": "pair", "variants": {
+                   "walk": {"planner": "random_walk"}, "walk_again": {"planner": "random_walk", "seed": 0}}})
+    _, summary = evaluate(c)
+    a, b = (summary["variants"][k]["per_trial"] for k in ("walk", "walk_again"))
+    assert [(t["scene_seed"], t["start"]) for t in a] == [(t["scene_seed"], t["start"]) for t in b]
+    assert [t["scene_seed"] for t in a] == [0, 0, 1, 1] and a[0]["start"] != a[1]["start"]
+    from caveat.sim.registry import load_scene
+
+    fingerprint = {t["scene_seed"]: load_scene(c, t["scene_seed"]).summary() for t in a}
+    assert fingerprint[0] != fingerprint[1]  # two layouts, not one
+    assert summary["protocol"]["layouts"] == 2 and "| 0 (2 starts) |" in (tmp_path / "ev" / "summary.md").read_text()

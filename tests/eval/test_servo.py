@@ -32,7 +32,8 @@ def test_task_servoing_selects_scenes_expert_and_folders_in_every_entry_point():
     t = _compose("train", ["task=servoing"])
     assert t.data == ["data/servoing"] and t.runs_dir == "runs/servoing"
     # exploration is unchanged, and an explicit env wins over the task's
-    assert _compose("eval", []).env.family == "complex_topology_test" and _compose("eval", []).env.scene_seed == 0
+    ev = _compose("eval", [])  # protocol v2: layouts x starts of A_test
+    assert ev.env.family == "complex_topology_test" and ev.env.scene_seed is None and ev.n_trials == 20
     assert _compose("collect", []).env.family == "four_rooms" and _compose("train", []).data == ["data/demos"]
     assert _compose("eval", ["task=servoing", "env=servoing"]).env.family == "servoing"
 

@@ -174,7 +174,7 @@ def test_damaged_checkpoints_load_or_are_refused(checkpoint, tmp_path_factory, h
         policy = load_policy(path)
     except CheckpointError as e:
         event(f"{how}: refused")
-        assert str(path) in str(e) or "checkpoint" in str(e)
+        assert str(path) in str(e), str(e)  # the message names the file
         return
     event(f"{how}: accepted")
     h = torch.zeros(1, policy.cfg.h_dim)
@@ -207,11 +207,11 @@ OBS_FAULTS = {
     "image RGB": lambda o, v: _set(o, "image", np.repeat(o["image"][..., None], 3, -1)),
     "image 1-D": lambda o, v: _set(o, "image", o["image"].reshape(-1)),
     "image bool": lambda o, v: _set(o, "image", o["image"] > 127),
-    "image other size": lambda o, v: _set(o, "image", o["image"][: 1 + int(v * 23)]),
+    "image other size": lambda o, v: _set(o, "image", o["image"][: 1 + int(v * 22)]),  # 1..23 rows of 24
     "pose short": lambda o, v: _set(o, "pose", o["pose"][: int(v * 6)]),
     "pose zero quaternion": lambda o, v: _set(o, "pose", np.r_[o["pose"][:3], 0, 0, 0, 0]),
     "pose scaled quaternion": lambda o, v: _set(o, "pose", np.r_[o["pose"][:3], o["pose"][3:] * (1.01 + 5 * v)]),
-    "pose beyond the world": lambda o, v: _set(o, "pose", np.r_[1e9 * (v - 0.5), o["pose"][1:]]),
+    "pose beyond the world": lambda o, v: _set(o, "pose", np.r_[1e9 * (1 + v), o["pose"][1:]]),
     "pose NaN": lambda o, v: _set(o, "pose", _poke(o["pose"], np.nan, v)),
     "missing points": lambda o, v: {k: x for k, x in o.items() if k != "points"},
     "missing pose": lambda o, v: {k: x for k, x in o.items() if k != "pose"},
@@ -253,7 +253,7 @@ def test_planner_observations_give_a_finite_plan_or_a_named_error(planner, case)
     except ObservationError as e:
         event("refused" if faults else "refused a valid observation")
         named = [k for k in ("points", "image", "pose") if f"'{k}'" in str(e)]
-        assert named or "observation" in str(e), str(e)
+        assert named or "not a dict" in faults, (faults, str(e))  # the message names the field
         assert not faults or any(f.split()[-1] in ("dict",) or f.split()[0] in named or f.startswith("missing")
                                  for f in faults), (faults, str(e))
         return
@@ -276,7 +276,7 @@ def env():
 ACTION_FAULTS = {
     "NaN": lambda a, v: _poke(a, np.nan, v),
     "inf": lambda a, v: _poke(a, np.inf, v),
-    "far away (1e12 m)": lambda a, v: a * 0 + 1e12 * (v - 0.5),
+    "far away (1e12 m)": lambda a, v: a * 0 + 1e12 * (1 + v),
     "too short": lambda a, v: a[: int(v * 3)],
     "too long": lambda a, v: np.r_[a, a],
     "2-D": lambda a, v: a[None],

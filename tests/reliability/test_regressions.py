@@ -377,3 +377,49 @@ def test_training_killed_with_sigkill_resumes_to_the_uninterrupted_weights(demo,
     steps = [json.loads(line)["step"] for line in (tmp_path / "b" / "metrics.jsonl").read_text().splitlines()
              if "train/loss" in line]
     assert steps == list(range(1, 31))
+
+
+# -- found in review --------------------------------------------------------------------------------
+def test_a_damaged_file_read_in_a_loader_worker_is_one_line(tmp_path):
+    """The default train.workers=2 reads demo files in worker processes: the user still gets one line."""
+    from tests.train.fixtures import TINY_MODEL
+
+    data = write_synthetic(tmp_path / "demo.h5", lengths=(20, 14, 11))
+    with h5py.File(data, "a") as f:  # finite at listing, NaN where a segment reads it
+        pose = f["data/demo_0/obs/pose"]
+        bad = pose[()]
+        bad[5, 0] = np.nan
+        pose[...] = bad
+    model = [f"model.{k}={v}".replace(" ", "") for k, v in TINY_MODEL.items()]
+    out = cli("-m", "caveat.train", "train=quick", "train.workers=1", f"data=[{data}]", "progress=false", *model,
+              cwd=tmp_path)
+    assert_user_error(out, "demo_0", "NaN")
+
+
+def test_a_new_run_into_a_run_dir_with_checkpoints_is_refused(demo, tmp_path):
+    c = tiny_run([str(demo)], str(tmp_path / "runs"))
+    c.run_dir = str(tmp_path / "run")
+    train(c)
+    with pytest.raises(ConfigError, match="already holds checkpoints .* resume=true continues"):
+        train(c)
+    (tmp_path / "fresh").mkdir()
+    (tmp_path / "fresh" / "metrics.jsonl").write_text('{"step": 99, "train/loss": 1.0}\n')  # killed before a save
+    c.run_dir = str(tmp_path / "fresh")
+    train(c)
+    steps = [json.loads(line)["step"] for line in (tmp_path / "fresh" / "metrics.jsonl").read_text().splitlines()]
+    assert 99 not in steps and max(steps) == 6
+
+
+def test_a_user_error_in_a_collection_worker_is_not_retried(tmp_path):
+    c = tiny(episodes=2, out=str(tmp_path / "m.h5"))
+    c.env.family, c.env.mesh.path, c.env.scene_seed = "mesh", str(tmp_path / "missing.obj"), 0
+    with pytest.raises(DataNotFoundError, match="mesh file not found"):
+        C.collect(c)
+    assert not (tmp_path / "m.h5.parts").exists()
+
+
+def test_a_torn_last_pointer_falls_back_to_the_newest_checkpoint(demo, tmp_path, capsys):
+    run = train(tiny_run([str(demo)], str(tmp_path / "runs")))
+    (run / "checkpoints" / "last").write_text("")
+    assert load_checkpoint(run)["step"] == 6
+    assert "using step_00000006.pt" in capsys.readouterr().err

@@ -54,18 +54,14 @@ def test_odometry_frame_and_action_semantics(fast_cfg):
     env.close()
 
 
-def test_truncation_and_collision_termination(fast_cfg):
+def test_truncation_after_max_steps(fast_cfg):
+    """Truncation on its own (collision termination: tests/reliability/test_regressions.py)."""
     cfg = sim_config(sensors={"os2": {"columns": 512}}, env={"max_steps": 3, "terminate_on_collision": True})
     env = CaveatEnv(cfg)
-    env.reset(seed=5)
-    ends = []
-    for _ in range(3):  # fly far along x: either a wall stops (terminated) or time runs out
-        _, _, term, trunc, info = env.step(np.array([30.0, 0.0, 1.2, 0.0]))
-        ends.append((term, trunc, info["collision"]))
-        if term or trunc:
-            break
-    term, trunc, col = ends[-1]
-    assert (term and col) or (trunc and len(ends) == 3)
+    obs, _ = env.reset(seed=5)
+    hover = np.r_[obs["pose"][:3], 0.0]  # stay where it started: no collision
+    ends = [env.step(hover)[2:4] for _ in range(3)]
+    assert ends == [(False, False), (False, False), (False, True)]
     env.close()
 
 

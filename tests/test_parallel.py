@@ -1,0 +1,36 @@
+"""The one runner (caveat/parallel.py) that collection, evaluation and the quality run share."""
+
+import pytest
+
+from caveat.errors import ConfigError
+from caveat.parallel import Failure, JobError, Runner, run_all
+
+
+def square(x: int) -> int:
+    if x == 3:
+        raise ZeroDivisionError("three")
+    if x == 4:
+        raise ConfigError("x=4 is not allowed")
+    return x * x
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_results_come_back_in_job_order_and_failures_name_their_job(workers):
+    assert run_all(square, [(i,) for i in (5, 0, 2, 1)], workers=workers, show=False) == [25, 0, 4, 1]
+    with pytest.raises(JobError, match=r"jobs x=3 failed: ZeroDivisionError: three") as err:
+        run_all(square, [(1,), (3,)], workers=workers, show=False, label=lambda j: f"x={j[0]}")
+    assert "Traceback" in str(err.value)  # the worker's own traceback travels with it
+    with pytest.raises(ConfigError, match="x=4 is not allowed"):  # a user error stays a user error
+        run_all(square, [(4,)], workers=workers, show=False)
+
+
+def test_a_failed_job_is_returned_not_raised_by_the_runner():
+    with Runner("local", 2) as r:
+        handles = [r.submit(square, 3), r.submit(square, 6)]
+        done = []
+        while len(done) < 2:
+            done += [h for h in r.wait([h for h in handles if h not in done])]
+        out = [r.result(h) for h in handles]
+    assert isinstance(out[0], Failure) and "ZeroDivisionError" in out[0].error and out[1] == 36
+    with pytest.raises(ConfigError, match="runner must be one of"):
+        Runner("threads", 2)
