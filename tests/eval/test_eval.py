@@ -214,3 +214,25 @@ def test_variants_fly_identical_scenes_and_starts(tmp_path):
     fingerprint = {t["scene_seed"]: load_scene(c, t["scene_seed"]).summary() for t in a}
     assert fingerprint[0] != fingerprint[1]  # two layouts, not one
     assert summary["protocol"]["layouts"] == 2 and "| 0 (2 starts) |" in (tmp_path / "ev" / "summary.md").read_text()
+
+
+def test_every_planner_flies_a_mesh_with_the_same_outputs(tmp_path):
+    from caveat.eval.run import evaluate
+    from caveat.train.trainer import train
+    from tests.train.fixtures import tiny_run, write_synthetic
+
+    demo = write_synthetic(tmp_path / "demo.h5")  # 64 points, 24 x 32 images
+    run = train(tiny_run([str(demo)], str(tmp_path / "runs")))
+    planners = ("caveat", "expert", "nearest_frontier", "random_walk")
+    c = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(EvalConfig), {
+        "env": {"family": "mesh", "mesh": {"path": "assets/meshes/office.obj"}},
+        "sensors": {"os2": {"columns": 256, "num_points": 64}, "camera": {"width": 32, "height": 24}},
+        "starts": 2, "max_steps": 4, "trial_plots": 1, "progress": False, "workers": 1, "checkpoint": str(run),
+        "out_dir": str(tmp_path / "ev"),
+        "ablation": {"name": "all", "variants": {p: {"planner": p} for p in planners}}}))
+    _, summary = evaluate(c)
+    assert c.layouts == 1 and list(summary["variants"]) == list(planners)
+    for name, v in summary["variants"].items():
+        assert v["trials"] == 2 and v["collisions"] == 0 and 550 < v["reference_m3"] < 700, name
+        assert [t["start"] for t in v["per_trial"]] == [t["start"] for t in summary["variants"]["caveat"]["per_trial"]]
+    assert len(summary["comparisons"]) == 3 and len(list((tmp_path / "ev" / "trajectories").glob("*.png"))) == 4

@@ -77,3 +77,42 @@ def test_clear_errors_for_bad_meshes(tmp_path):
         load_mesh_scene(MeshEnvConfig(path=ASSET, up_axis="y", start=[0.05, 3.0, 1.2, 0.0]))
     with pytest.raises(ValueError, match="up_axis"):
         MeshEnvConfig(path=ASSET, up_axis="q")
+
+
+def test_the_automatic_start_is_never_in_a_sealed_closet():
+    """office.obj has a sealed 1.4 m x 1.4 m closet at x in [20, 21.4], y in [0, 1.4]; with the default
+    (the largest free component) no seed starts there, and the coverage reference is the whole floor."""
+    from caveat.config import sim_config
+    from caveat.sim.env import CaveatEnv
+
+    def in_closet(p):
+        return 20.0 < p[0] < 21.4 and 0.0 < p[1] < 1.4
+
+    closet_cells = 0
+    for seed in range(4):
+        scene = load_mesh_scene(MeshEnvConfig(path="assets/meshes/office.obj"), seed=seed)
+        assert not in_closet(scene.start)
+        anywhere = load_mesh_scene(MeshEnvConfig(path="assets/meshes/office.obj", start_in_largest=False), seed=seed)
+        closet_cells += in_closet(anywhere.start)
+    env = CaveatEnv(sim_config(env={"family": "mesh", "mesh": {"path": "assets/meshes/office.obj"}},
+                               sensors={"os2": {"columns": 256}, "camera": {"enabled": False}}))
+    env.reset(seed=0)
+    ref = env.coverage.reference
+    volume = ref.count * ref.grid.voxel ** 3
+    assert 550 < volume < 700  # 30 m x 14 m x 1.5 m band, less walls' margins and the closet
+    env.close()
+
+
+def test_top_down_pictures_draw_mesh_cross_sections_not_triangle_edges():
+    from matplotlib.collections import LineCollection, PolyCollection
+
+    from caveat.sim.topdown import mesh_sections, scene_figure
+
+    scene = load_mesh_scene(MeshEnvConfig(path="assets/meshes/office.obj"), seed=0)
+    segs = mesh_sections(scene, [scene.floor_z + 1.0])
+    assert segs.shape[1:] == (2, 2) and len(segs) > 20
+    total = np.linalg.norm(segs[:, 1] - segs[:, 0], axis=1).sum()
+    assert 150 < total < 260  # the walls' length in plan (outer 88 m, corridor and office walls, closet)
+    fig = scene_figure(scene)
+    kinds = [type(c) for c in fig.axes[0].collections]
+    assert LineCollection in kinds and PolyCollection not in kinds
