@@ -239,7 +239,8 @@ def observations(draw):
            "image": draw(hnp.arrays(np.uint8, (24, 32))),
            "pose": np.r_[draw(hnp.arrays(np.float64, 3, elements=st.floats(-1e4, 1e4))), draw(UNIT_QUATERNIONS)]}
     faults = draw(st.lists(st.sampled_from(sorted(OBS_FAULTS)), max_size=2, unique=True))
-    for f in sorted(faults, key=lambda f: (f == "not a dict", f.startswith("missing"))):  # edits, drops, then list
+    # a cast first (casting after a NaN would erase it), then edits, dropped keys, and the list last
+    for f in sorted(faults, key=lambda f: (f == "not a dict", f.startswith("missing"), f != "points int16")):
         obs = OBS_FAULTS[f](obs, draw(st.floats(0, 1)))
     return faults, obs
 
