@@ -28,11 +28,11 @@ from caveat.inference.sdf import blocked_segments, guide, local_sdf
 from caveat.models.policy import DiffusionPolicy
 from caveat.sim.env import CaveatEnv
 from caveat.train.checkpoint import load_checkpoint, load_policy
-from caveat.train.trainer import Trainer, latest_run, train
+from caveat.train.trainer import latest_run, train
 from caveat.utils import exclusive_lock
 from tests.conftest import ROOT
 from tests.expert.test_collect import TINY, tiny
-from tests.train.fixtures import tiny_model, tiny_run, write_synthetic
+from tests.train.fixtures import tiny_model, tiny_run, train_until_crash, write_synthetic
 
 
 def cli(*args: str, cwd, env: dict | None = None) -> subprocess.CompletedProcess:
@@ -87,17 +87,7 @@ def test_training_beside_an_interrupted_collection(tmp_path, demo):
 def test_resume_refuses_changed_demo_contents(tmp_path, monkeypatch):
     data = write_synthetic(tmp_path / "demo.h5", lengths=(20, 14, 11))
     c = tiny_run([str(data)], str(tmp_path / "runs"))
-    real = Trainer.train_step
-
-    def crash(self, batch, step):
-        if step == 4:
-            raise KeyboardInterrupt("killed")
-        return real(self, batch, step)
-
-    monkeypatch.setattr(Trainer, "train_step", crash)
-    with pytest.raises(KeyboardInterrupt):
-        train(c)
-    monkeypatch.setattr(Trainer, "train_step", real)
+    train_until_crash(c, 4, monkeypatch)
     c.resume = True
     write_synthetic(data, lengths=(20, 14, 11, 16, 12, 13))  # same path, 3 -> 6 episodes
     with pytest.raises(CheckpointError, match="3 episodes / 45 steps when the run started, now 6 / 86"):
@@ -257,21 +247,11 @@ def test_a_truncated_last_checkpoint_falls_back_and_metrics_stay_unique(demo, tm
 
 def test_resume_after_a_crash_logs_each_step_once(demo, tmp_path, monkeypatch):
     c = tiny_run([str(demo)], str(tmp_path / "r"), log_every=1)
-    real = Trainer.train_step
-
-    def crash(self, batch, step):
-        if step == 5:
-            raise KeyboardInterrupt("killed")
-        return real(self, batch, step)
-
-    monkeypatch.setattr(Trainer, "train_step", crash)
-    with pytest.raises(KeyboardInterrupt):
-        train(c)
+    train_until_crash(c, 5, monkeypatch)
     run = latest_run(tmp_path / "r")
     logged = [json.loads(line)["step"] for line in (run / "metrics.jsonl").read_text().splitlines()
               if "train/loss" in line]
     assert logged == [1, 2, 3, 4, 5]  # steps 4 and 5 were logged after the step-3 checkpoint
-    monkeypatch.setattr(Trainer, "train_step", real)
     c.resume = True
     train(c)
     logged = [json.loads(line)["step"] for line in (run / "metrics.jsonl").read_text().splitlines()

@@ -48,3 +48,22 @@ def tiny_run(data: list[str], runs_dir: str, **train) -> TrainRunConfig:
 
 def tiny_model() -> ModelConfig:
     return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(ModelConfig), TINY_MODEL))
+
+
+def train_until_crash(c: TrainRunConfig, step: int, monkeypatch) -> None:
+    """Run ``c`` and let it crash (KeyboardInterrupt) when it reaches ``step``, as a killed run would."""
+    import pytest
+
+    from caveat.train.trainer import Trainer, train
+
+    real = Trainer.train_step
+
+    def crash(self, batch, s):
+        if s == step:
+            raise KeyboardInterrupt("killed")
+        return real(self, batch, s)
+
+    monkeypatch.setattr(Trainer, "train_step", crash)
+    with pytest.raises(KeyboardInterrupt):
+        train(c)
+    monkeypatch.setattr(Trainer, "train_step", real)

@@ -11,7 +11,7 @@ from caveat.data.dataset import SegmentDataset, collate, list_episodes
 from caveat.data.format import DemoFormatError
 from caveat.train.checkpoint import CheckpointError, load_checkpoint, load_policy
 from caveat.train.trainer import Trainer, ema_decay, latest_run, train
-from tests.train.fixtures import tiny_run, write_synthetic
+from tests.train.fixtures import tiny_run, train_until_crash, write_synthetic
 
 
 @pytest.fixture(scope="module")
@@ -73,17 +73,7 @@ def test_overfits_a_tiny_dataset(tmp_path):
 def test_resume_after_a_crash_ends_with_the_uninterrupted_weights(demo, tmp_path, monkeypatch):
     straight = train(tiny_run([str(demo)], str(tmp_path / "a")))
     c = tiny_run([str(demo)], str(tmp_path / "b"))
-    real = Trainer.train_step
-
-    def crash(self, batch, step):
-        if step == 4:
-            raise KeyboardInterrupt("killed")
-        return real(self, batch, step)
-
-    monkeypatch.setattr(Trainer, "train_step", crash)
-    with pytest.raises(KeyboardInterrupt):
-        train(c)
-    monkeypatch.setattr(Trainer, "train_step", real)
+    train_until_crash(c, 4, monkeypatch)
     assert load_checkpoint(latest_run(tmp_path / "b"))["step"] == 3
     c.resume = True
     resumed = train(c)
