@@ -257,6 +257,14 @@ class ExpertConfig:
     exact_tsp: int = 11  # solve open ATSPs with up to this many clusters exactly (Held-Karp)
     tsp_time_limit: float = 2.0  # s, safety limit of OR-Tools' local descent beyond that (it stops earlier)
     max_steps: int = 400
+    # corrective demonstrations (DART-style noise injection, collection only, docs/policy.md): with
+    # probability demo_noise_p per step the UAV executes the expert's waypoint moved by N(0, demo_noise_pos) m
+    # in x and y and turned by N(0, demo_noise_yaw_deg), when the expert's own motion check passes it; the
+    # recorded label stays the expert's waypoint, so the demos show recoveries from the states the
+    # perturbations lead to (0: no noise, the plain behaviour-cloning data)
+    demo_noise_p: float = 0.0
+    demo_noise_pos: float = 0.35
+    demo_noise_yaw_deg: float = 15.0
 
     def __post_init__(self) -> None:
         _check(self.voxel > 0, f"expert.voxel must be positive, got {self.voxel}")
@@ -271,6 +279,9 @@ class ExpertConfig:
             _check(getattr(self, name) > 0, f"expert.{name} must be positive, got {getattr(self, name)}")
         _check(all(r > 0 for r in self.vp_radii), f"expert.vp_radii must be positive, got {self.vp_radii}")
         _check(1 <= self.exact_tsp <= 13, "expert.exact_tsp must be within 1..13 (Held-Karp is exponential)")
+        _check(0 <= self.demo_noise_p <= 1, f"expert.demo_noise_p must be in [0, 1], got {self.demo_noise_p}")
+        _check(self.demo_noise_pos >= 0 and self.demo_noise_yaw_deg >= 0,
+               "expert.demo_noise_pos and expert.demo_noise_yaw_deg must be >= 0")
 
 
 

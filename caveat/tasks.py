@@ -36,10 +36,12 @@ class Task:
     start: str | None = None  # start(cfg, scene, free, rng) -> (x, y, z, yaw); None: any free start
     max_steps: str | None = None  # dotted config key of the task's own episode cap (None: env.max_steps)
     outcome: str | None = None  # outcome(cfg, rollout) -> extra attributes of a collected episode
+    pretrained: str | None = None  # shipped policy (assets/policies/<name>) evaluated when no run exists
 
 
 TASKS: dict[str, Task] = {
-    "exploration": Task("exploration", "data/demos", "runs", "caveat.eval.exploration:EXPLORATION"),
+    "exploration": Task("exploration", "data/demos", "runs", "caveat.eval.exploration:EXPLORATION",
+                        pretrained="caveat-small"),
     "servoing": Task("servoing", "data/servoing", "runs/servoing", "caveat.eval.servo:SERVOING",
                      expert="servoing", planners=("caveat", "expert"), start="caveat.sim.servoing:servoing_start",
                      max_steps="servoing.max_steps", outcome="caveat.sim.servoing:episode_outcome"),

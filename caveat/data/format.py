@@ -8,9 +8,16 @@
 /data/demo_<i>/actions     (T, 4) float32                   expert command issued at each step
 /data/demo_<i>/coverage    (T,) float32                     % after each step (simulation-side)
 /data/demo_<i>/distance    (T,) float32                     m flown after each step
+/data/demo_<i>/executed    (T, 4) float32                   waypoint actually flown (differs from the
+                                                            label under noise injection or DAgger)
+/data/demo_<i>/source      (T,) uint8                       who flew step t: SOURCES[source[t]]
 /data/demo_<i>             attrs: num_samples, episode, episode_seed, scene_seed, start_pose,
                                   coverage, distance, collisions, expert, done
 ```
+
+``actions`` is always the label (the expert's command from the state actually reached); ``executed``
+and ``source`` say what was flown. Files written before they existed read as ``executed = actions``
+and ``source = 0`` (the expert, as labelled).
 
 Episode ``i`` always holds the episode of index ``i`` of the collection run (its seed derives
 from the run seed and ``i``), so files are comparable across runs. Writes are deterministic (no
@@ -34,6 +41,10 @@ from caveat.errors import DataNotFoundError, DemoFormatError
 FORMAT_VERSION = 1
 CREATED_BY = "caveat"
 OBS_KEYS = ("points", "image", "pose")
+# source[t]: who executed step t. expert: the expert's own command (executed == actions); perturbed: the
+# expert's command moved by noise injection (DART); policy: the learner's waypoint, labelled by the
+# expert (DAgger)
+SOURCES = ("expert", "perturbed", "policy")
 
 
 @dataclass
@@ -47,6 +58,14 @@ class Episode:
     coverage: np.ndarray  # (T,)
     distance: np.ndarray  # (T,)
     attrs: dict[str, Any]
+    executed: np.ndarray | None = None  # (T, 4), None: the labels were flown (executed = actions)
+    source: np.ndarray | None = None  # (T,) uint8 index into SOURCES, None: all "expert"
+
+    def __post_init__(self) -> None:
+        if self.executed is None:
+            self.executed = np.asarray(self.actions, np.float32).copy()
+        if self.source is None:
+            self.source = np.zeros(len(self.actions), np.uint8)
 
     @property
     def num_samples(self) -> int:
@@ -61,13 +80,16 @@ class Episode:
             (self.pose.shape == (t, 7), "pose (T, 7)"),
             (self.actions.shape == (t, 4), "actions (T, 4)"),
             (self.coverage.shape == (t,) and self.distance.shape == (t,), "coverage/distance (T,)"),
+            (self.executed.shape == (t, 4), "executed (T, 4)"),
+            (self.source.shape == (t,) and np.all(self.source < len(SOURCES)),
+             f"source (T,) with values below {len(SOURCES)}"),
         ]
         for ok, what in checks:
             if not ok:
                 raise DemoFormatError(f"episode {self.attrs.get('episode')}: expected {what}, got points "
                                       f"{self.points.shape}, image {self.image.shape}, pose {self.pose.shape}, "
                                       f"actions {self.actions.shape}")
-        for name in ("points", "pose", "actions"):
+        for name in ("points", "pose", "actions", "executed"):
             if not np.all(np.isfinite(getattr(self, name))):
                 raise DemoFormatError(f"episode {self.attrs.get('episode')}: {name} contains NaN or inf")
 
@@ -84,6 +106,8 @@ def _write_group(g: h5py.Group, ep: Episode, points_dtype: str = "float32") -> N
     g.create_dataset("actions", data=ep.actions.astype(np.float32), **kw)
     g.create_dataset("coverage", data=ep.coverage.astype(np.float32), **kw)
     g.create_dataset("distance", data=ep.distance.astype(np.float32), **kw)
+    g.create_dataset("executed", data=ep.executed.astype(np.float32), **kw)
+    g.create_dataset("source", data=ep.source.astype(np.uint8), **kw)
     g.attrs["num_samples"] = t
     for k, v in ep.attrs.items():
         g.attrs[k] = v
@@ -93,7 +117,9 @@ def _read_group(g: h5py.Group, where: str) -> Episode:
     try:
         obs = g["obs"]
         ep = Episode(points=obs["points"][()], image=obs["image"][()], pose=obs["pose"][()], actions=g["actions"][()],
-                     coverage=g["coverage"][()], distance=g["distance"][()], attrs=dict(g.attrs))
+                     coverage=g["coverage"][()], distance=g["distance"][()], attrs=dict(g.attrs),
+                     executed=g["executed"][()] if "executed" in g else None,
+                     source=g["source"][()] if "source" in g else None)
     except KeyError as e:
         raise DemoFormatError(f"{where}: missing dataset ({e})") from e
     except OSError as e:

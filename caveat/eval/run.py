@@ -16,17 +16,25 @@ _POLICIES: dict = {}
 
 
 def resolve_checkpoint(c: EvalConfig) -> str:
-    """The checkpoint to evaluate: ``checkpoint``, else the latest training run's last checkpoint."""
+    """The policy to evaluate: ``checkpoint`` (a run, a checkpoint file, a policy folder or a shipped
+    policy's name), else the latest training run's newest intact checkpoint, else the task's shipped
+    policy (``caveat-small`` for exploration)."""
+    from caveat.models.pretrained import policy_folder, shipped
+    from caveat.tasks import task
     from caveat.train.checkpoint import CheckpointError, usable
     from caveat.train.trainer import latest_run
 
     if c.checkpoint:
-        return usable(c.checkpoint)
+        folder = policy_folder(c.checkpoint)
+        return str(folder) if folder is not None else usable(c.checkpoint)
     run = latest_run(c.runs_dir)
-    if run is None:
-        raise CheckpointError(f"no checkpoint= given and no training run in {c.runs_dir}: train one with "
-                              "python -m caveat.train, or pass checkpoint=PATH")
-    return usable(run)
+    if run is not None:
+        return usable(run)
+    default = task(c.task).pretrained
+    if default is not None and default in shipped():
+        return str(policy_folder(default))
+    raise CheckpointError(f"no checkpoint= given, no training run in {c.runs_dir} and no shipped policy for task "
+                          f"{c.task!r}: train one with python -m caveat.train, or pass checkpoint=PATH")
 
 
 def checkpoint_of(c: EvalConfig) -> str | None:
@@ -60,7 +68,7 @@ def _policy(checkpoint: str | None):
     if checkpoint is None:
         return None
     if checkpoint not in _POLICIES:
-        from caveat.train.checkpoint import load_policy
+        from caveat.models.pretrained import load_policy
 
         _POLICIES.clear()
         _POLICIES[checkpoint] = load_policy(checkpoint)

@@ -89,10 +89,12 @@ def record_episode(c: CollectConfig, env, expert, index: int, seed: int) -> Epis
         actions=np.asarray(ro.actions, np.float32).reshape(t, 4),
         coverage=np.asarray(ro.coverage[1:], np.float32),
         distance=np.asarray(ro.distance[1:], np.float32),
+        executed=np.asarray(ro.executed, np.float32).reshape(t, 4),
+        source=np.asarray(ro.sources, np.uint8).reshape(t),
         attrs={"episode": index, "episode_seed": seed, "scene_seed": ro.scene_seed, "env_family": c.env.family,
                "start_pose": np.asarray(ro.start, np.float64), "coverage": float(ro.coverage[-1]),
                "distance": float(ro.distance[-1]), "collisions": int(ro.collisions), "expert": expert.name,
-               "done": bool(ro.done), **extra},
+               "done": bool(ro.done), "perturbed_steps": int(ro.perturbed), **extra},
     )
 
 

@@ -127,6 +127,27 @@ class MapExplorer:
         self.done = True
         return self._checked([pose[:3]], pose[3])[0]  # hold
 
+    def perturb(self, waypoint: np.ndarray, rng: np.random.Generator) -> np.ndarray | None:
+        """The waypoint the UAV executes instead of ``waypoint`` during collection (noise injection,
+        ``expert.demo_noise_*``), or None to fly ``waypoint`` itself: no perturbation drawn this step, the
+        expert is done, or the moved waypoint fails the expert's own motion check on its map."""
+        c = self.cfg
+        if c.demo_noise_p <= 0 or self.done or rng.random() >= c.demo_noise_p:
+            return None
+        moved = np.asarray(waypoint, dtype=float).copy()
+        moved[:2] += rng.normal(0.0, c.demo_noise_pos, 2)
+        moved[3] = wrap_angle(moved[3] + math.radians(rng.normal(0.0, c.demo_noise_yaw_deg)))
+        return self.divert(moved)
+
+    def divert(self, waypoint: np.ndarray) -> np.ndarray | None:
+        """Fly ``waypoint`` instead of this step's command if the expert's motion check passes it (then
+        the next step's velocity estimate follows it); None otherwise."""
+        samples, _, end = interpolate(self.flight, self.now, waypoint[:3], waypoint[3])
+        if not self._motion_ok(samples):
+            return None
+        self.predicted = end
+        return waypoint
+
     # -- motion model and safety filter ----------------------------------------------------------
     def _state(self, pose: np.ndarray) -> FlightState:
         """The UAV's state: the measured pose with the velocity the flight model predicted for it

@@ -18,7 +18,9 @@ class Rollout:
     points: list[np.ndarray] = field(default_factory=list)
     images: list[np.ndarray] = field(default_factory=list)
     poses: list[np.ndarray] = field(default_factory=list)  # odometry frame (7,)
-    actions: list[np.ndarray] = field(default_factory=list)  # odometry frame [x, y, z, yaw]
+    actions: list[np.ndarray] = field(default_factory=list)  # odometry frame [x, y, z, yaw]: the labels
+    executed: list[np.ndarray] = field(default_factory=list)  # odometry frame: the waypoints flown
+    sources: list[int] = field(default_factory=list)  # per step, index into caveat.data.format.SOURCES
     world: list[np.ndarray] = field(default_factory=list)  # world [x, y, z, yaw] before each command
     coverage: list[float] = field(default_factory=list)  # % after each step (index 0: after reset)
     distance: list[float] = field(default_factory=list)  # m, cumulative, same indexing
@@ -69,15 +71,17 @@ def run_expert(env: CaveatEnv, expert, seed: int, max_steps: int | None = None, 
             ro.poses.append(obs["pose"])
             ro.world.append(pose.copy())
         ro.actions.append(action)
-        executed = action
+        executed, source = action, 0
         moved = perturb(wp, noise_rng) if perturb is not None else None
         if moved is not None:
             flight = env.world.flight
             step = flight.step(env.world.state, moved[:3], moved[3])
             if not (step.collided or flight.step(step.state, step.state.pos, step.state.yaw).collided):
                 p, yaw = env.odom.to_odom(moved[:3], moved[3])
-                executed = np.array([*p, yaw], np.float32)
+                executed, source = np.array([*p, yaw], np.float32), 1
                 ro.perturbed += 1
+        ro.executed.append(executed)
+        ro.sources.append(source)
         obs, _, terminated, truncated, info = env.step(executed)
         pose = info["pose_world"]
         ro.coverage.append(info["coverage"])

@@ -16,6 +16,7 @@ import numpy as np
 from caveat.sim.scene import Box, Cylinder, Opening
 
 TOUCH = 0.02
+PANEL_GAP = 0.9  # m, a free-standing panel's clearance to walls and other items
 
 
 @dataclass
@@ -154,6 +155,26 @@ class ClutterPlacer:
         for _ in range(attempts):
             item = make()
             if item is not None:
+                self.items.append(item)
+                return item
+        return None
+
+    def place_panel(self, length: float, attempts: int = 25) -> Item | None:
+        """A free-standing partition panel of ``length`` m (0.06-0.1 m thick, floor to 2.2-2.6 m or the
+        ceiling), along x or y, kept ``PANEL_GAP`` m from walls and items so the UAV can fly round it."""
+        rng = self.rng
+        for _ in range(attempts):
+            thick, top = rng.uniform(0.06, 0.1), min(rng.uniform(2.2, 2.6), self.height)
+            along_x = rng.random() < 0.5
+            hx, hy = (0.5 * length, 0.5 * thick) if along_x else (0.5 * thick, 0.5 * length)
+            if self.hi[0] - self.lo[0] <= 2 * (hx + PANEL_GAP) or self.hi[1] - self.lo[1] <= 2 * (hy + PANEL_GAP):
+                continue  # the area is too small for this panel in this direction
+            x = rng.uniform(self.lo[0] + hx + PANEL_GAP, self.hi[0] - hx - PANEL_GAP)
+            y = rng.uniform(self.lo[1] + hy + PANEL_GAP, self.hi[1] - hy - PANEL_GAP)
+            r = Rect(x - hx, y - hy, x + hx, y + hy, 0.0, top)
+            free_standing = all(r.gap(w) >= PANEL_GAP for w in self.walls)
+            if free_standing and self.fits(r, gap=PANEL_GAP):
+                item = Item("panel", [_rect_box(r, "partition", "panel")], [], r)
                 self.items.append(item)
                 return item
         return None

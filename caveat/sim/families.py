@@ -36,14 +36,27 @@ def family_rng(family: str, seed: int) -> np.random.Generator:
     return np.random.default_rng([zlib.crc32(family.encode()), int(seed)])
 
 
-def draw(rng: np.random.Generator, r: tuple[float, float]) -> float:
-    """A float drawn uniformly from the parameter range ``r`` = (low, high)."""
-    return float(rng.uniform(r[0], r[1]))
+def _pick(rng: np.random.Generator, r, size) -> tuple:
+    """One interval of a union of ranges ``r`` = ((lo, hi), (lo, hi), ...), drawn with probability
+    proportional to ``size(lo, hi)``; a plain (lo, hi) is returned as it is, with no draw."""
+    if not isinstance(r[0], (tuple, list)):
+        return tuple(r)
+    w = np.array([size(a, b) for a, b in r], float)
+    return tuple(r[int(rng.choice(len(r), p=w / w.sum()))])
 
 
-def draw_int(rng: np.random.Generator, r: tuple[int, int]) -> int:
-    """An int drawn uniformly from the inclusive parameter range ``r`` = (low, high)."""
-    return int(rng.integers(r[0], r[1] + 1))
+def draw(rng: np.random.Generator, r) -> float:
+    """A float drawn uniformly from the parameter range ``r`` = (low, high), or from a union of
+    ranges ((low, high), ...) (uniform over their total length: the gaps between them are never drawn)."""
+    lo, hi = _pick(rng, r, lambda a, b: max(b - a, 1e-9))
+    return float(rng.uniform(lo, hi))
+
+
+def draw_int(rng: np.random.Generator, r) -> int:
+    """An int drawn uniformly from the inclusive parameter range ``r`` = (low, high), or from a union
+    of such ranges."""
+    lo, hi = _pick(rng, r, lambda a, b: b - a + 1)
+    return int(rng.integers(lo, hi + 1))
 
 
 @dataclass(frozen=True)
@@ -53,6 +66,8 @@ class CommonParams:
     door_width: tuple[float, float] = (0.9, 1.4)  # door width range (m)
     door_height: float = 2.1  # lintel height (m); >= ceiling means no lintel
     clutter_density: float = 0.1  # expected clutter items per m^2 of floor
+    panels: tuple[int, int] = (0, 0)  # free-standing panels placed among the clutter (connectivity-repaired)
+    panel_length: tuple[float, float] = (1.5, 2.5)  # m
 
 
 def _finish(family: str, seed: int, rng: np.random.Generator, plan: Plan, p: CommonParams,
@@ -68,6 +83,9 @@ def furnish(family: str, seed: int, rng: np.random.Generator, plan: Plan, p: Com
     lo, hi = plan.lo, plan.hi
     area = (hi[0] - lo[0]) * (hi[1] - lo[1])
     placer = ClutterPlacer(rng, boxes, openings, lo, hi, plan.height, keepouts=keepouts)
+    if tuple(p.panels) != (0, 0):  # no draw at all otherwise: the families without panels keep their scenes
+        for _ in range(draw_int(rng, p.panels)):
+            placer.place_panel(draw(rng, p.panel_length))
     items = scatter(placer, int(rng.poisson(p.clutter_density * area)))
     scene = _assemble(family, seed, plan, boxes, items, openings)
     free = _repair(scene, plan, boxes, items, openings)
@@ -126,7 +144,11 @@ class TwoRoomsParams(CommonParams):
 
 
 def two_rooms(seed: int, p: TwoRoomsParams) -> Scene:
-    rng = family_rng("two_rooms", seed)
+    return _two_rooms("two_rooms", seed, p)
+
+
+def _two_rooms(family: str, seed: int, p: TwoRoomsParams) -> Scene:
+    rng = family_rng(family, seed)
     length, width, h, t = draw(rng, p.length), draw(rng, p.width), draw(rng, p.height), draw(rng, p.thickness)
     plan = Plan((0.0, 0.0), (length, width), h, t, door_height=p.door_height)
     wall = WallRun("y", draw(rng, p.split) * length, 0.0, width)
@@ -140,9 +162,9 @@ def two_rooms(seed: int, p: TwoRoomsParams) -> Scene:
             break
         widths.pop()
     if not wall.doors:
-        raise ValueError(f"two_rooms: width {width:.2f} m is too narrow for a door")
+        raise ValueError(f"{family}: width {width:.2f} m is too narrow for a door")
     plan.walls.append(wall)
-    return _finish("two_rooms", seed, rng, plan, p)
+    return _finish(family, seed, rng, plan, p)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -158,13 +180,17 @@ class FourRoomsParams(CommonParams):
 
 
 def four_rooms(seed: int, p: FourRoomsParams) -> Scene:
-    rng = family_rng("four_rooms", seed)
+    return _four_rooms("four_rooms", seed, p)
+
+
+def _four_rooms(family: str, seed: int, p: FourRoomsParams) -> Scene:
+    rng = family_rng(family, seed)
     length, width, h, t = draw(rng, p.length), draw(rng, p.width), draw(rng, p.height), draw(rng, p.thickness)
     xs = np.array([0.0, draw(rng, p.split) * length, length])
     ys = np.array([0.0, draw(rng, p.split) * width, width])
     state = connect_grid(rng, 2, 2, p_loop=p.p_loop, p_open=0.0)
     plan = grid_plan(rng, xs, ys, state, h, t, p.door_width, p.door_height)
-    return _finish("four_rooms", seed, rng, plan, p)
+    return _finish(family, seed, rng, plan, p)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -281,3 +307,84 @@ class LongRoomTestParams(LongRoomParams):
 
 def occluded_long_room_test(seed: int, p: LongRoomTestParams) -> Scene:
     return _long_room("occluded_long_room_test", seed, p)
+
+
+# ---------------------------------------------------------------------------------------------
+# wide training families (the layout-diversity lever, docs/simulator.md): the four training families
+# with wider and richer parameter ranges, on both sides of the test ranges but never inside them
+# (unions of ranges skip them), and free-standing panels in every family. The test families and the
+# paper's four training families are unchanged.
+
+WIDE_HEIGHT = ((2.4, 3.25), (3.85, 4.3))  # around the test families' (3.3, 3.8)
+WIDE_THICKNESS = ((0.08, 0.21), (0.31, 0.36))  # around (0.22, 0.3)
+WIDE_PANEL_LENGTH = ((0.8, 1.4), (2.6, 3.4))  # around B_test's island length (1.5, 2.5)
+
+
+@dataclass(frozen=True)
+class TwoRoomsWideParams(TwoRoomsParams):
+    length: tuple[float, float] = (6.0, 16.0)
+    width: tuple[float, float] = (4.0, 9.0)
+    split: tuple[float, float] = (0.25, 0.75)
+    doors: tuple[int, int] = (1, 3)
+    height: tuple = WIDE_HEIGHT
+    thickness: tuple = WIDE_THICKNESS
+    door_width: tuple[float, float] = (0.9, 1.5)
+    panels: tuple[int, int] = (0, 2)
+    panel_length: tuple = WIDE_PANEL_LENGTH
+
+
+def two_rooms_wide(seed: int, p: TwoRoomsWideParams) -> Scene:
+    return _two_rooms("two_rooms_wide", seed, p)
+
+
+@dataclass(frozen=True)
+class FourRoomsWideParams(FourRoomsParams):
+    length: tuple[float, float] = (7.0, 16.0)
+    width: tuple[float, float] = (7.0, 16.0)
+    split: tuple[float, float] = (0.25, 0.75)
+    height: tuple = WIDE_HEIGHT
+    thickness: tuple = WIDE_THICKNESS
+    door_width: tuple[float, float] = (0.9, 1.5)
+    panels: tuple[int, int] = (0, 3)
+    panel_length: tuple = WIDE_PANEL_LENGTH
+
+
+def four_rooms_wide(seed: int, p: FourRoomsWideParams) -> Scene:
+    return _four_rooms("four_rooms_wide", seed, p)
+
+
+@dataclass(frozen=True)
+class ComplexWideParams(ComplexParams):
+    cells: tuple = ((2, 4), (6, 6))  # around A_test's 5 x 5
+    cell_size: tuple[float, float] = (2.7, 4.5)  # above A_test's (2.1, 2.6)
+    corridor_width: tuple[float, float] = (1.3, 2.0)  # above (1.0, 1.25)
+    corridors: tuple[int, int] = (1, 2)
+    p_loop: float = 0.3
+    p_open: float = 0.1
+    door_width: tuple[float, float] = (0.9, 1.4)  # above (0.8, 0.88)
+    height: tuple = WIDE_HEIGHT
+    thickness: tuple = WIDE_THICKNESS
+    panels: tuple[int, int] = (0, 2)
+    panel_length: tuple = WIDE_PANEL_LENGTH
+
+
+def complex_topology_wide(seed: int, p: ComplexWideParams) -> Scene:
+    return _complex("complex_topology_wide", seed, p)
+
+
+@dataclass(frozen=True)
+class LongRoomWideParams(LongRoomParams):
+    length: tuple = ((10.0, 21.5), (28.5, 34.0))  # around B_test's (22, 28)
+    width: tuple = ((4.0, 6.3), (8.3, 9.5))  # around (6.5, 8)
+    # fewer and shorter partitions than B_test's 5-7 of reach (0.75, 0.82) only: more or longer ones leave
+    # passages or slots narrower than the UAV needs in the narrow or short halls of this family
+    partitions: tuple[int, int] = (1, 4)
+    reach: tuple[float, float] = (0.35, 0.74)
+    height: tuple = WIDE_HEIGHT
+    thickness: tuple = WIDE_THICKNESS
+    panels: tuple[int, int] = (1, 4)  # free-standing, like B_test's islands (placed as clutter here)
+    panel_length: tuple = WIDE_PANEL_LENGTH
+
+
+def occluded_long_room_wide(seed: int, p: LongRoomWideParams) -> Scene:
+    return _long_room("occluded_long_room_wide", seed, p)

@@ -3,8 +3,10 @@
 A family is a pure function ``build(seed, params) -> Scene`` with its parameter dataclass (the keys
 ``env.params`` may override) and a role: ``train`` (A_train..D_train), ``test`` (A_test, B_test,
 ranges disjoint from training), ``servoing`` (scenes with a tag) or ``mesh`` (a triangle mesh file,
-its parameters being ``env.mesh`` and the cage radius). Look families up with :func:`family`, build
-scenes with :func:`make_scene` (from parameter overrides) or :func:`load_scene` (from a config).
+its parameters being ``env.mesh`` and the cage radius). ``wide`` families are training families with
+widened parameter ranges that still avoid the test ranges (the layout-diversity lever). Look families
+up with :func:`family`, build scenes with :func:`make_scene` (from parameter overrides) or
+:func:`load_scene` (from a config).
 
 A project of your own adds a family with :func:`register_family`::
 
@@ -25,7 +27,7 @@ from caveat.sim import families as fam
 from caveat.sim import mesh_scene, servoing
 from caveat.sim.scene import Scene
 
-ROLES = ("train", "test", "servoing", "mesh")
+ROLES = ("train", "wide", "test", "servoing", "mesh")
 
 
 def _env_params(cfg: SimConfig) -> dict[str, Any]:
@@ -57,6 +59,12 @@ FAMILIES: dict[str, Family] = {
                                     "test"),
     "occluded_long_room_test": Family("occluded_long_room_test", fam.occluded_long_room_test,
                                       fam.LongRoomTestParams, "test"),
+    "two_rooms_wide": Family("two_rooms_wide", fam.two_rooms_wide, fam.TwoRoomsWideParams, "wide"),
+    "four_rooms_wide": Family("four_rooms_wide", fam.four_rooms_wide, fam.FourRoomsWideParams, "wide"),
+    "complex_topology_wide": Family("complex_topology_wide", fam.complex_topology_wide, fam.ComplexWideParams,
+                                    "wide"),
+    "occluded_long_room_wide": Family("occluded_long_room_wide", fam.occluded_long_room_wide,
+                                      fam.LongRoomWideParams, "wide"),
     "servoing": Family("servoing", servoing.servoing, servoing.ServoingParams, "servoing"),
     "servoing_test": Family("servoing_test", servoing.servoing_test, servoing.ServoingTestParams, "servoing"),
     "mesh": Family("mesh", mesh_scene.mesh_family, mesh_scene.MeshParams, "mesh", _mesh_params),

@@ -108,3 +108,51 @@ def test_family_many_seeds_step_without_nan(family):
             assert all(np.isfinite(v).all() for v in obs.values()) and np.isfinite(r)
             assert env.world.clearance >= 0.2 - 1e-9
     env.close()
+
+
+def _intervals(r):
+    return [tuple(x) for x in r] if isinstance(r[0], (tuple, list)) else [tuple(r)]
+
+
+WIDE = {"two_rooms_wide": ("complex_topology_test", "occluded_long_room_test"),
+        "four_rooms_wide": ("complex_topology_test", "occluded_long_room_test"),
+        "complex_topology_wide": ("complex_topology_test",),
+        "occluded_long_room_wide": ("occluded_long_room_test",)}
+
+
+@pytest.mark.parametrize("wide", list(WIDE))
+def test_wide_families_avoid_every_test_range_and_have_panels(wide):
+    assert names("wide") == list(WIDE)
+    w = _ranges(family_params(wide))
+    for test_family in WIDE[wide]:
+        te = _ranges(family_params(test_family))
+        shared = ("height", "thickness", "door_width")  # what every family has; the rest only within a kind
+        own = ("length", "width", "reach", "cell_size", "corridor_width", "cells", "corridors", "partitions")
+        for k in shared + (own if wide.startswith(test_family.removesuffix("_test")) else ()):
+            if k not in w or k not in te or (test_family, k) == ("occluded_long_room_test", "door_width"):
+                continue  # B_test keeps the training door widths: nothing to avoid
+            (t0, t1), = _intervals(te[k])
+            for a, b in _intervals(w[k]):
+                assert b < t0 or t1 < a, f"{wide}.{k}: {(a, b)} overlaps {test_family}'s {(t0, t1)}"
+    panels = 0
+    for seed in range(3):
+        s = make_scene(wide, seed)
+        assert_valid(s)
+        panels += sum(1 for b in s.boxes if b.kind == "partition" and b.material == "panel"
+                      and b.half[2] < 0.5 * s.bounds[1][2])  # free-standing: shorter than the room
+    assert panels >= 1
+
+
+def test_draw_from_a_union_of_ranges_never_lands_in_a_gap_and_a_plain_range_draws_once():
+    from caveat.sim.families import draw, draw_int
+
+    rng = np.random.default_rng(0)
+    xs = np.array([draw(rng, ((0.0, 1.0), (3.0, 6.0))) for _ in range(4000)])
+    assert not np.any((xs > 1.0) & (xs < 3.0)) and xs.min() >= 0 and xs.max() <= 6
+    assert 0.2 < np.mean(xs <= 1.0) < 0.3  # uniform over the total length: 1 / 4
+    ks = [draw_int(rng, ((1, 2), (7, 8))) for _ in range(400)]
+    assert set(ks) == {1, 2, 7, 8}
+    a, b = np.random.default_rng(5), np.random.default_rng(5)
+    draw(a, (0.0, 1.0))
+    b.uniform(0.0, 1.0)
+    assert a.random() == b.random()  # a plain range consumes exactly one draw, as before unions existed

@@ -1,0 +1,189 @@
+"""Shipped, self-describing policies (docs/policy.md, "Pretrained policies").
+
+A policy folder holds everything needed to plan, and nothing executable::
+
+    assets/policies/<name>/
+        model.safetensors   the weights (EMA when the run had them) and the action normaliser's buffers
+        policy.json         model config, the data it was trained on (shapes, fingerprint), provenance
+        reference.npz       a fixed observation sequence and the plans the planner gave for it
+        README.md           the model card: data, commands, training cost, evaluation figures
+
+``load_policy("caveat-small")`` loads a shipped policy by name, ``load_policy(PATH)`` a policy folder, a
+checkpoint file or a training run. Export a checkpoint with
+``python -m caveat.models.pretrained RUN_OR_CHECKPOINT OUT_DIR``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from caveat.errors import CheckpointError, user_errors
+
+POLICY_DIR = Path(__file__).resolve().parents[2] / "assets" / "policies"
+FORMAT = "caveat-policy/1"
+WEIGHTS, META, REFERENCE = "model.safetensors", "policy.json", "reference.npz"
+
+
+def shipped() -> list[str]:
+    """Names of the policies shipped in ``assets/policies``."""
+    return sorted(p.name for p in POLICY_DIR.glob("*") if (p / WEIGHTS).is_file()) if POLICY_DIR.is_dir() else []
+
+
+def policy_folder(name_or_path: str | Path) -> Path | None:
+    """The policy folder ``name_or_path`` names (a shipped name or a folder with ``model.safetensors``), or
+    None when it names something else (a checkpoint or a run)."""
+    p = Path(name_or_path)
+    if (p / WEIGHTS).is_file():
+        return p
+    if "/" not in str(name_or_path) and (POLICY_DIR / str(name_or_path) / WEIGHTS).is_file():
+        return POLICY_DIR / str(name_or_path)
+    return None
+
+
+def _model_config(cfg: dict, where: str):
+    from omegaconf import OmegaConf
+
+    from caveat.config import ModelConfig
+
+    try:
+        return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(ModelConfig), cfg))
+    except Exception as e:
+        raise CheckpointError(f"{where}: its model config does not fit this caveat ({e})") from e
+
+
+def load_folder(folder: Path, device: str | torch.device = "cpu"):
+    """The policy of a policy folder, in eval mode (weights read with safetensors: no pickle)."""
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    from caveat.models.policy import DiffusionPolicy
+    from caveat.train.checkpoint import check_shapes
+
+    meta_path = folder / META
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, ValueError) as e:
+        raise CheckpointError(f"{meta_path}: unreadable policy description ({e})") from e
+    if meta.get("format") != FORMAT:
+        raise CheckpointError(f"{meta_path}: format {meta.get('format')!r}, this caveat reads {FORMAT!r}")
+    try:
+        state = load_file(str(folder / WEIGHTS))
+    except (OSError, SafetensorError) as e:
+        raise CheckpointError(f"{folder / WEIGHTS}: unreadable weights, the file is truncated or corrupt ({e})") from e
+    bad = sorted(k for k, v in state.items() if v.is_floating_point() and not bool(torch.isfinite(v).all()))
+    if bad:
+        raise CheckpointError(f"{folder / WEIGHTS}: non-finite values in {bad[:4]}: the weights are corrupt")
+    policy = DiffusionPolicy(_model_config(meta["model"], str(meta_path)))
+    check_shapes({k: list(v.shape) for k, v in policy.state_dict().items()}, state, str(folder / WEIGHTS))
+    policy.load_state_dict(state)
+    policy.eval().to(device)
+    policy.checkpoint = {"path": str(folder), "step": meta.get("step"), "weights": meta.get("weights", "ema"),
+                         "data": meta.get("data", {})}
+    return policy
+
+
+def load_policy(name_or_path: str | Path, ema: bool = True, device: str | torch.device = "cpu"):
+    """A shipped policy by name (``caveat-small``), a policy folder, a checkpoint file or a training run."""
+    folder = policy_folder(name_or_path)
+    if folder is not None:
+        return load_folder(folder, device)
+    p = Path(name_or_path)
+    if not p.exists():
+        names = ", ".join(shipped()) or "none"
+        raise CheckpointError(f"no policy {str(name_or_path)!r}: not a shipped policy (shipped: {names}), nor a "
+                              "policy folder, checkpoint or run")
+    from caveat.train.checkpoint import load_policy as load_checkpoint_policy
+
+    return load_checkpoint_policy(p, ema=ema, device=device)
+
+
+# ---------------------------------------------------------------------------------------------
+# reference plans: the planner's output on a fixed observation sequence
+
+
+def reference_observations(data: dict, steps: int = 3, seed: int = 0) -> list[dict]:
+    """A fixed, seeded sequence of observations of the shapes the policy was trained on: a UAV moving
+    forward along a corridor (points on two walls, a gradient image), so the plans are meaningful."""
+    rng = np.random.default_rng(seed)
+    n = int(data.get("points_shape", [1024, 3])[0])
+    h, w = (int(x) for x in data.get("image_shape", [100, 160]))
+    obs = []
+    for t in range(steps):
+        x = rng.uniform(-1.0, 5.0, n)
+        side = np.where(rng.random(n) < 0.5, -1.0, 1.0)
+        pts = np.stack([x, side * 1.2 + rng.normal(0, 0.01, n), rng.uniform(-1.0, 1.5, n)], 1).astype(np.float32)
+        img = np.clip(np.linspace(40, 200, w)[None] + rng.normal(0, 8, (h, w)), 0, 255).astype(np.uint8)
+        pose = np.array([0.6 * t, 0.0, 1.2, 1.0, 0.0, 0.0, 0.0], np.float32)
+        obs.append({"points": pts, "image": img, "pose": pose})
+    return obs
+
+
+def reference_plans(policy, obs: list[dict], seed: int = 0) -> np.ndarray:
+    """The default receding-horizon planner's plans (steps, H, 4) for ``obs``, from a seeded reset."""
+    from caveat.inference.planner import RecedingHorizonPlanner
+
+    planner = RecedingHorizonPlanner(policy)
+    planner.reset(seed=seed)
+    return np.stack([planner.act(o) for o in obs])
+
+
+# ---------------------------------------------------------------------------------------------
+# export
+
+
+def export_policy(source: str | Path, out: str | Path, card: str | None = None,
+                  extra: dict[str, Any] | None = None) -> Path:
+    """Write the policy of a checkpoint or run ``source`` as a policy folder ``out`` (see the module
+    docstring); ``card`` becomes its README.md, ``extra`` is merged into policy.json."""
+    from safetensors.torch import save_file
+
+    from caveat.train.checkpoint import load_checkpoint
+
+    ckpt = load_checkpoint(source)
+    key = "ema" if ckpt.get("ema") is not None else "model"
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    save_file({k: v.contiguous() for k, v in ckpt[key].items()}, str(out / WEIGHTS))
+    (out / WEIGHTS).chmod(0o644)  # safetensors writes owner-only files
+    data = ckpt.get("data", {})
+    meta = {"format": FORMAT, "model": ckpt["config"]["model"], "weights": key, "step": int(ckpt["step"]),
+            "data": data, "train": ckpt["config"].get("train", {}), **(extra or {})}
+    (out / META).write_text(json.dumps(meta, indent=1, sort_keys=True, default=str) + "\n")
+    policy = load_folder(out)
+    obs = reference_observations(data)
+    np.savez_compressed(out / REFERENCE, plans=reference_plans(policy, obs),
+                        **{f"{k}_{t}": o[k] for t, o in enumerate(obs) for k in o})
+    if card is not None:
+        (out / "README.md").write_text(card)
+    return out
+
+
+def load_reference(folder: Path) -> tuple[list[dict], np.ndarray]:
+    with np.load(folder / REFERENCE) as z:
+        steps = len(z["plans"])
+        obs = [{k: z[f"{k}_{t}"] for k in ("points", "image", "pose")} for t in range(steps)]
+        return obs, z["plans"]
+
+
+@user_errors
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m caveat.models.pretrained",
+                                 description="Export a training run or checkpoint as a shipped policy folder.")
+    ap.add_argument("source", help="training run, its checkpoints folder, or a checkpoint file")
+    ap.add_argument("out", help="policy folder to write, e.g. assets/policies/caveat-small")
+    ap.add_argument("--card", help="model card (Markdown) to copy in as README.md")
+    a = ap.parse_args(argv)
+    card = Path(a.card).read_text() if a.card else None
+    out = export_policy(a.source, a.out, card)
+    size = sum(f.stat().st_size for f in out.iterdir()) / 2**20
+    print(f"wrote {out} ({size:.1f} MiB): {', '.join(sorted(f.name for f in out.iterdir()))}")
+
+
+if __name__ == "__main__":
+    main()
