@@ -758,21 +758,26 @@ class CollectConfig(SimConfig):
 class DemoConfig(CollectConfig):
     """``python -m caveat.demo``: the main job on small defaults."""
 
-    out_dir: str = "demo_out"  # pictures, tables, demos, the training run and the evaluation go here
+    out_dir: str = "demo_out"  # pictures, tables, demos, the training run and the evaluations go here
     workers: int = 2  # collection and evaluation processes
-    stages: list[str] = field(default_factory=lambda: ["explore", "collect", "train", "eval"])
+    stages: list[str] = field(default_factory=lambda: ["explore", "pretrained", "collect", "train", "eval"])
+    pretrained: str = "caveat-small"  # the shipped policy the pretrained stage evaluates (or a run / folder)
     train_preset: str = "demo"  # train=... of python -m caveat.train (model=small)
-    eval_env: str = "complex_topology_test"  # env=... of python -m caveat.eval
+    eval_env: str = "complex_topology_test"  # env=... of python -m caveat.eval (both evaluation stages)
     eval_ablation: str = "baselines"  # ablation=...: CAVEAT, the expert and a random walk
-    trials: int = 4  # per evaluated variant
+    layouts: int = 2  # evaluation protocol v2 (docs/evaluation.md): layouts x starts paired trials
+    starts: int = 2
     train_args: list[str] = field(default_factory=list)  # more overrides, e.g. '["train.max_steps=100"]'
-    eval_args: list[str] = field(default_factory=list)  # more overrides, e.g. '["max_steps=200"]'
+    eval_args: list[str] = field(default_factory=list)  # more overrides of both evaluations, e.g. '["max_steps=200"]'
+    trials: int | None = None  # protocol v1's trial count: refused, with the keys that replaced it
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        known = {"explore", "collect", "train", "eval"}
+        known = {"explore", "pretrained", "collect", "train", "eval"}
         _check(set(self.stages) <= known, f"demo stages must be among {sorted(known)}, got {self.stages}")
-        _check(self.trials > 0, "demo trials must be positive")
+        _check(self.trials is None, "demo trials= is protocol v1; the demo evaluates layouts x starts paired "
+                                    f"trials now: use layouts=N starts=M (defaults {self.layouts} x {self.starts})")
+        _check(self.layouts > 0 and self.starts > 0, "demo layouts and starts must be positive")
 
 
 def register_configs() -> None:

@@ -1,21 +1,24 @@
 """The main job, end to end on small defaults: ``python -m caveat.demo`` (``make demo``).
 
-Four stages (``stages=`` runs a subset), everything under ``out_dir``:
+Five stages (``stages=`` runs a subset), everything under ``out_dir``:
 
 1. ``explore``: the FUEL-style expert and the nearest-frontier baseline explore the same scene from
    the same start (``env``, ``seed``), with every sensor running; a table and ``topdown.png``,
    ``coverage_vs_distance.png``, ``camera_frames.png``;
-2. ``collect``: expert demonstrations of ``dataset`` (default ``dataset=demo``: six episodes of each
+2. ``pretrained``: the shipped policy (``pretrained``, default ``caveat-small``) against the expert
+   and a random walk: ``python -m caveat.eval checkpoint=<pretrained> env=<eval_env>
+   ablation=<eval_ablation> layouts=<layouts> starts=<starts>`` plus ``eval_args``, with its own
+   sensor settings, into ``pretrained/``; the results table and the paired comparisons;
+3. ``collect``: expert demonstrations of ``dataset`` (default ``dataset=demo``: six episodes of each
    training family) into ``demos/`` (resumable), and their Table I;
-3. ``train``: a ``model=small`` policy on them: ``python -m caveat.train train=<train_preset>``
+4. ``train``: a ``model=small`` policy on them: ``python -m caveat.train train=<train_preset>``
    (default ``train=demo``) plus ``train_args``, into ``runs/``;
-4. ``eval``: ``python -m caveat.eval env=<eval_env> ablation=<eval_ablation> trials=<trials>`` plus
-   ``eval_args`` (default: CAVEAT, the expert and a random walk on the unseen
-   ``complex_topology_test``, 4 trials each) with the new checkpoint and the demonstrations' sensor
-   and flight settings into ``eval/``; prints the results table and the plot's path.
+5. ``eval``: the same evaluation of the policy just trained, with the demonstrations' sensor and
+   flight settings, into ``eval/``; prints the results table and the plot's path.
 
-Any key works, e.g. ``python -m caveat.demo train_preset=cpu eval_ablation=rolling trials=10
-'eval_args=["max_steps=200"]'``.
+Stages 3-5 are the "train your own" part: a small budget (24 demonstrations, 700 steps), so expect
+it to trail the shipped policy. Any key works, e.g. ``python -m caveat.demo train_preset=cpu
+eval_ablation=rolling layouts=5 starts=4 'eval_args=["max_distance=100"]'``.
 """
 
 from __future__ import annotations
@@ -113,6 +116,25 @@ def _stage(k: int, n: int, text: str) -> None:
     print(f"\n[{k}/{n}] {text}", flush=True)
 
 
+def _evaluate(c: DemoConfig, out: Path, which: list[str], same_sensors: bool) -> tuple[Path, dict]:
+    """``python -m caveat.eval`` of the demo's comparison into ``out``: ``which`` policy, the sensors and
+    flight of the demonstrations (``same_sensors``, a policy trained here) or the eval defaults (a shipped
+    policy, trained with them). Prints the tables and the plot's path."""
+    from caveat.eval.report import markdown
+    from caveat.eval.run import evaluate
+
+    args = [f"env={c.eval_env}", f"ablation={c.eval_ablation}", f"layouts={c.layouts}", f"starts={c.starts}",
+            f"workers={c.workers}", f"progress={c.progress}", f"out_dir={out}", *which, *c.eval_args]
+    ec = _compose("eval", args)
+    if same_sensors:
+        ec = OmegaConf.merge(ec, {"sensors": OmegaConf.structured(c.sensors), "flight": OmegaConf.structured(c.flight)})
+    ev_dir, summary = evaluate(to_object(ec))
+    print(markdown(summary, summary["env"]).split("\n", 2)[2])
+    print(f"\nplot: {ev_dir / 'coverage_vs_distance.png'} (table: {ev_dir / 'summary.md'}, "
+          f"trajectories: {ev_dir / 'trajectories'}/)")
+    return ev_dir, summary
+
+
 def run_demo(c: DemoConfig) -> dict:
     from caveat.data.stats import dataset_stats, format_table
     from caveat.expert.collect import collect
@@ -120,7 +142,7 @@ def run_demo(c: DemoConfig) -> dict:
     out = Path(c.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     demos, runs = out / "demos", out / "runs"
-    stages = [s for s in ("explore", "collect", "train", "eval") if s in c.stages]
+    stages = [s for s in ("explore", "pretrained", "collect", "train", "eval") if s in c.stages]
     result: dict = {"out": str(out), "seconds": {}}
     for k, name in enumerate(stages, 1):
         t0 = time.perf_counter()
@@ -150,19 +172,15 @@ def run_demo(c: DemoConfig) -> dict:
             _stage(k, len(stages), f"training a policy on {demos}/ ({' '.join(args)}) into {runs}/")
             tc = _compose("train", [f"data=[{demos}]", f"runs_dir={runs}", f"progress={c.progress}", *args])
             result["run"] = str(train(to_object(tc)))
+        elif name == "pretrained":
+            _stage(k, len(stages), f"evaluating the shipped policy {c.pretrained} on the unseen {c.eval_env} "
+                   f"against the expert and a random walk ({c.layouts} layouts x {c.starts} starts)")
+            ev_dir, summary = _evaluate(c, out / "pretrained", [f"checkpoint={c.pretrained}"], same_sensors=False)
+            result["pretrained"] = str(ev_dir)
+            result["pretrained_summary"] = summary
         else:
-            from caveat.eval.report import markdown
-            from caveat.eval.run import evaluate
-
-            args = [f"env={c.eval_env}", f"ablation={c.eval_ablation}", f"trials={c.trials}", *c.eval_args]
-            _stage(k, len(stages), f"evaluating ({' '.join(args)}) with the latest run in {runs}/")
-            ec = _compose("eval", [f"runs_dir={runs}", f"workers={c.workers}", f"progress={c.progress}",
-                                   f"out_dir={out / 'eval'}", *args])
-            same = {"sensors": OmegaConf.structured(c.sensors), "flight": OmegaConf.structured(c.flight)}
-            ev_dir, summary = evaluate(to_object(OmegaConf.merge(ec, same)))
-            print(markdown(summary, summary["env"]).split("\n", 2)[2])
-            print(f"\nplot: {ev_dir / 'coverage_vs_distance.png'} (table: {ev_dir / 'summary.md'}, "
-                  f"trajectories: {ev_dir / 'trajectories'}/)")
+            _stage(k, len(stages), f"evaluating the policy just trained, the latest run in {runs}/, the same way")
+            ev_dir, summary = _evaluate(c, out / "eval", [f"runs_dir={runs}"], same_sensors=True)
             result["eval"] = str(ev_dir)
             result["summary"] = summary
         result["seconds"][name] = round(time.perf_counter() - t0, 1)

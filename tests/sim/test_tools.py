@@ -58,23 +58,41 @@ def test_demo_runs_the_whole_pipeline_and_reports(tmp_path, capsys):
         cfg = compose(config_name="demo", overrides=[
             "env=two_rooms", *room, "env.max_steps=30", "dataset=none", "episodes=2", f"out_dir={tmp_path}",
             "sensors.os2.columns=256", "sensors.os2.num_points=128", "progress=false", "train_preset=quick",
-            "eval_env=two_rooms", "trials=1", "eval_args=[" + ",".join(f'"{a}"' for a in [*room, "max_steps=5",
-                                                                                       "trial_plots=1"]) + "]"])
+            "eval_env=two_rooms", "layouts=1", "starts=1",
+            "eval_args=[" + ",".join(f'"{a}"' for a in [*room, "max_steps=5", "trial_plots=1"]) + "]"])
     result = run_demo(load_tool_config(cfg))
     rows = {r["explorer"]: r for r in result["rows"]}
     assert set(rows) == {"fuel", "nearest_frontier"}
     assert rows["fuel"]["collisions"] == 0 and rows["fuel"]["coverage_pct"] > 50
     for name in ("topdown.png", "coverage_vs_distance.png", "camera_frames.png", "demos/two_rooms.h5",
-                 "eval/summary.json", "eval/summary.md", "eval/coverage_vs_distance.png"):
+                 "eval/summary.json", "eval/summary.md", "eval/coverage_vs_distance.png",
+                 "pretrained/summary.json", "pretrained/coverage_vs_distance.png"):
         assert (tmp_path / name).is_file(), name
     assert result["run"].startswith(str(tmp_path / "runs"))
     variants = result["summary"]["variants"]
     assert set(variants) == {"caveat", "expert", "random_walk"}
     assert all(v["collisions"] == 0 for v in variants.values())
     assert result["summary"]["checkpoint"].startswith(result["run"])
+    # the pretrained stage flew the shipped policy, with its own sensors, on the same trials
+    from caveat.models.pretrained import policy_folder
+
+    shipped = result["pretrained_summary"]
+    assert shipped["checkpoint"] == str(policy_folder("caveat-small"))
+    assert set(shipped["variants"]) == {"caveat", "expert", "random_walk"}
+    assert all(v["collisions"] == 0 for v in shipped["variants"].values())
+    assert [t["start"] for t in shipped["variants"]["caveat"]["per_trial"]] == \
+        [t["start"] for t in variants["caveat"]["per_trial"]]
     out = capsys.readouterr().out
     assert "Trajectory statistic" in out and "nearest_frontier" in out and "| random_walk |" in out
     assert f"plot: {tmp_path / 'eval' / 'coverage_vs_distance.png'}" in out
+
+
+def test_demo_refuses_the_protocol_v1_trial_count_with_the_new_keys():
+    register_configs()
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        cfg = compose(config_name="demo", overrides=["trials=4"])
+    with pytest.raises(ValueError, match="use layouts=N starts=M"):
+        load_tool_config(cfg)
 
 
 def test_config_errors_name_the_problem():
