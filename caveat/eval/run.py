@@ -19,7 +19,7 @@ def resolve_checkpoint(c: EvalConfig) -> str:
     """The policy to evaluate: ``checkpoint`` (a run, a checkpoint file, a policy folder or a shipped
     policy's name), else the latest training run's newest intact checkpoint, else the task's shipped
     policy (``caveat-small`` for exploration)."""
-    from caveat.models.pretrained import policy_folder, shipped
+    from caveat.inference.pretrained import policy_folder, shipped
     from caveat.tasks import task
     from caveat.train.checkpoint import CheckpointError, usable
     from caveat.train.trainer import latest_run
@@ -68,7 +68,7 @@ def _policy(checkpoint: str | None):
     if checkpoint is None:
         return None
     if checkpoint not in _POLICIES:
-        from caveat.models.pretrained import load_policy
+        from caveat.inference.pretrained import load_policy
 
         _POLICIES.clear()
         _POLICIES[checkpoint] = load_policy(checkpoint)

@@ -10,7 +10,7 @@ A policy folder holds everything needed to plan, and nothing executable::
 
 ``load_policy("caveat-small")`` loads a shipped policy by name, ``load_policy(PATH)`` a policy folder, a
 checkpoint file or a training run. Export a checkpoint with
-``python -m caveat.models.pretrained RUN_OR_CHECKPOINT OUT_DIR``.
+``python -m caveat.inference.pretrained RUN_OR_CHECKPOINT OUT_DIR``.
 """
 
 from __future__ import annotations
@@ -173,7 +173,7 @@ def load_reference(folder: Path) -> tuple[list[dict], np.ndarray]:
 
 @user_errors
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m caveat.models.pretrained",
+    ap = argparse.ArgumentParser(prog="python -m caveat.inference.pretrained",
                                  description="Export a training run or checkpoint as a shipped policy folder.")
     ap.add_argument("source", help="training run, its checkpoints folder, or a checkpoint file")
     ap.add_argument("out", help="policy folder to write, e.g. assets/policies/caveat-small")

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from caveat.errors import CheckpointError
-from caveat.models.pretrained import (
+from caveat.inference.pretrained import (
     META,
     POLICY_DIR,
     WEIGHTS,
