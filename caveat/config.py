@@ -34,7 +34,7 @@ class MeshEnvConfig:
     """``env=mesh``: any STL/OBJ/PLY file as an environment."""
 
     path: str = ""  # mesh file (STL, OBJ, PLY, ... anything trimesh loads)
-    up_axis: str = "z"  # the file's up axis: x, y, z, optionally signed (-y)
+    up_axis: str = "auto"  # the file's up axis: x, y, z, optionally signed (-y); auto: its thinnest extent
     scale: float = 1.0  # multiply coordinates (e.g. 0.001 for millimetres)
     bbox: list[float] | None = None  # [xmin, ymin, zmin, xmax, ymax, zmax] crop after scale/up (m)
     start: list[float] | None = None  # [x, y, z, yaw] start; None: sampled in free space
@@ -42,7 +42,8 @@ class MeshEnvConfig:
     floor_z: float | None = None  # floor height; None: ray cast down from the start
 
     def __post_init__(self) -> None:
-        _check(self.up_axis.lstrip("+-") in ("x", "y", "z"), f"mesh.up_axis must be x, y or z, got {self.up_axis!r}")
+        _check(self.up_axis == "auto" or self.up_axis.lstrip("+-") in ("x", "y", "z"),
+               f"mesh.up_axis must be auto, x, y or z (optionally signed), got {self.up_axis!r}")
         _check(math.isfinite(self.scale) and self.scale > 0,
                f"mesh.scale must be a positive finite number, got {self.scale}")
         _check(self.bbox is None or len(self.bbox) == 6, "mesh.bbox must have 6 numbers")

@@ -56,7 +56,16 @@ def read_mesh(path: str | Path):
     return loaded
 
 
+def auto_up_axis(vertices: np.ndarray) -> str:
+    """``mesh.up_axis=auto``: the axis along which the mesh is thinnest (a building floor is wider and
+    longer than it is tall), pointing from its floor to its ceiling (+)."""
+    extent = np.ptp(np.asarray(vertices, dtype=float), axis=0)
+    return "xyz"[int(np.argmin(extent))]
+
+
 def transform_vertices(vertices: np.ndarray, up_axis: str, scale: float) -> np.ndarray:
+    if up_axis == "auto":
+        up_axis = auto_up_axis(vertices)
     key = up_axis if up_axis.startswith("-") else up_axis.lstrip("+")
     if key not in _UP:
         raise ConfigError(f"up_axis must be one of {sorted(_UP)}, got {up_axis!r}")
@@ -149,7 +158,8 @@ def choose_start(scene: Scene, radius: float, margin: float, seed: int, voxel: f
 def load_mesh_scene(cfg: MeshEnvConfig, radius: float = 0.2, seed: int = 0, margin: float = 0.5) -> Scene:
     """Scene from ``cfg.path``: up-axis fix, scaling, optional crop, start and floor height."""
     m = read_mesh(cfg.path)
-    verts = transform_vertices(m.vertices, cfg.up_axis, cfg.scale)
+    up = auto_up_axis(m.vertices) if cfg.up_axis == "auto" else cfg.up_axis
+    verts = transform_vertices(m.vertices, up, cfg.scale)
     faces = np.asarray(m.faces, dtype=np.int64)
     faces = faces[~degenerate(verts[faces])]
     if cfg.bbox is not None:
@@ -162,7 +172,7 @@ def load_mesh_scene(cfg: MeshEnvConfig, radius: float = 0.2, seed: int = 0, marg
                          f"UAV; check mesh.scale={cfg.scale} (the file's units) and mesh.up_axis")
     scene = Scene(family="mesh", seed=int(seed), bounds=(lo, hi), floor_z=float(lo[2]),
                   start=(0.0, 0.0, 0.0, 0.0), meshes=[MeshGeom(verts, faces)],
-                  params={"path": str(cfg.path), "up_axis": cfg.up_axis, "scale": cfg.scale, "bbox": cfg.bbox})
+                  params={"path": str(cfg.path), "up_axis": up, "scale": cfg.scale, "bbox": cfg.bbox})
     if cfg.start is not None:
         start = tuple(float(v) for v in cfg.start)
         clearance = float(scene.clearance(np.array(start[:3])[None], cap=10.0)[0])

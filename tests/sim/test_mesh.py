@@ -116,3 +116,17 @@ def test_top_down_pictures_draw_mesh_cross_sections_not_triangle_edges():
     fig = scene_figure(scene)
     kinds = [type(c) for c in fig.axes[0].collections]
     assert LineCollection in kinds and PolyCollection not in kinds
+
+
+def test_up_axis_auto_picks_the_thinnest_extent_of_each_building():
+    from caveat.sim.mesh_scene import auto_up_axis, read_mesh
+
+    assert auto_up_axis(read_mesh("assets/meshes/office.obj").vertices) == "z"  # written z-up
+    assert auto_up_axis(read_mesh(ASSET).vertices) == "y"  # written y-up
+    auto = load_mesh_scene(MeshEnvConfig(path=ASSET, up_axis="auto"), seed=0)
+    explicit = load_mesh_scene(MeshEnvConfig(path=ASSET, up_axis="y"), seed=0)
+    np.testing.assert_allclose(auto.bounds[0], explicit.bounds[0])
+    np.testing.assert_allclose(auto.bounds[1], explicit.bounds[1])
+    assert auto.params["up_axis"] == "y" and auto.start == explicit.start
+    office = load_mesh_scene(MeshEnvConfig(path="assets/meshes/office.obj"), seed=0)
+    assert np.ptp(np.stack(office.bounds), axis=0)[2] == pytest.approx(3.0, abs=0.05)  # 3 m storey, z up
