@@ -54,6 +54,8 @@ def identity(c: CollectConfig) -> str:
     d = OmegaConf.to_container(OmegaConf.structured(c), resolve=True)
     for k in IDENTITY_EXCLUDE:
         d.pop(k, None)
+    if d["env"]["family"] != "mesh":  # the mesh settings cannot change a procedural family's episodes
+        d["env"].pop("mesh", None)
     return OmegaConf.to_yaml(d, sort_keys=True)
 
 

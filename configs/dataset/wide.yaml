@@ -7,6 +7,6 @@ defaults:
 name: wide
 families:
   two_rooms_wide: 9
-  four_rooms_wide: 7
-  complex_topology_wide: 4
+  four_rooms_wide: 8
+  complex_topology_wide: 5
   occluded_long_room_wide: 6

@@ -139,3 +139,14 @@ def test_stats_cli_prints_table_one(reference):
     bad = subprocess.run([sys.executable, "-m", "caveat.data.stats", str(reference) + ".missing"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "no such demo file" in bad.stderr
+
+
+def test_identity_ignores_the_mesh_settings_of_a_procedural_family():
+    def cfg(family, up):
+        return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(CollectConfig),
+                                                   {"env": {"family": family, "mesh": {"up_axis": up,
+                                                                                       "path": "x.obj"}}}))
+
+    assert C.identity(cfg("two_rooms", "y")) == C.identity(cfg("two_rooms", "z"))  # cannot change the episodes
+    assert C.identity(cfg("mesh", "y")) != C.identity(cfg("mesh", "z"))
+    assert C.identity(cfg("two_rooms", "y")) != C.identity(cfg("four_rooms", "y"))
