@@ -509,6 +509,9 @@ class TrainRunConfig:
     runs_dir: str | None = None  # run directories are created here (default: the task's runs folder)
     run_dir: str | None = None  # an explicit run directory (default: runs_dir/<time>_<model>_<train>)
     resume: bool = False  # continue the run in run_dir, or the latest one in runs_dir
+    # fine-tune: a new run starts from these weights (a run's or checkpoint's EMA weights, or a policy
+    # folder's) and keeps their action normaliser, so the network's outputs keep their meaning (DAgger)
+    init_from: str | None = None
     progress: bool = True
 
     def __post_init__(self) -> None:
@@ -722,10 +725,32 @@ class DatasetConfig:
 
 
 @dataclass
+class LearnerConfig:
+    """DAgger (``caveat.dagger``, docs/policy.md): a learned policy flies the collection episodes and the
+    expert, mapping alongside from the same observations, labels every visited state.
+
+    Args:
+        policy: the learner: a training run, checkpoint, policy folder or shipped policy's name; None:
+            the expert flies (ordinary collection).
+        beta: per step, the probability that the expert's own waypoint is executed instead of the
+            learner's (the DAgger mixture; 0: the learner always flies).
+        inference: the learner's receding-horizon planner (the evaluation's defaults).
+    """
+
+    policy: str | None = None
+    beta: float = 0.5
+    inference: PlannerConfig = field(default_factory=PlannerConfig)
+
+    def __post_init__(self) -> None:
+        _check(0 <= self.beta <= 1, f"learner.beta must be in [0, 1], got {self.beta}")
+
+
+@dataclass
 class CollectConfig(SimConfig):
     """``python -m caveat.expert.collect``: demonstrations of an expert, as HDF5."""
 
     expert: ExpertConfig = field(default_factory=ExpertConfig)
+    learner: LearnerConfig = field(default_factory=LearnerConfig)  # DAgger: a policy flies, the expert labels
     dataset: DatasetConfig = field(default_factory=DatasetConfig)
     episodes: int = 8  # per family
     seed: int = 0  # run seed: episode i uses a seed derived from (seed, i)
@@ -781,6 +806,27 @@ class DemoConfig(CollectConfig):
         _check(self.layouts > 0 and self.starts > 0, "demo layouts and starts must be positive")
 
 
+@dataclass
+class DaggerConfig(CollectConfig):
+    """``python -m caveat.dagger``: DAgger rounds with the map-based expert as labeller (docs/policy.md)."""
+
+    policy: str = "caveat-small"  # round 0's learner: a shipped policy, policy folder, run or checkpoint
+    rounds: int = 2
+    betas: list[float] = field(default_factory=lambda: [0.5, 0.25])  # per round (the last repeats)
+    base_data: list[str] = field(default_factory=lambda: ["data/demos/small"])  # aggregated with every round
+    out: str | None = "data/dagger"  # round r's demo files: <out>/round_<r>/<family>.h5
+    runs_dir: str = "runs/dagger"  # round r's run: <runs_dir>/round_<r>
+    train_preset: str = "cpu"  # train=... of the fine-tuning
+    train_args: list[str] = field(default_factory=list)  # more overrides, e.g. '["train.max_steps=500"]'
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _check(self.rounds >= 1, f"dagger rounds must be >= 1, got {self.rounds}")
+        _check(len(self.betas) >= 1 and all(0 <= b <= 1 for b in self.betas),
+               f"dagger betas must be probabilities in [0, 1], got {self.betas}")
+        _check(bool(self.dataset.families), "dagger needs dataset=<name>: the families and episodes of a round")
+
+
 def register_configs() -> None:
     """Register the schemas with Hydra's ConfigStore (idempotent)."""
     from hydra.core.config_store import ConfigStore
@@ -789,6 +835,7 @@ def register_configs() -> None:
     cs.store(name="scene_tool_schema", node=SceneToolConfig)
     cs.store(name="collect_schema", node=CollectConfig)
     cs.store(name="demo_schema", node=DemoConfig)
+    cs.store(name="dagger_schema", node=DaggerConfig)
     cs.store(name="train_schema", node=TrainRunConfig)
     cs.store(name="eval_schema", node=EvalConfig)
     cs.store(group="ablation", name="ablation_schema", node=AblationConfig)
@@ -856,3 +903,17 @@ def _dotted(node: Any, prefix: str = "") -> list[str]:
 def sim_config(**overrides: Any) -> SimConfig:
     """A :class:`SimConfig` from nested keyword overrides, e.g. ``sim_config(env={"family": "two_rooms"})``."""
     return compose(SimConfig, overrides)
+
+
+def compose_entry(name: str, overrides: list[str]):
+    """Entry point ``name``'s config (``configs/<name>.yaml``) with command-line style overrides, inside or
+    outside a running Hydra app (the demo and DAgger run collection, training and evaluation this way)."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    register_configs()
+    if GlobalHydra.instance().is_initialized():
+        return hydra_compose(config_name=name, overrides=overrides)
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        return hydra_compose(config_name=name, overrides=overrides)

@@ -32,7 +32,7 @@ import hydra
 import numpy as np
 from omegaconf import OmegaConf
 
-from caveat.config import CONFIG_DIR, CollectConfig, DemoConfig, register_configs, to_object
+from caveat.config import CONFIG_DIR, CollectConfig, DemoConfig, compose_entry, register_configs, to_object
 from caveat.errors import user_errors
 
 
@@ -100,18 +100,6 @@ def print_table(rows: list[dict]) -> None:
         print(" | ".join(str(r[k]).ljust(w) for k, w in zip(keys, widths, strict=True)))
 
 
-def _compose(name: str, overrides: list[str]):
-    """An entry point's config with command-line style overrides (inside or outside a Hydra app)."""
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-
-    register_configs()
-    if GlobalHydra.instance().is_initialized():
-        return compose(config_name=name, overrides=overrides)
-    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
-        return compose(config_name=name, overrides=overrides)
-
-
 def _stage(k: int, n: int, text: str) -> None:
     print(f"\n[{k}/{n}] {text}", flush=True)
 
@@ -125,7 +113,7 @@ def _evaluate(c: DemoConfig, out: Path, which: list[str], same_sensors: bool) ->
 
     args = [f"env={c.eval_env}", f"ablation={c.eval_ablation}", f"layouts={c.layouts}", f"starts={c.starts}",
             f"workers={c.workers}", f"progress={c.progress}", f"out_dir={out}", *which, *c.eval_args]
-    ec = _compose("eval", args)
+    ec = compose_entry("eval", args)
     if same_sensors:
         ec = OmegaConf.merge(ec, {"sensors": OmegaConf.structured(c.sensors), "flight": OmegaConf.structured(c.flight)})
     ev_dir, summary = evaluate(to_object(ec))
@@ -170,7 +158,7 @@ def run_demo(c: DemoConfig) -> dict:
 
             args = [f"train={c.train_preset}", *c.train_args]
             _stage(k, len(stages), f"training a policy on {demos}/ ({' '.join(args)}) into {runs}/")
-            tc = _compose("train", [f"data=[{demos}]", f"runs_dir={runs}", f"progress={c.progress}", *args])
+            tc = compose_entry("train", [f"data=[{demos}]", f"runs_dir={runs}", f"progress={c.progress}", *args])
             result["run"] = str(train(to_object(tc)))
         elif name == "pretrained":
             _stage(k, len(stages), f"evaluating the shipped policy {c.pretrained} on the unseen {c.eval_env} "

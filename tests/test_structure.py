@@ -22,7 +22,7 @@ LAYERS = [
     ["train"],
     ["inference"],
     ["eval"],
-    ["demo", "bench"],
+    ["demo", "bench", "dagger"],
 ]
 RANK = {name: i for i, layer in enumerate(LAYERS) for name in layer}
 

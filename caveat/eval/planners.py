@@ -15,7 +15,8 @@ import numpy as np
 
 from caveat.config import EvalConfig
 from caveat.errors import ConfigError
-from caveat.inference.fallback import fallback_waypoint
+from caveat.inference.fallback import current_odom as _current_odom
+from caveat.inference.fallback import fallback_waypoint, would_collide
 from caveat.sim.env import CaveatEnv
 from caveat.tasks import task
 
@@ -36,23 +37,6 @@ def planner_class(name: str) -> type:
     if name not in PLANNERS:
         raise ConfigError(f"planner must be one of {sorted(PLANNERS)}, got {name!r}")
     return PLANNERS[name]
-
-
-def would_collide(env: CaveatEnv, waypoint_odom: np.ndarray) -> bool:
-    """Would executing this waypoint for one decision period touch the scene, or leave the UAV moving
-    so that even hovering next would (exact, no side effects)? The second test keeps every executed
-    motion recoverable: the flight layer limits acceleration, so a UAV that ends a step close to a
-    wall while still flying toward it cannot stop in time."""
-    flight = env.world.flight
-    target, yaw = env.odom.to_world(waypoint_odom[:3], waypoint_odom[3])
-    step = flight.step(env.world.state, target, yaw)
-    return step.collided or flight.step(step.state, step.state.pos, step.state.yaw).collided
-
-
-def _current_odom(env: CaveatEnv) -> np.ndarray:
-    s = env.world.state
-    p, yaw = env.odom.to_odom(s.pos, s.yaw)
-    return np.array([*p, yaw])
 
 
 @register("caveat")

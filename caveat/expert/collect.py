@@ -72,14 +72,27 @@ def _env_and_expert(cfg_yaml: str):
 
         c = to_object(OmegaConf.merge(OmegaConf.structured(CollectConfig), OmegaConf.create(cfg_yaml)))
         _CACHE.clear()
-        _CACHE[cfg_yaml] = (c, CaveatEnv(c), make_expert(c.expert, c.flight, c.sensors.forward))
+        _CACHE[cfg_yaml] = (c, CaveatEnv(c), make_expert(c.expert, c.flight, c.sensors.forward), learner_of(c))
     return _CACHE[cfg_yaml]
 
 
-def record_episode(c: CollectConfig, env, expert, index: int, seed: int) -> Episode:
+LEARNER = "caveat.inference.learner:PolicyLearner"  # DAgger's learner, named by target (a higher layer)
+
+
+def learner_of(c: CollectConfig):
+    """The DAgger learner ``learner.policy`` names, or None (the expert flies)."""
+    return None if c.learner.policy is None else resolve(LEARNER)(c)
+
+
+def record_episode(c: CollectConfig, env, expert, index: int, seed: int, learner=None) -> Episode:
+    """Episode ``index`` of ``c`` with ``seed``: the expert flies (with noise injection when configured),
+    or, with a DAgger ``learner`` (:func:`learner_of`), the learner and the expert mix by
+    ``learner.beta`` while the expert labels every step."""
     from caveat.expert.rollout import run_expert
 
-    ro = run_expert(env, expert, seed=seed)
+    if learner is None and c.learner.policy is not None:
+        raise ConfigError("learner.policy is set: pass its learner (learner_of(c)) to record_episode")
+    ro = run_expert(env, expert, seed=seed, learner=learner, beta=c.learner.beta)
     t = ro.steps
     spec = task(c.task)
     extra = resolve(spec.outcome)(c, ro) if spec.outcome else {}  # the task's own episode attributes
@@ -96,22 +109,25 @@ def record_episode(c: CollectConfig, env, expert, index: int, seed: int) -> Epis
         attrs={"episode": index, "episode_seed": seed, "scene_seed": ro.scene_seed, "env_family": c.env.family,
                "start_pose": np.asarray(ro.start, np.float64), "coverage": float(ro.coverage[-1]),
                "distance": float(ro.distance[-1]), "collisions": int(ro.collisions), "expert": expert.name,
-               "done": bool(ro.done), "perturbed_steps": int(ro.perturbed), **extra},
+               "done": bool(ro.done), "perturbed_steps": int(ro.perturbed),
+               "policy_steps": int(np.sum(np.asarray(ro.sources) == 2)),
+               **({"learner": str(c.learner.policy), "beta": float(c.learner.beta)} if c.learner.policy else {}),
+               **extra},
     )
 
 
 def regenerate(c: CollectConfig, index: int) -> Episode:
     """Episode ``index`` of the run ``c`` describes, collected again on its own (same data as in the
     run's file: the episode depends only on the configuration and ``episode_seed(c.seed, index)``)."""
-    _, env, expert = _env_and_expert(OmegaConf.to_yaml(OmegaConf.structured(c)))
-    return record_episode(c, env, expert, index, episode_seed(c.seed, index))
+    _, env, expert, learner = _env_and_expert(OmegaConf.to_yaml(OmegaConf.structured(c)))
+    return record_episode(c, env, expert, index, episode_seed(c.seed, index), learner)
 
 
 def run_one(cfg_yaml: str, index: int, seed: int, part: str) -> dict:
     """Collect episode ``index`` and write it to ``part``; returns a summary (raises on failure)."""
-    c, env, expert = _env_and_expert(cfg_yaml)
+    c, env, expert, learner = _env_and_expert(cfg_yaml)
     t0 = time.perf_counter()
-    ep = record_episode(c, env, expert, index, seed)
+    ep = record_episode(c, env, expert, index, seed, learner)
     write_part(Path(part), ep, c.points_dtype)
     return {"index": index, "steps": ep.num_samples, "coverage": ep.attrs["coverage"],
             "collisions": ep.attrs["collisions"], "seconds": time.perf_counter() - t0}

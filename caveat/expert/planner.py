@@ -139,6 +139,11 @@ class MapExplorer:
         moved[3] = wrap_angle(moved[3] + math.radians(rng.normal(0.0, c.demo_noise_yaw_deg)))
         return self.divert(moved)
 
+    def follow(self, waypoint: np.ndarray) -> None:
+        """Another pilot (a DAgger learner) flies ``waypoint`` [x, y, z, yaw] (world) this step: the next
+        step's velocity estimate follows it."""
+        _, _, self.predicted = interpolate(self.flight, self.now, np.asarray(waypoint[:3], float), float(waypoint[3]))
+
     def divert(self, waypoint: np.ndarray) -> np.ndarray | None:
         """Fly ``waypoint`` instead of this step's command if the expert's motion check passes it (then
         the next step's velocity estimate follows it); None otherwise."""

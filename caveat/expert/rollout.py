@@ -44,8 +44,12 @@ class Rollout:
 
 
 def run_expert(env: CaveatEnv, expert, seed: int, max_steps: int | None = None, options: dict | None = None,
-               record: bool = True, on_step=None) -> Rollout:
-    """Reset ``env`` with ``seed`` and fly ``expert`` until it is done or the episode ends."""
+               record: bool = True, on_step=None, learner=None, beta: float = 1.0) -> Rollout:
+    """Reset ``env`` with ``seed`` and fly ``expert`` until it is done or the episode ends.
+
+    With a ``learner`` (DAgger; ``reset(seed)``, ``act(env, obs) -> odometry waypoint``), each step the
+    expert's waypoint is executed with probability ``beta`` and the learner's otherwise; the expert
+    maps from the same observations either way, and its waypoint is always the recorded label."""
     obs, info = env.reset(seed=seed, options=options)
     lo, hi = env.scene.bounds
     pose = info["pose_world"]
@@ -57,6 +61,9 @@ def run_expert(env: CaveatEnv, expert, seed: int, max_steps: int | None = None, 
     limit = max_steps or env.cfg.env.max_steps
     perturb = getattr(expert, "perturb", None) if record else None  # noise injection (collection only)
     noise_rng = np.random.default_rng([int(seed), 0x5E7])
+    mix_rng = np.random.default_rng([int(seed), 0xDA6])
+    if learner is not None:
+        learner.reset(seed)
     t0 = time.perf_counter()
     for _ in range(limit):
         wp = expert.act(info["forward_scan"], pose)
@@ -72,7 +79,12 @@ def run_expert(env: CaveatEnv, expert, seed: int, max_steps: int | None = None, 
             ro.world.append(pose.copy())
         ro.actions.append(action)
         executed, source = action, 0
-        moved = perturb(wp, noise_rng) if perturb is not None else None
+        offered = learner.act(env, obs) if learner is not None else None  # planned every step: its history
+        if offered is not None and mix_rng.random() >= beta:
+            executed, source = np.asarray(offered, np.float32), 2
+            pos, yaw = env.odom.to_world(executed[:3], executed[3])
+            expert.follow(np.array([*pos, yaw]))
+        moved = perturb(wp, noise_rng) if perturb is not None and source == 0 else None
         if moved is not None:
             flight = env.world.flight
             step = flight.step(env.world.state, moved[:3], moved[3])

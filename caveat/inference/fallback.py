@@ -3,7 +3,8 @@
 If executing a plan's first waypoint would collide, the evaluation controller does not execute it:
 it picks, among neighbouring motions (``directions`` headings at the commanded step length, then at
 half of it), the collision-free one whose direction agrees best with the plan's predicted future
-motion. ``collides(waypoint) -> bool`` is supplied by the caller (the simulator knows the truth).
+motion. ``collides(waypoint) -> bool`` is supplied by the caller (the simulator knows the truth):
+:func:`would_collide` for a :class:`caveat.sim.env.CaveatEnv`.
 """
 
 from __future__ import annotations
@@ -37,3 +38,21 @@ def fallback_waypoint(current: np.ndarray, plan: np.ndarray, collides: Callable[
             if not collides(cand):
                 return cand, True
     return np.array([cur[0], cur[1], cur[2], wp[3]]), True
+
+
+def would_collide(env, waypoint_odom: np.ndarray) -> bool:
+    """Would executing this waypoint for one decision period touch the scene, or leave the UAV moving
+    so that even hovering next would (exact, no side effects)? The second test keeps every executed
+    motion recoverable: the flight layer limits acceleration, so a UAV that ends a step close to a
+    wall while still flying toward it cannot stop in time."""
+    flight = env.world.flight
+    target, yaw = env.odom.to_world(waypoint_odom[:3], waypoint_odom[3])
+    step = flight.step(env.world.state, target, yaw)
+    return step.collided or flight.step(step.state, step.state.pos, step.state.yaw).collided
+
+
+def current_odom(env) -> np.ndarray:
+    """The UAV's pose [x, y, z, yaw] in the odometry frame (the simulator's state)."""
+    s = env.world.state
+    p, yaw = env.odom.to_odom(s.pos, s.yaw)
+    return np.array([*p, yaw])

@@ -24,10 +24,12 @@ import numpy as np
 import torch
 
 from caveat.errors import CheckpointError, user_errors
+from caveat.train.checkpoint import POLICY_FORMAT as FORMAT
+from caveat.train.checkpoint import POLICY_META as META
+from caveat.train.checkpoint import POLICY_WEIGHTS as WEIGHTS
 
 POLICY_DIR = Path(__file__).resolve().parents[2] / "assets" / "policies"
-FORMAT = "caveat-policy/1"
-WEIGHTS, META, REFERENCE = "model.safetensors", "policy.json", "reference.npz"
+REFERENCE = "reference.npz"
 
 
 def shipped() -> list[str]:
@@ -59,27 +61,11 @@ def _model_config(cfg: dict, where: str):
 
 def load_folder(folder: Path, device: str | torch.device = "cpu"):
     """The policy of a policy folder, in eval mode (weights read with safetensors: no pickle)."""
-    from safetensors import SafetensorError
-    from safetensors.torch import load_file
-
     from caveat.models.policy import DiffusionPolicy
-    from caveat.train.checkpoint import check_shapes
+    from caveat.train.checkpoint import check_shapes, read_policy_folder
 
-    meta_path = folder / META
-    try:
-        meta = json.loads(meta_path.read_text())
-    except (OSError, ValueError) as e:
-        raise CheckpointError(f"{meta_path}: unreadable policy description ({e})") from e
-    if meta.get("format") != FORMAT:
-        raise CheckpointError(f"{meta_path}: format {meta.get('format')!r}, this caveat reads {FORMAT!r}")
-    try:
-        state = load_file(str(folder / WEIGHTS))
-    except (OSError, SafetensorError) as e:
-        raise CheckpointError(f"{folder / WEIGHTS}: unreadable weights, the file is truncated or corrupt ({e})") from e
-    bad = sorted(k for k, v in state.items() if v.is_floating_point() and not bool(torch.isfinite(v).all()))
-    if bad:
-        raise CheckpointError(f"{folder / WEIGHTS}: non-finite values in {bad[:4]}: the weights are corrupt")
-    policy = DiffusionPolicy(_model_config(meta["model"], str(meta_path)))
+    meta, state = read_policy_folder(folder)
+    policy = DiffusionPolicy(_model_config(meta["model"], str(folder / META)))
     check_shapes({k: list(v.shape) for k, v in policy.state_dict().items()}, state, str(folder / WEIGHTS))
     policy.load_state_dict(state)
     policy.eval().to(device)

@@ -15,6 +15,9 @@ import torch
 from caveat.errors import CheckpointError
 
 FORMAT_VERSION = 1
+# a policy folder (caveat.inference.pretrained): safetensors weights and a JSON description
+POLICY_FORMAT = "caveat-policy/1"
+POLICY_WEIGHTS, POLICY_META = "model.safetensors", "policy.json"
 
 
 def checkpoint_dir(run_dir: str | Path) -> Path:
@@ -148,3 +151,42 @@ def load_policy(path: str | Path, ema: bool = True, device: str | torch.device =
     policy.eval().to(device)
     policy.checkpoint = {"path": ckpt["path"], "step": ckpt["step"], "weights": key, "data": ckpt.get("data", {})}
     return policy
+
+
+def read_policy_folder(folder: str | Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
+    """``(description, weights)`` of a policy folder (``policy.json``, ``model.safetensors``: no pickle),
+    refusing unreadable, foreign or non-finite contents by name."""
+    import json
+
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    folder = Path(folder)
+    meta_path = folder / POLICY_META
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, ValueError) as e:
+        raise CheckpointError(f"{meta_path}: unreadable policy description ({e})") from e
+    if meta.get("format") != POLICY_FORMAT:
+        raise CheckpointError(f"{meta_path}: format {meta.get('format')!r}, this caveat reads {POLICY_FORMAT!r}")
+    try:
+        state = load_file(str(folder / POLICY_WEIGHTS))
+    except (OSError, SafetensorError) as e:
+        raise CheckpointError(f"{folder / POLICY_WEIGHTS}: unreadable weights, the file is truncated or corrupt "
+                              f"({e})") from e
+    bad = sorted(k for k, v in state.items() if v.is_floating_point() and not bool(torch.isfinite(v).all()))
+    if bad:
+        raise CheckpointError(f"{folder / POLICY_WEIGHTS}: non-finite values in {bad[:4]}: the weights are corrupt")
+    return meta, state
+
+
+def initial_weights(source: str | Path) -> tuple[dict[str, Any], dict[str, torch.Tensor], str]:
+    """``(model config, weights, where)`` to start a run from (``init_from``): a policy folder's weights, or
+    a checkpoint's / run's EMA weights (its model weights when it has no EMA)."""
+    p = Path(source)
+    if (p / POLICY_WEIGHTS).is_file():
+        meta, state = read_policy_folder(p)
+        return meta["model"], state, str(p)
+    ckpt = load_checkpoint(p)
+    key = "ema" if ckpt.get("ema") is not None else "model"
+    return ckpt["config"]["model"], ckpt[key], f"{ckpt['path']} [{key}]"

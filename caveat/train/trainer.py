@@ -43,6 +43,7 @@ from caveat.train.checkpoint import (
     CheckpointError,
     check_shapes,
     checkpoint_dir,
+    initial_weights,
     load_checkpoint,
     save_checkpoint,
     state_shapes,
@@ -258,7 +259,10 @@ class Trainer:
             if self.rank == 0:
                 _truncate_metrics(run / "metrics.jsonl", self.start)
             return run
-        self.policy.fit_normalizer(*(torch.from_numpy(a) for a in self.train_ds.all_plans()))
+        if c.init_from:
+            self._init_weights(c.init_from)
+        else:
+            self.policy.fit_normalizer(*(torch.from_numpy(a) for a in self.train_ds.all_plans()))
         if self.ema is not None:
             self.ema = make_ema(self.policy, c.train)
         run = Path(c.run_dir) if c.run_dir else _new_run_dir(c)
@@ -277,6 +281,17 @@ class Trainer:
             except ValueError:
                 pass
         return run
+
+    def _init_weights(self, source: str) -> None:
+        """Start from ``source``'s weights and normaliser (``init_from``); its model must be this run's."""
+        model_cfg, state, where = initial_weights(source)
+        mine = OmegaConf.to_container(OmegaConf.structured(self.c.model))
+        differs = sorted(k for k in mine if k != "name" and k in model_cfg and model_cfg[k] != mine[k])
+        if differs:
+            raise ConfigError(f"init_from={source}: its model differs from model={self.c.model.name} in "
+                              f"{differs}; fine-tune with the model it was trained as")
+        check_shapes(state_shapes(self.policy.state_dict()), state, where)
+        self.policy.load_state_dict(state)
 
     # -- one step ----------------------------------------------------------------------------------
     def train_step(self, batch: dict, step: int) -> float:
