@@ -25,9 +25,8 @@ from pathlib import Path
 
 import hydra
 import numpy as np
-from omegaconf import OmegaConf
 
-from caveat.config import CONFIG_DIR, CollectConfig, DaggerConfig, compose_entry, register_configs, to_object
+from caveat.config import CONFIG_DIR, DaggerConfig, compose_entry, register_configs, to_object
 from caveat.errors import ConfigError, user_errors
 
 ROUND_SEED = 1000  # round r collects with seed + ROUND_SEED * (r + 1)
@@ -45,16 +44,13 @@ def learner_source(c: DaggerConfig, r: int) -> str:
 
 
 def collect_round(c: DaggerConfig, r: int, learner: str) -> list:
-    from caveat.expert.collect import collect_family
+    from caveat.expert.collect import collect_config, collect_family
 
-    fields = {f for f in CollectConfig.__dataclass_fields__}
-    plain = {k: v for k, v in OmegaConf.to_container(OmegaConf.structured(c)).items() if k in fields}
     beta = c.betas[min(r, len(c.betas) - 1)]
     results = []
     for family, n in c.dataset.families.items():
-        fc = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(CollectConfig), plain, {
-            "env": {"family": family}, "episodes": n, "dataset": {}, "seed": c.seed + ROUND_SEED * (r + 1),
-            "learner": {"policy": learner, "beta": beta}}))
+        fc = collect_config(c, {"env": {"family": family}, "episodes": n, "dataset": {},
+                                "seed": c.seed + ROUND_SEED * (r + 1), "learner": {"policy": learner, "beta": beta}})
         results.append(collect_family(fc, Path(c.out) / f"round_{r}" / f"{family}.h5"))
     return results
 

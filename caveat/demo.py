@@ -23,7 +23,6 @@ eval_ablation=rolling layouts=5 starts=4 'eval_args=["max_distance=100"]'``.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from pathlib import Path
@@ -32,7 +31,7 @@ import hydra
 import numpy as np
 from omegaconf import OmegaConf
 
-from caveat.config import CONFIG_DIR, CollectConfig, DemoConfig, compose_entry, register_configs, to_object
+from caveat.config import CONFIG_DIR, DemoConfig, compose_entry, register_configs, to_object
 from caveat.errors import user_errors
 
 
@@ -125,7 +124,7 @@ def _evaluate(c: DemoConfig, out: Path, which: list[str], same_sensors: bool) ->
 
 def run_demo(c: DemoConfig) -> dict:
     from caveat.data.stats import dataset_stats, format_table
-    from caveat.expert.collect import collect
+    from caveat.expert.collect import collect, collect_config
 
     out = Path(c.out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -145,11 +144,8 @@ def run_demo(c: DemoConfig) -> dict:
             what = (f"dataset={c.dataset.name} ({sum(c.dataset.families.values())} episodes)" if c.dataset.families
                     else f"{c.episodes} episodes of {c.env.family}")
             _stage(k, len(stages), f"collecting expert demonstrations, {what}, into {demos}/")
-            fields = {f.name for f in dataclasses.fields(CollectConfig)}
-            plain = {f: v for f, v in OmegaConf.to_container(OmegaConf.structured(c)).items() if f in fields}
             target = str(demos) if c.dataset.families else str(demos / f"{c.env.family}.h5")
-            results = collect(OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(CollectConfig), plain,
-                                                                  {"out": target})))
+            results = collect(collect_config(c, {"out": target}))
             files = [str(r.out) for r in results]
             print(format_table(dataset_stats(files)))
             result["demo_files"] = files

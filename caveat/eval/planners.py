@@ -16,7 +16,7 @@ import numpy as np
 from caveat.config import EvalConfig
 from caveat.errors import ConfigError
 from caveat.inference.fallback import current_odom as _current_odom
-from caveat.inference.fallback import fallback_waypoint, would_collide
+from caveat.inference.fallback import safe_waypoint, would_collide
 from caveat.sim.env import CaveatEnv
 from caveat.tasks import task
 
@@ -56,7 +56,7 @@ class CaveatPlanner:
         before = self.planner.invalid_plans
         plan = self.planner.act(obs)
         step = self.cfg.flight.v_max * self.cfg.flight.decision_dt
-        wp, replaced = fallback_waypoint(_current_odom(env), plan, lambda w: would_collide(env, w), step)
+        wp, replaced = safe_waypoint(env, plan, step)
         return wp, replaced or self.planner.invalid_plans > before  # a hover for a non-finite plan counts too
 
     @property

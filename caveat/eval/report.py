@@ -112,20 +112,48 @@ def paired(a: list[float], b: list[float], seed: int = 0) -> dict:
     return out
 
 
+def _by_index(v: dict) -> dict[int, tuple[float, dict]]:
+    """A variant's per-trial AUC and trial record, keyed by trial index."""
+    return {t["index"]: (x, t) for t, x in zip(v["per_trial"], v["auc_per_trial"], strict=True)}
+
+
 def compare(variants: dict) -> list[dict]:
     """AUC of the first variant against each other one, paired over the trials they share (the same
     layouts and starts: trial index i of every variant): :func:`paired`."""
     names = list(variants)
     rows = []
     for other in names[1:]:
-        a, b = variants[names[0]], variants[other]
-        ia = {t["index"]: x for t, x in zip(a["per_trial"], a["auc_per_trial"], strict=True)}
-        ib = {t["index"]: x for t, x in zip(b["per_trial"], b["auc_per_trial"], strict=True)}
+        ia, ib = _by_index(variants[names[0]]), _by_index(variants[other])
         common = sorted(set(ia) & set(ib))
         if not common:
             continue
-        rows.append({"variant": names[0], "against": other, **paired([ia[i] for i in common], [ib[i] for i in common])})
+        rows.append({"variant": names[0], "against": other,
+                     **paired([ia[i][0] for i in common], [ib[i][0] for i in common])})
     return rows
+
+
+def pair_runs(a: str, b: str) -> dict:
+    """:func:`paired` AUC comparison of variants of two evaluation folders, ``DIR[:VARIANT]`` each (default
+    variant ``caveat``), e.g. two policies evaluated with the same protocol. Only trials with the same
+    index, seed, scene and start are paired; none in common is an error."""
+    def load(spec: str) -> dict:
+        d, _, name = spec.partition(":")
+        path = Path(d) / "summary.json"
+        if not path.is_file():
+            raise DataNotFoundError(f"{d} holds no summary.json: not an evaluation folder")
+        variants = json.loads(path.read_text())["variants"]
+        name = name or "caveat"
+        if name not in variants:
+            raise DataNotFoundError(f"{d} has no variant {name!r} (has {sorted(variants)})")
+        return _by_index(variants[name])
+
+    ia, ib = load(a), load(b)
+    same = lambda i: all(ia[i][1][k] == ib[i][1][k] for k in ("seed", "scene_seed", "start"))  # noqa: E731
+    common = sorted(i for i in set(ia) & set(ib) if same(i))
+    if not common:
+        raise DataNotFoundError(f"{a} and {b} share no trial (same index, seed, scene and start): not the same "
+                                "environment and protocol")
+    return paired([ia[i][0] for i in common], [ib[i][0] for i in common])
 
 
 def _p(x) -> str:
@@ -228,10 +256,22 @@ def rerender(out_dir: Path) -> None:
 
 @user_errors
 def main(argv: list[str] | None = None) -> int:
-    """``python -m caveat.eval.report DIR...``: re-render evaluation folders from their summary.json."""
+    """``python -m caveat.eval.report DIR...``: re-render evaluation folders from their summary.json.
+    ``python -m caveat.eval.report --pair DIR_A[:VARIANT] DIR_B[:VARIANT]``: the paired AUC difference
+    A - B over the trials the two share (e.g. two policies under the same protocol)."""
     import sys
 
-    for d in (sys.argv[1:] if argv is None else argv) or ["."]:
+    args = sys.argv[1:] if argv is None else argv
+    if args[:1] == ["--pair"]:
+        if len(args) != 3:
+            raise DataNotFoundError("--pair takes two evaluation folders: --pair DIR_A[:VARIANT] DIR_B[:VARIANT]")
+        r = pair_runs(args[1], args[2])
+        lo, hi = r["ci95"]
+        print(f"{args[1]} - {args[2]} over {r['n']} paired trials: {r['mean_diff']:+.1f} AUC points, 95 % CI "
+              f"[{lo:+.1f}, {hi:+.1f}], paired t p {_p(r['t_p'])}, Wilcoxon p {_p(r['wilcoxon_p'])}, "
+              f"won / lost / tied {r['won']} / {r['lost']} / {r['tied']}")
+        return 0
+    for d in args or ["."]:
         if not (Path(d) / "summary.json").is_file():
             raise DataNotFoundError(f"{d} holds no summary.json: not an evaluation folder")
         rerender(Path(d))

@@ -59,6 +59,14 @@ def identity(c: CollectConfig) -> str:
     return OmegaConf.to_yaml(d, sort_keys=True)
 
 
+def collect_config(c: CollectConfig, overrides: dict | None = None) -> CollectConfig:
+    """The collection part of a larger entry point's config ``c`` (the demo's, DAgger's: subclasses of
+    :class:`CollectConfig`) as a plain :class:`CollectConfig`, with ``overrides`` merged in."""
+    fields = set(CollectConfig.__dataclass_fields__)
+    plain = {k: v for k, v in OmegaConf.to_container(OmegaConf.structured(c)).items() if k in fields}
+    return to_object(OmegaConf.merge(OmegaConf.structured(CollectConfig), plain, overrides or {}))
+
+
 # ---------------------------------------------------------------------------------------------
 # one episode (runs in a worker)
 

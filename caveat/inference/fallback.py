@@ -56,3 +56,9 @@ def current_odom(env) -> np.ndarray:
     s = env.world.state
     p, yaw = env.odom.to_odom(s.pos, s.yaw)
     return np.array([*p, yaw])
+
+
+def safe_waypoint(env, plan: np.ndarray, step: float) -> tuple[np.ndarray, bool]:
+    """:func:`fallback_waypoint` of ``plan`` against the simulator's exact geometry (:func:`would_collide`)
+    from the UAV's current pose: ``(waypoint, replaced)`` in the odometry frame."""
+    return fallback_waypoint(current_odom(env), plan, lambda w: would_collide(env, w), step)

@@ -2,7 +2,8 @@
 of a policy, with the evaluation's invalid-motion fallback, behind the callable interface
 :func:`caveat.expert.rollout.run_expert` takes (``reset(seed)``, ``act(env, obs) -> waypoint``).
 
-Collection names it by target (``LEARNER``), so the expert layer never imports inference.
+Collection names it by target (``caveat.expert.collect.LEARNER``), so the expert layer never imports
+inference.
 """
 
 from __future__ import annotations
@@ -10,11 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 from caveat.config import CollectConfig
-from caveat.inference.fallback import current_odom, fallback_waypoint, would_collide
+from caveat.inference.fallback import safe_waypoint
 from caveat.inference.planner import RecedingHorizonPlanner
 from caveat.inference.pretrained import load_policy
-
-LEARNER = "caveat.inference.learner:PolicyLearner"
 
 
 class PolicyLearner:
@@ -25,14 +24,10 @@ class PolicyLearner:
         self.policy = load_policy(c.learner.policy)
         self.planner = RecedingHorizonPlanner(self.policy, c.learner.inference, tuple(c.sensors.os2.mount))
         self.step = c.flight.v_max * c.flight.decision_dt
-        self.fallbacks = 0
 
     def reset(self, seed: int) -> None:
         self.planner.reset(seed)
-        self.fallbacks = 0
 
     def act(self, env, obs: dict) -> np.ndarray:
-        plan = self.planner.act(obs)
-        wp, replaced = fallback_waypoint(current_odom(env), plan, lambda w: would_collide(env, w), self.step)
-        self.fallbacks += int(replaced)
+        wp, _ = safe_waypoint(env, self.planner.act(obs), self.step)
         return np.asarray(wp, np.float32)

@@ -48,30 +48,14 @@ def policy_folder(name_or_path: str | Path) -> Path | None:
     return None
 
 
-def _model_config(cfg: dict, where: str):
-    from omegaconf import OmegaConf
-
-    from caveat.config import ModelConfig
-
-    try:
-        return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(ModelConfig), cfg))
-    except Exception as e:
-        raise CheckpointError(f"{where}: its model config does not fit this caveat ({e})") from e
-
-
 def load_folder(folder: Path, device: str | torch.device = "cpu"):
     """The policy of a policy folder, in eval mode (weights read with safetensors: no pickle)."""
-    from caveat.models.policy import DiffusionPolicy
-    from caveat.train.checkpoint import check_shapes, read_policy_folder
+    from caveat.train.checkpoint import build_policy, read_policy_folder
 
     meta, state = read_policy_folder(folder)
-    policy = DiffusionPolicy(_model_config(meta["model"], str(folder / META)))
-    check_shapes({k: list(v.shape) for k, v in policy.state_dict().items()}, state, str(folder / WEIGHTS))
-    policy.load_state_dict(state)
-    policy.eval().to(device)
-    policy.checkpoint = {"path": str(folder), "step": meta.get("step"), "weights": meta.get("weights", "ema"),
-                         "data": meta.get("data", {})}
-    return policy
+    info = {"path": str(folder), "step": meta.get("step"), "weights": meta.get("weights", "ema"),
+            "data": meta.get("data", {})}
+    return build_policy(meta["model"], state, str(folder / WEIGHTS), info, device)
 
 
 def load_policy(name_or_path: str | Path, ema: bool = True, device: str | torch.device = "cpu"):

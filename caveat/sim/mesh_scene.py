@@ -64,8 +64,6 @@ def auto_up_axis(vertices: np.ndarray) -> str:
 
 
 def transform_vertices(vertices: np.ndarray, up_axis: str, scale: float) -> np.ndarray:
-    if up_axis == "auto":
-        up_axis = auto_up_axis(vertices)
     key = up_axis if up_axis.startswith("-") else up_axis.lstrip("+")
     if key not in _UP:
         raise ConfigError(f"up_axis must be one of {sorted(_UP)}, got {up_axis!r}")

@@ -133,23 +133,31 @@ def check_shapes(expected: dict[str, list[int]], state: dict[str, torch.Tensor],
 def load_policy(path: str | Path, ema: bool = True, device: str | torch.device = "cpu"):
     """Rebuild the policy a checkpoint was trained as, from the checkpoint alone (config, normalizer,
     weights; the EMA weights when present and ``ema``). Returns it in eval mode."""
+    ckpt = load_checkpoint(path, map_location="cpu")
+    key = "ema" if ema and ckpt.get("ema") is not None else "model"
+    info = {"path": ckpt["path"], "step": ckpt["step"], "weights": key, "data": ckpt.get("data", {})}
+    return build_policy(ckpt["config"]["model"], ckpt[key], f"{ckpt['path']} [{key}]", info, device)
+
+
+def build_policy(model_cfg: dict[str, Any], state: dict[str, torch.Tensor], where: str, info: dict[str, Any],
+                 device: str | torch.device = "cpu"):
+    """The :class:`DiffusionPolicy` of ``model_cfg`` with the weights ``state`` (checked against its
+    shapes; ``where`` names their file in errors), in eval mode on ``device``, with ``info`` as its
+    ``checkpoint`` record (path, step, weights, data)."""
     from omegaconf import OmegaConf
 
     from caveat.config import ModelConfig
     from caveat.models.policy import DiffusionPolicy
 
-    ckpt = load_checkpoint(path, map_location="cpu")
     try:
-        mcfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(ModelConfig), ckpt["config"]["model"]))
+        mcfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(ModelConfig), model_cfg))
     except Exception as e:
-        raise CheckpointError(f"{ckpt['path']}: its model config does not fit this caveat ({e})") from e
+        raise CheckpointError(f"{where}: its model config does not fit this caveat ({e})") from e
     policy = DiffusionPolicy(mcfg)
-    key = "ema" if ema and ckpt.get("ema") is not None else "model"
-    state = ckpt[key]
-    check_shapes({k: list(v.shape) for k, v in policy.state_dict().items()}, state, f"{ckpt['path']} [{key}]")
+    check_shapes({k: list(v.shape) for k, v in policy.state_dict().items()}, state, where)
     policy.load_state_dict(state)
     policy.eval().to(device)
-    policy.checkpoint = {"path": ckpt["path"], "step": ckpt["step"], "weights": key, "data": ckpt.get("data", {})}
+    policy.checkpoint = info
     return policy
 
 

@@ -6,6 +6,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from caveat.config import CollectConfig, EvalConfig
+from caveat.errors import DataNotFoundError
 from caveat.eval import report
 from caveat.eval.exploration import run_trial
 from caveat.eval.metrics import auc, distance_to, on_grid
@@ -155,6 +156,27 @@ def test_comparisons_pair_the_trials_by_index():
     assert c["mean_diff"] == pytest.approx(s["variants"]["a"]["auc"] - s["variants"]["b"]["auc"])
     md = report.markdown(s, "t")
     assert "| a - b |" in md and "won / lost / tied" in md and "Welch" not in md
+
+
+def test_two_evaluation_folders_pair_only_the_trials_they_share(tmp_path, capsys):
+
+    def folder(name, covs, start=(0, 0, 1, 0)):
+        trials = [{**synthetic_trial(i, cov), "start": list(start)} for i, cov in enumerate(covs)]
+        s = report.summarize({"caveat": trials, "other": trials}, 4.0, 1.0, 4.0)
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "summary.json").write_text(json.dumps(s))
+        return s["variants"]["caveat"]["auc_per_trial"]
+
+    a, b = folder("a", [80.0, 90.0, 70.0]), folder("b", [40.0, 95.0, 60.0])
+    r = report.pair_runs(str(tmp_path / "a"), str(tmp_path / "b:other"))
+    assert r == report.paired(a, b) and (r["won"], r["lost"]) == (2, 1)
+    assert report.main(["--pair", str(tmp_path / "a"), str(tmp_path / "b")]) == 0
+    assert "over 3 paired trials" in capsys.readouterr().out
+    folder("elsewhere", [50.0, 50.0, 50.0], start=(5, 5, 1, 0))  # another environment: other starts
+    with pytest.raises(DataNotFoundError, match="share no trial"):
+        report.pair_runs(str(tmp_path / "a"), str(tmp_path / "elsewhere"))
+    with pytest.raises(DataNotFoundError, match="no variant 'expert'"):
+        report.pair_runs(str(tmp_path / "a:expert"), str(tmp_path / "b"))
 
 
 def test_the_stall_rule_never_fires_while_coverage_grows_within_its_window():
