@@ -489,8 +489,14 @@ class TrainConfig:
     val_windows: int = 256  # validation windows evaluated (sampling error on the first 64)
     workers: int = 2  # data-loading processes
     device: str = "auto"
+    # forward pass precision: fp32, or bf16 autocast (weights, optimiser and loss stay float32); auto
+    # picks bf16 where the device computes it natively (CUDA with bf16, CPUs with AMX or AVX512-BF16)
+    # and fp32 elsewhere (docs/benchmarks.md)
+    precision: str = "fp32"
 
     def __post_init__(self) -> None:
+        _check(self.precision in ("fp32", "bf16", "auto"),
+               f"train.precision must be fp32, bf16 or auto, got {self.precision!r}")
         _check(self.lr > 0 and self.batch > 0 and self.epochs > 0, "train.lr, batch and epochs must be positive")
         _check(self.segment_windows >= 1, "train.segment_windows must be >= 1")
         _check(0 <= self.val_fraction < 1, "train.val_fraction must be in [0, 1)")

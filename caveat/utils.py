@@ -27,6 +27,30 @@ def resolve_device(name: str = "auto"):
     return dev
 
 
+def native_bf16(device) -> bool:
+    """Whether ``device`` computes bfloat16 natively: CUDA with bf16, or a CPU with AMX or AVX512-BF16
+    (elsewhere bf16 is emulated and slower than float32)."""
+    import torch
+
+    if device.type == "cuda":
+        return bool(torch.cuda.is_bf16_supported())
+    if device.type != "cpu":
+        return False
+    probes = [getattr(torch.cpu, name, None) for name in ("_is_amx_tile_supported", "_is_avx512_bf16_supported")]
+    return any(bool(p()) for p in probes if p is not None)
+
+
+def resolve_precision(name: str, device):
+    """``train.precision`` -> the autocast dtype (``torch.bfloat16``) or None (float32)."""
+    import torch
+
+    if name not in ("fp32", "bf16", "auto"):
+        raise ValueError(f"precision must be fp32, bf16 or auto, got {name!r}")
+    if name == "auto":
+        name = "bf16" if native_bf16(device) else "fp32"
+    return torch.bfloat16 if name == "bf16" else None
+
+
 def step_seed(*parts: int) -> int:
     """A 63-bit seed from integers (run seed, step, rank, ...): stable, order-sensitive."""
     import numpy as np

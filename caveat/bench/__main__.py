@@ -1,4 +1,4 @@
-"""``python -m caveat.bench sim|expert|train|inference [--json] [--repeat N]``: hot-path benchmarks with
+"""``python -m caveat.bench sim|expert|collect|train|inference [--json] [--repeat N]``: hot-path benchmarks with
 in-run baselines."""
 
 from __future__ import annotations
@@ -9,7 +9,8 @@ import sys
 
 from caveat.errors import user_errors
 
-BENCHES = {"sim": "caveat.bench.sim", "expert": "caveat.bench.expert", "train": "caveat.bench.train",
+BENCHES = {"sim": "caveat.bench.sim", "expert": "caveat.bench.expert", "collect": "caveat.bench.collect",
+           "train": "caveat.bench.train",
            "inference": "caveat.bench.inference"}
 
 

@@ -5,6 +5,9 @@
   plain Python loop over beams and voxels (``python_carve_rays_per_s``) on a subset of beams;
 * ``astar_ms``: a 26-connected A* path across the explored map; baseline: scipy's compiled
   Dijkstra (``scipy.sparse.csgraph``) on the same grid graph, graph construction excluded;
+* ``dilate_ms``: the planning grid's inflation (the (2k+1)^3-cube dilation of the occupied voxels,
+  k = 2) over the whole final map, as three separable 1-D running maxima; baseline in the same run:
+  ``scipy.ndimage.binary_dilation`` with the cube (the same mask, test);
 * ``expert_step_ms_median``: a full ``FrontierExpert.act`` (integration, frontier update,
   viewpoints, tour, refinement, path, safety check) along a whole episode.
 """
@@ -93,6 +96,15 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
     t0 = time.perf_counter()
     dijkstra(g, indices=int(idx[tuple(start)]))
     t_dij = time.perf_counter() - t0
+    from scipy import ndimage
+
+    from caveat.expert.map import dilate_cube
+
+    occupied = m.occupied() | (m.hits > 0)
+    k = max(1, m.k_occ)
+    t_dilate = median_seconds(lambda: dilate_cube(occupied, k), max(3, repeat // 3))
+    t_scipy_dilate = median_seconds(lambda: ndimage.binary_dilation(occupied, np.ones((2 * k + 1,) * 3, bool)),
+                                    max(3, repeat // 3))
     env.close()
     return {
         "scene": f"four_rooms seed {seed}, expert episode of {ro.steps} steps, {ro.coverage[-1]:.1f} % coverage",
@@ -103,6 +115,9 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
         "astar_path_cells": int(len(path)),
         "scipy_dijkstra_ms": round(1e3 * t_dij, 2),
         "astar_speedup_vs_scipy_dijkstra": round(t_dij / t_astar, 1),
+        "dilate_ms": round(1e3 * t_dilate, 2),
+        "scipy_binary_dilation_ms": round(1e3 * t_scipy_dilate, 2),
+        "dilate_speedup": round(t_scipy_dilate / t_dilate, 1),
         "expert_step_ms_median": round(1e3 * statistics.median(times), 1),
         "expert_step_ms_p90": round(1e3 * float(np.percentile(times, 90)), 1),
         "map_voxels": int(m.grid.size),

@@ -1,10 +1,14 @@
-"""Training throughput: shared-encoding segments against naive per-window encoding.
+"""Training throughput: shared-encoding segments against naive per-window encoding, and bf16 autocast
+against float32.
 
 ``windows_per_s`` counts training windows (33 observations + one 8-step plan) per second for a full
 optimisation step (forward, backward, AdamW) at the same model and number of windows per step:
 the shared trainer encodes each observation of a segment once (K windows per segment), the naive
-one encodes all 33 observations of every window. Synthetic observations at the real sizes
-(1024 points, 100 x 160 images); data loading excluded.
+one encodes all 33 observations of every window. ``bf16_windows_per_s``: the shared trainer under
+``train.precision=bf16`` (autocast; weights and optimiser in float32), timed interleaved with the
+float32 steps so both see the same machine load; ``bf16_loss_rel_diff``: relative difference of the
+two losses on the same batch, noise and timesteps from the same initial weights. Synthetic
+observations at the real sizes (1024 points, 100 x 160 images); data loading excluded.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from omegaconf import OmegaConf
 from caveat.config import ModelConfig
 from caveat.data.dataset import naive_windows
 from caveat.models.policy import DiffusionPolicy
+from caveat.utils import native_bf16
 
 
 def _segments(policy: DiffusionPolicy, s: int, k: int, n: int = 1024, hw=(100, 160)) -> dict:
@@ -30,17 +35,39 @@ def _segments(policy: DiffusionPolicy, s: int, k: int, n: int = 1024, hw=(100, 1
             "window_valid": torch.ones(s, k, dtype=torch.bool)}
 
 
-def _time(policy, opt, batch, repeat: int) -> float:
-    times = []
-    for i in range(repeat + 1):
-        t0 = time.perf_counter()
+def _step(policy, opt, batch, i: int, dtype=None) -> tuple[float, float]:
+    """One optimisation step; (seconds, loss)."""
+    t0 = time.perf_counter()
+    with torch.autocast("cpu", dtype=dtype or torch.float32, enabled=dtype is not None):
         loss = policy.loss(batch, generator=torch.Generator().manual_seed(i))
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+    return time.perf_counter() - t0, float(loss.detach())
+
+
+def _time(policy, opt, batch, repeat: int) -> float:
+    return statistics.median([_step(policy, opt, batch, i)[0] for i in range(repeat + 1)][1:])
+
+
+def _fp32_vs_bf16(cfg, batch, repeat: int) -> tuple[float, float, float]:
+    """Median step seconds of float32 and bf16 autocast, interleaved, and the relative loss difference
+    of their first step (same weights, batch, noise and timesteps)."""
+    pair = []
+    for _ in range(2):
+        torch.manual_seed(0)
+        policy = DiffusionPolicy(cfg)
+        pair.append((policy, torch.optim.AdamW(policy.parameters(), lr=1e-4)))
+    t32, t16, first = [], [], None
+    for i in range(repeat + 1):
+        a, l32 = _step(*pair[0], batch, i)
+        b, l16 = _step(*pair[1], batch, i, torch.bfloat16)
         if i:
-            times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+            t32.append(a)
+            t16.append(b)
+        else:
+            first = abs(l16 - l32) / abs(l32)
+    return statistics.median(t32), statistics.median(t16), first
 
 
 def run(repeat: int = 5, seed: int = 0, model: str = "small", windows: int = 32, k: int = 16) -> dict:
@@ -53,6 +80,7 @@ def run(repeat: int = 5, seed: int = 0, model: str = "small", windows: int = 32,
     repeat = max(2, min(repeat, 5))
     t_shared = _time(policy, opt, shared, repeat)
     t_naive = _time(policy, opt, naive, max(2, repeat // 2))
+    t32, t16, rel = _fp32_vs_bf16(cfg, shared, max(repeat, 6))
     return {
         "model": f"{model} ({sum(p.numel() for p in policy.parameters()) / 1e6:.2f} M parameters)",
         "windows_per_step": windows, "segment_windows": k,
@@ -60,5 +88,10 @@ def run(repeat: int = 5, seed: int = 0, model: str = "small", windows: int = 32,
         "windows_per_s": round(windows / t_shared, 1),
         "naive_windows_per_s": round(windows / t_naive, 1),
         "speedup": round(t_naive / t_shared, 1),
+        "fp32_windows_per_s": round(windows / t32, 1),
+        "bf16_windows_per_s": round(windows / t16, 1),
+        "bf16_speedup": round(t32 / t16, 2),
+        "bf16_loss_rel_diff": float(f"{rel:.1e}"),
+        "native_bf16": native_bf16(torch.device("cpu")),
         "threads": torch.get_num_threads(),
     }

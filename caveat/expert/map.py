@@ -23,8 +23,16 @@ from caveat.geometry.occupancy import FREE, OCCUPIED, UNKNOWN, integrate_scan
 from caveat.geometry.voxel import VoxelGrid
 
 
-def _cube(k: int) -> np.ndarray:
-    return np.ones((2 * k + 1,) * 3, bool)
+def dilate_cube(mask: np.ndarray, k: int) -> np.ndarray:
+    """Binary dilation of a 3-D mask by the (2k+1)^3 cube, outside the array counting as False.
+
+    The cube is separable: three 1-D running maxima (van Herk, O(1) per voxel whatever k) give the
+    same mask as ``ndimage.binary_dilation(mask, np.ones((2k+1,)*3))`` at a fraction of its cost
+    (``python -m caveat.bench expert``)."""
+    out = mask.view(np.uint8)
+    for axis in range(mask.ndim):
+        out = ndimage.maximum_filter1d(out, 2 * k + 1, axis=axis, mode="constant", cval=0)
+    return out.view(bool)
 
 
 class ExplorationMap:
@@ -92,9 +100,9 @@ class ExplorationMap:
         # a voxel that ever held a return holds a piece of surface: misses only say part of it is free
         occ, unk = (st == OCCUPIED) | (self.hits[sl_in] > 0), st == UNKNOWN
         if self.k_occ:
-            occ = ndimage.binary_dilation(occ, _cube(self.k_occ))
+            occ = dilate_cube(occ, self.k_occ)
         if self.k_unk:
-            unk = ndimage.binary_dilation(unk, _cube(self.k_unk))
+            unk = dilate_cube(unk, self.k_unk)
         z0, z1 = self.plan_layers
         zz = np.arange(in_lo[2], in_hi[2] + 1)
         occ |= ((zz < z0) | (zz > z1))[None, None, :]

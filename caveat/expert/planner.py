@@ -222,8 +222,13 @@ class MapExplorer:
         return free.reshape(free.shape[0] // COARSE, COARSE, free.shape[1] // COARSE, COARSE).any(axis=(1, 3))
 
     def coarse_cell(self, p: np.ndarray) -> tuple[int, int]:
-        c = self.map.cell(p)
-        return int(c[0] // COARSE), int(c[1] // COARSE)
+        """The coarse plane cell of world point ``p``: ``map.cell(p)[:2] // COARSE``, in scalar
+        arithmetic (the tour costs call it per viewpoint pair)."""
+        g = self.map.grid
+        v, (nx, ny) = g.voxel, g.shape[:2]
+        i = min(max(math.floor((float(p[0]) - float(g.origin[0])) / v), 0), nx - 1)
+        j = min(max(math.floor((float(p[1]) - float(g.origin[1])) / v), 0), ny - 1)
+        return i // COARSE, j // COARSE
 
     def field_from(self, free2d: np.ndarray, p: np.ndarray) -> np.ndarray:
         """Path-length field (m) from ``p`` over the coarse plane grid."""

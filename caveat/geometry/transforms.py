@@ -9,6 +9,8 @@ import numpy as np
 
 def wrap_angle(a: float | np.ndarray) -> float | np.ndarray:
     """Wrap an angle (or an array of angles) to [-pi, pi)."""
+    if isinstance(a, float | int):  # the planners' per-candidate scalar calls: Python's float % is np.mod
+        return (float(a) + math.pi) % (2.0 * math.pi) - math.pi
     out = np.mod(np.asarray(a, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
     return float(out) if np.ndim(a) == 0 else out
 

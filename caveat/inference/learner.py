@@ -21,6 +21,12 @@ class PolicyLearner:
     first waypoint, made safe by the fallback, in the odometry frame."""
 
     def __init__(self, c: CollectConfig) -> None:
+        import multiprocessing
+
+        import torch
+
+        if multiprocessing.parent_process() is not None:  # a collection worker: the workers share the cores,
+            torch.set_num_threads(1)  # and oversubscribed intra-op threads spin against each other
         self.policy = load_policy(c.learner.policy)
         self.planner = RecedingHorizonPlanner(self.policy, c.learner.inference, tuple(c.sensors.os2.mount))
         self.step = c.flight.v_max * c.flight.decision_dt

@@ -168,7 +168,7 @@ class DiffusionPolicy(nn.Module):
             v = valid.reshape(-1)
             z = torch.zeros(v.shape[0], self.cfg.z_dim, device=pose.device, dtype=torch.float32)
             if v.any():
-                z[v] = self.encoder(p[v], i[v], q[v])
+                z[v] = self.encoder(p[v], i[v], q[v]).float()  # float32 also under bf16 autocast
         return z.reshape(*lead, self.cfg.z_dim)
 
     def state(self, z_window: torch.Tensor) -> torch.Tensor:

@@ -180,3 +180,22 @@ def test_training_augments_camera_images_on_the_fly_and_reproducibly(demo, tmp_p
     for a, b, c in zip(runs["plain"], runs["aug"], runs["aug2"], strict=True):
         assert a.shape == b.shape and a.dtype == b.dtype == torch.uint8
         assert not torch.equal(a, b) and torch.equal(b, c)  # augmented, and the same on a rerun
+
+
+def test_bf16_autocast_matches_float32_and_trains(demo, tmp_path):
+    """``train.precision=bf16``: the first step's loss matches float32's from the same weights and batch
+    (bf16 keeps 8 bits of mantissa), the weights stay float32, and a short run lowers the loss."""
+    losses = {}
+    for precision in ("fp32", "bf16"):
+        trainer = Trainer(tiny_run([str(demo)], str(tmp_path / precision), precision=precision, max_steps=80,
+                                   lr=1e-3, warmup_steps=2, val_every=10**6, ckpt_every=10**6))
+        assert (trainer.autocast is None) == (precision == "fp32")
+        batch = collate([trainer.train_ds[i] for i in range(4)])
+        losses[precision] = [trainer.train_step(batch, step) for step in range(80)]
+        assert all(p.dtype == torch.float32 for p in trainer.policy.parameters())
+    assert losses["bf16"][0] == pytest.approx(losses["fp32"][0], rel=2e-2)
+    first, last = (np.mean(losses["bf16"][:10]), np.mean(losses["bf16"][-10:]))
+    assert last < 0.85 * first
+    assert last == pytest.approx(np.mean(losses["fp32"][-10:]), rel=0.15)
+    with pytest.raises(Exception, match="train.precision must be fp32, bf16 or auto"):
+        tiny_run([str(demo)], str(tmp_path / "bad"), precision="fp16")

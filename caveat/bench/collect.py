@@ -1,0 +1,108 @@
+"""Collection throughput: recorded demonstration steps per second of one worker.
+
+One episode of each training family (``dataset=small``'s families, fixed episode seeds) is recorded
+exactly as ``python -m caveat.expert.collect`` records it, in one process, twice in the same run:
+with the default sensors (camera rendered at 640 x 400 and box-filtered to the recorded 160 x 100)
+and with the camera rendered at 320 x 200 (``sensors.camera.native_width=320
+sensors.camera.native_height=200``, a 2 x 2 box filter). The expert never sees the camera, so both
+passes fly the same poses and their images can be compared pixel by pixel: ``image_mean_abs_diff``
+(gray levels of 255) and ``image_pixels_over_8_pct`` say how much the cheaper rendering changes the
+recorded data. ``*_share_pct`` splits the default pass's time between the expert's decision, the
+camera, the two LiDAR scans (ray casting and point sampling) and the flight layer; the rest is the
+episode's reset (scene build, renderer), coverage, recording and bookkeeping.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from omegaconf import OmegaConf
+
+FAMILIES = ("two_rooms", "four_rooms", "complex_topology", "occluded_long_room")
+FAST_CAMERA = {"native_width": 320, "native_height": 200}
+
+
+class _Timers:
+    """Wall time spent in named methods of one environment and expert."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self.on = False  # only the timed episodes count, not the warm-up
+
+    def wrap(self, obj, method: str, name: str) -> None:
+        real = getattr(obj, method)
+
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return real(*args, **kwargs)
+            finally:
+                if self.on:
+                    self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t0
+
+        setattr(obj, method, timed)
+
+
+def _pass(camera: dict, seed: int, timers: _Timers | None = None) -> tuple[int, float, list[np.ndarray]]:
+    """Record one episode per family; (steps, seconds, images per episode)."""
+    from caveat.config import CollectConfig, to_object
+    from caveat.expert.collect import episode_seed, record_episode
+    from caveat.expert.planner import make_expert
+    from caveat.sim.env import CaveatEnv
+
+    steps, seconds, images = 0, 0.0, []
+    for family in FAMILIES:
+        c = to_object(OmegaConf.merge(OmegaConf.structured(CollectConfig),
+                                      {"env": {"family": family}, "seed": seed,
+                                       "sensors": {"camera": {"width": 160, "height": 100, **camera}}}))
+        env = CaveatEnv(c)
+        expert = make_expert(c.expert, c.flight, c.sensors.forward)
+        if timers is not None:
+            timers.wrap(expert, "act", "expert")
+            world_methods = {"render": "camera", "scan_os2": "lidar", "scan_forward": "lidar", "fly": "flight"}
+
+            def on_world(world, methods=world_methods):
+                for method, name in methods.items():
+                    timers.wrap(world, method, name)
+
+            real_reset = env.reset
+
+            def reset(*args, _real=real_reset, _env=env, **kwargs):
+                out = _real(*args, **kwargs)
+                on_world(_env.world)  # each episode builds its own world
+                return out
+
+            env.reset = reset
+        record_episode(c, env, expert, 0, episode_seed(c.seed, 0))  # warm-up: compiled kernels, GL context
+        if timers is not None:
+            timers.on = True
+        t0 = time.perf_counter()
+        ep = record_episode(c, env, expert, 1, episode_seed(c.seed, 1))
+        seconds += time.perf_counter() - t0
+        if timers is not None:
+            timers.on = False
+        steps += len(ep.actions)
+        images.append(ep.image)
+        env.close()
+    return steps, seconds, images
+
+
+def run(repeat: int = 1, seed: int = 0) -> dict:
+    timers = _Timers()
+    steps, secs, imgs = _pass({}, seed, timers)
+    steps_f, secs_f, imgs_f = _pass(FAST_CAMERA, seed)
+    if steps_f != steps:
+        raise RuntimeError(f"the two passes flew different episodes ({steps} and {steps_f} steps)")
+    diff = np.concatenate([np.abs(a.astype(np.int16) - b).ravel() for a, b in zip(imgs, imgs_f, strict=True)])
+    out = {
+        "episodes": f"one per family ({', '.join(FAMILIES)}), {steps} recorded steps, single process",
+        "steps_per_s": round(steps / secs, 1),
+        "camera_320x200_steps_per_s": round(steps_f / secs_f, 1),
+        "camera_320x200_speedup": round(secs / secs_f, 2),
+        "image_mean_abs_diff": round(float(diff.mean()), 2),
+        "image_pixels_over_8_pct": round(100.0 * float((diff > 8).mean()), 2),
+    }
+    for name in ("expert", "camera", "lidar", "flight"):
+        out[f"{name}_share_pct"] = round(100.0 * timers.seconds.get(name, 0.0) / max(secs, 1e-9), 1)
+    return out
