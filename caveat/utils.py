@@ -32,8 +32,8 @@ def native_bf16(device) -> bool:
     (elsewhere bf16 is emulated and slower than float32)."""
     import torch
 
-    if device.type == "cuda":
-        return bool(torch.cuda.is_bf16_supported())
+    if device.type == "cuda":  # Ampere (compute capability 8.0) and newer; older GPUs emulate bf16
+        return torch.cuda.get_device_capability(device) >= (8, 0)
     if device.type != "cpu":
         return False
     probes = [getattr(torch.cpu, name, None) for name in ("_is_amx_tile_supported", "_is_avx512_bf16_supported")]

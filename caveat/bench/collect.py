@@ -19,7 +19,13 @@ import time
 import numpy as np
 from omegaconf import OmegaConf
 
-FAMILIES = ("two_rooms", "four_rooms", "complex_topology", "occluded_long_room")
+
+def families() -> list[str]:
+    """``dataset=small``'s training families."""
+    from caveat.config import CONFIG_DIR
+
+    return list(OmegaConf.load(CONFIG_DIR / "dataset" / "small.yaml").families)
+
 FAST_CAMERA = {"native_width": 320, "native_height": 200}
 
 
@@ -44,15 +50,15 @@ class _Timers:
         setattr(obj, method, timed)
 
 
-def _pass(camera: dict, seed: int, timers: _Timers | None = None) -> tuple[int, float, list[np.ndarray]]:
-    """Record one episode per family; (steps, seconds, images per episode)."""
+def _pass(camera: dict, seed: int, timers: _Timers | None = None) -> tuple[int, float, list]:
+    """Record one episode per family; (steps, seconds, the timed episodes)."""
     from caveat.config import CollectConfig, to_object
     from caveat.expert.collect import episode_seed, record_episode
     from caveat.expert.planner import make_expert
     from caveat.sim.env import CaveatEnv
 
-    steps, seconds, images = 0, 0.0, []
-    for family in FAMILIES:
+    steps, seconds, episodes = 0, 0.0, []
+    for family in families():
         c = to_object(OmegaConf.merge(OmegaConf.structured(CollectConfig),
                                       {"env": {"family": family}, "seed": seed,
                                        "sensors": {"camera": {"width": 160, "height": 100, **camera}}}))
@@ -60,17 +66,21 @@ def _pass(camera: dict, seed: int, timers: _Timers | None = None) -> tuple[int, 
         expert = make_expert(c.expert, c.flight, c.sensors.forward)
         if timers is not None:
             timers.wrap(expert, "act", "expert")
-            world_methods = {"render": "camera", "scan_os2": "lidar", "scan_forward": "lidar", "fly": "flight"}
+            methods = {"render": "camera", "scan_os2": "lidar", "scan_forward": "lidar", "fly": "flight"}
 
-            def on_world(world, methods=world_methods):
+            def on_world(world, methods=methods):
+                if getattr(world, "_bench_timed", False):  # a reset may keep the scene's world
+                    return
                 for method, name in methods.items():
                     timers.wrap(world, method, name)
+                timers.wrap(world.os2, "sample", "lidar")  # the OS-2's farthest-point sampling
+                world._bench_timed = True
 
             real_reset = env.reset
 
             def reset(*args, _real=real_reset, _env=env, **kwargs):
                 out = _real(*args, **kwargs)
-                on_world(_env.world)  # each episode builds its own world
+                on_world(_env.world)
                 return out
 
             env.reset = reset
@@ -83,20 +93,23 @@ def _pass(camera: dict, seed: int, timers: _Timers | None = None) -> tuple[int, 
         if timers is not None:
             timers.on = False
         steps += len(ep.actions)
-        images.append(ep.image)
+        episodes.append(ep)
         env.close()
-    return steps, seconds, images
+    return steps, seconds, episodes
 
 
 def run(repeat: int = 1, seed: int = 0) -> dict:
+    """``repeat`` is not used: each pass is one timed episode per family (about a minute)."""
     timers = _Timers()
-    steps, secs, imgs = _pass({}, seed, timers)
-    steps_f, secs_f, imgs_f = _pass(FAST_CAMERA, seed)
-    if steps_f != steps:
-        raise RuntimeError(f"the two passes flew different episodes ({steps} and {steps_f} steps)")
-    diff = np.concatenate([np.abs(a.astype(np.int16) - b).ravel() for a, b in zip(imgs, imgs_f, strict=True)])
+    steps, secs, eps = _pass({}, seed, timers)
+    steps_f, secs_f, eps_f = _pass(FAST_CAMERA, seed)
+    for a, b in zip(eps, eps_f, strict=True):
+        if not (np.array_equal(a.pose, b.pose) and np.array_equal(a.actions, b.actions)):
+            raise RuntimeError(f"the two passes flew different {a.attrs['env_family']} episodes: the camera "
+                               "must not change what the expert does")
+    diff = np.concatenate([np.abs(a.image.astype(np.int16) - b.image).ravel() for a, b in zip(eps, eps_f, strict=True)])
     out = {
-        "episodes": f"one per family ({', '.join(FAMILIES)}), {steps} recorded steps, single process",
+        "episodes": f"one per family ({', '.join(families())}), {steps} recorded steps, single process",
         "steps_per_s": round(steps / secs, 1),
         "camera_320x200_steps_per_s": round(steps_f / secs_f, 1),
         "camera_320x200_speedup": round(secs / secs_f, 2),

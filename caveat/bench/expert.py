@@ -6,7 +6,7 @@
 * ``astar_ms``: a 26-connected A* path across the explored map; baseline: scipy's compiled
   Dijkstra (``scipy.sparse.csgraph``) on the same grid graph, graph construction excluded;
 * ``dilate_ms``: the planning grid's inflation (the (2k+1)^3-cube dilation of the occupied voxels,
-  k = 2) over the whole final map, as three separable 1-D running maxima; baseline in the same run:
+  k = 2 by default) over the whole final map, as three separable 1-D running maxima; baseline in the same run:
   ``scipy.ndimage.binary_dilation`` with the cube (the same mask, test);
 * ``expert_step_ms_median``: a full ``FrontierExpert.act`` (integration, frontier update,
   viewpoints, tour, refinement, path, safety check) along a whole episode.
@@ -101,7 +101,9 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
     from caveat.expert.map import dilate_cube
 
     occupied = m.occupied() | (m.hits > 0)
-    k = max(1, m.k_occ)
+    k = max(1, m.k_occ)  # 2 at the default 0.1 m voxels and 0.2 m inflation
+    if not np.array_equal(dilate_cube(occupied, k), ndimage.binary_dilation(occupied, np.ones((2 * k + 1,) * 3, bool))):
+        raise RuntimeError("separable dilation differs from scipy's binary_dilation")
     t_dilate = median_seconds(lambda: dilate_cube(occupied, k), max(3, repeat // 3))
     t_scipy_dilate = median_seconds(lambda: ndimage.binary_dilation(occupied, np.ones((2 * k + 1,) * 3, bool)),
                                     max(3, repeat // 3))

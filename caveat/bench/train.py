@@ -60,8 +60,12 @@ def _fp32_vs_bf16(cfg, batch, repeat: int) -> tuple[float, float, float]:
         pair.append((policy, torch.optim.AdamW(policy.parameters(), lr=1e-4)))
     t32, t16, first = [], [], None
     for i in range(repeat + 1):
-        a, l32 = _step(*pair[0], batch, i)
-        b, l16 = _step(*pair[1], batch, i, torch.bfloat16)
+        if i % 2:  # alternate which goes first, so neither always runs on a warmer cache
+            b, l16 = _step(*pair[1], batch, i, torch.bfloat16)
+            a, l32 = _step(*pair[0], batch, i)
+        else:
+            a, l32 = _step(*pair[0], batch, i)
+            b, l16 = _step(*pair[1], batch, i, torch.bfloat16)
         if i:
             t32.append(a)
             t16.append(b)
@@ -80,7 +84,7 @@ def run(repeat: int = 5, seed: int = 0, model: str = "small", windows: int = 32,
     repeat = max(2, min(repeat, 5))
     t_shared = _time(policy, opt, shared, repeat)
     t_naive = _time(policy, opt, naive, max(2, repeat // 2))
-    t32, t16, rel = _fp32_vs_bf16(cfg, shared, max(repeat, 6))
+    t32, t16, rel = _fp32_vs_bf16(cfg, shared, 2 * repeat)  # interleaved pairs: twice the repetitions
     return {
         "model": f"{model} ({sum(p.numel() for p in policy.parameters()) / 1e6:.2f} M parameters)",
         "windows_per_step": windows, "segment_windows": k,

@@ -26,10 +26,10 @@ from caveat.geometry.voxel import VoxelGrid
 def dilate_cube(mask: np.ndarray, k: int) -> np.ndarray:
     """Binary dilation of a 3-D mask by the (2k+1)^3 cube, outside the array counting as False.
 
-    The cube is separable: three 1-D running maxima (van Herk, O(1) per voxel whatever k) give the
-    same mask as ``ndimage.binary_dilation(mask, np.ones((2k+1,)*3))`` at a fraction of its cost
-    (``python -m caveat.bench expert``)."""
-    out = mask.view(np.uint8)
+    The cube is separable: three 1-D running maxima (scipy's ``maximum_filter1d``, amortised O(1) per
+    voxel whatever k) give the same mask as ``ndimage.binary_dilation(mask, np.ones((2k+1,)*3))`` at
+    a fraction of its cost (``python -m caveat.bench expert``)."""
+    out = np.asarray(mask, bool).view(np.uint8)
     for axis in range(mask.ndim):
         out = ndimage.maximum_filter1d(out, 2 * k + 1, axis=axis, mode="constant", cval=0)
     return out.view(bool)

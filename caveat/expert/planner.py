@@ -222,7 +222,7 @@ class MapExplorer:
         return free.reshape(free.shape[0] // COARSE, COARSE, free.shape[1] // COARSE, COARSE).any(axis=(1, 3))
 
     def coarse_cell(self, p: np.ndarray) -> tuple[int, int]:
-        """The coarse plane cell of world point ``p``: ``map.cell(p)[:2] // COARSE``, in scalar
+        """The coarse plane cell of a finite world point ``p``: ``map.cell(p)[:2] // COARSE``, in scalar
         arithmetic (the tour costs call it per viewpoint pair)."""
         g = self.map.grid
         v, (nx, ny) = g.voxel, g.shape[:2]

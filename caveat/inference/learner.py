@@ -22,11 +22,14 @@ class PolicyLearner:
 
     def __init__(self, c: CollectConfig) -> None:
         import multiprocessing
+        import os
 
         import torch
 
-        if multiprocessing.parent_process() is not None:  # a collection worker: the workers share the cores,
-            torch.set_num_threads(1)  # and oversubscribed intra-op threads spin against each other
+        if multiprocessing.parent_process() is not None and c.workers > 1:
+            # a worker of local collection: the workers share the cores, and oversubscribed intra-op
+            # threads spin against each other (Ray already gives each task one thread)
+            torch.set_num_threads(max(1, (os.cpu_count() or 1) // c.workers))
         self.policy = load_policy(c.learner.policy)
         self.planner = RecedingHorizonPlanner(self.policy, c.learner.inference, tuple(c.sensors.os2.mount))
         self.step = c.flight.v_max * c.flight.decision_dt

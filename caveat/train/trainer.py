@@ -51,10 +51,9 @@ from caveat.train.checkpoint import (
 from caveat.utils import progress, resolve_device, resolve_precision, step_seed
 
 # config keys that may change between a run and its resumption
-RESUME_FREE = {"progress", "workers", "device", "log_every", "val_every", "ckpt_every", "keep_checkpoints"}
-# keys newer than some checkpoints, and the value those runs had (a run saved before train.precision
-# existed trained in float32)
-ADDED_LATER = {("train", "precision"): "fp32"}
+# precision is compared as resolved (``auto`` is bf16 on one machine and fp32 on another), see _setup_run
+RESUME_FREE = {"progress", "workers", "device", "log_every", "val_every", "ckpt_every", "keep_checkpoints",
+               "precision"}
 
 
 class StepBatches(Sampler):
@@ -159,9 +158,8 @@ def _check_resume(c: TrainRunConfig, saved: dict, files: list[str], saved_files:
     diffs = []
     for section in ("model", "train"):
         for k in sorted(set(now[section]) | set(saved[section])):
-            was = saved[section].get(k, ADDED_LATER.get((section, k)))
-            if k not in RESUME_FREE and now[section].get(k) != was:
-                diffs.append(f"{section}.{k}: run {was!r}, now {now[section].get(k)!r}")
+            if k not in RESUME_FREE and now[section].get(k) != saved[section].get(k):
+                diffs.append(f"{section}.{k}: run {saved[section].get(k)!r}, now {now[section].get(k)!r}")
     if files != saved_files:
         diffs.append(f"data files: run {saved_files}, now {files}")
     elif saved_fingerprint is not None and fingerprint is not None:
@@ -208,7 +206,8 @@ class Trainer:
         self.c = c
         self.rank, self.world = _dist()
         self.device = resolve_device(c.train.device)
-        self.autocast = resolve_precision(c.train.precision, self.device)  # bf16 autocast, or None (fp32)
+        self.autocast_dtype = resolve_precision(c.train.precision, self.device)  # torch.bfloat16, or None: fp32
+        self.precision = "fp32" if self.autocast_dtype is None else "bf16"
         t = c.train
         self.files = find_demo_files(c.data)
         eps = list_episodes(self.files)
@@ -252,6 +251,10 @@ class Trainer:
                 raise CheckpointError(f"{ckpt['path']} cannot resume a run: it lacks {missing or ['data.files']}")
             _check_resume(c, ckpt["config"], self.files, ckpt["data"]["files"], self.fingerprint,
                           ckpt["data"].get("fingerprint"))
+            was = ckpt.get("precision", "fp32")  # checkpoints from before train.precision trained in float32
+            if was != self.precision:
+                raise CheckpointError(f"cannot resume: the run trained in {was}, and train.precision="
+                                      f"{c.train.precision} is {self.precision} on {self.device}")
             check_shapes(state_shapes(self.policy.state_dict()), ckpt["model"], ckpt["path"])
             self.policy.load_state_dict(ckpt["model"])
             self.opt.load_state_dict(ckpt["optimizer"])
@@ -305,7 +308,8 @@ class Trainer:
             aug = torch.Generator().manual_seed(step_seed(self.c.train.augment.seed, step, self.rank, 0xA06))
             batch = {**batch, "image": augment(batch["image"], self.c.train.augment, aug)}
         self.policy.train()
-        with torch.autocast(self.device.type, dtype=self.autocast or torch.float32, enabled=self.autocast is not None):
+        with torch.autocast(self.device.type, dtype=self.autocast_dtype or torch.float32,
+                            enabled=self.autocast_dtype is not None):
             loss = self.model(_to(batch, self.device), gen)
         if not torch.isfinite(loss):
             raise TrainingDivergedError(f"loss is {loss.item()} at step {step}: training diverged (lower train.lr, "
@@ -386,6 +390,7 @@ class Trainer:
                      **self.obs_shapes},
             "rng": {"torch": torch.get_rng_state()},
             "total_steps": self.total,
+            "precision": self.precision,  # as resolved on this machine
         }
         return save_checkpoint(self.run_dir, step, payload, self.c.train.keep_checkpoints)
 
@@ -399,7 +404,7 @@ class Trainer:
             print(f"demo files ({len(self.files)}): " + ", ".join(self.files))
             print(f"windows: {self.train_ds.num_windows} train, {self.val_ds.num_windows if self.val_ds else 0} val;"
                   f" model {c.model.name}: {counts['total'] / 1e6:.2f} M parameters; device {self.device}"
-                  f" ({'bf16 autocast' if self.autocast is not None else 'fp32'}); "
+                  f" ({'bf16 autocast' if self.precision == 'bf16' else 'fp32'}); "
                   f"steps {self.start} -> {self.total}" + (f"; {self.world} processes" if self.world > 1 else ""))
         sampler = StepBatches(len(self.train_ds), self.per_step, t.seed, self.start, self.total, self.rank, self.world)
         loader = DataLoader(self.train_ds, batch_sampler=sampler, num_workers=t.workers, collate_fn=collate,

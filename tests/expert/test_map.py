@@ -22,3 +22,25 @@ def test_separable_dilation_of_a_non_contiguous_slice():
     mask[10, 10, 10] = True
     view = mask[::2, 1:, :]
     np.testing.assert_array_equal(dilate_cube(view, 1), ndimage.binary_dilation(view, np.ones((3, 3, 3), bool)))
+
+
+def test_dilation_accepts_non_bool_masks():
+    mask = np.zeros((9, 8, 7))
+    mask[4, 4, 3] = 2.0
+    out = dilate_cube(mask, 1)
+    assert out.shape == mask.shape and out.sum() == 27
+
+
+def test_coarse_cell_equals_the_fine_cell_halved():
+    from caveat.config import ExpertConfig
+    from caveat.expert.map import ExplorationMap
+    from caveat.expert.planner import COARSE, MapExplorer
+
+    m = ExplorationMap(np.array([-3.3, -2.1, 0.0]), np.array([7.7, 5.2, 3.0]), 0.0, ExpertConfig())
+    explorer = MapExplorer.__new__(MapExplorer)  # only the map is needed
+    explorer.map = m
+    points = np.random.default_rng(2).uniform(-6, 10, (5000, 3))  # inside and outside the grid
+    points[:10, :2] = m.grid.origin[:2] + np.arange(10)[:, None] * m.grid.voxel  # on voxel edges
+    for p in points:
+        c = m.cell(p)
+        assert explorer.coarse_cell(p) == (int(c[0] // COARSE), int(c[1] // COARSE))

@@ -1,10 +1,13 @@
+import math
+
 import numpy as np
 import pytest
 
 from caveat.config import FlightConfig
 from caveat.geometry.bvh import TriangleBVH
 from caveat.geometry.distance import PrimitiveSet
-from caveat.sim.flight import FlightLayer, FlightState
+from caveat.geometry.transforms import wrap_angle
+from caveat.sim.flight import FlightLayer, FlightState, _axis_step, interpolate
 
 LO, HI = np.array([-10.0, -10.0, 0.0]), np.array([10.0, 10.0, 3.0])
 
@@ -72,3 +75,51 @@ def test_waypoints_are_clamped_into_the_flight_box_and_must_be_finite():
     assert r.clipped and s.pos[2] == pytest.approx(2.2, abs=1e-3)
     with pytest.raises(ValueError, match="finite"):
         fl.step(s, np.array([np.nan, 0, 1]), 0.0)
+
+
+def _vector_interpolate(c, state, target, target_yaw):
+    """The flight layer's tracker written on numpy 3-vectors: an independent reference."""
+    n = max(1, int(round(c.decision_dt / c.control_dt)))
+    dt = c.decision_dt / n
+    p, v, yaw, wr = state.pos.astype(float), state.vel.astype(float), float(state.yaw), float(state.yaw_rate)
+    path, yaws = [p.copy()], [yaw]
+    for _ in range(n):
+        e = target - p
+        d = float(np.linalg.norm(e))
+        v_des = e / d * min(c.v_max, math.sqrt(2.0 * c.a_max * d), d / dt) if d > 1e-12 else np.zeros(3)
+        dv = v_des - v
+        if np.linalg.norm(dv) > c.a_max * dt:
+            dv *= c.a_max * dt / np.linalg.norm(dv)
+        v = v + dv
+        p = p + v * dt
+        err = float(np.mod(target_yaw - yaw + np.pi, 2 * np.pi) - np.pi)
+        wr = _axis_step(err, wr, c.yaw_rate_max, c.yaw_acc_max, dt)
+        yaw = float(np.mod(yaw + wr * dt + np.pi, 2 * np.pi) - np.pi)
+        path.append(p.copy())
+        yaws.append(yaw)
+    return np.array(path), np.array(yaws), v
+
+
+def test_interpolation_matches_the_vector_form():
+    c = FlightConfig()
+    rng = np.random.default_rng(0)
+    for i in range(300):
+        state = FlightState(rng.normal(0, 3, 3), float(rng.uniform(-3, 3)), rng.normal(0, 1, 3) * (i % 3 != 0),
+                            float(rng.normal(0, 0.5)) * (i % 2))
+        target = state.pos + rng.normal(0, 1.5, 3) * (i % 5 != 0)  # every 5th: already there
+        yaw = float(rng.uniform(-4, 4))
+        path, yaws, end = interpolate(c, state, target, yaw)
+        ref_path, ref_yaws, ref_vel = _vector_interpolate(c, state, target, yaw)
+        assert path.shape == ref_path.shape and yaws.shape == ref_yaws.shape
+        np.testing.assert_allclose(path, ref_path, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(yaws, ref_yaws, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(end.vel, ref_vel, rtol=0, atol=1e-12)
+        assert end.pos.shape == (3,) and isinstance(end.yaw, float)
+
+
+def test_wrap_angle_scalars_equal_the_array_path():
+    x = np.concatenate([np.random.default_rng(1).normal(0, 20, 2000), [np.pi, -np.pi, 0.0, -0.0, 3 * np.pi]])
+    arr = wrap_angle(x)
+    scalars = np.array([wrap_angle(float(v)) for v in x])
+    np.testing.assert_array_equal(scalars, arr)
+    assert np.all((arr >= -np.pi) & (arr < np.pi)) and isinstance(wrap_angle(7), float)

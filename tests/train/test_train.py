@@ -189,7 +189,7 @@ def test_bf16_autocast_matches_float32_and_trains(demo, tmp_path):
     for precision in ("fp32", "bf16"):
         trainer = Trainer(tiny_run([str(demo)], str(tmp_path / precision), precision=precision, max_steps=80,
                                    lr=1e-3, warmup_steps=2, val_every=10**6, ckpt_every=10**6))
-        assert (trainer.autocast is None) == (precision == "fp32")
+        assert trainer.precision == precision and (trainer.autocast_dtype is None) == (precision == "fp32")
         batch = collate([trainer.train_ds[i] for i in range(4)])
         losses[precision] = [trainer.train_step(batch, step) for step in range(80)]
         assert all(p.dtype == torch.float32 for p in trainer.policy.parameters())
@@ -199,3 +199,21 @@ def test_bf16_autocast_matches_float32_and_trains(demo, tmp_path):
     assert last == pytest.approx(np.mean(losses["fp32"][-10:]), rel=0.15)
     with pytest.raises(Exception, match="train.precision must be fp32, bf16 or auto"):
         tiny_run([str(demo)], str(tmp_path / "bad"), precision="fp16")
+
+
+def test_resume_compares_the_precision_as_resolved(demo, tmp_path, monkeypatch):
+    """A checkpoint from before ``train.precision`` existed (no key: it trained in float32) resumes under the
+    default; resuming it in bf16 is refused by name."""
+    c = tiny_run([str(demo)], str(tmp_path / "r"))
+    train_until_crash(c, 4, monkeypatch)
+    ckpt = load_checkpoint(latest_run(tmp_path / "r"))
+    assert ckpt["precision"] == "fp32"
+    old = {k: v for k, v in ckpt.items() if k not in ("precision", "path")}
+    old["config"]["train"].pop("precision")
+    torch.save(old, ckpt["path"])
+    bf16 = tiny_run([str(demo)], str(tmp_path / "r"), precision="bf16")
+    bf16.resume = True
+    with pytest.raises(CheckpointError, match="trained in fp32, and train.precision=bf16 is bf16"):
+        train(bf16)
+    c.resume = True
+    assert load_checkpoint(train(c))["step"] == 6
