@@ -26,6 +26,7 @@ def families() -> list[str]:
 
     return list(OmegaConf.load(CONFIG_DIR / "dataset" / "small.yaml").families)
 
+
 FAST_CAMERA = {"native_width": 320, "native_height": 200}
 
 
