@@ -741,10 +741,14 @@ class LearnerConfig:
         beta: per step, the probability that the expert's own waypoint is executed instead of the
             learner's (the DAgger mixture; 0: the learner always flies).
         inference: the learner's receding-horizon planner (the evaluation's defaults).
+        plan_labels: label every step with the expert's whole look-ahead of the policy's horizon (the
+            ``plans`` field; training targets it) instead of only its next waypoint, whose successors
+            would trace the learner's path (docs/policy.md, "DAgger").
     """
 
     policy: str | None = None
     beta: float = 0.5
+    plan_labels: bool = True
     inference: PlannerConfig = field(default_factory=PlannerConfig)
 
     def __post_init__(self) -> None:

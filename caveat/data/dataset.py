@@ -5,6 +5,11 @@ episode start are padding) and the expert commands t .. t + 7 (H = 8). Only wind
 commands all lie inside the episode are used (the paper's sampler "cannot create a full action
 sequence" past the end and stops), so an episode of T steps gives T - H + 1 windows.
 
+An episode that records ``plans`` (a DAgger round: the expert's H-waypoint look-ahead from each state
+the learner reached) is labelled by them instead: the target of the window ending at t is plans[t],
+and every step has one, so it gives T windows. The next recorded commands of such an episode trace
+the path the learner flew, not the expert's (docs/policy.md, "DAgger").
+
 Windows are served in *segments* of K consecutive windows of one episode: the W - 1 + K
 observations they need and their K plans, so that the policy encodes each observation once
 (:mod:`caveat.models.policy`). K = 1 gives the naive per-window batches.
@@ -34,6 +39,7 @@ class EpisodeRef:
     file: str
     name: str  # demo_<i>
     length: int  # T
+    plan_horizon: int = 0  # H of its recorded ``plans`` (the targets), 0: targets are the next H actions
 
 
 def _is_collection_scratch(f: Path, root: Path) -> bool:
@@ -82,7 +88,13 @@ def list_episodes(files: list[str]) -> list[EpisodeRef]:
                 t = int(g["actions"].shape[0])
                 if g["obs/points"].shape[0] != t or g["obs/image"].shape[0] != t or g["obs/pose"].shape != (t, 7):
                     raise DemoFormatError(f"{f}:/data/{name}: observation and action lengths differ")
-                eps.append(EpisodeRef(f, name, t))
+                ph = 0
+                if "plans" in g:
+                    shape = g["plans"].shape
+                    if len(shape) != 3 or shape[0] != t or shape[2] != 4:
+                        raise DemoFormatError(f"{f}:/data/{name}: plans has shape {shape}, expected ({t}, H, 4)")
+                    ph = int(shape[1])
+                eps.append(EpisodeRef(f, name, t, ph))
     return eps
 
 
@@ -151,14 +163,20 @@ class SegmentDataset(Dataset):
         self.episodes, self.window, self.horizon, self.k = episodes, int(window), int(horizon), int(k)
         self.chunks: list[tuple[int, int]] = []  # (episode, first window end t0)
         for e, ep in enumerate(episodes):
-            n = ep.length - self.horizon + 1
-            self.chunks += [(e, t0) for t0 in range(0, max(n, 0), self.k)]
+            if ep.plan_horizon and ep.plan_horizon != self.horizon:
+                raise DemoFormatError(f"{ep.file}:/data/{ep.name} records plans of {ep.plan_horizon} waypoints; "
+                                      f"this policy's horizon is {self.horizon}")
+            self.chunks += [(e, t0) for t0 in range(0, max(self.windows_of(ep), 0), self.k)]
         self._files: dict[str, h5py.File] | None = None
         self._shapes = None
 
+    def windows_of(self, ep: EpisodeRef) -> int:
+        """Windows episode ``ep`` gives: T with recorded plans, T - H + 1 otherwise."""
+        return ep.length if ep.plan_horizon else ep.length - self.horizon + 1
+
     @property
     def num_windows(self) -> int:
-        return int(sum(max(ep.length - self.horizon + 1, 0) for ep in self.episodes))
+        return int(sum(max(self.windows_of(ep), 0) for ep in self.episodes))
 
     def __len__(self) -> int:
         return len(self.chunks)
@@ -201,6 +219,11 @@ class SegmentDataset(Dataset):
         out["image"][lo - a:hi - a] = img[lo:hi]
         out["pose"][lo - a:hi - a] = pose[lo:hi]
         out["obs_valid"][lo - a:hi - a] = True
+        if ep.plan_horizon:
+            plans = g["plans"][t0:min(t0 + k, ep.length)]
+            out["actions"][:len(plans)] = plans
+            out["window_valid"][:len(plans)] = True
+            return out
         acts = g["actions"][t0:min(t0 + k + h - 1, ep.length)]
         for j in range(k):
             if t0 + j + h <= ep.length:
@@ -213,15 +236,16 @@ class SegmentDataset(Dataset):
         the normalizer."""
         plans, poses = [], []
         for ep in self.episodes:
-            if ep.length < self.horizon:
+            n = self.windows_of(ep)
+            if n <= 0:
                 continue
             with reading(f"{ep.file}:/data/{ep.name}"), h5py.File(ep.file, "r") as f:
                 g = f["data"][ep.name]
-                acts, pose = g["actions"][()], g["obs/pose"][()]
+                acts, pose = g["plans" if ep.plan_horizon else "actions"][()], g["obs/pose"][()]
             if not (np.isfinite(acts).all() and np.isfinite(pose).all()):
                 raise DemoFormatError(f"{ep.file}:/data/{ep.name}: actions or pose contain NaN or inf")
-            n = ep.length - self.horizon + 1
-            plans.append(np.lib.stride_tricks.sliding_window_view(acts, (self.horizon, 4))[:n, 0])
+            plans.append(acts if ep.plan_horizon else
+                         np.lib.stride_tricks.sliding_window_view(acts, (self.horizon, 4))[:n, 0])
             poses.append(pose[:n])
         if not plans:
             return np.zeros((0, self.horizon, 4), np.float32), np.zeros((0, 7), np.float32)

@@ -11,13 +11,17 @@
 /data/demo_<i>/executed    (T, 4) float32                   waypoint actually flown (differs from the
                                                             label under noise injection or DAgger)
 /data/demo_<i>/source      (T,) uint8                       who flew step t: SOURCES[source[t]]
+/data/demo_<i>/plans       (T, H, 4) float32, optional      the expert's H-waypoint look-ahead from the
+                                                            state of step t (DAgger rounds); plans[:, 0]
+                                                            equals actions
 /data/demo_<i>             attrs: num_samples, episode, episode_seed, scene_seed, start_pose,
                                   coverage, distance, collisions, expert, done
 ```
 
 ``actions`` is always the label (the expert's command from the state actually reached); ``executed``
 and ``source`` say what was flown. Files written before they existed read as ``executed = actions``
-and ``source = 0`` (the expert, as labelled).
+and ``source = 0`` (the expert, as labelled). Where ``plans`` is present, training takes the plan of
+step t as its target (docs/policy.md, "DAgger"); elsewhere the target is the next H labels.
 
 Episode ``i`` always holds the episode of index ``i`` of the collection run (its seed derives
 from the run seed and ``i``), so files are comparable across runs. Writes are deterministic (no
@@ -60,6 +64,7 @@ class Episode:
     attrs: dict[str, Any]
     executed: np.ndarray | None = None  # (T, 4), None: the labels were flown (executed = actions)
     source: np.ndarray | None = None  # (T,) uint8 index into SOURCES, None: all "expert"
+    plans: np.ndarray | None = None  # (T, H, 4): the expert's look-ahead per step, None: not recorded
 
     def __post_init__(self) -> None:
         if self.executed is None:
@@ -84,13 +89,17 @@ class Episode:
             (self.source.shape == (t,) and np.all(self.source < len(SOURCES)),
              f"source (T,) with values below {len(SOURCES)}"),
         ]
+        if self.plans is not None:
+            checks.append((self.plans.ndim == 3 and self.plans.shape[0] == t and self.plans.shape[2] == 4
+                           and (t == 0 or np.array_equal(self.plans[:, 0], self.actions)),
+                           "plans (T, H, 4) whose first waypoints are the actions"))
         for ok, what in checks:
             if not ok:
                 raise DemoFormatError(f"episode {self.attrs.get('episode')}: expected {what}, got points "
                                       f"{self.points.shape}, image {self.image.shape}, pose {self.pose.shape}, "
                                       f"actions {self.actions.shape}")
-        for name in ("points", "pose", "actions", "executed"):
-            if not np.all(np.isfinite(getattr(self, name))):
+        for name in ("points", "pose", "actions", "executed", "plans"):
+            if getattr(self, name) is not None and not np.all(np.isfinite(getattr(self, name))):
                 raise DemoFormatError(f"episode {self.attrs.get('episode')}: {name} contains NaN or inf")
 
 
@@ -108,6 +117,8 @@ def _write_group(g: h5py.Group, ep: Episode, points_dtype: str = "float32") -> N
     g.create_dataset("distance", data=ep.distance.astype(np.float32), **kw)
     g.create_dataset("executed", data=ep.executed.astype(np.float32), **kw)
     g.create_dataset("source", data=ep.source.astype(np.uint8), **kw)
+    if ep.plans is not None:
+        g.create_dataset("plans", data=ep.plans.astype(np.float32), **kw)
     g.attrs["num_samples"] = t
     for k, v in ep.attrs.items():
         g.attrs[k] = v
@@ -119,7 +130,8 @@ def _read_group(g: h5py.Group, where: str) -> Episode:
         ep = Episode(points=obs["points"][()], image=obs["image"][()], pose=obs["pose"][()], actions=g["actions"][()],
                      coverage=g["coverage"][()], distance=g["distance"][()], attrs=dict(g.attrs),
                      executed=g["executed"][()] if "executed" in g else None,
-                     source=g["source"][()] if "source" in g else None)
+                     source=g["source"][()] if "source" in g else None,
+                     plans=g["plans"][()] if "plans" in g else None)
     except KeyError as e:
         raise DemoFormatError(f"{where}: missing dataset ({e})") from e
     except OSError as e:

@@ -56,6 +56,8 @@ def identity(c: CollectConfig) -> str:
         d.pop(k, None)
     if d["env"]["family"] != "mesh":  # the mesh settings cannot change a procedural family's episodes
         d["env"].pop("mesh", None)
+    if d["learner"]["policy"] is None:  # no learner: the expert flies and labels as it always did
+        d["learner"].pop("plan_labels", None)
     return OmegaConf.to_yaml(d, sort_keys=True)
 
 
@@ -100,7 +102,8 @@ def record_episode(c: CollectConfig, env, expert, index: int, seed: int, learner
 
     if learner is None and c.learner.policy is not None:
         raise ConfigError("learner.policy is set: pass its learner (learner_of(c)) to record_episode")
-    ro = run_expert(env, expert, seed=seed, learner=learner, beta=c.learner.beta)
+    horizon = learner.horizon if learner is not None and c.learner.plan_labels else 0
+    ro = run_expert(env, expert, seed=seed, learner=learner, beta=c.learner.beta, plan_horizon=horizon)
     t = ro.steps
     spec = task(c.task)
     extra = resolve(spec.outcome)(c, ro) if spec.outcome else {}  # the task's own episode attributes
@@ -114,6 +117,7 @@ def record_episode(c: CollectConfig, env, expert, index: int, seed: int, learner
         distance=np.asarray(ro.distance[1:], np.float32),
         executed=np.asarray(ro.executed, np.float32).reshape(t, 4),
         source=np.asarray(ro.sources, np.uint8).reshape(t),
+        plans=np.asarray(ro.plans, np.float32).reshape(t, horizon, 4) if horizon else None,
         attrs={"episode": index, "episode_seed": seed, "scene_seed": ro.scene_seed, "env_family": c.env.family,
                "start_pose": np.asarray(ro.start, np.float64), "coverage": float(ro.coverage[-1]),
                "distance": float(ro.distance[-1]), "collisions": int(ro.collisions), "expert": expert.name,

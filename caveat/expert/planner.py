@@ -21,6 +21,7 @@ converts the waypoint to the odometry frame. API (docs/design.md, contracts):
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -99,8 +100,33 @@ class MapExplorer:
     def act(self, scan, pose: np.ndarray) -> np.ndarray:
         """Integrate ``scan`` (a :class:`ForwardScan`), then the next waypoint [x, y, z, yaw] (world)."""
         pose = np.asarray(pose, dtype=float)
-        self.steps += 1
         self.observe(scan, pose)
+        return self.decide(pose)
+
+    def plan_ahead(self, first: np.ndarray, n: int) -> np.ndarray:
+        """The expert's ``n``-waypoint look-ahead (n, 4) (world) from the state of this step: ``first``
+        (the waypoint :meth:`act` just returned) and the n - 1 waypoints it would command next if the UAV
+        flew each one, decided on the map as it is now (no further observation; the flight layer's
+        deterministic interpolation predicts where each leaves the UAV). A copy plans: this expert is
+        unchanged. Once the copy runs out of targets it holds its last waypoint.
+
+        DAgger labels every state the learner reached with this plan (docs/policy.md): the next recorded
+        labels of an episode trace the path the learner flew, not the expert's."""
+        ghost = copy.deepcopy(self)
+        out = [np.asarray(first, dtype=float).reshape(4)]
+        for _ in range(n - 1):
+            if ghost.done or ghost.predicted is None:
+                out.append(out[-1].copy())
+                continue
+            p = ghost.predicted
+            out.append(ghost.decide(np.array([*p.pos, p.yaw])))
+        return np.stack(out)
+
+    def decide(self, pose: np.ndarray) -> np.ndarray:
+        """The next waypoint [x, y, z, yaw] (world) from ``pose`` on the map as it is (:meth:`act` without
+        the observation)."""
+        pose = np.asarray(pose, dtype=float)
+        self.steps += 1
         self.now = self._state(pose)
         if self.steps > self.cfg.max_steps:
             self.done = True

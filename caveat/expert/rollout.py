@@ -21,6 +21,7 @@ class Rollout:
     actions: list[np.ndarray] = field(default_factory=list)  # odometry frame [x, y, z, yaw]: the labels
     executed: list[np.ndarray] = field(default_factory=list)  # odometry frame: the waypoints flown
     sources: list[int] = field(default_factory=list)  # per step, index into caveat.data.format.SOURCES
+    plans: list[np.ndarray] = field(default_factory=list)  # odometry frame (H, 4): the expert's look-ahead
     world: list[np.ndarray] = field(default_factory=list)  # world [x, y, z, yaw] before each command
     coverage: list[float] = field(default_factory=list)  # % after each step (index 0: after reset)
     distance: list[float] = field(default_factory=list)  # m, cumulative, same indexing
@@ -44,12 +45,17 @@ class Rollout:
 
 
 def run_expert(env: CaveatEnv, expert, seed: int, max_steps: int | None = None, options: dict | None = None,
-               record: bool = True, on_step=None, learner=None, beta: float = 1.0) -> Rollout:
+               record: bool = True, on_step=None, learner=None, beta: float = 1.0, plan_horizon: int = 0) -> Rollout:
     """Reset ``env`` with ``seed`` and fly ``expert`` until it is done or the episode ends.
 
     With a ``learner`` (DAgger; ``reset(seed)``, ``act(env, obs) -> odometry waypoint``), each step the
     expert's waypoint is executed with probability ``beta`` and the learner's otherwise; the expert
-    maps from the same observations either way, and its waypoint is always the recorded label."""
+    maps from the same observations either way, and its waypoint is always the recorded label.
+
+    ``plan_horizon`` H > 0 also records per step the expert's H-waypoint look-ahead from the state
+    reached (``expert.plan_ahead``, odometry frame), the whole-plan label of a DAgger step."""
+    if plan_horizon > 0 and not hasattr(expert, "plan_ahead"):
+        raise TypeError(f"{type(expert).__name__} has no plan_ahead: it cannot label whole plans")
     obs, info = env.reset(seed=seed, options=options)
     lo, hi = env.scene.bounds
     pose = info["pose_world"]
@@ -78,6 +84,10 @@ def run_expert(env: CaveatEnv, expert, seed: int, max_steps: int | None = None, 
             ro.poses.append(obs["pose"])
             ro.world.append(pose.copy())
         ro.actions.append(action)
+        if plan_horizon > 0:
+            ahead = expert.plan_ahead(wp, plan_horizon)  # before anyone else flies: the expert's own plan
+            ro.plans.append(np.array([[*q, y] for q, y in (env.odom.to_odom(w[:3], w[3]) for w in ahead)],
+                                     np.float32))
         executed, source = action, 0
         offered = learner.act(env, obs) if learner is not None else None  # planned every step: its history
         if offered is not None and mix_rng.random() >= beta:

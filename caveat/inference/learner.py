@@ -33,6 +33,7 @@ class PolicyLearner:
         self.policy = load_policy(c.learner.policy)
         self.planner = RecedingHorizonPlanner(self.policy, c.learner.inference, tuple(c.sensors.os2.mount))
         self.step = c.flight.v_max * c.flight.decision_dt
+        self.horizon = int(self.policy.cfg.horizon)  # the plan length its training targets have
 
     def reset(self, seed: int) -> None:
         self.planner.reset(seed)

@@ -53,3 +53,35 @@ def test_missing_or_wrong_files_are_clear_errors(tmp_path):
         f["data/demo_0/obs"].create_dataset("pose", data=np.zeros((9, 7)))
     with pytest.raises(DemoFormatError, match="lengths differ"):
         list_episodes([str(bad)])
+
+
+def test_recorded_plans_are_the_targets_and_label_every_step(tmp_path):
+    """An episode with ``plans`` (a DAgger round) is labelled by them: the window ending at t targets
+    plans[t], not the next eight actions, and every step has a window; other episodes are unchanged."""
+    from caveat.data.format import write_file
+    from tests.train.fixtures import synthetic_episode
+
+    plain, dagger = synthetic_episode(20, 0), synthetic_episode(10, 1)
+    rng = np.random.default_rng(5)
+    dagger.plans = rng.normal(0, 1, (10, 8, 4)).astype(np.float32)
+    dagger.plans[:, 0] = dagger.actions
+    path = tmp_path / "d.h5"
+    write_file(path, {0: lambda: plain, 1: lambda: dagger}, {"env_family": "synthetic", "config": ""})
+    eps = list_episodes([str(path)])
+    assert [e.plan_horizon for e in eps] == [0, 8]
+    ds = SegmentDataset(eps, window=33, horizon=8, k=4)
+    assert ds.num_windows == (20 - 8 + 1) + 10
+    assert ds.chunks[-3:] == [(1, 0), (1, 4), (1, 8)]
+    last = ds[len(ds.chunks) - 1]  # windows ending at t = 8, 9 (of 10 steps) exist: they have plans
+    assert last["window_valid"].tolist() == [True, True, False, False]
+    np.testing.assert_array_equal(last["actions"][:2], dagger.plans[8:10])
+    np.testing.assert_array_equal(ds[len(ds.chunks) - 3]["actions"], dagger.plans[0:4])
+    np.testing.assert_array_equal(ds[0]["actions"][1], plain.actions[1:9])  # the plain episode: next actions
+    plans, poses = ds.all_plans()
+    assert plans.shape == (13 + 10, 8, 4) and poses.shape == (23, 7)
+    np.testing.assert_array_equal(plans[13:], dagger.plans)
+    with pytest.raises(DemoFormatError, match="plans of 8 waypoints; this policy's horizon is 4"):
+        SegmentDataset(eps, window=33, horizon=4, k=4)
+    dagger.plans[3, 0] += 1.0  # a plan that does not start at the label is refused on write
+    with pytest.raises(DemoFormatError, match="first waypoints are the actions"):
+        write_file(tmp_path / "bad.h5", {0: lambda: dagger}, {"env_family": "synthetic", "config": ""})

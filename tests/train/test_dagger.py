@@ -62,13 +62,56 @@ def test_a_dagger_round_labels_the_states_the_policy_reached_with_the_experts_wa
     np.testing.assert_array_equal(ep.executed[src == 0], ep.actions[src == 0])
     assert np.abs(ep.executed[src == 2] - ep.actions[src == 2]).max() > 0.05  # the policy went elsewhere
 
+    # every state is labelled with the expert's whole 8-waypoint look-ahead from it, starting at its label;
+    # each step of the look-ahead is one flyable 1 s command (at most v_max * decision_dt away)
+    assert ep.plans.shape == (len(src), 8, 4)
+    np.testing.assert_array_equal(ep.plans[:, 0], ep.actions)
+    hops = np.linalg.norm(np.diff(ep.plans[:, :, :3], axis=1), axis=-1)
+    assert hops.max() <= c.flight.v_max * c.flight.decision_dt + 1e-3 and hops.max() > 0.2
+    # on the learner's steps the look-ahead is the expert's, not the path the learner then flew
+    assert np.abs(ep.plans[:-1, 1][src[:-1] == 2] - ep.actions[1:][src[:-1] == 2]).max() > 0.05
+
     # the expert queried on the same states: a fresh expert flying the recorded waypoints labels identically
+    # (its look-ahead planned on a copy: asking for it does not change the expert's own labels)
     env = CaveatEnv(c)
     expert = FrontierExpert(ExpertConfig(), c.flight, c.sensors.forward)
     ro = run_expert(env, expert, seed=episode_seed(c.seed, 0), learner=Replay(ep.executed), beta=0.0)
-    env.close()
     np.testing.assert_allclose(np.asarray(ro.actions), ep.actions, atol=1e-6)
     np.testing.assert_allclose(np.asarray(ro.poses), ep.pose, atol=1e-6)
+    ro = run_expert(env, expert, seed=episode_seed(c.seed, 0), learner=Replay(ep.executed), beta=0.0,
+                    plan_horizon=8, max_steps=4)
+    env.close()
+    np.testing.assert_allclose(np.asarray(ro.plans), ep.plans[:4], atol=1e-6)
+
+
+def test_the_look_ahead_is_what_the_expert_would_command_on_its_present_map(tiny_policy):
+    """plan_ahead's waypoint k + 1 is the expert's command from where waypoint k leaves the UAV, on the
+    map of this step: an independent copy, stepped by hand through decide(), gives the same plan, and
+    the expert itself is left as it was."""
+    import copy
+
+    root, run = tiny_policy
+    c = config(run, beta=1.0)
+    env = CaveatEnv(c)
+    obs, info = env.reset(seed=episode_seed(c.seed, 0))
+    expert = FrontierExpert(ExpertConfig(), c.flight, c.sensors.forward)
+    lo, hi = env.scene.bounds
+    expert.reset(lo, hi, env.scene.floor_z, info["pose_world"], env.start_clearance)
+    for _ in range(3):
+        wp = expert.act(info["forward_scan"], info["pose_world"])
+        p, yaw = env.odom.to_odom(wp[:3], wp[3])
+        obs, _, _, _, info = env.step(np.array([*p, yaw], np.float32))
+    wp = expert.act(info["forward_scan"], info["pose_world"])
+    before = copy.deepcopy(expert)
+    plan = expert.plan_ahead(wp, 8)
+    env.close()
+    by_hand, ref = [wp], copy.deepcopy(before)
+    for _ in range(7):
+        s = ref.predicted
+        by_hand.append(ref.decide(np.array([*s.pos, s.yaw])))
+    np.testing.assert_array_equal(plan, np.stack(by_hand))
+    assert expert.steps == before.steps and np.array_equal(expert.map.state, before.map.state)
+    assert expert.predicted.pos.tolist() == before.predicted.pos.tolist()
 
 
 def test_dagger_rounds_fine_tune_from_the_previous_policy_and_resume(tiny_policy, capsys):
