@@ -1,5 +1,5 @@
 # caveat: the two Quickstart targets (demo, test) install what they need first ([ray]: the Ray
-# runner is part of the tests).
+# runner is part of the tests; [deploy]: the ONNX backend and ROS 2 interop are too).
 PYTHON ?= python
 PIP ?= $(PYTHON) -m pip
 # An already-installed torch is kept. Otherwise this pin takes the CPU build these machines carry on
@@ -17,6 +17,7 @@ demo: install
 	$(PYTHON) -m caveat.demo
 
 test: install
+	$(PIP) install --quiet -e ".[dev,ray,deploy]"
 	$(PYTHON) -m ruff check .
 	$(PYTHON) -m pytest -q
 

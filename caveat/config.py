@@ -597,6 +597,10 @@ class PlannerConfig:
             all K training steps.
         rolling: rolling initialisation (Eq. 2, Sec. II-B).
         guidance: local SDF guidance (Eq. 3, Sec. II-B).
+        backend: what runs the networks: ``torch``, or ``onnx`` (onnxruntime over the ONNX graphs of
+            ``caveat.inference.onnx``, the ``[deploy]`` extra; same plans within 1e-4).
+        onnx_dir: the ONNX backend's graphs (``python -m caveat.deploy.export``); None: exported from
+            the policy when the planner is made.
     """
 
 
@@ -612,6 +616,8 @@ class PlannerConfig:
     on_invalid_plan: str = "error"
     world_bound: float = 1e4  # m: observation positions (pose, scan points) beyond this are rejected as absurd
     quat_tol: float = 1e-3  # the pose quaternion's norm must lie within 1 +- this
+    backend: str = "torch"  # torch | onnx
+    onnx_dir: str | None = None
 
     def __post_init__(self) -> None:
         _check(self.sampler in ("ddim", "ddpm"), f"planner sampler must be ddim or ddpm, got {self.sampler!r}")
@@ -619,6 +625,9 @@ class PlannerConfig:
         _check(self.on_invalid_plan in ("error", "hover"),
                f"inference.on_invalid_plan must be error or hover, got {self.on_invalid_plan!r}")
         _check(self.world_bound > 0 and 0 < self.quat_tol < 1, "inference needs world_bound > 0, 0 < quat_tol < 1")
+        _check(self.backend in ("torch", "onnx"), f"inference.backend must be torch or onnx, got {self.backend!r}")
+        _check(self.backend == "torch" or self.device == "cpu",
+               f"inference.backend=onnx runs on the CPU (onnxruntime), got inference.device={self.device!r}")
 
 
 @dataclass

@@ -22,7 +22,7 @@ LAYERS = [
     ["train"],
     ["inference"],
     ["eval"],
-    ["demo", "bench", "dagger"],
+    ["demo", "bench", "dagger", "deploy"],
 ]
 RANK = {name: i for i, layer in enumerate(LAYERS) for name in layer}
 

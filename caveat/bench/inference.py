@@ -5,7 +5,9 @@ Then the full receding-horizon planner step of ``caveat.inference`` (``plan_step
 encode, GRU, DDIM-10 from the rolled previous plan, local SDF from the scan and guidance in the final
 denoising steps) on real observations of ``complex_topology_test``, against the same planner that
 re-encodes the whole 33-observation window at every step instead of caching features (the in-run
-baseline, ``plan_step_nocache_ms_median``)."""
+baseline, ``plan_step_nocache_ms_median``), and, with onnxruntime installed (the ``[deploy]`` extra),
+the same step with the networks on onnxruntime (``inference.backend=onnx``, ``plan_step_onnx_ms_median``;
+``plan_step_onnx_speedup`` = torch / onnx)."""
 
 from __future__ import annotations
 
@@ -63,6 +65,12 @@ def run(repeat: int = 20, seed: int = 0) -> dict:
     return out
 
 
+def _has_onnxruntime() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("onnxruntime") is not None
+
+
 class _NoCachePlanner(RecedingHorizonPlanner):
     """The baseline: keeps raw observations and encodes all of the window at every step."""
 
@@ -99,15 +107,22 @@ def planner_step(repeat: int, seed: int) -> dict:
     model = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(ModelConfig),
                                                 {"name": "small", "action_frame": "local"}))  # as model=small
     policy = DiffusionPolicy(model)
+    policy.checkpoint = {"data": {"points_shape": list(stream[0]["points"].shape),  # what an ONNX export needs
+                                  "image_shape": list(stream[0]["image"].shape)}}
     pc = PlannerConfig()
     out = {}
     n = max(repeat, 10)
-    for key, cls in (("plan_step", RecedingHorizonPlanner), ("plan_step_nocache", _NoCachePlanner)):
-        planner = cls(policy, pc, tuple(cfg.sensors.os2.mount))
+    variants = [("plan_step", RecedingHorizonPlanner, pc), ("plan_step_nocache", _NoCachePlanner, pc)]
+    if _has_onnxruntime():  # the [deploy] extra: the same planner step with the networks on onnxruntime
+        variants.append(("plan_step_onnx", RecedingHorizonPlanner, PlannerConfig(backend="onnx")))
+    for key, cls, c in variants:
+        planner = cls(policy, c, tuple(cfg.sensors.os2.mount))
         for k in range(model.window + n):
             planner.act(stream[k % len(stream)])
         out[f"{key}_ms_median"] = round(statistics.median(planner.latency_ms[-n:]), 2)
     out["plan_step_cache_speedup"] = round(out["plan_step_nocache_ms_median"] / out["plan_step_ms_median"], 1)
+    if "plan_step_onnx_ms_median" in out:
+        out["plan_step_onnx_speedup"] = round(out["plan_step_ms_median"] / out["plan_step_onnx_ms_median"], 2)
     pose = np.asarray(stream[0]["pose"], float)
     out["local_sdf_ms_median"] = round(_median_ms(lambda: local_sdf(np.asarray(stream[0]["points"], float), pose,
                                                                     np.asarray(cfg.sensors.os2.mount), pc.guidance),

@@ -49,16 +49,43 @@ from caveat.utils import episode_seed, exclusive_lock, progress
 IDENTITY_EXCLUDE = ("workers", "runner", "out", "progress", "episodes", "on_error", "retries", "dataset")
 
 
+# keys added after demo files were first written, at the value that files written before them had in
+# effect: dropped from the identity at that value, so that those files keep theirs
+LATER_KEYS = {("expert", "demo_noise_p"): 0.0, ("expert", "demo_noise_pos"): 0.35,
+              ("expert", "demo_noise_yaw_deg"): 15.0, ("learner", "inference", "backend"): "torch",
+              ("learner", "inference", "onnx_dir"): None}
+
+
+def canonical(d: dict) -> dict:
+    """A collection config (a plain dict) reduced to what determines its episodes: the entry point's
+    keys (``IDENTITY_EXCLUDE``), the mesh settings of a procedural family, the learner section of an
+    expert-flown collection and the ``LATER_KEYS`` at their earlier value are dropped."""
+    d = {k: v for k, v in d.items() if k not in IDENTITY_EXCLUDE}
+    if d.get("env", {}).get("family") != "mesh":  # the mesh settings cannot change a procedural family's episodes
+        d["env"] = {k: v for k, v in d.get("env", {}).items() if k != "mesh"}
+    if (d.get("learner") or {}).get("policy") is None:  # no learner: the expert flies and labels
+        d.pop("learner", None)
+    for *path, key in LATER_KEYS:
+        node = d
+        for p in path:
+            node = node.get(p) if isinstance(node.get(p), dict) else {}
+        if key in node and node[key] == LATER_KEYS[(*path, key)]:
+            node.pop(key)
+    return d
+
+
 def identity(c: CollectConfig) -> str:
     """The resolved configuration that determines the episodes' content, as YAML (stored in the file)."""
-    d = OmegaConf.to_container(OmegaConf.structured(c), resolve=True)
-    for k in IDENTITY_EXCLUDE:
-        d.pop(k, None)
-    if d["env"]["family"] != "mesh":  # the mesh settings cannot change a procedural family's episodes
-        d["env"].pop("mesh", None)
-    if d["learner"]["policy"] is None:  # no learner: the expert flies and labels as it always did
-        d["learner"].pop("plan_labels", None)
-    return OmegaConf.to_yaml(d, sort_keys=True)
+    return OmegaConf.to_yaml(canonical(OmegaConf.to_container(OmegaConf.structured(c), resolve=True)), sort_keys=True)
+
+
+def same_identity(stored: str, ident: str) -> bool:
+    """Whether a file's stored identity (written by this or an earlier version) is ``ident``."""
+    try:
+        old = OmegaConf.to_container(OmegaConf.create(stored or "{}"), resolve=True)
+    except Exception:  # noqa: BLE001 - an unparsable identity is simply another configuration
+        return False
+    return isinstance(old, dict) and OmegaConf.to_yaml(canonical(old), sort_keys=True) == ident
 
 
 def collect_config(c: CollectConfig, overrides: dict | None = None) -> CollectConfig:
@@ -164,7 +191,7 @@ def _existing(out: Path, ident: str) -> dict[int, str]:
     if not out.exists():
         return {}
     attrs = check_file(out)
-    if attrs.get("config") != ident:
+    if not same_identity(attrs.get("config", ""), ident):
         raise DemoFormatError(f"{out} holds demonstrations of a different configuration; choose another out= "
                               "or remove the file")
     return {int(n.split("_")[1]): n for n in demo_names(out)}

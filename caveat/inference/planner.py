@@ -51,6 +51,10 @@ class RecedingHorizonPlanner:
                  mount: tuple[float, float, float] = (0.0, 0.0, 0.12)) -> None:
         self.cfg = cfg or PlannerConfig()
         self.device = torch.device(self.cfg.device)
+        if self.cfg.backend == "onnx":
+            from caveat.inference.onnx import onnx_policy
+
+            policy = onnx_policy(policy, self.cfg.onnx_dir)
         self.policy = policy.to(self.device).optimize_for_inference()
         self.mount = np.asarray(mount, float)
         norm = self.policy.normalizer  # constant: the guidance's conversions to normalized units

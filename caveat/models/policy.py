@@ -156,6 +156,14 @@ class DiffusionPolicy(nn.Module):
                 self._traced[b] = torch.jit.freeze(traced.eval())
         return self._traced[b]
 
+    def denoiser(self, h: torch.Tensor, timesteps: torch.Tensor) -> Callable[[torch.Tensor, int], torch.Tensor]:
+        """The noise prediction of one sampling run for states h (B, h_dim) over ``timesteps``:
+        ``step(x, i)`` -> eps at timesteps[i]. The FiLM parameters of every step are computed once
+        (:meth:`ConditionalUnet1D.prepare`); another backend (``caveat.inference.onnx``) overrides this."""
+        films = self.unet.prepare(h, timesteps)
+        run = self._denoiser(torch.zeros(h.shape[0], self.cfg.horizon, ACTION_DIM, device=h.device), films[0])
+        return lambda x, i: run(x, films[i])
+
     # -- conditioning ------------------------------------------------------------------------------
     def encode(self, points, image, pose, valid: torch.Tensor | None = None) -> torch.Tensor:
         """Observations (..., N, 3), (..., H, W), (..., 7) -> z (..., z_dim); invalid ones -> 0."""
@@ -244,10 +252,9 @@ class DiffusionPolicy(nn.Module):
                                                                                    device=h.device)
         if x.shape != shape:
             raise ValueError(f"init must have shape {tuple(shape)}, got {tuple(x.shape)}")
-        films = self.unet.prepare(h, sched.timesteps.to(h.device))
-        step = self._denoiser(x, films[0])
+        step = self.denoiser(h, sched.timesteps.to(h.device))
         for i, t in enumerate(sched.timesteps):
-            eps = step(x, films[i])
+            eps = step(x, i)
             kw = {"generator": generator} if sampler == "ddpm" else {}
             x = sched.step(eps, t, x, **kw).prev_sample
             if guidance is not None:

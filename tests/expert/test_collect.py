@@ -150,3 +150,28 @@ def test_identity_ignores_the_mesh_settings_of_a_procedural_family():
     assert C.identity(cfg("two_rooms", "y")) == C.identity(cfg("two_rooms", "z"))  # cannot change the episodes
     assert C.identity(cfg("mesh", "y")) != C.identity(cfg("mesh", "z"))
     assert C.identity(cfg("two_rooms", "y")) != C.identity(cfg("four_rooms", "y"))
+
+
+def test_files_written_before_a_key_existed_keep_their_identity():
+    """A file records the identity of its collection. Keys added later (noise injection, the learner,
+    the ONNX backend) are left out of it at the value that earlier files had in effect, so those files
+    can still be extended or resumed; a real difference, or a DAgger file of the old labels, still differs."""
+    import yaml
+
+    plain = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(CollectConfig), {"env": {"family": "two_rooms"}}))
+    now = C.identity(plain)
+    old = yaml.safe_load(OmegaConf.to_yaml(OmegaConf.structured(plain)))  # everything, as an older version wrote it
+    for key in ("workers", "out", "dataset", "learner"):
+        old.pop(key)
+    for key in ("demo_noise_p", "demo_noise_pos", "demo_noise_yaw_deg"):
+        old["expert"].pop(key)
+    assert "mesh" in old["env"] and "learner" not in old and "demo_noise_p" not in yaml.safe_load(now)["expert"]
+    assert C.same_identity(yaml.safe_dump(old), now)
+    old["seed"] = 7
+    assert not C.same_identity(yaml.safe_dump(old), now)
+    assert not C.same_identity("not: [yaml", now) and not C.same_identity("", now)
+
+    dagger = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(CollectConfig), {"learner": {"policy": "p"}}))
+    before = yaml.safe_load(C.identity(dagger))
+    assert before["learner"].pop("plan_labels") is True  # an old DAgger file: next-waypoint labels only
+    assert not C.same_identity(yaml.safe_dump(before), C.identity(dagger))
