@@ -175,6 +175,10 @@ class FlightConfig:
         decision_dt: time between decision steps; demonstrations are recorded at 1 Hz (Sec. III-A).
         radius: the UAV's clearance radius, the 0.2 m robot-clearance radius of the SDF guidance
             (Sec. II-B).
+        trajectory: how a waypoint is flown: ``tracker``, a braking point-mass tracker (the
+            default, and every result so far), or ``min_snap``, the minimum-snap polynomial from
+            the current state to rest at the waypoint (Richter, Bry and Roy 2016, what a real UAV's
+            trajectory generator flies; docs/deployment.md).
     """
 
 
@@ -188,8 +192,11 @@ class FlightConfig:
     z_min: float = 0.4  # m above the floor
     z_max: float = 2.2  # m above the floor
     contact_tol: float = 1e-3  # m: contact means clearance within [radius, radius + contact_tol]
+    trajectory: str = "tracker"  # tracker | min_snap
 
     def __post_init__(self) -> None:
+        _check(self.trajectory in ("tracker", "min_snap"),
+               f"flight.trajectory must be tracker or min_snap, got {self.trajectory!r}")
         for name in ("v_max", "a_max", "yaw_rate_max", "yaw_acc_max"):
             _check(getattr(self, name) > 0, f"flight.{name} must be positive, got {getattr(self, name)}")
         _check(0 < self.control_dt <= self.decision_dt, "flight needs 0 < control_dt <= decision_dt")

@@ -52,7 +52,8 @@ IDENTITY_EXCLUDE = ("workers", "runner", "out", "progress", "episodes", "on_erro
 # keys added after demo files were first written, at the value that files written before them had in
 # effect: dropped from the identity at that value, so that those files keep theirs
 LATER_KEYS = {("expert", "demo_noise_p"): 0.0, ("expert", "demo_noise_pos"): 0.35,
-              ("expert", "demo_noise_yaw_deg"): 15.0, ("learner", "inference", "backend"): "torch",
+              ("expert", "demo_noise_yaw_deg"): 15.0, ("flight", "trajectory"): "tracker",
+              ("learner", "inference", "backend"): "torch",
               ("learner", "inference", "onnx_dir"): None}
 
 

@@ -1,6 +1,6 @@
 """Minimum-snap trajectories through waypoints (Richter, Bry and Roy, 2016): what a real UAV's
 trajectory generator flies through a plan's waypoints, as setpoints for its tracking controller. The
-simulator's flight layer still flies its braking tracker (:mod:`caveat.sim.flight`).
+simulator's flight layer flies it with ``flight.trajectory=min_snap`` (:mod:`caveat.sim.flight`).
 
 Each of the four axes (x, y, z, unwrapped yaw) is a piecewise polynomial of degree 7, one piece per
 pair of consecutive waypoints. The pieces minimise the integrated squared snap (4th derivative)
@@ -89,9 +89,14 @@ def solve_axis(points: np.ndarray, durations: np.ndarray, start: np.ndarray | No
     for k in range(1, 4):  # boundary velocity, acceleration, jerk
         rows += [row(0, 0.0, k), row(m - 1, 1.0, k)]
         rhs += [start[k - 1], end[k - 1]]
-    a = np.array(rows)
+    a, b = np.array(rows), np.array(rhs, float)
+    # equilibrate: scaling the cost or a constraint row leaves the minimiser unchanged, and the raw
+    # blocks differ by T^-7 (cost) and T^-k (k-th derivative rows), which long pieces make extreme
+    q = q / np.abs(q).max()
+    norms = np.abs(a).max(axis=1)
+    a, b = a / norms[:, None], b / norms
     kkt = np.block([[2 * q, a.T], [a, np.zeros((len(rows), len(rows)))]])
-    sol = linalg.solve(kkt, np.concatenate([np.zeros(n), rhs]))
+    sol = linalg.solve(kkt, np.concatenate([np.zeros(n), b]))
     return sol[:n].reshape(m, N_COEF)
 
 

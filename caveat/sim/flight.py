@@ -24,6 +24,7 @@ import numpy as np
 
 from caveat.config import FlightConfig
 from caveat.geometry.distance import PrimitiveSet
+from caveat.geometry.minsnap import min_snap
 from caveat.geometry.transforms import wrap_angle
 
 
@@ -59,7 +60,10 @@ def _axis_step(e: float, v: float, v_max: float, a_max: float, dt: float) -> flo
 def interpolate(c: FlightConfig, state: FlightState, target: np.ndarray, target_yaw: float) -> tuple:
     """The flight layer's motion toward ``target``/``target_yaw`` for one decision period, ignoring
     obstacles: sampled path (K, 3), yaws (K,) and the final :class:`FlightState`. Deterministic, so a
-    planner can predict exactly what a command will do."""
+    planner can predict exactly what a command will do. ``flight.trajectory`` picks the braking tracker
+    (the module docstring) or :func:`min_snap_motion`."""
+    if c.trajectory == "min_snap":
+        return min_snap_motion(c, state, target, target_yaw)
     n = max(1, int(round(c.decision_dt / c.control_dt)))
     dt = c.decision_dt / n
     # scalar arithmetic on the three axes: a 3-vector per control tick costs more in numpy calls than in
@@ -91,6 +95,35 @@ def interpolate(c: FlightConfig, state: FlightState, target: np.ndarray, target_
         yaws.append(yaw)
     p, v = np.array([px, py, pz]), np.array([vx, vy, vz])
     return np.array(path), np.array(yaws), FlightState(p, yaw, v, wr)
+
+
+def min_snap_motion(c: FlightConfig, state: FlightState, target: np.ndarray, target_yaw: float) -> tuple:
+    """One decision period of ``flight.trajectory=min_snap``: the minimum-snap polynomial
+    (:func:`caveat.geometry.minsnap.min_snap`) from the current position, velocity, yaw and yaw rate
+    (acceleration and jerk taken as zero: carried over, they can leave no feasible stop at a near
+    waypoint) to rest at the waypoint, yaw the short way round, timed to every
+    limit; flown for ``decision_dt`` at ``control_dt`` steps (it holds the waypoint once there). The
+    next period starts from the state it reached. Waypoints are meant to be one decision period apart
+    (a plan's spacing, at most ``v_max * decision_dt``): a single polynomial to rest over a long way is
+    slow (its speed peaks at v_max only half-way), and a waypoint more than about 0.3 m away is not
+    reached within one second, so the UAV cruises below ``v_max`` where the tracker would not. Same
+    return values as :func:`interpolate`."""
+    n = max(1, int(round(c.decision_dt / c.control_dt)))
+    vel = np.asarray(state.vel, float)
+    speed = float(np.linalg.norm(vel))
+    if speed > c.v_max:  # never after a min-snap period; guards a state made elsewhere
+        vel = vel * (c.v_max / speed)
+    rate = max(-c.yaw_rate_max, min(c.yaw_rate_max, float(state.yaw_rate)))
+    yaw0 = float(state.yaw)
+    w = np.array([[*state.pos, yaw0], [*np.asarray(target, float), yaw0 + wrap_angle(target_yaw - yaw0)]])
+    traj = min_snap(w, c.v_max, c.a_max, c.yaw_rate_max, c.yaw_acc_max, start_vel=vel, start_yaw_rate=rate)
+    t = np.arange(n + 1) * (c.decision_dt / n)
+    p = traj.evaluate(t)
+    d = traj.evaluate(t[-1:], 1)[0]  # zero once the trajectory has ended (evaluate clamps to its end)
+    yaws = np.array([wrap_angle(y) for y in p[:, 3]])
+    path = p[:, :3].copy()
+    path[0] = state.pos  # exactly where the period starts (the polynomial passes it to rounding)
+    return path, yaws, FlightState(path[-1].copy(), float(yaws[-1]), d[:3].copy(), float(d[3]))
 
 
 class FlightLayer:

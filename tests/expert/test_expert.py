@@ -33,6 +33,21 @@ def test_expert_explores_a_small_scene_without_collisions(kind):
     env.close()
 
 
+def test_the_expert_flies_min_snap_trajectories_without_collisions():
+    """flight.trajectory=min_snap: the expert's motion check predicts the flight layer's own min-snap
+    motion, so it explores the small scene as safely (slower: each waypoint is flown to rest)."""
+    cfg = sim_config(env={"family": "two_rooms", "params": SMALL, "max_steps": 60},
+                     sensors={"camera": {"enabled": False}, "os2": {"columns": 256, "num_points": 256}},
+                     flight={"trajectory": "min_snap"})
+    env = CaveatEnv(cfg)
+    expert = make_expert(ExpertConfig(), cfg.flight, cfg.sensors.forward)
+    ro = run_expert(env, expert, seed=0)
+    env.close()
+    assert ro.collisions == 0 and ro.coverage[-1] >= 95.0  # the tracker: 99.99 % in these 60 steps
+    speeds = np.linalg.norm(np.diff(np.array(ro.world)[:, :3], axis=0), axis=1) / cfg.flight.decision_dt
+    assert speeds.max() <= cfg.flight.v_max + 1e-9 and ro.distance[-1] > 5.0
+
+
 def test_expert_rollouts_are_deterministic():
     runs = []
     for _ in range(2):

@@ -20,13 +20,25 @@ def empty():
     return PrimitiveSet()
 
 
-def test_limits_are_respected_and_target_reached():
-    cfg = dict(v_max=0.5, a_max=1.0, yaw_rate_max=1.0, yaw_acc_max=2.0)
+def carrot(s, goal, step, trajectory):
+    """The command toward ``goal``: the goal itself for the tracker; for min-snap flight, which flies each
+    waypoint to rest, a waypoint at most ``step`` ahead, as a plan spaces them (v_max * decision_dt)."""
+    if trajectory == "tracker":
+        return goal
+    d = goal - s.pos
+    n = float(np.linalg.norm(d))
+    return goal if n <= step else s.pos + d * (step / n)
+
+
+@pytest.mark.parametrize("trajectory", ["tracker", "min_snap"])
+def test_limits_are_respected_and_target_reached(trajectory):
+    cfg = dict(v_max=0.5, a_max=1.0, yaw_rate_max=1.0, yaw_acc_max=2.0, trajectory=trajectory)
     fl = layer(empty(), **cfg)
     s = FlightState(np.array([0.0, 0.0, 1.0]), 0.0)
     paths, yaws = [], []
-    for _ in range(8):
-        r = fl.step(s, np.array([2.0, 1.0, 1.5]), 2.5)
+    goal = np.array([2.0, 1.0, 1.5])
+    for _ in range(8 if trajectory == "tracker" else 14):
+        r = fl.step(s, carrot(s, goal, 0.5, trajectory), 2.5)
         paths.append(r.path[1:] if paths else r.path)
         yaws.append(r.yaws[1:] if yaws else r.yaws)
         s = r.state
@@ -43,17 +55,18 @@ def test_limits_are_respected_and_target_reached():
 
 @pytest.mark.parametrize("kind", ["box", "mesh"])
 @pytest.mark.parametrize("v_max", [0.5, 8.0])
-def test_flying_into_a_wall_stops_before_penetration(kind, v_max):
+@pytest.mark.parametrize("trajectory", ["tracker", "min_snap"])
+def test_flying_into_a_wall_stops_before_penetration(kind, v_max, trajectory):
     if kind == "box":
         prims = PrimitiveSet(box_center=[[2.0, 0, 1.5]], box_rot=[np.eye(3)], box_half=[[0.01, 5, 2]])
     else:
         q = np.array([[2, -5, -1], [2, 5, -1], [2, 5, 4], [2, -5, 4]], float)
         prims = PrimitiveSet(mesh=TriangleBVH.build(q[[[0, 1, 2], [0, 2, 3]]]))
-    fl = layer(prims, v_max=v_max, a_max=20.0)
+    fl = layer(prims, v_max=v_max, a_max=20.0, trajectory=trajectory)
     s = FlightState(np.array([0.0, 0.0, 1.0]), 0.0)
     hit = False
     for _ in range(12):
-        r = fl.step(s, np.array([6.0, 0.0, 1.0]), 0.0)
+        r = fl.step(s, carrot(s, np.array([6.0, 0.0, 1.0]), v_max, trajectory), 0.0)
         s = r.state
         hit |= r.collided
         assert prims.distance(r.path, cap=1.0).min() >= 0.2 - 1e-9
@@ -62,7 +75,7 @@ def test_flying_into_a_wall_stops_before_penetration(kind, v_max):
     face = 2.0 - (0.01 if kind == "box" else 0.0)
     assert face - 0.2 - s.pos[0] == pytest.approx(0.0, abs=5e-3)  # stopped at the contact
     np.testing.assert_array_equal(s.vel, 0.0)
-    back = fl.step(s, np.array([0.0, 1.0, 1.0]), 0.0)  # it can fly away from the wall
+    back = fl.step(s, carrot(s, np.array([0.0, 1.0, 1.0]), v_max, trajectory), 0.0)  # it can fly away from the wall
     assert not back.collided and back.distance > 0.1
 
 
@@ -123,3 +136,29 @@ def test_wrap_angle_scalars_equal_the_array_path():
     scalars = np.array([wrap_angle(float(v)) for v in x])
     np.testing.assert_array_equal(scalars, arr)
     assert np.all((arr >= -np.pi) & (arr < np.pi)) and isinstance(wrap_angle(7), float)
+
+
+def test_min_snap_flight_is_the_minimum_snap_polynomial_and_stays_on_a_straight_line():
+    """flight.trajectory=min_snap flies caveat.geometry.minsnap's polynomial from the current state:
+    one period is its first decision_dt seconds (independently evaluated here), a straight command
+    stays on its line and does not overshoot, velocity carries over, and a reached waypoint is held."""
+    from caveat.geometry.minsnap import min_snap
+
+    c = FlightConfig(v_max=0.5, a_max=1.0, trajectory="min_snap")
+    s = FlightState(np.array([1.0, 2.0, 1.2]), 0.3, np.array([0.2, 0.0, 0.0]), 0.1)
+    path, yaws, end = interpolate(c, s, np.array([1.6, 2.0, 1.2]), 0.5)
+    traj = min_snap(np.array([[1.0, 2.0, 1.2, 0.3], [1.6, 2.0, 1.2, 0.5]]), 0.5, 1.0, c.yaw_rate_max, c.yaw_acc_max,
+                    start_vel=[0.2, 0.0, 0.0], start_yaw_rate=0.1)
+    t = np.linspace(0.0, 1.0, len(path))
+    np.testing.assert_allclose(path, traj.evaluate(t)[:, :3], atol=1e-12)
+    np.testing.assert_allclose(yaws, traj.evaluate(t)[:, 3], atol=1e-12)
+    np.testing.assert_allclose(end.vel, traj.evaluate([1.0], 1)[0, :3], atol=1e-12)
+    assert np.abs(path[:, 1:] - [2.0, 1.2]).max() < 1e-9 and np.all(np.diff(path[:, 0]) >= -1e-12)
+    assert end.vel[0] > 0.05 and path[-1, 0] < 1.6  # not there yet, still moving
+    for _ in range(6):
+        path, _, end = interpolate(c, end, np.array([1.6, 2.0, 1.2]), 0.5)
+    assert path[:, 0].max() <= 1.6 + 1e-9  # no overshoot on the way
+    np.testing.assert_allclose(end.pos, [1.6, 2.0, 1.2], atol=1e-9)
+    np.testing.assert_allclose(end.vel, 0.0, atol=1e-9)
+    with pytest.raises(Exception, match="tracker or min_snap"):
+        FlightConfig(trajectory="spline")
