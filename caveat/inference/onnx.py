@@ -25,7 +25,6 @@ import warnings
 from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
 import torch
 from torch import nn
 
@@ -107,8 +106,8 @@ def export_graphs(policy: DiffusionPolicy) -> dict[str, bytes]:
         "encoder": ((torch.zeros(1, n, 3), torch.zeros(1, ih, iw, dtype=torch.uint8), torch.zeros(1, 7)),
                     ["points", "image", "pose"], "z"),
         "gru": ((torch.zeros(1, m.window, m.z_dim),), ["z_window"], "h"),
-        "denoiser": ((torch.zeros(1, m.horizon, ACTION_DIM), torch.zeros(1, dtype=torch.int64), torch.zeros(1, m.h_dim)),
-                     ["x", "timestep", "h"], "eps"),
+        "denoiser": ((torch.zeros(1, m.horizon, ACTION_DIM), torch.zeros(1, dtype=torch.int64),
+                      torch.zeros(1, m.h_dim)), ["x", "timestep", "h"], "eps"),
     }
     wrap = {"encoder": _Encoder, "gru": _Gru, "denoiser": _Denoiser}
     out = {}
@@ -140,8 +139,9 @@ def read_graphs(folder: str | Path, policy: DiffusionPolicy) -> dict[str, bytes]
                               "python -m caveat.deploy.export POLICY --out DIR")
     manifest = json.loads((folder / MANIFEST).read_text())
     if manifest.get("policy_digest") != policy_digest(policy):
-        raise CheckpointError(f"{folder} was exported from another policy (weights digest {manifest.get('policy_digest')}, "
-                              f"this policy's {policy_digest(policy)}): export this one again")
+        raise CheckpointError(f"{folder} was exported from another policy (weights digest "
+                              f"{manifest.get('policy_digest')}, this policy's {policy_digest(policy)}): export "
+                              "this one again")
     missing = [g for g in GRAPHS if not (folder / f"{g}.onnx").is_file()]
     if missing:
         raise CheckpointError(f"{folder} lacks {', '.join(f'{g}.onnx' for g in missing)}")
