@@ -13,7 +13,8 @@ system well conditioned whatever the durations.
 Time allocation: each piece first gets the duration of a rest-to-rest trapezoidal profile over its
 length (position) and its yaw change, at ``v_max``/``a_max`` and ``yaw_rate_max``/``yaw_acc_max``;
 the QP is solved, its speed, acceleration, yaw rate and yaw acceleration are measured on a fine
-sampling, and all durations are stretched by the worst ratio (square-rooted for accelerations) until
+sampling, and the pieces that break a limit are stretched by their worst ratio (square-rooted for
+accelerations) for as long as that lowers the worst ratio, then all pieces by the worst ratio, until
 every limit holds.
 """
 
@@ -172,16 +173,26 @@ def min_snap(waypoints: np.ndarray, v_max: float, a_max: float, yaw_rate_max: fl
                                    np.full(len(step), 1e-2)])
     v0 = np.zeros(3) if start_vel is None else np.asarray(start_vel, float)
     starts = [np.array([v0[d], 0.0, 0.0]) for d in range(3)] + [np.array([start_yaw_rate, 0.0, 0.0])]
+    local, last = len(durations) > 1, math.inf
     for _ in range(max_iter):
         coeffs = np.stack([solve_axis(w[:, d], durations, starts[d]) for d in range(4)])
         traj = MinSnapTrajectory(np.concatenate([[0.0], np.cumsum(durations)]), coeffs)
         t = np.linspace(0.0, traj.duration, max(50, int(traj.duration * check_rate)))
         v, a = traj.evaluate(t, 1), traj.evaluate(t, 2)
-        ratio = max(np.linalg.norm(v[:, :3], axis=1).max() / v_max,
-                    math.sqrt(np.linalg.norm(a[:, :3], axis=1).max() / a_max),
-                    np.abs(v[:, 3]).max() / yaw_rate_max, math.sqrt(np.abs(a[:, 3]).max() / yaw_acc_max))
+        over = np.maximum.reduce([np.linalg.norm(v[:, :3], axis=1) / v_max,
+                                  np.sqrt(np.linalg.norm(a[:, :3], axis=1) / a_max),
+                                  np.abs(v[:, 3]) / yaw_rate_max, np.sqrt(np.abs(a[:, 3]) / yaw_acc_max)])
+        ratio = float(over.max())
         if ratio <= 1.0 + 1e-9:
             return traj
-        durations = durations * max(ratio, 1.02)
+        local = local and ratio < 0.999 * last  # stretching single pieces must keep helping
+        last = ratio
+        if local:  # stretch only the pieces that break a limit: one sharp turn must not slow the whole path
+            piece = np.clip(np.searchsorted(traj.knots, t, side="right") - 1, 0, len(durations) - 1)
+            worst = np.zeros(len(durations))
+            np.maximum.at(worst, piece, over)
+            durations = np.where(worst > 1.0 + 1e-9, durations * np.maximum(worst, 1.02), durations)
+        else:
+            durations = durations * max(ratio, 1.02)
     raise RuntimeError(f"time allocation did not meet the limits in {max_iter} iterations (start velocity "
                        f"{v0.tolist()} may exceed v_max={v_max})")

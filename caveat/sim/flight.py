@@ -101,8 +101,8 @@ def min_snap_motion(c: FlightConfig, state: FlightState, target: np.ndarray, tar
     """One decision period of ``flight.trajectory=min_snap``: the minimum-snap polynomial
     (:func:`caveat.geometry.minsnap.min_snap`) from the current position, velocity, yaw and yaw rate
     (acceleration and jerk taken as zero: carried over, they can leave no feasible stop at a near
-    waypoint) to rest at the waypoint, yaw the short way round, timed to every
-    limit; flown for ``decision_dt`` at ``control_dt`` steps (it holds the waypoint once there). The
+    waypoint) to rest at the waypoint, yaw the short way round; position and yaw are two polynomials,
+    each timed to its own limits; flown for ``decision_dt`` at ``control_dt`` steps (it holds the waypoint once there). The
     next period starts from the state it reached. Waypoints are meant to be one decision period apart
     (a plan's spacing, at most ``v_max * decision_dt``): a single polynomial to rest over a long way is
     slow (its speed peaks at v_max only half-way), and a waypoint more than about 0.3 m away is not
@@ -115,15 +115,20 @@ def min_snap_motion(c: FlightConfig, state: FlightState, target: np.ndarray, tar
         vel = vel * (c.v_max / speed)
     rate = max(-c.yaw_rate_max, min(c.yaw_rate_max, float(state.yaw_rate)))
     yaw0 = float(state.yaw)
-    w = np.array([[*state.pos, yaw0], [*np.asarray(target, float), yaw0 + wrap_angle(target_yaw - yaw0)]])
-    traj = min_snap(w, c.v_max, c.a_max, c.yaw_rate_max, c.yaw_acc_max, start_vel=vel, start_yaw_rate=rate)
+    pos0, pos1 = np.asarray(state.pos, float), np.asarray(target, float)
+    # position and heading are timed apart (as the tracker's axes are): a large turn on the spot must not
+    # slow the translation, nor a long way the turn
+    move = min_snap(np.array([[*pos0, 0.0], [*pos1, 0.0]]), c.v_max, c.a_max, c.yaw_rate_max, c.yaw_acc_max,
+                    start_vel=vel)
+    turn = min_snap(np.array([[*pos0, yaw0], [*pos0, yaw0 + wrap_angle(target_yaw - yaw0)]]), c.v_max, c.a_max,
+                    c.yaw_rate_max, c.yaw_acc_max, start_yaw_rate=rate)
     t = np.arange(n + 1) * (c.decision_dt / n)
-    p = traj.evaluate(t)
-    d = traj.evaluate(t[-1:], 1)[0]  # zero once the trajectory has ended (evaluate clamps to its end)
-    yaws = np.array([wrap_angle(y) for y in p[:, 3]])
-    path = p[:, :3].copy()
-    path[0] = state.pos  # exactly where the period starts (the polynomial passes it to rounding)
-    return path, yaws, FlightState(path[-1].copy(), float(yaws[-1]), d[:3].copy(), float(d[3]))
+    path = move.evaluate(t)[:, :3]
+    yaws = np.array([wrap_angle(y) for y in turn.evaluate(t)[:, 3]])
+    v = move.evaluate(t[-1:], 1)[0, :3]  # zero once the trajectory has ended (evaluate clamps to its end)
+    w = float(turn.evaluate(t[-1:], 1)[0, 3])
+    path[0] = pos0  # exactly where the period starts (the polynomial passes it to rounding)
+    return path, yaws, FlightState(path[-1].copy(), float(yaws[-1]), v.copy(), w)
 
 
 class FlightLayer:

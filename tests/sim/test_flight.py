@@ -147,12 +147,16 @@ def test_min_snap_flight_is_the_minimum_snap_polynomial_and_stays_on_a_straight_
     c = FlightConfig(v_max=0.5, a_max=1.0, trajectory="min_snap")
     s = FlightState(np.array([1.0, 2.0, 1.2]), 0.3, np.array([0.2, 0.0, 0.0]), 0.1)
     path, yaws, end = interpolate(c, s, np.array([1.6, 2.0, 1.2]), 0.5)
-    traj = min_snap(np.array([[1.0, 2.0, 1.2, 0.3], [1.6, 2.0, 1.2, 0.5]]), 0.5, 1.0, c.yaw_rate_max, c.yaw_acc_max,
-                    start_vel=[0.2, 0.0, 0.0], start_yaw_rate=0.1)
+    # position and yaw: two polynomials, each timed to its own limits
+    move = min_snap(np.array([[1.0, 2.0, 1.2, 0.0], [1.6, 2.0, 1.2, 0.0]]), 0.5, 1.0, c.yaw_rate_max, c.yaw_acc_max,
+                    start_vel=[0.2, 0.0, 0.0])
+    turn = min_snap(np.array([[1.0, 2.0, 1.2, 0.3], [1.0, 2.0, 1.2, 0.5]]), 0.5, 1.0, c.yaw_rate_max, c.yaw_acc_max,
+                    start_yaw_rate=0.1)
     t = np.linspace(0.0, 1.0, len(path))
-    np.testing.assert_allclose(path, traj.evaluate(t)[:, :3], atol=1e-12)
-    np.testing.assert_allclose(yaws, traj.evaluate(t)[:, 3], atol=1e-12)
-    np.testing.assert_allclose(end.vel, traj.evaluate([1.0], 1)[0, :3], atol=1e-12)
+    np.testing.assert_allclose(path, move.evaluate(t)[:, :3], atol=1e-12)
+    np.testing.assert_allclose(yaws, turn.evaluate(t)[:, 3], atol=1e-12)
+    np.testing.assert_allclose(end.vel, move.evaluate([1.0], 1)[0, :3], atol=1e-12)
+    assert end.yaw == pytest.approx(0.5, abs=1e-9)  # a 0.2 rad turn takes under a second
     assert np.abs(path[:, 1:] - [2.0, 1.2]).max() < 1e-9 and np.all(np.diff(path[:, 0]) >= -1e-12)
     assert end.vel[0] > 0.05 and path[-1, 0] < 1.6  # not there yet, still moving
     for _ in range(6):
