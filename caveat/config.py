@@ -853,6 +853,79 @@ class DaggerConfig(CollectConfig):
         _check(bool(self.dataset.families), "dagger needs dataset=<name>: the families and episodes of a round")
 
 
+@dataclass
+class Ros2TopicsConfig:
+    """ROS 2 topic names (docs/deployment.md, "ROS 2"): what the node reads and writes."""
+
+    points: str = "/os2/points"  # sensor_msgs/PointCloud2, the OS-2 scan in its own frame
+    image: str = "/camera/image_mono"  # sensor_msgs/Image, mono8 (rgb8/bgr8 are converted)
+    odometry: str = "/odom"  # nav_msgs/Odometry: the pose in the odometry frame
+    plan: str = "/caveat/plan"  # nav_msgs/Path: the 8-waypoint plan, odometry frame
+    waypoint: str = "/caveat/waypoint"  # geometry_msgs/PoseStamped: the waypoint to fly this period
+
+
+@dataclass
+class DdsConfig:
+    """The DDS transport. ``config``: a Cyclone DDS XML file; None: this machine only (127.0.0.1, no
+    multicast, unicast discovery on localhost). A real network interface is an explicit opt-in."""
+
+    domain_id: int = 0  # ROS_DOMAIN_ID
+    config: str | None = None
+
+    def __post_init__(self) -> None:
+        _check(0 <= self.domain_id <= 232, f"dds.domain_id must be in [0, 232] (ROS_DOMAIN_ID), got {self.domain_id}")
+
+
+@dataclass
+class Ros2NodeConfig:
+    """``python -m caveat.deploy.ros2``: the receding-horizon planner as a ROS 2 node over DDS.
+
+    Args:
+        period: s between decisions (``trigger=timer``); the policy was trained at 1 Hz.
+        trigger: ``timer`` (every ``period``) or ``odometry`` (one decision per new odometry message:
+            lock-step with a simulator bridge).
+        stale_periods: an input older than this many periods (or never received) is stale: the node
+            publishes a hover at the current pose instead of a plan, and logs why.
+        max_decisions: stop after this many decisions (0: run until interrupted).
+        mount: the OS-2's position on the body (m), for the SDF guidance.
+    """
+
+    policy: str = "caveat-small"
+    dds: DdsConfig = field(default_factory=DdsConfig)
+    topics: Ros2TopicsConfig = field(default_factory=Ros2TopicsConfig)
+    frame_id: str = "odom"
+    period: float = 1.0
+    trigger: str = "timer"  # timer | odometry
+    stale_periods: float = 2.0
+    max_decisions: int = 0
+    mount: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.12])
+    seed: int = 0
+    inference: PlannerConfig = field(default_factory=PlannerConfig)
+
+    def __post_init__(self) -> None:
+        _check(self.period > 0 and self.stale_periods > 0, "ros2 period and stale_periods must be positive")
+        _check(self.trigger in ("timer", "odometry"), f"ros2 trigger must be timer or odometry, got {self.trigger!r}")
+        _check(self.max_decisions >= 0, "ros2 max_decisions must be >= 0")
+
+
+@dataclass
+class SimBridgeConfig(SimConfig):
+    """``python -m caveat.deploy.sim_bridge``: the simulator on the node's topics. Per step it publishes
+    the scan, image and odometry (stamped with the simulation time), waits up to ``command_timeout``
+    s for the node's waypoint of that stamp, and flies it (a hover when none came)."""
+
+    dds: DdsConfig = field(default_factory=DdsConfig)
+    topics: Ros2TopicsConfig = field(default_factory=Ros2TopicsConfig)
+    frame_id: str = "odom"
+    seed: int = 0
+    steps: int = 0  # 0: env.max_steps
+    command_timeout: float = 10.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _check(self.command_timeout > 0 and self.steps >= 0, "sim_bridge needs command_timeout > 0, steps >= 0")
+
+
 def register_configs() -> None:
     """Register the schemas with Hydra's ConfigStore (idempotent)."""
     from hydra.core.config_store import ConfigStore
@@ -864,6 +937,8 @@ def register_configs() -> None:
     cs.store(name="dagger_schema", node=DaggerConfig)
     cs.store(name="train_schema", node=TrainRunConfig)
     cs.store(name="eval_schema", node=EvalConfig)
+    cs.store(name="ros2_schema", node=Ros2NodeConfig)
+    cs.store(name="sim_bridge_schema", node=SimBridgeConfig)
     cs.store(group="ablation", name="ablation_schema", node=AblationConfig)
     cs.store(group="model", name="model_schema", node=ModelConfig)
     cs.store(group="train", name="train_schema", node=TrainConfig)

@@ -102,7 +102,8 @@ def min_snap_motion(c: FlightConfig, state: FlightState, target: np.ndarray, tar
     (:func:`caveat.geometry.minsnap.min_snap`) from the current position, velocity, yaw and yaw rate
     (acceleration and jerk taken as zero: carried over, they can leave no feasible stop at a near
     waypoint) to rest at the waypoint, yaw the short way round; position and yaw are two polynomials,
-    each timed to its own limits; flown for ``decision_dt`` at ``control_dt`` steps (it holds the waypoint once there). The
+    each timed to its own limits; flown for ``decision_dt`` at ``control_dt`` steps (it holds the
+    waypoint once there). The
     next period starts from the state it reached. Waypoints are meant to be one decision period apart
     (a plan's spacing, at most ``v_max * decision_dt``): a single polynomial to rest over a long way is
     slow (its speed peaks at v_max only half-way), and a waypoint more than about 0.3 m away is not

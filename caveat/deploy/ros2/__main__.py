@@ -1,0 +1,43 @@
+"""``python -m caveat.deploy.ros2 [policy=caveat-small] [dds.domain_id=0] [dds.config=cyclonedds.xml]
+[topics.points=/os2/points] ...``: the planner as a ROS 2 node (docs/deployment.md, "ROS 2")."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+
+import hydra
+
+from caveat.config import CONFIG_DIR, register_configs, to_object
+from caveat.errors import user_errors
+
+
+def make_node(c):
+    from caveat.deploy.ros2.node import PlannerNode
+    from caveat.inference.planner import RecedingHorizonPlanner
+    from caveat.inference.pretrained import load_policy
+
+    planner = RecedingHorizonPlanner(load_policy(c.policy), c.inference, tuple(c.mount))
+    planner.reset(c.seed)
+    return PlannerNode(c, planner)
+
+
+@hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="ros2")
+@user_errors
+def main(cfg) -> None:
+    c = to_object(cfg)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    node = make_node(c).attach()
+    t = c.topics
+    where = "this machine only (127.0.0.1)" if c.dds.config is None else f"the network of {c.dds.config}"
+    print(f"caveat ROS 2 node on DDS domain {c.dds.domain_id}, {where}: {t.points}, {t.image}, {t.odometry} -> "
+          f"{t.plan}, {t.waypoint} ({c.trigger}, period {c.period:g} s)", flush=True)
+    with contextlib.suppress(KeyboardInterrupt):  # Ctrl-C ends the node
+        node.spin()
+    print(f"{node.decisions} decisions, {node.hovers} hovers, {node.skipped} messages skipped")
+
+
+register_configs()
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,234 @@
+"""The ROS 2 messages caveat speaks, as DDS types (docs/deployment.md, "ROS 2").
+
+ROS 2 (rmw_cyclonedds, rmw_fastrtps) maps a message ``pkg/msg/Name`` to the DDS type
+``pkg::msg::dds_::Name_`` and a topic ``/name`` to the DDS topic ``rt/name``; the payload is
+XCDR1 little-endian, the layout below field for field (ROS 2 Humble and later). These IDL structs
+let ``cyclonedds`` read and write them without a ROS install; tests/deploy/test_ros2.py decodes
+every one with rosbags' ROS 2 typestore, an independent CDR implementation.
+
+Conversions between the messages and caveat's observations and plans follow the message
+documentation: ``geometry_msgs/Quaternion`` is (x, y, z, w), caveat's poses are (w, x, y, z);
+``sensor_msgs/PointCloud2`` may carry any fields, the x, y, z float32 ones are read.
+"""
+
+# no ``from __future__ import annotations``: cyclonedds reads the field types from real annotations
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from cyclonedds.idl import IdlStruct
+from cyclonedds.idl.types import array, float64, int32, sequence, uint8, uint32
+
+from caveat.errors import ObservationError
+
+
+@dataclass
+class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
+    sec: int32 = 0
+    nanosec: uint32 = 0
+
+
+@dataclass
+class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
+    stamp: Time = field(default_factory=Time)
+    frame_id: str = ""
+
+
+@dataclass
+class PointField(IdlStruct, typename="sensor_msgs::msg::dds_::PointField_"):
+    name: str = ""
+    offset: uint32 = 0
+    datatype: uint8 = 0
+    count: uint32 = 1
+
+
+@dataclass
+class PointCloud2(IdlStruct, typename="sensor_msgs::msg::dds_::PointCloud2_"):
+    header: Header = field(default_factory=Header)
+    height: uint32 = 0
+    width: uint32 = 0
+    fields: sequence[PointField] = field(default_factory=list)
+    is_bigendian: bool = False
+    point_step: uint32 = 0
+    row_step: uint32 = 0
+    data: sequence[uint8] = field(default_factory=list)
+    is_dense: bool = False
+
+
+@dataclass
+class Image(IdlStruct, typename="sensor_msgs::msg::dds_::Image_"):
+    header: Header = field(default_factory=Header)
+    height: uint32 = 0
+    width: uint32 = 0
+    encoding: str = ""
+    is_bigendian: uint8 = 0
+    step: uint32 = 0
+    data: sequence[uint8] = field(default_factory=list)
+
+
+@dataclass
+class Point(IdlStruct, typename="geometry_msgs::msg::dds_::Point_"):
+    x: float64 = 0.0
+    y: float64 = 0.0
+    z: float64 = 0.0
+
+
+@dataclass
+class Quaternion(IdlStruct, typename="geometry_msgs::msg::dds_::Quaternion_"):
+    x: float64 = 0.0
+    y: float64 = 0.0
+    z: float64 = 0.0
+    w: float64 = 1.0
+
+
+@dataclass
+class Pose(IdlStruct, typename="geometry_msgs::msg::dds_::Pose_"):
+    position: Point = field(default_factory=Point)
+    orientation: Quaternion = field(default_factory=Quaternion)
+
+
+@dataclass
+class PoseWithCovariance(IdlStruct, typename="geometry_msgs::msg::dds_::PoseWithCovariance_"):
+    pose: Pose = field(default_factory=Pose)
+    covariance: array[float64, 36] = field(default_factory=lambda: [0.0] * 36)
+
+
+@dataclass
+class Vector3(IdlStruct, typename="geometry_msgs::msg::dds_::Vector3_"):
+    x: float64 = 0.0
+    y: float64 = 0.0
+    z: float64 = 0.0
+
+
+@dataclass
+class Twist(IdlStruct, typename="geometry_msgs::msg::dds_::Twist_"):
+    linear: Vector3 = field(default_factory=Vector3)
+    angular: Vector3 = field(default_factory=Vector3)
+
+
+@dataclass
+class TwistWithCovariance(IdlStruct, typename="geometry_msgs::msg::dds_::TwistWithCovariance_"):
+    twist: Twist = field(default_factory=Twist)
+    covariance: array[float64, 36] = field(default_factory=lambda: [0.0] * 36)
+
+
+@dataclass
+class Odometry(IdlStruct, typename="nav_msgs::msg::dds_::Odometry_"):
+    header: Header = field(default_factory=Header)
+    child_frame_id: str = ""
+    pose: PoseWithCovariance = field(default_factory=PoseWithCovariance)
+    twist: TwistWithCovariance = field(default_factory=TwistWithCovariance)
+
+
+@dataclass
+class PoseStamped(IdlStruct, typename="geometry_msgs::msg::dds_::PoseStamped_"):
+    header: Header = field(default_factory=Header)
+    pose: Pose = field(default_factory=Pose)
+
+
+@dataclass
+class Path(IdlStruct, typename="nav_msgs::msg::dds_::Path_"):
+    header: Header = field(default_factory=Header)
+    poses: sequence[PoseStamped] = field(default_factory=list)
+
+
+ROS_TYPES = {Time: "builtin_interfaces/msg/Time", Header: "std_msgs/msg/Header",
+             PointField: "sensor_msgs/msg/PointField", PointCloud2: "sensor_msgs/msg/PointCloud2",
+             Image: "sensor_msgs/msg/Image", Point: "geometry_msgs/msg/Point",
+             Quaternion: "geometry_msgs/msg/Quaternion", Pose: "geometry_msgs/msg/Pose",
+             PoseWithCovariance: "geometry_msgs/msg/PoseWithCovariance", Vector3: "geometry_msgs/msg/Vector3",
+             Twist: "geometry_msgs/msg/Twist", TwistWithCovariance: "geometry_msgs/msg/TwistWithCovariance",
+             Odometry: "nav_msgs/msg/Odometry", PoseStamped: "geometry_msgs/msg/PoseStamped",
+             Path: "nav_msgs/msg/Path"}
+FLOAT32 = 7  # sensor_msgs/PointField datatype
+
+
+# -- conversions ---------------------------------------------------------------------------------------
+def stamp(t: float) -> Time:
+    sec = math.floor(t)
+    return Time(int(sec), int(round((t - sec) * 1e9)) % 1_000_000_000)
+
+
+def seconds(t: Time) -> float:
+    return t.sec + t.nanosec * 1e-9
+
+
+def cloud_msg(points: np.ndarray, header: Header) -> PointCloud2:
+    """An unorganised cloud (1 x N) of float32 x, y, z."""
+    p = np.ascontiguousarray(points, np.float32).reshape(-1, 3)
+    fields = [PointField(n, 4 * i, FLOAT32, 1) for i, n in enumerate("xyz")]
+    return PointCloud2(header, 1, len(p), fields, False, 12, 12 * len(p), list(p.tobytes()), True)
+
+
+def cloud_points(msg: PointCloud2) -> np.ndarray:
+    """The finite x, y, z points (M, 3) float32 of a cloud of any layout; ObservationError if it has none."""
+    names = {f.name: f for f in msg.fields}
+    missing = [n for n in "xyz" if n not in names]
+    if missing:
+        raise ObservationError(f"PointCloud2 has no {', '.join(missing)} field (fields: {sorted(names)})")
+    if any(names[n].datatype != FLOAT32 for n in "xyz"):
+        raise ObservationError("PointCloud2 x, y, z must be float32 (datatype 7)")
+    n = int(msg.width) * int(msg.height)
+    step = int(msg.point_step)
+    data = bytes(msg.data)
+    if step < 12 or len(data) < n * step:
+        raise ObservationError(f"PointCloud2 holds {len(data)} bytes, fewer than {n} points x {step} bytes")
+    raw = np.frombuffer(data[: n * step], np.uint8).reshape(n, step)
+    dt = np.dtype(">f4" if msg.is_bigendian else "<f4")
+    xyz = np.stack([raw[:, names[a].offset:names[a].offset + 4].copy().view(dt)[:, 0] for a in "xyz"], 1)
+    return xyz[np.isfinite(xyz).all(axis=1)].astype(np.float32)
+
+
+def image_msg(image: np.ndarray, header: Header) -> Image:
+    img = np.ascontiguousarray(image, np.uint8)
+    h, w = img.shape
+    return Image(header, h, w, "mono8", 0, w, list(img.tobytes()))
+
+
+def image_array(msg: Image) -> np.ndarray:
+    """A mono8 image (H, W) uint8; rgb8/bgr8 are converted to luminance; other encodings are refused."""
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    channels = {"mono8": 1, "rgb8": 3, "bgr8": 3}.get(msg.encoding)
+    if channels is None:
+        raise ObservationError(f"Image encoding {msg.encoding!r} is not supported (mono8, rgb8 or bgr8)")
+    data = bytes(msg.data)
+    if step < w * channels or len(data) < h * step:
+        raise ObservationError(f"Image of {h} x {w} {msg.encoding} holds {len(data)} bytes with step {step}")
+    rows = np.frombuffer(data[: h * step], np.uint8).reshape(h, step)[:, : w * channels]
+    if channels == 1:
+        return rows.copy()
+    px = rows.reshape(h, w, 3).astype(np.float32)
+    r, g, b = (px[..., 0], px[..., 1], px[..., 2]) if msg.encoding == "rgb8" else (px[..., 2], px[..., 1], px[..., 0])
+    return np.clip(np.rint(0.299 * r + 0.587 * g + 0.114 * b), 0, 255).astype(np.uint8)
+
+
+def odometry_msg(pose7: np.ndarray, header: Header, child_frame_id: str = "base_link") -> Odometry:
+    p = np.asarray(pose7, float)
+    pose = Pose(Point(*p[:3]), Quaternion(p[4], p[5], p[6], p[3]))
+    return Odometry(header, child_frame_id, PoseWithCovariance(pose))
+
+
+def odometry_pose(msg: Odometry) -> np.ndarray:
+    """caveat's pose (7,) [x, y, z, qw, qx, qy, qz] float32 from an Odometry message."""
+    p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    return np.array([p.x, p.y, p.z, q.w, q.x, q.y, q.z], np.float32)
+
+
+def waypoint_pose(wp: np.ndarray, header: Header) -> PoseStamped:
+    """A waypoint [x, y, z, yaw] as a PoseStamped (yaw about z)."""
+    x, y, z, yaw = (float(v) for v in wp)
+    return PoseStamped(header, Pose(Point(x, y, z), Quaternion(0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))))
+
+
+def pose_waypoint(msg: PoseStamped) -> np.ndarray:
+    p, q = msg.pose.position, msg.pose.orientation
+    yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+    return np.array([p.x, p.y, p.z, yaw], np.float32)
+
+
+def path_msg(plan: np.ndarray, header: Header) -> Path:
+    return Path(header, [waypoint_pose(wp, header) for wp in np.asarray(plan)])
+
+
+def path_plan(msg: Path) -> np.ndarray:
+    return np.stack([pose_waypoint(p) for p in msg.poses]) if msg.poses else np.zeros((0, 4), np.float32)
