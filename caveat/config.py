@@ -689,6 +689,10 @@ class EvalConfig(SimConfig):
     workers: int = 2
     trial_plots: int = 3  # top-down pictures of the first trials of each variant
     progress: bool = True
+    # record=bag: every trial as a ROS 2 bag (MCAP) in <record_dir>/trial_<i>/ (default <out_dir>/bags/<variant>):
+    # the observations, plans and waypoints on the ROS 2 node's topics (docs/deployment.md, "Bags"; [deploy])
+    record: str = "none"  # none | bag
+    record_dir: str | None = None
 
     @property
     def n_trials(self) -> int:
@@ -710,6 +714,7 @@ class EvalConfig(SimConfig):
             _check(getattr(self, name) > 0, f"{name} must be positive, got {getattr(self, name)}")
         _check(self.layout_seeds in ("index", "trial"),
                f"layout_seeds must be index or trial, got {self.layout_seeds!r}")
+        _check(self.record in ("none", "bag"), f"record must be none or bag, got {self.record!r}")
         if self.env.family == "mesh":
             self.layouts = 1  # one mesh, one layout: its starts vary
         _check(self.env.scene_seed is None or self.layouts == 1,

@@ -55,6 +55,7 @@ class CaveatPlanner:
     def act(self, env: CaveatEnv, obs: dict, info: dict) -> tuple[np.ndarray, bool]:
         before = self.planner.invalid_plans
         plan = self.planner.act(obs)
+        self.last_plan = plan  # what record=bag stores
         step = self.cfg.flight.v_max * self.cfg.flight.decision_dt
         wp, replaced = safe_waypoint(env, plan, step)
         return wp, replaced or self.planner.invalid_plans > before  # a hover for a non-finite plan counts too

@@ -97,6 +97,9 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
     out = Path(c.out_dir or Path(c.runs_dir) / "eval" / f"{datetime.now():%Y%m%d-%H%M%S}_{c.env.family}_{label}")
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
+    if c.record == "bag":  # each variant's trials in a folder of their own
+        for name, v in vs.items():
+            v.record_dir = str(Path(c.record_dir or out / "bags") / name)
     try:
         results = _run_trials(c, vs, ckpts, out)
     finally:  # an evaluation that failed before writing anything leaves no empty folder behind

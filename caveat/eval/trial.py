@@ -40,6 +40,23 @@ class TrialHooks:
         return {}
 
 
+BAG = "caveat.deploy.bag:TrialBag"  # record=bag's writer, named by target (a higher layer)
+
+
+def _bag(cfg: EvalConfig, index: int, seed: int, env: CaveatEnv):
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    from caveat.tasks import resolve
+
+    meta = {"trial": index, "seed": seed, "planner": cfg.planner, "env": cfg.env.family, "scene_seed": env.scene.seed,
+            "checkpoint": cfg.checkpoint, "inference": OmegaConf.to_container(OmegaConf.structured(cfg.inference)),
+            "mount": list(cfg.sensors.os2.mount), "decision_dt": cfg.flight.decision_dt}
+    folder = Path(cfg.record_dir or Path(cfg.out_dir or ".") / "bags" / cfg.planner)
+    return resolve(BAG)(folder / f"trial_{index:03d}", meta, dt=cfg.flight.decision_dt)
+
+
 def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv | None = None) -> dict:
     """Trial ``index``: ``{index, seed, scene_seed, start, distance, poses, collisions, fallbacks, steps,
     reason, plan_ms_mean, plan_ms_median, seconds}`` plus the hooks' fields."""
@@ -52,28 +69,36 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
     obs = hooks.observe(obs)
     planner.reset(env, info, seed)
     trial = {"distance": [0.0], "poses": [info["pose_world"].tolist()]}
+    bag = _bag(cfg, index, seed, env) if cfg.record == "bag" else None
     fallbacks, reason, t0 = 0, "step_cap", time.perf_counter()
-    for step in range(cfg.max_steps):
-        stop = hooks.stop_before_act(info)
-        if stop:
-            reason = stop
-            break
-        action, replaced = planner.act(env, obs, info)
-        if getattr(planner, "done", False):  # a map-based planner has nothing left to explore
-            reason = "done"
-            break
-        fallbacks += int(replaced)
-        obs, _, terminated, truncated, info = env.step(np.asarray(action, np.float32))
-        obs = hooks.observe(obs)
-        trial["distance"].append(info["distance"])
-        trial["poses"].append(info["pose_world"].tolist())
-        stop = hooks.stop_after_step(step, info, trial)
-        if stop:
-            reason = stop
-            break
-        if terminated or truncated:
-            reason = "terminated" if terminated else "step_cap"
-            break
+    try:
+        for step in range(cfg.max_steps):
+            stop = hooks.stop_before_act(info)
+            if stop:
+                reason = stop
+                break
+            action, replaced = planner.act(env, obs, info)
+            if getattr(planner, "done", False):  # a map-based planner has nothing left to explore
+                reason = "done"
+                break
+            if bag is not None:
+                plan = getattr(planner, "last_plan", None)
+                bag.step(step, obs, np.asarray(action)[None] if plan is None else plan, action)
+            fallbacks += int(replaced)
+            obs, _, terminated, truncated, info = env.step(np.asarray(action, np.float32))
+            obs = hooks.observe(obs)
+            trial["distance"].append(info["distance"])
+            trial["poses"].append(info["pose_world"].tolist())
+            stop = hooks.stop_after_step(step, info, trial)
+            if stop:
+                reason = stop
+                break
+            if terminated or truncated:
+                reason = "terminated" if terminated else "step_cap"
+                break
+    finally:
+        if bag is not None:
+            bag.close()
     extra = hooks.result(reason, trial, env)
     reason = extra.pop("reason", reason)
     lat = np.asarray(planner.latency_ms or [0.0])

@@ -132,7 +132,12 @@ class Path(IdlStruct, typename="nav_msgs::msg::dds_::Path_"):
     poses: sequence[PoseStamped] = field(default_factory=list)
 
 
-ROS_TYPES = {Time: "builtin_interfaces/msg/Time", Header: "std_msgs/msg/Header",
+@dataclass
+class String(IdlStruct, typename="std_msgs::msg::dds_::String_"):
+    data: str = ""
+
+
+ROS_TYPES = {String: "std_msgs/msg/String", Time: "builtin_interfaces/msg/Time", Header: "std_msgs/msg/Header",
              PointField: "sensor_msgs/msg/PointField", PointCloud2: "sensor_msgs/msg/PointCloud2",
              Image: "sensor_msgs/msg/Image", Point: "geometry_msgs/msg/Point",
              Quaternion: "geometry_msgs/msg/Quaternion", Pose: "geometry_msgs/msg/Pose",

@@ -1,0 +1,108 @@
+"""Run the planner over a ROS 2 bag: ``python -m caveat.deploy.replay BAG [policy=NAME_OR_PATH] [out=DIR]
+[seed=S] [period=1.0] [topics.points=/os2/points] [topics.image=...] [topics.odometry=...]``
+(docs/deployment.md, "Bags").
+
+The bag's scans, images and odometry are handed, in time order, to the ROS 2 node's own logic
+(:class:`caveat.deploy.ros2.node.PlannerNode`) on the bag's clock. A bag that caveat recorded
+(``record=bag``) is replayed in lock-step, one decision per recorded step, with the trial's seed,
+planner settings and policy, so it gives the recorded plans again. Any other bag (a real flight's,
+its topics mapped by ``topics.*``) gets a decision every ``period`` s of bag time, with the node's
+staleness rules. The output bag (default ``<BAG>_replay``) holds the inputs and the new plans and
+waypoints.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+from omegaconf import OmegaConf
+
+from caveat.config import PlannerConfig, Ros2NodeConfig, to_object
+from caveat.errors import ConfigError, user_errors
+
+USAGE = ("usage: python -m caveat.deploy.replay BAG [policy=NAME_OR_PATH] [out=DIR] [seed=S] [period=1.0] "
+         "[topics.points=...] [topics.image=...] [topics.odometry=...]")
+
+
+def replay(bag: str | Path, policy: str | None = None, out: str | Path | None = None, seed: int | None = None,
+           node: dict | None = None) -> tuple[Path, np.ndarray]:
+    """Plan over ``bag``; returns the output bag and its plans (decisions, H, 4)."""
+    from caveat.deploy.bag import TRIAL_TOPIC, BagWriter, read_messages, trial_meta
+    from caveat.deploy.ros2 import msgs as M
+    from caveat.deploy.ros2.node import PlannerNode
+    from caveat.inference.planner import RecedingHorizonPlanner
+    from caveat.inference.pretrained import load_policy
+
+    bag = Path(bag)
+    meta = trial_meta(bag) or {}
+    nc = to_object(OmegaConf.merge(OmegaConf.structured(Ros2NodeConfig), {
+        "period": meta.get("decision_dt", 1.0), "trigger": "odometry" if meta else "timer", **(node or {})}))
+    source = policy or meta.get("checkpoint") or "caveat-small"
+    inference = to_object(OmegaConf.merge(OmegaConf.structured(PlannerConfig), meta.get("inference", {})))
+    planner = RecedingHorizonPlanner(load_policy(source), inference, tuple(meta.get("mount", nc.mount)))
+    planner.reset(int(seed if seed is not None else meta.get("seed", nc.seed)))
+    now = [0.0]
+    pn = PlannerNode(nc, planner, clock=lambda: now[0])
+    out = Path(out or f"{bag}_replay")
+    writer = BagWriter(out, nc.topics)
+    plans: list[np.ndarray] = []
+
+    def publish(path, waypoint):
+        plans.append(M.path_plan(path))
+        writer.write(nc.topics.plan, path, now[0])
+        writer.write(nc.topics.waypoint, waypoint, now[0])
+
+    pn.publish = publish
+    t = nc.topics
+    handlers = {t.points: pn.on_points, t.image: pn.on_image, t.odometry: pn.on_odometry}
+    next_tick = None
+    try:
+        for topic, stamp, msg in read_messages(bag, [*handlers, TRIAL_TOPIC]):
+            now[0] = stamp
+            writer.write(topic, msg, stamp)
+            if topic == TRIAL_TOPIC:
+                continue
+            handlers[topic](msg)
+            if nc.trigger == "odometry":
+                if pn.new_odometry and pn.synchronised():
+                    pn.decide()
+            else:
+                next_tick = stamp if next_tick is None else next_tick
+                while stamp >= next_tick:
+                    pn.decide()
+                    next_tick += nc.period
+    finally:
+        writer.close()
+    if not plans:
+        raise ConfigError(f"{bag} gave no decision: none of its messages are on {t.points}, {t.image} and "
+                          f"{t.odometry} together (map a recording's topics with topics.points=... etc.)")
+    return out, np.stack(plans)
+
+
+@user_errors
+def main(argv: list[str] | None = None) -> None:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0].startswith("-") or "=" in args[0]:
+        raise ConfigError(USAGE)
+    bag, kv = args[0], {}
+    for a in args[1:]:
+        if "=" not in a:
+            raise ConfigError(f"{a!r}: expected key=value; {USAGE}")
+        k, v = a.split("=", 1)
+        kv[k] = v
+    known = {"policy", "out", "seed", "period"} | {f"topics.{k}" for k in ("points", "image", "odometry", "plan",
+                                                                             "waypoint")}
+    unknown = sorted(set(kv) - known)
+    if unknown:
+        raise ConfigError(f"unknown key(s) {', '.join(unknown)}; {USAGE}")
+    node: dict = {"topics": {k.split(".", 1)[1]: v for k, v in kv.items() if k.startswith("topics.")}}
+    if "period" in kv:
+        node["period"] = float(kv["period"])
+    out, plans = replay(bag, kv.get("policy"), kv.get("out"), int(kv["seed"]) if "seed" in kv else None, node)
+    print(f"wrote {out}: {len(plans)} plans")
+
+
+if __name__ == "__main__":
+    main()
