@@ -1,4 +1,4 @@
-"""``python -m caveat.bench sim|expert|collect|train|inference [--json] [--repeat N]``: hot-path benchmarks with
+"""``python -m caveat.bench sim|expert|collect|train|inference|deploy [--json] [--repeat N]``: hot-path benchmarks with
 in-run baselines."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from caveat.errors import user_errors
 
 BENCHES = {"sim": "caveat.bench.sim", "expert": "caveat.bench.expert", "collect": "caveat.bench.collect",
            "train": "caveat.bench.train",
-           "inference": "caveat.bench.inference"}
+           "inference": "caveat.bench.inference", "deploy": "caveat.bench.deploy"}
 
 
 @user_errors
