@@ -689,7 +689,7 @@ class EvalConfig(SimConfig):
     workers: int = 2
     trial_plots: int = 3  # top-down pictures of the first trials of each variant
     progress: bool = True
-    # record=bag: every trial as a ROS 2 bag (MCAP) in <record_dir>/trial_<i>/ (default <out_dir>/bags/<variant>):
+    # record=bag: every trial as a ROS 2 bag (MCAP) in <record_dir or out_dir/bags>/<variant>/trial_<i>/:
     # the observations, plans and waypoints on the ROS 2 node's topics (docs/deployment.md, "Bags"; [deploy])
     record: str = "none"  # none | bag
     record_dir: str | None = None
@@ -898,7 +898,7 @@ class Ros2NodeConfig:
     policy: str = "caveat-small"
     dds: DdsConfig = field(default_factory=DdsConfig)
     topics: Ros2TopicsConfig = field(default_factory=Ros2TopicsConfig)
-    frame_id: str = "odom"
+    frame_id: str = "odom"  # the outputs' frame when the odometry names none (else the odometry's own)
     period: float = 1.0
     trigger: str = "timer"  # timer | odometry
     stale_periods: float = 2.0

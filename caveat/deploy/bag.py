@@ -1,7 +1,7 @@
 """ROS 2 bags of evaluation trials, and the planner replayed over a bag (docs/deployment.md, "Bags").
 
 ``python -m caveat.eval ... record=bag`` writes every trial as a rosbag2 folder with MCAP storage
-(``<out_dir>/bags/<variant>_<trial>/``), on the node's topics: the scan, image and odometry the
+(``<out_dir>/bags/<variant>/trial_<i>/``), on the node's topics: the scan, image and odometry the
 planner saw at each decision, its plan (``nav_msgs/Path``) and the waypoint flown
 (``geometry_msgs/PoseStamped``), stamped with the simulation time, and the trial's description
 (seed, policy, planner settings) as JSON in a ``std_msgs/String`` on ``/caveat/trial``. The bags
@@ -61,6 +61,7 @@ class TrialBag:
 
     def __init__(self, path: str | Path, meta: dict, frame_id: str = "odom", dt: float = 1.0) -> None:
         self.bag, self.frame_id, self.dt = BagWriter(path), frame_id, dt
+        self.steps = 0
         self.bag.write(TRIAL_TOPIC, M.String(json.dumps(meta, sort_keys=True)), 0.0)
 
     def step(self, k: int, obs: dict, plan: np.ndarray, waypoint: np.ndarray) -> None:
@@ -72,6 +73,7 @@ class TrialBag:
         head = M.Header(st, self.frame_id)
         self.bag.write(tp.plan, M.path_msg(plan, head), t)
         self.bag.write(tp.waypoint, M.waypoint_pose(waypoint, head), t)
+        self.steps += 1
 
     def close(self) -> None:
         self.bag.close()
@@ -85,6 +87,8 @@ def read_messages(path: str | Path, topics: list[str]):
     by_type = {v: k for k, v in M.ROS_TYPES.items()}
     with Reader(path) as reader:
         conns = [c for c in reader.connections if c.topic in topics]
+        if not conns:  # rosbags reads every connection when given none
+            return
         for conn, t, raw in reader.messages(connections=conns):
             cls = by_type.get(conn.msgtype)
             if cls is not None:

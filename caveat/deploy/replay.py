@@ -32,16 +32,22 @@ def replay(bag: str | Path, policy: str | None = None, out: str | Path | None = 
     from caveat.deploy.bag import TRIAL_TOPIC, BagWriter, read_messages, trial_meta
     from caveat.deploy.ros2 import msgs as M
     from caveat.deploy.ros2.node import PlannerNode
+    from caveat.inference.onnx import policy_digest
     from caveat.inference.planner import RecedingHorizonPlanner
     from caveat.inference.pretrained import load_policy
 
     bag = Path(bag)
     meta = trial_meta(bag) or {}
+    source = policy or meta.get("checkpoint") or "caveat-small"
+    loaded = load_policy(source)
+    recorded = meta.get("policy_digest")
+    if recorded and policy is None and policy_digest(loaded) != recorded:
+        raise ConfigError(f"{bag} was recorded with a policy of weights digest {recorded}, but {source} has "
+                          f"{policy_digest(loaded)}: name the policy that flew it with policy=...")
     nc = to_object(OmegaConf.merge(OmegaConf.structured(Ros2NodeConfig), {
         "period": meta.get("decision_dt", 1.0), "trigger": "odometry" if meta else "timer", **(node or {})}))
-    source = policy or meta.get("checkpoint") or "caveat-small"
     inference = to_object(OmegaConf.merge(OmegaConf.structured(PlannerConfig), meta.get("inference", {})))
-    planner = RecedingHorizonPlanner(load_policy(source), inference, tuple(meta.get("mount", nc.mount)))
+    planner = RecedingHorizonPlanner(loaded, inference, tuple(meta.get("mount", nc.mount)))
     planner.reset(int(seed if seed is not None else meta.get("seed", nc.seed)))
     now = [0.0]
     pn = PlannerNode(nc, planner, clock=lambda: now[0])
@@ -57,7 +63,7 @@ def replay(bag: str | Path, policy: str | None = None, out: str | Path | None = 
     pn.publish = publish
     t = nc.topics
     handlers = {t.points: pn.on_points, t.image: pn.on_image, t.odometry: pn.on_odometry}
-    next_tick = None
+    next_tick, odometry = None, [0]
     try:
         for topic, stamp, msg in read_messages(bag, [*handlers, TRIAL_TOPIC]):
             now[0] = stamp
@@ -65,16 +71,20 @@ def replay(bag: str | Path, policy: str | None = None, out: str | Path | None = 
             if topic == TRIAL_TOPIC:
                 continue
             handlers[topic](msg)
+            odometry[0] += topic == t.odometry
             if nc.trigger == "odometry":
                 if pn.new_odometry and pn.synchronised():
                     pn.decide()
             else:
                 next_tick = stamp if next_tick is None else next_tick
-                while stamp >= next_tick:
+                if stamp >= next_tick:  # one decision per period of bag time; a gap skips the missed ones
                     pn.decide()
-                    next_tick += nc.period
+                    next_tick += nc.period * (int((stamp - next_tick) // nc.period) + 1)
     finally:
         writer.close()
+    if meta and len(plans) != odometry[0]:
+        print(f"warning: {len(plans)} decisions for the {odometry[0]} recorded steps (a step without its scan "
+              "or image gets none)", file=sys.stderr)
     if not plans:
         raise ConfigError(f"{bag} gave no decision: none of its messages are on {t.points}, {t.image} and "
                           f"{t.odometry} together (map a recording's topics with topics.points=... etc.)")
@@ -83,6 +93,9 @@ def replay(bag: str | Path, policy: str | None = None, out: str | Path | None = 
 
 @user_errors
 def main(argv: list[str] | None = None) -> None:
+    from caveat.deploy import require_extra
+
+    require_extra("cyclonedds", "rosbags")
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or args[0].startswith("-") or "=" in args[0]:
         raise ConfigError(USAGE)
@@ -98,9 +111,13 @@ def main(argv: list[str] | None = None) -> None:
     if unknown:
         raise ConfigError(f"unknown key(s) {', '.join(unknown)}; {USAGE}")
     node: dict = {"topics": {k.split(".", 1)[1]: v for k, v in kv.items() if k.startswith("topics.")}}
-    if "period" in kv:
-        node["period"] = float(kv["period"])
-    out, plans = replay(bag, kv.get("policy"), kv.get("out"), int(kv["seed"]) if "seed" in kv else None, node)
+    try:
+        if "period" in kv:
+            node["period"] = float(kv["period"])
+        seed = int(kv["seed"]) if "seed" in kv else None
+    except ValueError as e:
+        raise ConfigError(f"period must be a number and seed an integer ({e})") from e
+    out, plans = replay(bag, kv.get("policy"), kv.get("out"), seed, node)
     print(f"wrote {out}: {len(plans)} plans")
 
 

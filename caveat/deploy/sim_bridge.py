@@ -14,6 +14,9 @@ from caveat.errors import user_errors
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="sim_bridge")
 @user_errors
 def main(cfg) -> None:
+    from caveat.deploy import require_extra
+
+    require_extra("cyclonedds")
     from caveat.deploy.ros2.bridge import SimBridge
     from caveat.sim.env import CaveatEnv
 

@@ -43,7 +43,7 @@ def fly_per_step(c: FlightConfig, start: np.ndarray, waypoints: np.ndarray) -> t
 
 def fly_whole(c: FlightConfig, start: np.ndarray, waypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One minimum-snap trajectory of the position through the start and every waypoint, sampled at
-    1 / control_dt (the heading is a trajectory of its own, as in flight.trajectory=min_snap)."""
+    1 / control_dt (the heading is left out: the comparison is of the translation)."""
     pts = np.vstack([start[None], waypoints]).astype(float)
     pts[:, 3] = 0.0
     keep = np.r_[True, np.linalg.norm(np.diff(pts[:, :3], axis=0), axis=1) > 1e-3]  # hovering repeats

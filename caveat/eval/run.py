@@ -8,6 +8,7 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 from caveat.config import EvalConfig, to_object
+from caveat.errors import ConfigError
 from caveat.eval.planners import planner_class
 from caveat.eval.tasks import load
 from caveat.parallel import run_all
@@ -95,11 +96,19 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
     ckpts = {name: checkpoint_of(v) for name, v in vs.items()}
     label = c.ablation.name or c.planner
     out = Path(c.out_dir or Path(c.runs_dir) / "eval" / f"{datetime.now():%Y%m%d-%H%M%S}_{c.env.family}_{label}")
-    created = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
-    if c.record == "bag":  # each variant's trials in a folder of their own
+    if c.record == "bag":  # each variant's trials in a folder of their own, naming the policy they flew
+        from caveat.eval.trial import BAG
+        from caveat.tasks import resolve
+
+        try:
+            resolve(BAG)
+        except ImportError as e:
+            raise ConfigError(f"record=bag needs the [deploy] extra (pip install -e .[deploy]): {e}") from e
         for name, v in vs.items():
             v.record_dir = str(Path(c.record_dir or out / "bags") / name)
+            v.checkpoint = ckpts[name] or v.checkpoint
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
     try:
         results = _run_trials(c, vs, ckpts, out)
     finally:  # an evaluation that failed before writing anything leaves no empty folder behind

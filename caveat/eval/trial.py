@@ -43,7 +43,7 @@ class TrialHooks:
 BAG = "caveat.deploy.bag:TrialBag"  # record=bag's writer, named by target (a higher layer)
 
 
-def _bag(cfg: EvalConfig, index: int, seed: int, env: CaveatEnv):
+def _bag(cfg: EvalConfig, index: int, seed: int, env: CaveatEnv, policy):
     from pathlib import Path
 
     from omegaconf import OmegaConf
@@ -53,6 +53,10 @@ def _bag(cfg: EvalConfig, index: int, seed: int, env: CaveatEnv):
     meta = {"trial": index, "seed": seed, "planner": cfg.planner, "env": cfg.env.family, "scene_seed": env.scene.seed,
             "checkpoint": cfg.checkpoint, "inference": OmegaConf.to_container(OmegaConf.structured(cfg.inference)),
             "mount": list(cfg.sensors.os2.mount), "decision_dt": cfg.flight.decision_dt}
+    if policy is not None:  # what replay checks it loads the same weights by
+        from caveat.inference.onnx import policy_digest
+
+        meta["policy_digest"] = policy_digest(policy)
     folder = Path(cfg.record_dir or Path(cfg.out_dir or ".") / "bags" / cfg.planner)
     return resolve(BAG)(folder / f"trial_{index:03d}", meta, dt=cfg.flight.decision_dt)
 
@@ -69,7 +73,7 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
     obs = hooks.observe(obs)
     planner.reset(env, info, seed)
     trial = {"distance": [0.0], "poses": [info["pose_world"].tolist()]}
-    bag = _bag(cfg, index, seed, env) if cfg.record == "bag" else None
+    bag = _bag(cfg, index, seed, env, policy) if cfg.record == "bag" else None
     fallbacks, reason, t0 = 0, "step_cap", time.perf_counter()
     try:
         for step in range(cfg.max_steps):

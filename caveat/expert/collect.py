@@ -53,6 +53,7 @@ IDENTITY_EXCLUDE = ("workers", "runner", "out", "progress", "episodes", "on_erro
 # effect: dropped from the identity at that value, so that those files keep theirs
 LATER_KEYS = {("expert", "demo_noise_p"): 0.0, ("expert", "demo_noise_pos"): 0.35,
               ("expert", "demo_noise_yaw_deg"): 15.0, ("flight", "trajectory"): "tracker",
+              ("learner", "plan_labels"): False,
               ("learner", "inference", "backend"): "torch",
               ("learner", "inference", "onnx_dir"): None}
 

@@ -12,7 +12,7 @@ The graphs, each at batch 1 (one UAV, one decision):
 ``manifest.json`` beside them names the policy they were exported from (a digest of its weights) and
 their shapes; loading them for another policy is refused. The sampling loop (DDIM or DDPM scheduler,
 rolling initialisation, SDF guidance) stays the planner's own, so the ONNX backend gives the torch
-backend's plans up to float rounding (tests/deploy/test_onnx.py: within 1e-4 m).
+backend's plans up to float rounding (tests/inference/test_onnx.py: within 1e-4 m).
 """
 
 from __future__ import annotations
@@ -87,11 +87,13 @@ def _export(module: nn.Module, args: tuple, names: list[str], output: str) -> by
     buf = io.BytesIO()
     quiet = logging.getLogger("torch.onnx")
     level, quiet.level = quiet.level, logging.ERROR  # it warns about every torchvision op it skips
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        torch.onnx.export(module.eval(), args, buf, dynamo=True, opset_version=OPSET, input_names=names,
-                          output_names=[output], verbose=False)
-    quiet.level = level
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            torch.onnx.export(module.eval(), args, buf, dynamo=True, opset_version=OPSET, input_names=names,
+                              output_names=[output], verbose=False)
+    finally:
+        quiet.level = level
     return buf.getvalue()
 
 

@@ -37,7 +37,8 @@ def test_a_recorded_trial_replays_to_the_same_plans(tmp_path, capsys):
                       "/caveat/waypoint": 6}
     assert types["/os2/points"] == "sensor_msgs/msg/PointCloud2" and types["/caveat/plan"] == "nav_msgs/msg/Path"
     meta = trial_meta(bag)
-    assert meta["trial"] == 0 and meta["checkpoint"] == "caveat-small" and meta["env"] == "complex_topology_test"
+    assert meta["trial"] == 0 and meta["env"] == "complex_topology_test"
+    assert meta["checkpoint"].endswith("assets/policies/caveat-small") and len(meta["policy_digest"]) == 16
     plans = recorded_plans(bag)
     assert plans.shape == (6, 8, 4) and np.abs(np.diff(plans[:, 0], axis=0)).max() > 0.05
 

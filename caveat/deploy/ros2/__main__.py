@@ -25,6 +25,9 @@ def make_node(c):
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="ros2")
 @user_errors
 def main(cfg) -> None:
+    from caveat.deploy import require_extra
+
+    require_extra("cyclonedds")
     c = to_object(cfg)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     node = make_node(c).attach()

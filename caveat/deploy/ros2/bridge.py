@@ -53,7 +53,7 @@ class SimBridge:
                     plan = M.path_plan(p)
             for wp in take(self.r_waypoint, M.PoseStamped):
                 if wp.header.stamp == st:
-                    self.plans.append(plan if plan is not None else np.zeros((0, 4), np.float32))
+                    self.plans.append(plan if plan is not None else self._path_of(st))
                     return M.pose_waypoint(wp)
             if time.monotonic() - last_send > 0.5:  # best-effort sensor data: send the step again
                 resend()
@@ -64,6 +64,17 @@ class SimBridge:
         pose = obs["pose"]
         self.plans.append(np.zeros((0, 4), np.float32))
         return np.r_[pose[:3], quat_to_yaw(pose[3:7])].astype(np.float32)
+
+    def _path_of(self, st: M.Time, grace: float = 0.5) -> np.ndarray:
+        """The Path of stamp ``st`` when its waypoint came first (they travel on separate topics)."""
+        end = time.monotonic() + grace
+        while time.monotonic() < end:
+            for p in take(self.r_plan, M.Path):
+                if p.header.stamp == st:
+                    return M.path_plan(p)
+            time.sleep(0.001)
+        log.warning("the waypoint for t = %.1f s came without its plan", M.seconds(st))
+        return np.zeros((0, 4), np.float32)
 
     def run(self, steps: int | None = None) -> dict:
         """Fly ``steps`` decision steps (default ``c.steps`` or ``env.max_steps``) from a seeded reset."""

@@ -1,9 +1,9 @@
 """DDS participants, QoS profiles and topic names as ROS 2 uses them (docs/deployment.md, "ROS 2").
 
 Network safety: without an explicit ``dds.config`` file every participant is made from
-:data:`LOOPBACK`, which binds Cyclone DDS to 127.0.0.1, disables multicast and discovers peers by
-unicast on localhost only. Nothing leaves this machine unless a user names a configuration that says
-otherwise.
+:data:`LOOPBACK`, which selects only the loopback interface (127.0.0.1), disables multicast and
+discovers peers by unicast on localhost only. Nothing is sent off this machine unless a user names a
+configuration that says otherwise (receive sockets bind every address, Cyclone's default).
 """
 
 from __future__ import annotations

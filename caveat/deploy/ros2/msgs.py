@@ -150,8 +150,8 @@ FLOAT32 = 7  # sensor_msgs/PointField datatype
 
 # -- conversions ---------------------------------------------------------------------------------------
 def stamp(t: float) -> Time:
-    sec = math.floor(t)
-    return Time(int(sec), int(round((t - sec) * 1e9)) % 1_000_000_000)
+    ns = round(t * 1e9)  # whole nanoseconds first: the seconds carry when the fraction rounds up
+    return Time(int(ns // 1_000_000_000), int(ns % 1_000_000_000))
 
 
 def seconds(t: Time) -> float:
@@ -173,12 +173,18 @@ def cloud_points(msg: PointCloud2) -> np.ndarray:
         raise ObservationError(f"PointCloud2 has no {', '.join(missing)} field (fields: {sorted(names)})")
     if any(names[n].datatype != FLOAT32 for n in "xyz"):
         raise ObservationError("PointCloud2 x, y, z must be float32 (datatype 7)")
-    n = int(msg.width) * int(msg.height)
-    step = int(msg.point_step)
+    w, h = int(msg.width), int(msg.height)
+    step, row = int(msg.point_step), int(msg.row_step)
+    if any(names[a].offset + 4 > step for a in "xyz"):
+        raise ObservationError(f"PointCloud2 field offsets {[names[a].offset for a in 'xyz']} do not fit its "
+                               f"point_step {step}")
+    if row < w * step:
+        raise ObservationError(f"PointCloud2 row_step {row} is shorter than width {w} x point_step {step}")
     data = bytes(msg.data)
-    if step < 12 or len(data) < n * step:
-        raise ObservationError(f"PointCloud2 holds {len(data)} bytes, fewer than {n} points x {step} bytes")
-    raw = np.frombuffer(data[: n * step], np.uint8).reshape(n, step)
+    if len(data) < h * row:
+        raise ObservationError(f"PointCloud2 holds {len(data)} bytes, fewer than {h} rows x {row} bytes")
+    rows = np.frombuffer(data[: h * row], np.uint8).reshape(h, row)[:, : w * step]  # row padding dropped
+    raw = rows.reshape(h * w, step)
     dt = np.dtype(">f4" if msg.is_bigendian else "<f4")
     xyz = np.stack([raw[:, names[a].offset:names[a].offset + 4].copy().view(dt)[:, 0] for a in "xyz"], 1)
     return xyz[np.isfinite(xyz).all(axis=1)].astype(np.float32)
@@ -197,6 +203,8 @@ def image_array(msg: Image) -> np.ndarray:
     if channels is None:
         raise ObservationError(f"Image encoding {msg.encoding!r} is not supported (mono8, rgb8 or bgr8)")
     data = bytes(msg.data)
+    if h == 0 or w == 0:
+        raise ObservationError(f"Image is empty ({h} x {w})")
     if step < w * channels or len(data) < h * step:
         raise ObservationError(f"Image of {h} x {w} {msg.encoding} holds {len(data)} bytes with step {step}")
     rows = np.frombuffer(data[: h * step], np.uint8).reshape(h, step)[:, : w * channels]

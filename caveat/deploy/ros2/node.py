@@ -25,7 +25,7 @@ import numpy as np
 from caveat.config import Ros2NodeConfig
 from caveat.deploy.ros2 import msgs as M
 from caveat.deploy.ros2.dds import COMMAND_QOS, SENSOR_QOS, participant, reader, take, writer
-from caveat.errors import ObservationError
+from caveat.errors import ObservationError, PlanError
 from caveat.geometry.fps import farthest_point_sample
 from caveat.geometry.transforms import quat_to_yaw
 
@@ -55,6 +55,7 @@ class PlannerNode:
         self.last_reason = ""
         self.new_odometry = False
         self.decided: M.Time | None = None  # the odometry stamp of the last decision
+        self.frame = c.frame_id  # the odometry's frame: the plan's
         self.publish = lambda path, waypoint: None
 
     # -- inputs ----------------------------------------------------------------------------------------
@@ -91,9 +92,14 @@ class PlannerNode:
         if not (np.isfinite(pose).all() and abs(norm - 1.0) < 1e-3):
             bad = ObservationError(f"pose {pose.tolist()} is not finite with a unit quaternion")
             return self._skip("Odometry", bad)
-        if msg.header.stamp == self.decided:  # the same odometry sent again: nothing new to decide on
+        st, last = msg.header.stamp, self.odometry.stamp
+        if self.c.trigger == "odometry" and st == self.decided:  # the same step sent again: nothing new
             return
-        self.odometry = Latest(pose, self.clock(), msg.header.stamp)
+        if last is not None and M.seconds(st) < M.seconds(last):
+            return self._skip("Odometry", ObservationError(f"stamp {M.seconds(st):.3f} s is older than the latest "
+                                                           f"{M.seconds(last):.3f} s (out of order)"))
+        self.odometry = Latest(pose, self.clock(), st)
+        self.frame = msg.header.frame_id or self.c.frame_id
         self.new_odometry = True
 
     # -- decisions -------------------------------------------------------------------------------------
@@ -124,6 +130,8 @@ class PlannerNode:
                 plan = np.asarray(self.planner.act(obs), np.float32)
             except ObservationError as e:
                 reason = f"the observation was refused: {e}"
+            except PlanError as e:  # a non-finite plan (inference.on_invalid_plan=error): hold, keep running
+                reason = f"the plan was invalid: {e}"
         if plan is None:
             self.hovers += 1
             wp = np.r_[pose[:3], quat_to_yaw(pose[3:7])].astype(np.float32)
@@ -132,7 +140,7 @@ class PlannerNode:
                 log.warning("hovering at the current pose: %s", reason)
         self.last_reason = reason
         self.decisions += 1
-        header = M.Header(self.odometry.stamp or M.Time(), self.c.frame_id)
+        header = M.Header(self.odometry.stamp or M.Time(), self.frame)  # the plan is in the odometry's frame
         self.publish(M.path_msg(plan, header), M.waypoint_pose(plan[0], header))
         return plan, reason
 
@@ -174,7 +182,11 @@ class PlannerNode:
             if self.c.trigger == "odometry":
                 # lock-step: decide once the scan and image of the new odometry's stamp are in (or a
                 # period has passed without them: then the staleness check decides)
-                if self.new_odometry and (self.synchronised() or now - self.odometry.received > self.c.period):
+                if self.new_odometry and self.synchronised():
+                    self.decide()
+                elif self.new_odometry and now - self.odometry.received > self.c.period:
+                    log.warning("no scan and image of the odometry's stamp %.3f s within a period: deciding on the "
+                                "latest ones", M.seconds(self.odometry.stamp))
                     self.decide()
             elif now >= next_tick:
                 self.decide()
