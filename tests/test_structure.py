@@ -15,7 +15,7 @@ LAYERS = [
     ["config"],
     ["parallel"],
     ["geometry"],
-    ["sim"],
+    ["sim", "envs"],
     ["data"],
     ["expert"],
     ["models"],
