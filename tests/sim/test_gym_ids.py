@@ -21,7 +21,7 @@ def test_gym_make_builds_both_tasks_from_keyword_arguments():
     obs, info = env.reset(seed=1)
     assert env.observation_space.contains(obs) and obs["image"].shape == (24, 32) and obs["points"].shape == (64, 3)
     assert env.unwrapped.cfg.env.family == "two_rooms" and env.unwrapped.cfg.flight.trajectory == "min_snap"
-    for step in range(3):
+    for _ in range(3):
         obs, reward, terminated, truncated, info = env.step(hover(obs))
     assert truncated and not terminated and reward >= 0
     env.close()
@@ -33,7 +33,7 @@ def test_gym_make_builds_both_tasks_from_keyword_arguments():
 
 def test_async_vector_env_runs_two_environments():
     def make():  # runs in a fresh (spawned) process: import caveat there to register the ids
-        import caveat  # noqa: F401
+        import caveat  # noqa: F401, F811
 
         return gym.make("caveat/Explore-v0", family="two_rooms", max_steps=4, **SMALL)
 
