@@ -61,19 +61,17 @@ class TrialBag:
 
     def __init__(self, path: str | Path, meta: dict, frame_id: str = "odom", dt: float = 1.0) -> None:
         self.bag, self.frame_id, self.dt = BagWriter(path), frame_id, dt
-        self.steps = 0
         self.bag.write(TRIAL_TOPIC, M.String(json.dumps(meta, sort_keys=True)), 0.0)
 
     def step(self, k: int, obs: dict, plan: np.ndarray, waypoint: np.ndarray) -> None:
         t, tp = k * self.dt, self.bag.topics
         st = M.stamp(t)
-        self.bag.write(tp.points, M.cloud_msg(obs["points"], M.Header(st, "os2")), t)
-        self.bag.write(tp.image, M.image_msg(obs["image"], M.Header(st, "camera")), t)
-        self.bag.write(tp.odometry, M.odometry_msg(obs["pose"], M.Header(st, self.frame_id)), t)
+        for topic, msg in zip((tp.points, tp.image, tp.odometry), M.observation_msgs(obs, st, self.frame_id),
+                              strict=True):
+            self.bag.write(topic, msg, t)
         head = M.Header(st, self.frame_id)
         self.bag.write(tp.plan, M.path_msg(plan, head), t)
         self.bag.write(tp.waypoint, M.waypoint_pose(waypoint, head), t)
-        self.steps += 1
 
     def close(self) -> None:
         self.bag.close()

@@ -19,6 +19,7 @@ passes from the waypoints) and plots the top-down paths, speed and acceleration 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -61,9 +62,8 @@ def profile(t: np.ndarray, p: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def compare(c: FlightConfig, start: np.ndarray, waypoints: np.ndarray) -> dict[str, dict]:
-    flights = {"tracker": fly_per_step(FlightConfig(**{**vars(c), "trajectory": "tracker"}), start, waypoints),
-               "min_snap (per step)": fly_per_step(FlightConfig(**{**vars(c), "trajectory": "min_snap"}), start,
-                                                   waypoints),
+    flights = {"tracker": fly_per_step(replace(c, trajectory="tracker"), start, waypoints),
+               "min_snap (per step)": fly_per_step(replace(c, trajectory="min_snap"), start, waypoints),
                "min_snap (whole path)": fly_whole(c, start, waypoints)}
     out = {}
     for name, (t, p) in flights.items():

@@ -103,12 +103,13 @@ def min_snap_motion(c: FlightConfig, state: FlightState, target: np.ndarray, tar
     (acceleration and jerk taken as zero: carried over, they can leave no feasible stop at a near
     waypoint) to rest at the waypoint, yaw the short way round; position and yaw are two polynomials,
     each timed to its own limits; flown for ``decision_dt`` at ``control_dt`` steps (it holds the
-    waypoint once there). The
-    next period starts from the state it reached. Waypoints are meant to be one decision period apart
-    (a plan's spacing, at most ``v_max * decision_dt``): a single polynomial to rest over a long way is
-    slow (its speed peaks at v_max only half-way), and a waypoint more than about 0.3 m away is not
-    reached within one second, so the UAV cruises below ``v_max`` where the tracker would not. Same
-    return values as :func:`interpolate`."""
+    waypoint once there). The next period starts from the state it reached.
+
+    Waypoints are meant to be one decision period apart (a plan's spacing, at most
+    ``v_max * decision_dt``): a single polynomial to rest over a long way is slow (its speed peaks at
+    v_max only half-way), and a waypoint more than about 0.3 m away is not reached within one second,
+    so the UAV cruises below ``v_max`` where the tracker would not. Same return values as
+    :func:`interpolate`."""
     n = max(1, int(round(c.decision_dt / c.control_dt)))
     vel = np.asarray(state.vel, float)
     speed = float(np.linalg.norm(vel))
@@ -125,7 +126,7 @@ def min_snap_motion(c: FlightConfig, state: FlightState, target: np.ndarray, tar
                     c.yaw_rate_max, c.yaw_acc_max, start_yaw_rate=rate)
     t = np.arange(n + 1) * (c.decision_dt / n)
     path = move.evaluate(t)[:, :3]
-    yaws = np.array([wrap_angle(y) for y in turn.evaluate(t)[:, 3]])
+    yaws = wrap_angle(turn.evaluate(t)[:, 3])
     v = move.evaluate(t[-1:], 1)[0, :3]  # zero once the trajectory has ended (evaluate clamps to its end)
     w = float(turn.evaluate(t[-1:], 1)[0, 3])
     path[0] = pos0  # exactly where the period starts (the polynomial passes it to rounding)

@@ -37,9 +37,9 @@ class SimBridge:
 
     def publish(self, obs: dict, t: float) -> M.Time:
         st = M.stamp(t)
-        self.w_points.write(M.cloud_msg(obs["points"], M.Header(st, "os2")))
-        self.w_image.write(M.image_msg(obs["image"], M.Header(st, "camera")))
-        self.w_odom.write(M.odometry_msg(obs["pose"], M.Header(st, self.c.frame_id)))
+        for w, msg in zip((self.w_points, self.w_image, self.w_odom), M.observation_msgs(obs, st, self.c.frame_id),
+                          strict=True):
+            w.write(msg)
         return st
 
     def command(self, st: M.Time, obs: dict, resend) -> np.ndarray:

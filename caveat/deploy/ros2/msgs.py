@@ -12,7 +12,6 @@ documentation: ``geometry_msgs/Quaternion`` is (x, y, z, w), caveat's poses are 
 """
 
 # no ``from __future__ import annotations``: cyclonedds reads the field types from real annotations
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,6 +19,7 @@ from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.types import array, float64, int32, sequence, uint8, uint32
 
 from caveat.errors import ObservationError
+from caveat.geometry.transforms import quat_to_yaw, yaw_to_quat
 
 
 @dataclass
@@ -227,16 +227,23 @@ def odometry_pose(msg: Odometry) -> np.ndarray:
     return np.array([p.x, p.y, p.z, q.w, q.x, q.y, q.z], np.float32)
 
 
+def observation_msgs(obs: dict, st: Time, frame_id: str) -> tuple[PointCloud2, Image, Odometry]:
+    """One decision's observation as a UAV publishes it, stamped ``st``: the scan in the sensor's frame
+    (``os2``), the camera (``camera``) and the pose in the odometry frame ``frame_id``."""
+    return (cloud_msg(obs["points"], Header(st, "os2")), image_msg(obs["image"], Header(st, "camera")),
+            odometry_msg(obs["pose"], Header(st, frame_id)))
+
+
 def waypoint_pose(wp: np.ndarray, header: Header) -> PoseStamped:
     """A waypoint [x, y, z, yaw] as a PoseStamped (yaw about z)."""
     x, y, z, yaw = (float(v) for v in wp)
-    return PoseStamped(header, Pose(Point(x, y, z), Quaternion(0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))))
+    w, qx, qy, qz = yaw_to_quat(yaw)
+    return PoseStamped(header, Pose(Point(x, y, z), Quaternion(qx, qy, qz, w)))
 
 
 def pose_waypoint(msg: PoseStamped) -> np.ndarray:
     p, q = msg.pose.position, msg.pose.orientation
-    yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
-    return np.array([p.x, p.y, p.z, yaw], np.float32)
+    return np.array([p.x, p.y, p.z, quat_to_yaw([q.w, q.x, q.y, q.z])], np.float32)
 
 
 def path_msg(plan: np.ndarray, header: Header) -> Path:
