@@ -608,6 +608,10 @@ class PlannerConfig:
             ``caveat.inference.onnx``, the ``[deploy]`` extra; same plans within 1e-4).
         onnx_dir: the ONNX backend's graphs (``python -m caveat.deploy.export``); None: exported from
             the policy when the planner is made.
+        pace_m: 0 flies the plan as sampled. Above 0, every hop of the plan is stretched along the
+            plan's own path (the current position, then its waypoints) to at least this many metres,
+            never past the path's end (:func:`caveat.inference.planner.pace_plan`); with ``flight.v_max
+            x flight.decision_dt`` it flies the policy's path at the expert's top speed.
     """
 
 
@@ -625,6 +629,7 @@ class PlannerConfig:
     quat_tol: float = 1e-3  # the pose quaternion's norm must lie within 1 +- this
     backend: str = "torch"  # torch | onnx
     onnx_dir: str | None = None
+    pace_m: float = 0.0  # m: minimum hop along the plan's path; 0: the plan as sampled
 
     def __post_init__(self) -> None:
         _check(self.sampler in ("ddim", "ddpm"), f"planner sampler must be ddim or ddpm, got {self.sampler!r}")
@@ -633,6 +638,8 @@ class PlannerConfig:
                f"inference.on_invalid_plan must be error or hover, got {self.on_invalid_plan!r}")
         _check(self.world_bound > 0 and 0 < self.quat_tol < 1, "inference needs world_bound > 0, 0 < quat_tol < 1")
         _check(self.backend in ("torch", "onnx"), f"inference.backend must be torch or onnx, got {self.backend!r}")
+        _check(math.isfinite(self.pace_m) and 0 <= self.pace_m <= 10,
+               f"inference.pace_m must be a hop length in [0, 10] m, got {self.pace_m!r}")
         _check(self.backend == "torch" or self.device == "cpu",
                f"inference.backend=onnx runs on the CPU (onnxruntime), got inference.device={self.device!r}")
 

@@ -11,4 +11,10 @@ defaults:
 hydra:
   run:
     dir: .
+  sweep:  # -m: one folder per job (caveat/sweep.py), and a summary table of the sweep
+    dir: multirun/${now:%Y%m%d-%H%M%S}
+    subdir: ${hydra.job.num}
+  callbacks:
+    sweep_summary:
+      _target_: caveat.sweep.SweepSummary
   output_subdir: null

@@ -55,7 +55,8 @@ LATER_KEYS = {("expert", "demo_noise_p"): 0.0, ("expert", "demo_noise_pos"): 0.3
               ("expert", "demo_noise_yaw_deg"): 15.0, ("flight", "trajectory"): "tracker",
               ("learner", "plan_labels"): False,
               ("learner", "inference", "backend"): "torch",
-              ("learner", "inference", "onnx_dir"): None}
+              ("learner", "inference", "onnx_dir"): None,
+              ("learner", "inference", "pace_m"): 0.0}
 
 
 def canonical(d: dict) -> dict:

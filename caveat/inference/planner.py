@@ -20,9 +20,29 @@ import torch
 
 from caveat.config import PlannerConfig, RollingConfig
 from caveat.errors import ObservationError, PlanError
-from caveat.geometry.transforms import quat_to_yaw
+from caveat.geometry.transforms import quat_to_yaw, wrap_angle
 from caveat.inference.sdf import guide, local_sdf
 from caveat.models.policy import DiffusionPolicy
+
+
+def pace_plan(plan: np.ndarray, current: np.ndarray, pace: float) -> np.ndarray:
+    """``plan`` (H, 4) ``[x, y, z, yaw]`` moved along its own path so that every hop is at least
+    ``pace`` m long, never past the path's end. The path is the polyline from ``current`` (``[x, y,
+    z, yaw]``) through the waypoints; waypoint k moves to arc length ``max(s_k, min(k * pace, s_H))``,
+    where ``s_k`` is its own. Headings are interpolated along the same arc (unwrapped). A plan whose
+    hops already reach ``pace`` is returned unchanged; one that ends within ``pace`` of the current
+    position keeps its end."""
+    plan = np.asarray(plan, float)
+    pts = np.vstack([np.asarray(current, float)[None, :4], plan])
+    pts[:, 3] = np.unwrap(pts[:, 3])
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts[:, :3], axis=0), axis=1))]
+    k = np.arange(1, len(plan) + 1)
+    target = np.maximum(s[1:], np.minimum(k * pace, s[-1]))
+    out = np.stack([np.interp(target, s, pts[:, j]) for j in range(4)], axis=1)
+    if s[-1] <= 0:  # the path has no length (a turn on the spot): nothing to stretch
+        out = plan.copy()
+    out[:, 3] = wrap_angle(out[:, 3])
+    return out
 
 
 def rolling_init(prev: torch.Tensor, cfg: RollingConfig, generator: torch.Generator) -> torch.Tensor:
@@ -93,6 +113,10 @@ class RecedingHorizonPlanner:
                                      generator=self.generator, pose=pose)
         if not bool(torch.isfinite(plan).all()):
             plan = self._invalid_plan(plan, obs)
+        elif c.pace_m > 0:  # the path the UAV will fly: the next rolling initialisation shifts this one
+            p = np.asarray(obs["pose"], float)
+            paced = pace_plan(plan[0].cpu().numpy(), np.r_[p[:3], quat_to_yaw(p[3:7])], c.pace_m)
+            plan = torch.as_tensor(paced[None], dtype=plan.dtype, device=plan.device)
         self.prev = plan  # odometry frame; None after an invalid plan
         self.steps += 1
         self.latency_ms.append(1e3 * (time.perf_counter() - t0))

@@ -114,6 +114,28 @@ def test_collect_train_eval_end_to_end(tmp_path):
     assert (ev / "coverage_vs_distance.png").stat().st_size > 10_000
     assert len(list((ev / "trajectories").glob("*.png"))) == 3
 
+    # Hydra multirun: a training sweep, then an evaluation sweep over its runs (caveat/sweep.py)
+    stdout = run_module("-m", "caveat.train", "-m", "train=quick", "train.max_steps=3,6", "progress=false",
+                        "hydra.sweep.dir=sw_train", cwd=tmp_path)
+    rows = json.loads((tmp_path / "sw_train" / "sweep_summary.json").read_text())
+    assert [(r["job"], r["overrides"], r["step"]) for r in rows] == [(0, "train.max_steps=3", 3),
+                                                                       (1, "train.max_steps=6", 6)]
+    assert all(np.isfinite(r["train/loss"]) and r["train/loss"] > 0 for r in rows)
+    for job in (0, 1):  # each job trained into its own folder
+        assert sorted(p.name for p in (tmp_path / "sw_train" / str(job) / "checkpoints").glob("*.pt"))[-1] == \
+            f"step_{3 * (job + 1):08d}.pt"
+    assert "| 1 | train.max_steps=6 |" in stdout
+    stdout = run_module("-m", "caveat.eval", "-m", "env=two_rooms", "planner=caveat", "trials=1", "max_steps=4",
+                        "trial_plots=0", "progress=false", "checkpoint=sw_train/0,sw_train/1",
+                        "hydra.sweep.dir=sw_eval", *small, cwd=tmp_path)
+    rows = json.loads((tmp_path / "sw_eval" / "sweep_summary.json").read_text())
+    assert [(r["overrides"], r["variant"], r["trials"]) for r in rows] == [
+        ("checkpoint=sw_train/0", "caveat", 1), ("checkpoint=sw_train/1", "caveat", 1)]
+    for job, r in enumerate(rows):
+        ran = json.loads((tmp_path / "sw_eval" / str(job) / "summary.json").read_text())
+        assert r["auc"] == ran["variants"]["caveat"]["auc"] and 0 < r["auc"] <= 100 and r["collisions"] == 0
+    assert "Every job: env=two_rooms planner=caveat" in (tmp_path / "sw_eval" / "sweep_summary.md").read_text()
+
 
 @pytest.mark.slow
 def test_ray_runner_gives_the_local_runners_trials(tmp_path):

@@ -3,9 +3,10 @@ import pytest
 import torch
 
 from caveat.config import GuidanceConfig, PlannerConfig, RollingConfig, sim_config
+from caveat.errors import ConfigError
 from caveat.eval.planners import _current_odom, would_collide
 from caveat.inference.fallback import fallback_waypoint
-from caveat.inference.planner import RecedingHorizonPlanner, rolling_init
+from caveat.inference.planner import RecedingHorizonPlanner, pace_plan, rolling_init
 from caveat.inference.sdf import LocalSDF, blocked_segments, guide, local_sdf
 from caveat.models.policy import DiffusionPolicy
 from caveat.sim.env import CaveatEnv
@@ -199,6 +200,27 @@ def test_planner_caches_features_and_rolls_its_plans():
     assert (planner.cache[0, :-3] == 0).all() and (planner.cache[0, -3:] != 0).any(dim=-1).all()
     planner.reset(seed=5)
     assert planner.prev is None and (planner.cache == 0).all()
+
+
+def test_pace_stretches_short_hops_along_the_plans_own_path():
+    cur = np.array([0.0, 0.0, 1.0, 0.0])
+    # an L-shaped plan of 0.2 m hops: 4 along x, then 4 along y, the heading turning 0.1 rad per hop
+    xy = [(0.2 * k, 0.0) for k in range(1, 5)] + [(0.8, 0.2 * k) for k in range(1, 5)]
+    plan = np.array([[x, y, 1.0, 0.1 * k] for k, (x, y) in enumerate(xy, 1)])
+    paced = pace_plan(plan, cur, 0.5)
+    # 0.5, 1.0 and 1.5 m along the path, round the corner; headings from the same arc positions
+    np.testing.assert_allclose(paced[:3], [[0.5, 0, 1, 0.25], [0.8, 0.2, 1, 0.5], [0.8, 0.7, 1, 0.75]], atol=1e-9)
+    np.testing.assert_allclose(paced[3:], np.tile(plan[-1], (5, 1)), atol=1e-9)  # never past the plan's end
+    on_path = (np.isclose(paced[:, 1], 0) & (paced[:, 0] <= 0.8 + 1e-9)) | np.isclose(paced[:, 0], 0.8)
+    assert on_path.all()
+    assert np.allclose(pace_plan(plan, cur, 0.2), plan) and np.allclose(pace_plan(plan, cur, 0.0), plan)
+    spin = np.tile([0.0, 0.0, 1.0, 0.3], (8, 1))  # a turn on the spot has no path to stretch along
+    assert np.allclose(pace_plan(spin, cur, 0.5), spin)
+    wrapped = pace_plan(np.c_[plan[:, :3], np.full(8, 3.1)], np.array([0, 0, 1.0, -3.1]), 0.5)
+    assert (np.abs(wrapped[:, 3]) > 3.0).all()  # headings interpolated across +-pi the short way
+    for bad in (float("nan"), -0.1, 50.0):
+        with pytest.raises(ConfigError, match="inference.pace_m"):
+            PlannerConfig(pace_m=bad)
 
 
 def test_guidance_in_the_local_frame_moves_waypoints_as_in_the_odometry_frame(wall_sdf):
