@@ -30,7 +30,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from caveat.data.format import DemoFormatError, check_file, reading
+from caveat.data.format import DemoFormatError, check_file, reading, split_indices
 from caveat.errors import DataNotFoundError
 
 
@@ -148,11 +148,9 @@ def observation_shapes(eps: list[EpisodeRef]) -> dict[str, list[int]]:
 
 
 def split_episodes(eps: list[EpisodeRef], val_fraction: float, seed: int) -> tuple[list[EpisodeRef], list[EpisodeRef]]:
-    """Trajectory-level split with a fixed seed (the paper: 2 % validation, seed 42)."""
-    order = np.random.default_rng(seed).permutation(len(eps))
-    n_val = 0 if val_fraction <= 0 or len(eps) < 2 else max(1, int(round(val_fraction * len(eps))))
-    val = sorted(order[:n_val].tolist())
-    train = sorted(order[n_val:].tolist())
+    """Trajectory-level split with a fixed seed (the paper: 2 % validation, seed 42): the rule of
+    :func:`caveat.data.format.split_indices`, which also writes each file's ``/mask``."""
+    train, val = split_indices(len(eps), val_fraction, seed)
     return [eps[i] for i in train], [eps[i] for i in val]
 
 

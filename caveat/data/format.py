@@ -1,7 +1,8 @@
 """The HDF5 demonstration format (robomimic-like), one file per environment family.
 
 ```
-/data                      attrs: format_version, env_family, config (resolved YAML), created_by, total
+/data                      attrs: format_version, env_family, config (resolved YAML), created_by, total,
+                                  env_args (JSON, robomimic's: env_name, type, env_kwargs)
 /data/demo_<i>/obs/points  (T, N, 3) float32 (or float16)   OS-2 after FPS, sensor frame
 /data/demo_<i>/obs/image   (T, H, W) uint8, one frame per chunk, gzip
 /data/demo_<i>/obs/pose    (T, 7) float32                   odometry frame
@@ -14,9 +15,19 @@
 /data/demo_<i>/plans       (T, H, 4) float32, optional      the expert's H-waypoint look-ahead from the
                                                             state of step t (DAgger rounds); plans[:, 0]
                                                             equals actions
+/data/demo_<i>/rewards     (T,) float32                     coverage gain of step t (percentage points:
+                                                            an episode's rewards sum to its coverage)
+/data/demo_<i>/dones       (T,) uint8                       1 at the episode's last step, else 0
 /data/demo_<i>             attrs: num_samples, episode, episode_seed, scene_seed, start_pose,
                                   coverage, distance, collisions, expert, done
+/mask/train, /mask/valid   (n,) bytes                       demo names of the trajectory-level split
+                                                            (split_indices: training's 2 %, seed 42)
 ```
+
+Version 2 added ``rewards``, ``dones``, ``env_args`` and ``mask``, which is what robomimic's
+``SequenceDataset`` and ``FileUtils`` read, so robomimic opens a caveat file as it is (docs/data.md).
+Version 1 files read as before (their rewards are derived on reading where asked:
+:func:`episode_rewards`); ``python -m caveat.data.export robomimic OLD NEW`` rewrites one as version 2.
 
 ``actions`` is always the label (the expert's command from the state actually reached); ``executed``
 and ``source`` say what was flown. Files written before they existed read as ``executed = actions``
@@ -42,7 +53,10 @@ import numpy as np
 
 from caveat.errors import DataNotFoundError, DemoFormatError
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)  # 1: before rewards, dones, env_args and mask
+# robomimic's EnvType.GYM_TYPE: env_args name a gymnasium id (caveat.envs) and its keyword arguments
+ROBOMIMIC_GYM_TYPE = 2
 CREATED_BY = "caveat"
 OBS_KEYS = ("points", "image", "pose")
 # source[t]: who executed step t. expert: the expert's own command (executed == actions); perturbed: the
@@ -103,6 +117,29 @@ class Episode:
                 raise DemoFormatError(f"episode {self.attrs.get('episode')}: {name} contains NaN or inf")
 
 
+def episode_rewards(coverage: np.ndarray) -> np.ndarray:
+    """Each step's coverage gain in percentage points (the first step's from 0 %), so an episode's
+    rewards sum to its final coverage."""
+    return np.diff(np.asarray(coverage, np.float32), prepend=np.float32(0))
+
+
+def split_indices(n: int, val_fraction: float = 0.02, seed: int = 42) -> tuple[list[int], list[int]]:
+    """The trajectory-level train/validation split of ``n`` trajectories (the paper: 2 %, seed 42):
+    ``(train, val)`` index lists, sorted. Training splits its episodes by the same rule."""
+    order = np.random.default_rng(seed).permutation(n)
+    n_val = 0 if val_fraction <= 0 or n < 2 else max(1, int(round(val_fraction * n)))
+    return sorted(order[n_val:].tolist()), sorted(order[:n_val].tolist())
+
+
+def env_args(env_name: str, family: str, **kwargs: Any) -> str:
+    """``/data.attrs["env_args"]``: the JSON robomimic reads to re-create the environment
+    (``gymnasium.make(env_name, family=..., **kwargs)``, see caveat.envs)."""
+    import json
+
+    return json.dumps({"env_name": env_name, "type": ROBOMIMIC_GYM_TYPE,
+                       "env_kwargs": {"family": family, **kwargs}}, sort_keys=True)
+
+
 def _write_group(g: h5py.Group, ep: Episode, points_dtype: str = "float32") -> None:
     t = ep.num_samples
     obs = g.create_group("obs", track_order=True)
@@ -119,6 +156,8 @@ def _write_group(g: h5py.Group, ep: Episode, points_dtype: str = "float32") -> N
     g.create_dataset("source", data=ep.source.astype(np.uint8), **kw)
     if ep.plans is not None:
         g.create_dataset("plans", data=ep.plans.astype(np.float32), **kw)
+    g.create_dataset("rewards", data=episode_rewards(ep.coverage), **kw)
+    g.create_dataset("dones", data=(np.arange(t) == t - 1).astype(np.uint8), **kw)
     g.attrs["num_samples"] = t
     for k, v in ep.attrs.items():
         g.attrs[k] = v
@@ -196,9 +235,9 @@ def check_file(path: str | Path) -> dict[str, Any]:
         attrs = dict(f["data"].attrs)
         if attrs.get("created_by") != CREATED_BY or "format_version" not in attrs:
             raise DemoFormatError(f"{path}: /data was not written by caveat (attrs {sorted(attrs)})")
-        if int(attrs["format_version"]) != FORMAT_VERSION:
+        if int(attrs["format_version"]) not in READABLE_VERSIONS:
             raise DemoFormatError(f"{path}: format_version {attrs['format_version']}, this caveat reads "
-                                  f"{FORMAT_VERSION}")
+                                  f"{', '.join(map(str, READABLE_VERSIONS))}")
         for name in f["data"]:
             if not name.startswith("demo_"):
                 raise DemoFormatError(f"{path}: unexpected group /data/{name}")
@@ -225,7 +264,9 @@ def read_episodes(path: str | Path) -> dict[int, Episode]:
 def write_file(path: str | Path, episodes: dict[int, Callable[[], Episode]], attrs: dict[str, Any],
                points_dtype: str = "float32") -> None:
     """Write a whole demo file atomically, replacing ``path``: ``episodes`` maps episode index to a
-    loader, called one at a time in index order (episodes are streamed, never all in memory)."""
+    loader, called one at a time in index order (episodes are streamed, never all in memory).
+    ``attrs`` go on ``/data`` (``env_args`` among them, from :func:`env_args`; without it, exploration
+    of ``env_family``); ``/mask`` holds the :func:`split_indices` split of the file's episodes."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
@@ -233,6 +274,7 @@ def write_file(path: str | Path, episodes: dict[int, Callable[[], Episode]], att
         data = f.create_group("data", track_order=True)
         data.attrs["format_version"] = FORMAT_VERSION
         data.attrs["created_by"] = CREATED_BY
+        attrs = {"env_args": env_args("caveat/Explore-v0", str(attrs.get("env_family", ""))), **attrs}
         for k, v in attrs.items():
             data.attrs[k] = v
         total = 0
@@ -242,6 +284,11 @@ def write_file(path: str | Path, episodes: dict[int, Callable[[], Episode]], att
             total += ep.num_samples
             _write_group(data.create_group(f"demo_{i}", track_order=True), ep, points_dtype)
         data.attrs["total"] = total
+        names = [f"demo_{i}" for i in sorted(episodes)]
+        train, val = split_indices(len(names))
+        mask = f.create_group("mask", track_order=True)
+        for key, idx in (("train", train), ("valid", val)):
+            mask.create_dataset(key, data=np.array([names[k] for k in idx], dtype="S"), track_times=False)
     with open(tmp, "rb") as fh:
         os.fsync(fh.fileno())
     os.replace(tmp, path)

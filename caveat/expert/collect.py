@@ -36,6 +36,7 @@ from caveat.data.format import (
     Episode,
     check_file,
     demo_names,
+    env_args,
     read_episode,
     read_part,
     write_file,
@@ -274,9 +275,22 @@ def _collect_locked(c: CollectConfig, out: Path, parts: Path) -> CollectResult:
     for p in sorted(parts.glob("episode_*.h5")):
         i = int(p.stem.split("_")[1])
         loaders[i] = lambda p=p: read_part(p)
-    write_file(out, loaders, {"env_family": c.env.family, "config": ident}, c.points_dtype)
+    write_file(out, loaders, {"env_family": c.env.family, "config": ident, "env_args": robomimic_env_args(c)},
+               c.points_dtype)
     shutil.rmtree(parts)
     return CollectResult(out, len(loaders), _total(out), len(todo) - len(skipped), skipped, time.perf_counter() - t0)
+
+
+def robomimic_env_args(c: CollectConfig) -> str:
+    """The file's ``env_args``: the gymnasium id of the collection's task (caveat.envs) and the keyword
+    arguments that re-create its environment (family, max_steps and the simulator sections)."""
+    from caveat.envs import IDS
+
+    env_id = next(k for k, (t, _) in IDS.items() if t == c.task)
+    d = OmegaConf.to_container(OmegaConf.structured(c), resolve=True)
+    env = {k: v for k, v in d["env"].items() if k not in ("family", "max_steps")}
+    return env_args(env_id, c.env.family, max_steps=c.env.max_steps, env=env,
+                    **{k: d[k] for k in ("sensors", "flight", "coverage", "servoing")})
 
 
 def _total(path: Path) -> int:

@@ -1,0 +1,284 @@
+"""Demonstrations for other tools: robomimic and LeRobot (docs/data.md, "Other tools").
+
+```bash
+python -m caveat.data.export robomimic data/demos/two_rooms.h5 two_rooms_v2.h5   # any caveat file -> format 2
+python -m caveat.data.export lerobot data/demos/small lerobot/caveat_small        # files or folders -> LeRobot v3.0
+```
+
+**robomimic.** A caveat demo file of format version 2 is a robomimic dataset as it stands
+(``/data/demo_i/{obs,actions,rewards,dones}``, ``num_samples``, ``/data.attrs["env_args"]``,
+``/mask/train`` and ``/mask/valid``): robomimic's ``SequenceDataset`` opens it. ``robomimic`` here
+rewrites a file of any readable version as version 2, so files written before version 2 gain those
+fields.
+
+**LeRobot.** The ``lerobot`` package pins torch below the version caveat uses, so it cannot be
+installed beside it; this writer produces the LeRobot dataset format v3.0 from its documented schema
+with pyarrow (the ``[export]`` extra):
+
+```
+meta/info.json                               codebase_version v3.0, fps, features, totals, paths
+meta/stats.json                              min, max, mean, std, count per feature
+meta/tasks.parquet                           index ``task`` (the string), column task_index
+meta/episodes/chunk-000/file-000.parquet     one row per episode: its length, tasks, rows in the data files
+data/chunk-000/file-XXX.parquet              one row per frame, episodes kept whole within a file
+```
+
+Features (one frame per decision step, ``fps`` = 1 / ``flight.decision_dt``):
+``observation.images.camera`` (the grey camera as PNG, ``image``, [H, W, 1]), ``observation.points``
+([N, 3], sensor frame), ``observation.state`` (the odometry pose [x, y, z, qw, qx, qy, qz]), ``action``
+(the expert's waypoint label [x, y, z, yaw]), ``action.executed`` (what was flown), ``source``
+(0 expert, 1 perturbed, 2 policy), ``next.reward`` (coverage gain, percentage points), ``next.done``,
+``action.plan`` ([H, 4], where every episode has the expert's look-ahead), and LeRobot's own
+``timestamp``, ``frame_index``, ``episode_index``, ``index`` and ``task_index``. The task of an
+episode is its family (``explore two_rooms``). Image statistics are over pixels scaled to [0, 1];
+array statistics reduce every axis but the last.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from omegaconf import OmegaConf
+
+from caveat.data.dataset import find_demo_files
+from caveat.data.format import (
+    SOURCES,
+    Episode,
+    check_file,
+    demo_names,
+    env_args,
+    episode_rewards,
+    read_episode,
+    write_file,
+)
+from caveat.errors import ConfigError, user_errors
+
+LEROBOT_VERSION = "v3.0"
+CHUNKS_SIZE = 1000  # files per chunk folder (LeRobot's default)
+DATA_FILE_MB = 100  # a data file is closed once it holds about this much (LeRobot's default)
+DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
+EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
+
+
+# -- robomimic --------------------------------------------------------------------------------------
+def to_robomimic(src: str | Path, out: str | Path) -> Path:
+    """Rewrite the caveat demo file ``src`` (any readable version) as format version 2 at ``out``."""
+    src, out = Path(src), Path(out)
+    attrs = check_file(src)
+    if out.resolve() == src.resolve():
+        raise ConfigError(f"{out}: the output would replace its source; choose another path")
+    keep = {k: v for k, v in attrs.items() if k not in ("format_version", "created_by", "total")}
+    if "env_args" not in keep:
+        cfg = OmegaConf.to_container(OmegaConf.create(str(attrs.get("config") or "{}")))
+        name = "caveat/Servo-v0" if isinstance(cfg, dict) and cfg.get("task") == "servoing" else "caveat/Explore-v0"
+        keep["env_args"] = env_args(name, str(attrs.get("env_family", "")))
+    loaders = {int(n.split("_")[1]): (lambda n=n: read_episode(src, n)) for n in demo_names(src)}
+    write_file(out, loaders, keep)
+    return out
+
+
+# -- LeRobot ----------------------------------------------------------------------------------------
+def _png(image: np.ndarray) -> bytes:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(image).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+def _features(ep: Episode, with_plans: bool) -> dict[str, dict[str, Any]]:
+    h, w = ep.image.shape[1:]
+    f = {
+        "observation.images.camera": {"dtype": "image", "shape": [h, w, 1], "names": ["height", "width", "channels"]},
+        "observation.points": {"dtype": "float32", "shape": list(ep.points.shape[1:]), "names": ["point", "xyz"]},
+        "observation.state": {"dtype": "float32", "shape": [7], "names": ["x", "y", "z", "qw", "qx", "qy", "qz"]},
+        "action": {"dtype": "float32", "shape": [4], "names": ["x", "y", "z", "yaw"]},
+        "action.executed": {"dtype": "float32", "shape": [4], "names": ["x", "y", "z", "yaw"]},
+        "source": {"dtype": "int64", "shape": [1], "names": None},
+        "next.reward": {"dtype": "float32", "shape": [1], "names": None},
+        "next.done": {"dtype": "bool", "shape": [1], "names": None},
+    }
+    if with_plans:
+        f["action.plan"] = {"dtype": "float32", "shape": list(ep.plans.shape[1:]), "names": ["waypoint", "xyzyaw"]}
+    for k in ("timestamp",):
+        f[k] = {"dtype": "float32", "shape": [1], "names": None}
+    for k in ("frame_index", "episode_index", "index", "task_index"):
+        f[k] = {"dtype": "int64", "shape": [1], "names": None}
+    return f
+
+
+def _columns(ep: Episode, ep_index: int, first: int, task_index: int, fps: float, with_plans: bool) -> dict:
+    t = ep.num_samples
+    done = np.zeros(t, bool)
+    done[-1:] = True
+    cols = {
+        "observation.images.camera": [{"bytes": _png(im), "path": None} for im in ep.image],
+        "observation.points": ep.points.astype(np.float32),
+        "observation.state": ep.pose.astype(np.float32),
+        "action": ep.actions.astype(np.float32),
+        "action.executed": ep.executed.astype(np.float32),
+        "source": ep.source.astype(np.int64),
+        "next.reward": episode_rewards(ep.coverage),
+        "next.done": done,
+    }
+    if with_plans:
+        cols["action.plan"] = ep.plans.astype(np.float32)
+    cols.update(timestamp=(np.arange(t) / fps).astype(np.float32), frame_index=np.arange(t, dtype=np.int64),
+                episode_index=np.full(t, ep_index, np.int64), index=np.arange(first, first + t, dtype=np.int64),
+                task_index=np.full(t, task_index, np.int64))
+    return cols
+
+
+def _arrow(values, feature: dict):
+    """A pyarrow array of one column: fixed-size lists for arrays, a struct for images."""
+    import pyarrow as pa
+
+    if feature["dtype"] == "image":
+        return pa.array(values, type=pa.struct([("bytes", pa.binary()), ("path", pa.string())]))
+    arr = np.asarray(values)
+    if arr.ndim == 1:
+        return pa.array(arr)
+    flat = pa.array(arr.reshape(-1))
+    for n in reversed(arr.shape[1:]):
+        flat = pa.FixedSizeListArray.from_arrays(flat, int(n))
+    return flat
+
+
+class _Stats:
+    """Running min, max, sum and sum of squares of one feature, over every axis but the last."""
+
+    def __init__(self) -> None:
+        self.n, self.lo, self.hi, self.s, self.s2 = 0, None, None, 0.0, 0.0
+
+    def add(self, x: np.ndarray) -> None:
+        x = np.asarray(x, np.float64).reshape(-1, x.shape[-1] if x.ndim > 1 else 1)
+        self.n += len(x)
+        self.s = self.s + x.sum(0)
+        self.s2 = self.s2 + (x * x).sum(0)
+        self.lo = x.min(0) if self.lo is None else np.minimum(self.lo, x.min(0))
+        self.hi = x.max(0) if self.hi is None else np.maximum(self.hi, x.max(0))
+
+    def result(self, image: bool = False) -> dict[str, list]:
+        mean = self.s / self.n
+        std = np.sqrt(np.maximum(self.s2 / self.n - mean * mean, 0.0))
+        shape = (-1, 1, 1) if image else (-1,)  # LeRobot keeps image statistics as (C, 1, 1)
+        return {"min": self.lo.reshape(shape).tolist(), "max": self.hi.reshape(shape).tolist(),
+                "mean": mean.reshape(shape).tolist(), "std": std.reshape(shape).tolist(), "count": [self.n]}
+
+
+def to_lerobot(sources: list[str], out: str | Path, fps: float | None = None, file_mb: float = DATA_FILE_MB) -> Path:
+    """Write every episode of the demo files (or folders) ``sources`` as one LeRobot v3.0 dataset in
+    ``out`` (which must not exist or be empty). ``fps``: frames per second (default: 1 / the first
+    file's ``flight.decision_dt``)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    files = find_demo_files(sources)
+    out = Path(out)
+    if out.exists() and any(out.iterdir()):
+        raise ConfigError(f"{out} exists and is not empty; a LeRobot export writes a new folder")
+    refs = [(f, n) for f in files for n in demo_names(f)]
+    if not refs:
+        raise ConfigError(f"no episodes in {', '.join(files)}")
+    families = []
+    for f in files:
+        fam = str(check_file(f).get("env_family", "unknown"))
+        families.append(fam) if fam not in families else None
+    if fps is None:
+        cfg = OmegaConf.to_container(OmegaConf.create(str(check_file(files[0]).get("config") or "{}")))
+        fps = 1.0 / float(((cfg or {}).get("flight") or {}).get("decision_dt", 1.0))
+    first = read_episode(*refs[0])
+    with_plans = all(read_episode(f, n).plans is not None for f, n in refs) if first.plans is not None else False
+    features = _features(first, with_plans)
+    stats = {k: _Stats() for k, v in features.items() if v["dtype"] != "image"}
+    stats["observation.images.camera"] = _Stats()
+    fields = [(k, v) for k, v in features.items()]
+
+    episodes, batch, batch_bytes, file_index, index = [], [], 0, 0, 0
+
+    def flush() -> None:
+        nonlocal batch, batch_bytes, file_index
+        if not batch:
+            return
+        table = pa.table({k: pa.concat_arrays([b[k] for b in batch]) for k, _ in fields})
+        path = out / DATA_PATH.format(chunk_index=file_index // CHUNKS_SIZE, file_index=file_index % CHUNKS_SIZE)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        pq.write_table(table, path)
+        batch, batch_bytes, file_index = [], 0, file_index + 1
+
+    for e, (f, n) in enumerate(refs):
+        ep = read_episode(f, n)
+        if ep.image.shape[1:] != first.image.shape[1:] or ep.points.shape[1:] != first.points.shape[1:]:
+            raise ConfigError(f"{f}:{n}: image {ep.image.shape[1:]} / points {ep.points.shape[1:]} differ from the "
+                              f"first episode's {first.image.shape[1:]} / {first.points.shape[1:]}: one LeRobot "
+                              "dataset holds one shape per feature")
+        task = families.index(str(check_file(f).get("env_family", "unknown")))
+        cols = _columns(ep, e, index, task, fps, with_plans)
+        for k, s in stats.items():
+            s.add(ep.image[..., None] / 255.0 if k == "observation.images.camera" else np.asarray(cols[k], float))
+        arrays = {k: _arrow(cols[k], v) for k, v in fields}
+        episodes.append({"episode_index": e, "tasks": [f"explore {families[task]}"], "length": ep.num_samples,
+                         "data/chunk_index": file_index // CHUNKS_SIZE, "data/file_index": file_index % CHUNKS_SIZE,
+                         "dataset_from_index": index, "dataset_to_index": index + ep.num_samples,
+                         "meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0,
+                         "source_file": str(f), "source_demo": n})
+        batch.append(arrays)
+        batch_bytes += sum(a.nbytes for a in arrays.values())
+        index += ep.num_samples
+        if batch_bytes >= file_mb * 1e6:
+            flush()
+    flush()
+
+    meta = out / "meta"
+    (meta / "episodes" / "chunk-000").mkdir(parents=True, exist_ok=True)
+    pq.write_table(pa.Table.from_pylist(episodes), out / EPISODES_PATH)
+    import pandas as pd
+
+    tasks = pd.DataFrame({"task_index": np.arange(len(families), dtype=np.int64)},
+                         index=pd.Index([f"explore {f}" for f in families], name="task"))
+    tasks.to_parquet(meta / "tasks.parquet")
+    (meta / "stats.json").write_text(json.dumps(
+        {k: s.result(image=features[k]["dtype"] == "image") for k, s in stats.items()}, indent=1))
+    info = {"codebase_version": LEROBOT_VERSION, "robot_type": "caveat_uav", "total_episodes": len(episodes),
+            "total_frames": index, "total_tasks": len(families), "chunks_size": CHUNKS_SIZE,
+            "data_files_size_in_mb": file_mb, "video_files_size_in_mb": 200, "fps": fps,
+            "splits": {"train": f"0:{len(episodes)}"}, "data_path": DATA_PATH, "video_path": None,
+            "features": features, "caveat": {"sources": files, "sources_legend": list(SOURCES)}}
+    (meta / "info.json").write_text(json.dumps(info, indent=1))
+    return out
+
+
+@user_errors
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m caveat.data.export", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="kind", required=True)
+    r = sub.add_parser("robomimic", help="rewrite a demo file as format version 2 (robomimic reads it)")
+    r.add_argument("src")
+    r.add_argument("out")
+    lr = sub.add_parser("lerobot", help="demo files or folders -> one LeRobot v3.0 dataset folder")
+    lr.add_argument("sources", nargs="+", help="demo files or folders, then the output folder last")
+    lr.add_argument("--fps", type=float, default=None)
+    a = p.parse_args(argv)
+    if a.kind == "robomimic":
+        print(f"wrote {to_robomimic(a.src, a.out)}")
+    else:
+        if len(a.sources) < 2:
+            p.error("lerobot needs at least one source and the output folder")
+        try:
+            import pandas  # noqa: F401
+            import pyarrow  # noqa: F401
+        except ImportError as e:
+            raise ConfigError(f"the LeRobot export needs pyarrow and pandas: pip install -e .[export] ({e})") from e
+        out = to_lerobot(a.sources[:-1], a.sources[-1], a.fps)
+        info = json.loads((out / "meta" / "info.json").read_text())
+        print(f"wrote {out}: {info['total_episodes']} episodes, {info['total_frames']} frames ({LEROBOT_VERSION})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
