@@ -158,9 +158,18 @@ class CameraConfig:
 
 @dataclass
 class SensorsConfig:
+    """The UAV's sensors. ``ray_backend`` casts the LiDAR beams: ``caveat`` (the exact caster),
+    ``embree`` (Intel Embree over the triangulated scene, the ``[embree]`` extra) or ``auto`` (Embree
+    for scenes with a triangle mesh when embreex is installed, else exact; :mod:`caveat.geometry.embree`)."""
+
     os2: Os2Config = field(default_factory=Os2Config)
     forward: ForwardLidarConfig = field(default_factory=ForwardLidarConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
+    ray_backend: str = "auto"  # auto | caveat | embree
+
+    def __post_init__(self) -> None:
+        _check(self.ray_backend in ("auto", "caveat", "embree"),
+               f"sensors.ray_backend must be auto, caveat or embree, got {self.ray_backend!r}")
 
 
 @dataclass

@@ -10,7 +10,10 @@ Measured, each as the median over ``repeat`` runs after a warm-up:
 * ``env_steps_per_s``: a full ``CaveatEnv.step`` at the training resolutions (flight with exact
   collision sweep, OS-2 + FPS, forward LiDAR, camera, coverage update) along a scripted tour;
 * ``mesh_lidar_rays_per_s``: an OS-2 frame inside a ~100k-triangle building mesh (BVH), against
-  ``mj_multiRay`` on the same mesh.
+  ``mj_multiRay`` on the same mesh;
+* with embreex installed (the ``[embree]`` extra), Intel Embree on the same beams of both scenes
+  (``embree_rays_per_s``, ``mesh_embree_rays_per_s``; the box scene triangulated,
+  :mod:`caveat.geometry.embree`), which decides ``sensors.ray_backend=auto``.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import time
 import numpy as np
 
 from caveat.bench import median_seconds
+from caveat.geometry.raycast import RayCaster
 
 
 def _mesh_case(cfg, repeat: int) -> dict:
@@ -48,14 +52,33 @@ def _mesh_case(cfg, repeat: int) -> dict:
     origin = world.os2.origin(world.state.pos, world.state.yaw)
     dirs = world.os2.dirs
     n = len(dirs)
-    t_cast = median_seconds(lambda: world.caster.cast(origin, dirs, 50.0, world.os2.groups), repeat, warmup=2)
+    exact = RayCaster(scene.primitives)  # whatever sensors.ray_backend=auto picked for the world
+    t_cast = median_seconds(lambda: exact.cast(origin, dirs, 50.0, world.os2.groups), repeat, warmup=2)
     geomid, dist = np.zeros(n, np.int32), np.zeros(n)
     flat = np.ascontiguousarray(dirs.ravel())
     t_mj = median_seconds(lambda: mujoco.mj_multiRay(world.model, world.data, origin, flat, None, 1,
                                                      world.handles.uav_body, geomid, dist, None, n, 50.0),
                           repeat, warmup=2)
-    return {"mesh_triangles": int(len(scene.meshes[0].faces)), "mesh_lidar_rays_per_s": round(n / t_cast),
-            "mesh_mujoco_multiray_rays_per_s": round(n / t_mj), "mesh_lidar_speedup": round(t_mj / t_cast, 2)}
+    out = {"mesh_triangles": int(len(scene.meshes[0].faces)), "mesh_lidar_rays_per_s": round(n / t_cast),
+           "mesh_mujoco_multiray_rays_per_s": round(n / t_mj), "mesh_lidar_speedup": round(t_mj / t_cast, 2)}
+    return {**out, **_embree_case("mesh_", scene.primitives, origin, dirs, 50.0, t_cast, t_mj, repeat)}
+
+
+def _embree_case(prefix: str, primitives, origin, dirs, max_range: float, t_cast: float, t_mj: float,
+                 repeat: int) -> dict:
+    """Embree on the same beams, with its ratios to caveat's caster and to ``mj_multiRay``; empty
+    without embreex."""
+    from caveat.geometry.embree import EmbreeCaster, available
+
+    if not available():
+        return {f"{prefix}embree": "not installed (pip install -e .[embree])"}
+    t0 = time.perf_counter()
+    emb = EmbreeCaster(primitives)
+    t_build = time.perf_counter() - t0
+    t_emb = median_seconds(lambda: emb.cast(origin, dirs, max_range), repeat, warmup=2)
+    return {f"{prefix}embree_rays_per_s": round(len(dirs) / t_emb), f"{prefix}embree_triangles": len(emb.triangles),
+            f"{prefix}embree_build_ms": round(1e3 * t_build, 1),
+            f"{prefix}caveat_vs_embree": round(t_emb / t_cast, 2), f"{prefix}embree_vs_mj_multiRay": round(t_mj / t_emb, 2)}
 
 
 def run(repeat: int = 30, seed: int = 0) -> dict:
@@ -77,7 +100,7 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
     n = len(dirs)
 
     t_cast = median_seconds(lambda: world.caster.cast(origin, dirs, cfg.sensors.os2.max_range, os2.groups), repeat,
-                            warmup=2)
+                            warmup=2)  # a box scene: ray_backend=auto is caveat's exact caster
     geomid = np.zeros(n, np.int32)
     dist = np.zeros(n)
     flat = np.ascontiguousarray(dirs.ravel())
@@ -92,6 +115,8 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
             mujoco.mj_ray(world.model, world.data, origin, d, None, 1, body, gid, None)
 
     t_loop = median_seconds(ray_loop, max(3, repeat // 5), warmup=1)
+    boxes_embree = _embree_case("", world.scene.primitives, origin, dirs, cfg.sensors.os2.max_range, t_cast, t_mj,
+                                repeat)
 
     scan = world.scan_os2()
     pts = scan.points[scan.hit]
@@ -122,6 +147,7 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
         "mujoco_ray_loop_rays_per_s": round(len(sub) / t_loop),
         "lidar_speedup_vs_mj_ray_loop": round((t_loop / len(sub)) / (t_cast / n), 1),
         "os2_scan_ms": round(1e3 * t_cast, 3),
+        **boxes_embree,
         "fps_ms": round(1e3 * t_fps, 3),
         "fps_naive_ms": round(1e3 * t_fps_naive, 3),
         "fps_speedup": round(t_fps_naive / t_fps, 1),

@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 
 from caveat.config import SimConfig
-from caveat.geometry.raycast import RayCaster
+from caveat.geometry.embree import make_caster
 from caveat.geometry.transforms import yaw_to_quat
 from caveat.sim.builder import CAGE_GROUP, build_model
 from caveat.sim.flight import FlightLayer, FlightResult, FlightState
@@ -22,7 +22,8 @@ class World:
     """A scene with the UAV at a pose; sensors and flight in the world frame (m, rad).
 
     MuJoCo holds the model for rendering the camera; LiDAR beams and collisions use the scene's
-    exact geometry (:class:`RayCaster`, :class:`PrimitiveSet`), so they agree with each other and
+    exact geometry (:class:`~caveat.geometry.raycast.RayCaster` or Embree over its triangles,
+    ``sensors.ray_backend``; :class:`PrimitiveSet`), so they agree with each other and
     with the exported mesh.
     """
 
@@ -31,7 +32,7 @@ class World:
         self.cfg = cfg
         self.model, self.handles = build_model(scene, cfg.flight.radius, cfg.sensors.camera)
         self.data = mujoco.MjData(self.model)
-        self.caster = RayCaster(scene.primitives)
+        self.caster = make_caster(scene.primitives, cfg.sensors.ray_backend)
         self.os2 = Os2Lidar(cfg.sensors.os2)
         self.forward = ForwardLidar(cfg.sensors.forward)
         self.camera = (Camera(self.model, cfg.sensors.camera, self.handles.camera, (CAGE_GROUP,))

@@ -14,3 +14,9 @@ def test_sim_bench_prints_one_json_object_with_baselines():
     assert set(result) >= KEYS
     for k in KEYS - {"machine"}:
         assert result[k] > 0  # measured, not asserted against a target: timings are not tests
+    try:
+        import embreex  # noqa: F401
+    except ImportError:
+        return
+    for k in ("embree_rays_per_s", "mesh_embree_rays_per_s", "caveat_vs_embree", "mesh_caveat_vs_embree"):
+        assert result[k] > 0, k
