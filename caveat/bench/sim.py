@@ -77,8 +77,8 @@ def _embree_case(prefix: str, primitives, origin, dirs, max_range: float, t_cast
     t_build = time.perf_counter() - t0
     t_emb = median_seconds(lambda: emb.cast(origin, dirs, max_range), repeat, warmup=2)
     return {f"{prefix}embree_rays_per_s": round(len(dirs) / t_emb), f"{prefix}embree_triangles": len(emb.triangles),
-            f"{prefix}embree_build_ms": round(1e3 * t_build, 1),
-            f"{prefix}caveat_vs_embree": round(t_emb / t_cast, 2), f"{prefix}embree_vs_mj_multiRay": round(t_mj / t_emb, 2)}
+            f"{prefix}embree_build_ms": round(1e3 * t_build, 1), f"{prefix}caveat_vs_embree": round(t_emb / t_cast, 2),
+            f"{prefix}embree_vs_mj_multiRay": round(t_mj / t_emb, 2)}
 
 
 def run(repeat: int = 30, seed: int = 0) -> dict:
