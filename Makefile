@@ -1,6 +1,6 @@
 # caveat: the two Quickstart targets (demo, test) install what they need first ([ray]: the Ray
 # runner is part of the tests; [deploy]: the ONNX backend and ROS 2 interop are too; [export]: the
-# LeRobot writer; [embree]: the Embree ray backend).
+# LeRobot writer; [embree]: the Embree ray backend; [viz]: Rerun recordings).
 PYTHON ?= python
 PIP ?= $(PYTHON) -m pip
 # An already-installed torch is kept. Otherwise this pin takes the CPU build these machines carry on
@@ -18,7 +18,7 @@ demo: install
 	$(PYTHON) -m caveat.demo
 
 test: install
-	$(PIP) install --quiet -e ".[dev,ray,deploy,export,embree]"
+	$(PIP) install --quiet -e ".[dev,ray,deploy,export,embree,viz]"
 	# robomimic reads our demo files in tests/data; its declared dependencies would pull a CUDA torch, so
 	# it comes without them (its dataset code needs only h5py, numpy, torch, tqdm and termcolor)
 	$(PIP) install --quiet --no-deps robomimic==0.3.0 && $(PIP) install --quiet termcolor

@@ -706,8 +706,10 @@ class EvalConfig(SimConfig):
     trial_plots: int = 3  # top-down pictures of the first trials of each variant
     progress: bool = True
     # record=bag: every trial as a ROS 2 bag (MCAP) in <record_dir or out_dir/bags>/<variant>/trial_<i>/:
-    # the observations, plans and waypoints on the ROS 2 node's topics (docs/deployment.md, "Bags"; [deploy])
-    record: str = "none"  # none | bag
+    # the observations, plans and waypoints on the ROS 2 node's topics (docs/deployment.md, "Bags"; [deploy]).
+    # record=rerun: every trial as a Rerun recording, <record_dir or out_dir/rerun>/<variant>/trial_<i>.rrd
+    # (caveat/viz/recording.py; [viz])
+    record: str = "none"  # none | bag | rerun
     record_dir: str | None = None
 
     @property
@@ -730,7 +732,7 @@ class EvalConfig(SimConfig):
             _check(getattr(self, name) > 0, f"{name} must be positive, got {getattr(self, name)}")
         _check(self.layout_seeds in ("index", "trial"),
                f"layout_seeds must be index or trial, got {self.layout_seeds!r}")
-        _check(self.record in ("none", "bag"), f"record must be none or bag, got {self.record!r}")
+        _check(self.record in ("none", "bag", "rerun"), f"record must be none, bag or rerun, got {self.record!r}")
         if self.env.family == "mesh":
             self.layouts = 1  # one mesh, one layout: its starts vary
         _check(self.env.scene_seed is None or self.layouts == 1,

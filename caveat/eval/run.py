@@ -96,16 +96,19 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
     ckpts = {name: checkpoint_of(v) for name, v in vs.items()}
     label = c.ablation.name or c.planner
     out = Path(c.out_dir or Path(c.runs_dir) / "eval" / f"{datetime.now():%Y%m%d-%H%M%S}_{c.env.family}_{label}")
-    if c.record == "bag":  # each variant's trials in a folder of their own, naming the policy they flew
-        from caveat.eval.trial import BAG
+    if c.record != "none":  # each variant's trials in a folder of their own, naming the policy they flew
+        from caveat.eval.trial import RECORDERS
         from caveat.tasks import resolve
 
+        extra = {"bag": "deploy", "rerun": "viz"}[c.record]
         try:
-            resolve(BAG)
+            resolve(RECORDERS[c.record])
+            if c.record == "rerun":
+                import rerun  # noqa: F401
         except ImportError as e:
-            raise ConfigError(f"record=bag needs the [deploy] extra (pip install -e .[deploy]): {e}") from e
+            raise ConfigError(f"record={c.record} needs the [{extra}] extra (pip install -e .[{extra}]): {e}") from e
         for name, v in vs.items():
-            v.record_dir = str(Path(c.record_dir or out / "bags") / name)
+            v.record_dir = str(Path(c.record_dir or out / {"bag": "bags", "rerun": "rerun"}[c.record]) / name)
             v.checkpoint = ckpts[name] or v.checkpoint
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)

@@ -16,6 +16,7 @@ import numpy as np
 from caveat.config import EvalConfig
 from caveat.eval.planners import planner_class
 from caveat.sim.env import CaveatEnv
+from caveat.tasks import resolve
 from caveat.utils import episode_seed
 
 
@@ -41,6 +42,7 @@ class TrialHooks:
 
 
 BAG = "caveat.deploy.bag:TrialBag"  # record=bag's writer, named by target (a higher layer)
+RECORDERS = {"bag": BAG, "rerun": "caveat.viz.recording:EvalRecorder"}  # record=...: who writes the trial
 
 
 def _bag(cfg: EvalConfig, index: int, seed: int, env: CaveatEnv, policy):
@@ -48,7 +50,6 @@ def _bag(cfg: EvalConfig, index: int, seed: int, env: CaveatEnv, policy):
 
     from omegaconf import OmegaConf
 
-    from caveat.tasks import resolve
 
     meta = {"trial": index, "seed": seed, "planner": cfg.planner, "env": cfg.env.family, "scene_seed": env.scene.seed,
             "checkpoint": cfg.checkpoint, "inference": OmegaConf.to_container(OmegaConf.structured(cfg.inference)),
@@ -74,6 +75,7 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
     planner.reset(env, info, seed)
     trial = {"distance": [0.0], "poses": [info["pose_world"].tolist()]}
     bag = _bag(cfg, index, seed, env, policy) if cfg.record == "bag" else None
+    viz = resolve(RECORDERS["rerun"])(cfg, index, seed, env, planner) if cfg.record == "rerun" else None
     fallbacks, reason, t0 = 0, "step_cap", time.perf_counter()
     try:
         for step in range(cfg.max_steps):
@@ -88,6 +90,8 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
             if bag is not None:
                 plan = getattr(planner, "last_plan", None)
                 bag.step(step, obs, np.asarray(action)[None] if plan is None else plan, action)
+            if viz is not None:
+                viz.step(step, obs, getattr(planner, "last_plan", None), action, replaced, trial["distance"][-1])
             fallbacks += int(replaced)
             obs, _, terminated, truncated, info = env.step(np.asarray(action, np.float32))
             obs = hooks.observe(obs)
@@ -101,8 +105,9 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
                 reason = "terminated" if terminated else "step_cap"
                 break
     finally:
-        if bag is not None:
-            bag.close()
+        for rec in (bag, viz):
+            if rec is not None:
+                rec.close()
     extra = hooks.result(reason, trial, env)
     reason = extra.pop("reason", reason)
     lat = np.asarray(planner.latency_ms or [0.0])

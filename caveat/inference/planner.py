@@ -77,6 +77,7 @@ class RecedingHorizonPlanner:
             policy = onnx_policy(policy, self.cfg.onnx_dir)
         self.policy = policy.to(self.device).optimize_for_inference()
         self.mount = np.asarray(mount, float)
+        self.keep_unguided = False  # true: also sample each plan without SDF guidance (last_unguided), for viewers
         norm = self.policy.normalizer  # constant: the guidance's conversions to normalized units
         self._scale, self._low = norm.scale.cpu().numpy().astype(float), norm.low.cpu().numpy().astype(float)
         data = getattr(policy, "checkpoint", {}).get("data", {})  # what the policy was trained on, if known
@@ -91,6 +92,7 @@ class RecedingHorizonPlanner:
         self.latency_ms: list[float] = []
         self.steps = 0
         self.invalid_plans = 0  # non-finite plans replaced by a hover (on_invalid_plan=hover)
+        self.last_unguided: np.ndarray | None = None  # with keep_unguided: the last plan sampled without guidance
 
     @torch.inference_mode()
     def act(self, obs: dict) -> np.ndarray:
@@ -109,8 +111,14 @@ class RecedingHorizonPlanner:
             init = rolling_init(pol.normalizer.normalize(pol.plan_to_model(self.prev, pose)), c.rolling,
                                 self.generator)
         callback = self._guidance(obs) if c.guidance.enabled else None
-        plan = pol.sample_from_state(h, init=init, guidance=callback, sampler=c.sampler, steps=c.steps,
-                                     generator=self.generator, pose=pose)
+        state = self.generator.get_state() if self.keep_unguided and callback is not None else None
+        plan = pol.sample_from_state(h, init=None if init is None else init.clone(), guidance=callback,
+                                     sampler=c.sampler, steps=c.steps, generator=self.generator, pose=pose)
+        if state is not None:  # the same sample without the SDF's corrections (for viewers)
+            again = torch.Generator().manual_seed(0)
+            again.set_state(state)
+            self.last_unguided = pol.sample_from_state(h, init=init, guidance=None, sampler=c.sampler, steps=c.steps,
+                                                       generator=again, pose=pose)[0].cpu().numpy()
         if not bool(torch.isfinite(plan).all()):
             plan = self._invalid_plan(plan, obs)
         elif c.pace_m > 0:  # the path the UAV will fly: the next rolling initialisation shifts this one

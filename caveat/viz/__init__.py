@@ -1,0 +1,1 @@
+"""Viewers: Rerun recordings of evaluation trials and demonstrations (:mod:`caveat.viz.recording`)."""

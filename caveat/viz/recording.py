@@ -1,0 +1,240 @@
+"""Rerun recordings (``.rrd``) of evaluation trials and demonstrations (the ``[viz]`` extra).
+
+One recording per trial or episode, opened with ``rerun FILE.rrd``. Entities (world frame, metres):
+
+| entity | archetype | what |
+|---|---|---|
+| ``world/scene`` | Mesh3D, static | the scene's solids as triangles |
+| ``world/os2`` | Points3D | the OS-2 points of the step (after FPS), in the world frame |
+| ``world/uav`` | Points3D + Arrows3D | the UAV and its heading |
+| ``world/trajectory`` | LineStrips3D | the path flown so far |
+| ``world/plan`` | LineStrips3D + Points3D | the step's 8-waypoint plan (from the UAV) |
+| ``world/plan_unguided`` | LineStrips3D | the same sample without SDF guidance, where guidance moved it |
+| ``world/waypoint`` | Points3D | the waypoint executed |
+| ``camera/image`` | Image | the grey camera |
+| ``sdf/slice`` | Image | the local SDF of the step's scan (``inference.guidance``), blue inside, red near walls |
+| ``metrics/coverage`` | Scalars | coverage (%), on the ``step`` and ``distance_cm`` timelines |
+| ``events/fallback`` | TextLog | each invalid-motion fallback (evaluations) |
+| ``events/perturbed`` | TextLog | each step whose waypoint noise injection moved (demonstrations) |
+| ``trial`` | TextDocument, static | the trial's description (JSON) |
+
+Timelines: ``step`` (decision step) and ``distance_cm`` (distance flown, cm), so the coverage plot
+reads against distance as the protocol's curve does.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from caveat.errors import ConfigError
+from caveat.geometry.transforms import rot_z
+
+SDF_RANGE = 1.0  # m: the SDF slice's colour scale saturates at +-1 m
+GUIDED_M = 0.01  # m: the unguided plan is shown where guidance moved a waypoint by more than this
+
+
+def _rerun():
+    try:
+        import rerun as rr
+    except ImportError as e:
+        raise ConfigError(f"Rerun recordings need the [viz] extra: pip install -e .[viz] ({e})") from e
+    return rr
+
+
+def sdf_image(values: np.ndarray) -> np.ndarray:
+    """An SDF grid (nx, ny), metres, as an RGB image (ny, nx, 3) with y up: red at walls, white at
+    ``SDF_RANGE`` and beyond, blue inside obstacles."""
+    v = np.clip(np.asarray(values, float) / SDF_RANGE, -1, 1).T[::-1]
+    out = np.empty((*v.shape, 3))
+    pos, neg = np.clip(v, 0, 1), np.clip(-v, 0, 1)
+    out[..., 0] = np.where(v >= 0, 1.0, 1.0 - neg)
+    out[..., 1] = np.where(v >= 0, pos, 1.0 - neg)
+    out[..., 2] = np.where(v >= 0, pos, 1.0)
+    return (255 * out).astype(np.uint8)
+
+
+class TrialRecording:
+    """Writes one ``.rrd`` file; every array in the world frame."""
+
+    def __init__(self, path: str | Path, meta: dict[str, Any], mesh: tuple[np.ndarray, np.ndarray] | None) -> None:
+        rr = self.rr = _rerun()
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.rec = rr.RecordingStream("caveat", recording_id=f"{self.path.stem}-{meta.get('seed', 0)}")
+        self.rec.save(str(self.path))
+        self.rec.log("trial", rr.TextDocument(json.dumps(meta, indent=1, default=str), media_type="text/markdown"),
+                     static=True)
+        if mesh is not None:
+            v, f = mesh
+            self.rec.log("world/scene", rr.Mesh3D(vertex_positions=np.asarray(v, np.float32),
+                                                  triangle_indices=np.asarray(f, np.uint32),
+                                                  albedo_factor=[0.75, 0.75, 0.8, 0.35]), static=True)
+        self.track: list[np.ndarray] = []
+
+    def step(self, k: int, distance: float, pose: np.ndarray, points: np.ndarray, image: np.ndarray,
+             plan: np.ndarray, waypoint: np.ndarray, coverage: float, sdf: np.ndarray | None = None,
+             unguided: np.ndarray | None = None, events: dict[str, str] | None = None) -> None:
+        """Step ``k``: ``pose`` [x, y, z, yaw], ``points`` (N, 3), ``plan`` and ``unguided`` (H, 4),
+        ``waypoint`` (4,), all world frame; ``image`` (H, W) uint8; ``sdf`` (nx, ny) metres;
+        ``events``: ``{kind: text}`` logged under ``events/<kind>``."""
+        rr, rec = self.rr, self.rec
+        rec.set_time("step", sequence=int(k))
+        rec.set_time("distance_cm", sequence=int(round(100 * float(distance))))
+        p = np.asarray(pose, float)
+        self.track.append(p[:3])
+        finite = np.isfinite(points).all(axis=1)
+        rec.log("world/os2", rr.Points3D(np.asarray(points, np.float32)[finite], radii=0.03, colors=[30, 140, 230]))
+        rec.log("world/uav", rr.Points3D([p[:3]], radii=0.15, colors=[240, 120, 20]),
+                rr.Arrows3D(origins=[p[:3]], vectors=[[0.6 * np.cos(p[3]), 0.6 * np.sin(p[3]), 0.0]],
+                            colors=[240, 120, 20]))
+        rec.log("world/trajectory", rr.LineStrips3D([np.asarray(self.track)], colors=[240, 120, 20]))
+        path = np.vstack([p[None, :3], np.asarray(plan, float)[:, :3]])
+        rec.log("world/plan", rr.LineStrips3D([path], colors=[40, 200, 90]),
+                rr.Points3D(path[1:], radii=0.06, colors=[40, 200, 90]))
+        if unguided is not None and np.abs(np.asarray(unguided)[:, :3] - plan[:, :3]).max() > GUIDED_M:
+            rec.log("world/plan_unguided", rr.LineStrips3D([np.vstack([p[None, :3], unguided[:, :3]])],
+                                                           colors=[200, 60, 200]))
+        else:
+            rec.log("world/plan_unguided", rr.Clear(recursive=False))
+        rec.log("world/waypoint", rr.Points3D([np.asarray(waypoint, float)[:3]], radii=0.1, colors=[250, 220, 30]))
+        rec.log("camera/image", rr.Image(np.asarray(image, np.uint8)))
+        if sdf is not None:
+            rec.log("sdf/slice", rr.Image(sdf_image(sdf)))
+        rec.log("metrics/coverage", rr.Scalars(float(coverage)))
+        for kind, text in (events or {}).items():
+            rec.log(f"events/{kind}", rr.TextLog(f"step {k}: {text}", level="WARN"))
+
+    def close(self) -> Path:
+        self.rec.flush()
+        self.rec.disconnect()
+        return self.path
+
+
+def read_recording(path: str | Path, index: str = "step"):
+    """A recording's rows on timeline ``index`` as a pyarrow table (one column per entity and
+    component, e.g. ``/world/os2:Points3D:positions``), through Rerun's dataframe API: a catalog
+    server on 127.0.0.1 only, for the duration of the call (``rerun-sdk[catalog]``, in ``[viz]``)."""
+    rr = _rerun()
+    with rr.server.Server(host="127.0.0.1", datasets={"trial": [str(path)]}) as server:
+        client = server.client()  # held: the query runs through it
+        dataset = client.get_dataset("trial")
+        return dataset.reader(index=index).to_arrow_table()
+
+
+def points_world(points: np.ndarray, pose7: np.ndarray, mount, odom) -> np.ndarray:
+    """OS-2 points (N, 3), sensor frame -> world frame, through the odometry pose (7,) and the
+    odometry frame ``odom`` (:class:`caveat.sim.env.OdometryFrame`)."""
+    from caveat.inference.sdf import scan_points_odom
+
+    p = scan_points_odom(points, pose7, mount)
+    return p @ rot_z(odom.yaw0).T + odom.origin
+
+
+def plan_world(plan: np.ndarray, odom) -> np.ndarray:
+    """A plan (H, 4) in the odometry frame -> world frame."""
+    out = []
+    for w in np.asarray(plan, float):
+        p, yaw = odom.to_world(w[:3], w[3])
+        out.append([*p, yaw])
+    return np.asarray(out)
+
+
+def scene_mesh(scene) -> tuple[np.ndarray, np.ndarray]:
+    m = scene.to_trimesh(sections=32)
+    return np.asarray(m.vertices), np.asarray(m.faces)
+
+
+class EvalRecorder:
+    """``python -m caveat.eval ... record=rerun``: a trial as ``<record_dir>/trial_<i>.rrd``."""
+
+    def __init__(self, cfg, index: int, seed: int, env, planner) -> None:
+        from omegaconf import OmegaConf
+
+        self.cfg, self.env = cfg, env
+        inner = getattr(planner, "planner", None)  # the learned planner's RecedingHorizonPlanner
+        if inner is not None:
+            inner.keep_unguided = bool(cfg.inference.guidance.enabled)
+        self.inner = inner
+        folder = Path(cfg.record_dir or Path(cfg.out_dir or ".") / "rerun" / cfg.planner)
+        meta = {"trial": index, "seed": seed, "planner": cfg.planner, "env": cfg.env.family,
+                "scene_seed": env.scene.seed, "checkpoint": cfg.checkpoint,
+                "inference": OmegaConf.to_container(OmegaConf.structured(cfg.inference))}
+        self.rec = TrialRecording(folder / f"trial_{index:03d}.rrd", meta, scene_mesh(env.scene))
+
+    def step(self, k: int, obs: dict, plan: np.ndarray | None, action: np.ndarray, replaced: bool,
+             distance: float) -> None:
+        from caveat.inference.sdf import local_sdf
+
+        env, c = self.env, self.cfg
+        mount = np.asarray(c.sensors.os2.mount, float)
+        s = env.world.state
+        plan = np.asarray(action, float)[None] if plan is None else np.asarray(plan, float)
+        unguided = None
+        if self.inner is not None and self.inner.last_unguided is not None:
+            unguided = plan_world(self.inner.last_unguided, env.odom)
+        sdf = local_sdf(np.asarray(obs["points"], float), np.asarray(obs["pose"], float), mount,
+                        c.inference.guidance).values
+        self.rec.step(k, distance, np.r_[s.pos, s.yaw], points_world(obs["points"], obs["pose"], mount, env.odom),
+                      obs["image"], plan_world(plan, env.odom), plan_world(np.asarray(action)[None], env.odom)[0],
+                      float(env.coverage.percent), sdf=sdf, unguided=unguided,
+                      events={"fallback": "the plan's first waypoint would collide; the fallback flew a neighbouring "
+                              "motion"} if replaced else None)
+
+    def close(self) -> None:
+        self.rec.close()
+
+
+def record_demo(path: str | Path, episode: int, out: str | Path | None = None) -> Path:
+    """One demonstration of a demo file as an ``.rrd`` (``python -m caveat.viz``): its scene is
+    regenerated from the file's family and the episode's scene seed."""
+    from omegaconf import OmegaConf
+
+    from caveat.config import GuidanceConfig
+    from caveat.data.format import check_file, demo_names, read_episode
+    from caveat.inference.sdf import local_sdf
+    from caveat.sim.env import OdometryFrame
+    from caveat.sim.registry import make_scene
+
+    attrs = check_file(path)
+    names = demo_names(path)
+    name = f"demo_{episode}"
+    if name not in names:
+        raise ConfigError(f"{path} has no episode {episode}; it holds {', '.join(names[:8])}"
+                          + (" ..." if len(names) > 8 else ""))
+    ep = read_episode(path, name)
+    cfg = OmegaConf.to_container(OmegaConf.create(str(attrs.get("config") or "{}"))) or {}
+    family = str(attrs.get("env_family"))
+    if family == "mesh":
+        raise ConfigError(f"{path}: mesh demonstrations are not regenerated for viewing (their mesh file is "
+                          "not stored); record an evaluation trial with record=rerun instead")
+    scene = make_scene(family, int(ep.attrs["scene_seed"]))
+    sx, sy, _, syaw = np.asarray(ep.attrs["start_pose"], float)
+    odom = OdometryFrame(np.array([sx, sy, scene.floor_z]), syaw)
+    mount = np.asarray(((cfg.get("sensors") or {}).get("os2") or {}).get("mount", [0.0, 0.0, 0.12]), float)
+    guidance = GuidanceConfig()
+    out = Path(out or Path(path).with_name(f"{Path(path).stem}_episode{episode}.rrd"))
+    meta = {"file": str(path), "episode": episode, "env": family, "scene_seed": int(ep.attrs["scene_seed"]),
+            "steps": ep.num_samples, "coverage": float(ep.coverage[-1]) if ep.num_samples else 0.0}
+    rec = TrialRecording(out, meta, scene_mesh(scene))
+    h = 8
+    for k in range(ep.num_samples):
+        pose7 = ep.pose[k].astype(float)
+        pw, yaw = odom.to_world(pose7[:3], _yaw(pose7))
+        plan = ep.plans[k] if ep.plans is not None else ep.actions[k:k + h]
+        rec.step(k, float(ep.distance[k - 1]) if k else 0.0, np.r_[pw, yaw],
+                 points_world(ep.points[k], pose7, mount, odom), ep.image[k], plan_world(plan, odom),
+                 plan_world(ep.executed[k][None], odom)[0], float(ep.coverage[k - 1]) if k else 0.0,
+                 sdf=local_sdf(ep.points[k].astype(float), pose7, mount, guidance).values,
+                 events={"perturbed": "noise injection moved the executed waypoint off the label"}
+                 if ep.source[k] == 1 else None)
+    return rec.close()
+
+
+def _yaw(pose7: np.ndarray) -> float:
+    from caveat.geometry.transforms import quat_to_yaw
+
+    return float(quat_to_yaw(pose7[3:7]))

@@ -1,0 +1,94 @@
+"""Rerun recordings, read back with Rerun's own dataframe API (a catalog server on 127.0.0.1)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from caveat.config import CollectConfig, EvalConfig, compose
+from caveat.data.format import read_episode
+from caveat.errors import ConfigError
+from caveat.sim.registry import make_scene
+from tests.conftest import ROOT
+
+pytest.importorskip("rerun")
+pytest.importorskip("datafusion")  # rerun-sdk[catalog]: the dataframe API
+
+SMALL = {"sensors": {"os2": {"columns": 256}}}
+
+
+def column(table, name):
+    return table.column(name).to_pylist()
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    from caveat.expert.collect import collect_family
+
+    out = tmp_path_factory.mktemp("demo") / "two_rooms.h5"
+    c = compose(CollectConfig, {"env": {"family": "two_rooms", "max_steps": 12}, "episodes": 1, "seed": 3,
+                                "progress": False, "expert": {"demo_noise_p": 0.5}, **SMALL})
+    collect_family(c, out)
+    return out
+
+
+def test_a_demonstration_reads_back_with_its_entities_lengths_and_frames(demo, tmp_path, capsys):
+    from caveat.viz.__main__ import main
+    from caveat.viz.recording import read_recording
+
+    out = tmp_path / "ep.rrd"
+    assert main([str(demo), "--episode", "0", "--out", str(out)]) == 0
+    ep = read_episode(demo, "demo_0")
+    t = read_recording(out)
+    n = ep.num_samples
+    assert column(t, "step") == list(range(n))
+    for entity in ("world/os2:Points3D:positions", "world/plan:LineStrips3D:strips", "camera/image:Image:buffer",
+                   "sdf/slice:Image:buffer", "metrics/coverage:Scalars:scalars", "world/uav:Arrows3D:vectors",
+                   "world/trajectory:LineStrips3D:strips", "world/waypoint:Points3D:positions"):
+        assert sum(v is not None for v in column(t, "/" + entity)) == n, entity
+    scene = make_scene("two_rooms", int(ep.attrs["scene_seed"]))
+    mesh = column(t, "/world/scene:Mesh3D:vertex_positions")[0]  # static
+    assert len(mesh) > 100 and np.abs(np.asarray(mesh)).max() < 100
+    # the OS-2 points are placed in the world frame: on the scene's surfaces
+    for k in (0, n // 2, n - 1):
+        pts = np.asarray(column(t, "/world/os2:Points3D:positions")[k], float)
+        assert len(pts) == ep.points.shape[1] and scene.primitives.distance(pts, cap=1.0).max() < 1e-3
+    cov = [v[0] for v in column(t, "/metrics/coverage:Scalars:scalars")]
+    np.testing.assert_allclose(cov, np.r_[0.0, ep.coverage[:-1]], atol=1e-4)  # coverage before each step
+    strips = column(t, "/world/trajectory:LineStrips3D:strips")
+    assert [len(s[0]) for s in strips] == list(range(1, n + 1))  # the path flown so far
+    perturbed = column(t, "/events/perturbed:TextLog:text") if "/events/perturbed:TextLog:text" in \
+        t.column_names else []
+    assert sum(v is not None for v in perturbed) == int((ep.source == 1).sum()) > 0
+    doc = json.loads(column(t, "/trial:TextDocument:text")[0][0])
+    assert doc["episode"] == 0 and doc["steps"] == n
+    dist = read_recording(out, index="distance_cm")
+    assert sorted(column(dist, "distance_cm")) == column(dist, "distance_cm")  # a timeline of distance flown
+    with pytest.raises(SystemExit):  # a user error: a message, no traceback
+        main([str(demo), "--episode", "5"])
+    assert "has no episode 5; it holds demo_0" in capsys.readouterr().err
+
+
+def test_evaluation_trials_record_plans_guidance_and_fallbacks(tmp_path):
+    from caveat.eval.run import evaluate
+    from caveat.viz.recording import read_recording
+
+    c = compose(EvalConfig, {"env": {"family": "two_rooms"}, "ablation": {"name": "x", "variants": {
+        "caveat": {"planner": "caveat"}, "random_walk": {"planner": "random_walk"}}}, "trials": 1, "max_steps": 10,
+        "trial_plots": 0, "progress": False, "record": "rerun", "out_dir": str(tmp_path / "ev"),
+        "checkpoint": str(ROOT / "assets/policies/caveat-small")})
+    _, summary = evaluate(c)
+    for name in ("caveat", "random_walk"):
+        v = summary["variants"][name]
+        t = read_recording(tmp_path / "ev" / "rerun" / name / "trial_000.rrd")
+        assert column(t, "step") == list(range(v["steps"]))
+        plans = column(t, "/world/plan:LineStrips3D:strips")
+        assert all(len(p[0]) == (9 if name == "caveat" else 2) for p in plans)  # the UAV, then the plan
+        events = column(t, "/events/fallback:TextLog:text") if "/events/fallback:TextLog:text" in t.column_names \
+            else []
+        assert sum(e is not None for e in events) == v["fallbacks"], name
+        if name == "caveat":
+            unguided = [u for u in column(t, "/world/plan_unguided:LineStrips3D:strips") if u]
+            assert unguided and all(len(u[0]) == 9 for u in unguided)  # guidance moved some plans
+    with pytest.raises(ConfigError, match="record must be"):
+        compose(EvalConfig, {"record": "video"})
