@@ -617,9 +617,9 @@ class PlannerConfig:
             ``caveat.inference.onnx``, the ``[deploy]`` extra; same plans within 1e-4).
         onnx_dir: the ONNX backend's graphs (``python -m caveat.deploy.export``); None: exported from
             the policy when the planner is made.
-        pace_m: 0 flies the plan as sampled. Above 0, every hop of the plan is stretched along the
-            plan's own path (the current position, then its waypoints) to at least this many metres,
-            never past the path's end (:func:`caveat.inference.planner.pace_plan`); with ``flight.v_max
+        pace_m: 0 flies the plan as sampled. Above 0, the plan is stretched along its own path (the
+            current position, then its waypoints) so that waypoint k lies at least k x pace_m along
+            it, never past the path's end (:func:`caveat.inference.planner.pace_plan`); with ``flight.v_max
             x flight.decision_dt`` it flies the policy's path at the expert's top speed.
     """
 

@@ -7,6 +7,9 @@ the evaluation's summary, report and plots, or the training run's checkpoints an
 explicit ``out_dir=`` or ``run_dir=`` wins over that folder, so give it a per-job value
 (``'out_dir=ev/${hydra:job.num}'``) or the jobs will share it.
 
+A job that fails with a user error (a bad value among its overrides) records the message and
+the sweep goes on; any other error stops the sweep, as Hydra does.
+
 Every job leaves ``job.json`` in its folder (its overrides and headline figures); when the sweep
 ends, :class:`SweepSummary` (a Hydra callback, configured in ``configs/train.yaml`` and
 ``configs/eval.yaml``) collects them into ``sweep_summary.md`` and ``sweep_summary.json`` in the
@@ -18,10 +21,15 @@ from __future__ import annotations
 
 import json
 import math
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 from hydra.experimental.callback import Callback
+
+from caveat.errors import CaveatError
 
 JOB_FILE = "job.json"
 
@@ -55,6 +63,20 @@ def record_job(kind: str, rows: list[dict[str, Any]], where: str | Path) -> None
     (d / JOB_FILE).write_text(json.dumps(doc, indent=1))
 
 
+@contextmanager
+def sweep_job(kind: str) -> Iterator[None]:
+    """Inside a multirun, a user error (a bad value in one job's overrides) fails that job only: its
+    message is printed and kept in its ``job.json``, and the sweep goes on. Outside one, it
+    propagates as usual (a message and exit status 2)."""
+    try:
+        yield
+    except CaveatError as e:
+        if job_dir() is None:
+            raise
+        print(f"error: {e}", file=sys.stderr)
+        record_job(kind, [{"error": str(e)}], "-")
+
+
 def train_rows(run_dir: str | Path) -> list[dict[str, Any]]:
     """The headline figures of a finished training run, from its ``metrics.jsonl``: the last logged
     training loss and the last validation metrics."""
@@ -83,8 +105,10 @@ def summarise(sweep_dir: str | Path) -> tuple[str, list[dict[str, Any]]] | None:
     """The sweep's table (markdown: the overrides every job shares, then one row per job and result,
     with the overrides that vary) and its rows, from every job folder's ``job.json``; None when no
     job left one (a sweep of another entry point, or one whose jobs all failed)."""
-    jobs = sorted((json.loads(p.read_text()) for p in Path(sweep_dir).glob(f"*/{JOB_FILE}")),
-                  key=lambda j: j["job"])
+    start = Path(sweep_dir) / "multirun.yaml"  # Hydra writes it when the sweep starts
+    since = start.stat().st_mtime if start.is_file() else 0.0
+    jobs = sorted((json.loads(p.read_text()) for p in Path(sweep_dir).glob(f"*/{JOB_FILE}")
+                   if p.stat().st_mtime >= since), key=lambda j: j["job"])  # not a reused folder's old jobs
     if not jobs:
         return None
     shared = [o for o in jobs[0]["overrides"] if all(o in j["overrides"] for j in jobs)]

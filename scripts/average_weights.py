@@ -6,7 +6,8 @@ Both runs' last checkpoints must hold the same model; the new run's checkpoint h
 ``alpha * A + (1 - alpha) * B`` of their EMA weights (the weights evaluation and export use), as
 both its model and its EMA weights. Buffers such as the action normaliser must be equal in both, as
 they are when B was fine-tuned from A with ``init_from``. It keeps B's configuration, data
-fingerprint and step count. It evaluates and exports like any run. Used for
+fingerprint and step count. It evaluates and exports like any run; it holds no optimizer state, so
+``resume=true`` refuses it with a message. Used for
 the `caveat-small` v2 candidate in docs/results.md.
 """
 
@@ -18,6 +19,7 @@ from pathlib import Path
 
 import torch
 
+from caveat.errors import CaveatError
 from caveat.train.checkpoint import load_checkpoint, save_checkpoint
 
 
@@ -45,7 +47,12 @@ def main() -> None:
     ap.add_argument("out")
     ap.add_argument("--alpha", type=float, default=0.5, help="weight of run A (default 0.5)")
     args = ap.parse_args()
-    a, b = load_checkpoint(args.run_a), load_checkpoint(args.run_b)
+    if not 0 <= args.alpha <= 1:
+        raise SystemExit(f"error: --alpha must lie in [0, 1], got {args.alpha}")
+    try:
+        a, b = load_checkpoint(args.run_a), load_checkpoint(args.run_b)
+    except CaveatError as e:
+        raise SystemExit(f"error: {e}") from None
     out = Path(args.out)
     if (out / "checkpoints").exists():
         raise SystemExit(f"error: {out} already holds checkpoints")

@@ -77,8 +77,13 @@ def to_robomimic(src: str | Path, out: str | Path) -> Path:
         cfg = OmegaConf.to_container(OmegaConf.create(str(attrs.get("config") or "{}")))
         name = "caveat/Servo-v0" if isinstance(cfg, dict) and cfg.get("task") == "servoing" else "caveat/Explore-v0"
         keep["env_args"] = env_args(name, str(attrs.get("env_family", "")))
-    loaders = {int(n.split("_")[1]): (lambda n=n: read_episode(src, n)) for n in demo_names(src)}
-    write_file(out, loaders, keep)
+    names = demo_names(src)
+    loaders = {int(n.split("_")[1]): (lambda n=n: read_episode(src, n)) for n in names}
+    import h5py
+
+    with h5py.File(src, "r") as f:  # keep float16 points as float16
+        dtype = str(f[f"data/{names[0]}/obs/points"].dtype) if names else "float32"
+    write_file(out, loaders, keep, points_dtype="float16" if dtype == "float16" else "float32")
     return out
 
 

@@ -15,13 +15,14 @@
 /data/demo_<i>/plans       (T, H, 4) float32, optional      the expert's H-waypoint look-ahead from the
                                                             state of step t (DAgger rounds); plans[:, 0]
                                                             equals actions
-/data/demo_<i>/rewards     (T,) float32                     coverage gain of step t (percentage points:
-                                                            an episode's rewards sum to its coverage)
+/data/demo_<i>/rewards     (T,) float32                     coverage gain of step t (percentage points;
+                                                            rewards[0] includes the first scan's view,
+                                                            so they sum to the episode's coverage)
 /data/demo_<i>/dones       (T,) uint8                       1 at the episode's last step, else 0
 /data/demo_<i>             attrs: num_samples, episode, episode_seed, scene_seed, start_pose,
                                   coverage, distance, collisions, expert, done
-/mask/train, /mask/valid   (n,) bytes                       demo names of the trajectory-level split
-                                                            (split_indices: training's 2 %, seed 42)
+/mask/train, /mask/valid   (n,) bytes                       demo names of a trajectory-level split of
+                                                            this file (split_indices: 2 %, seed 42)
 ```
 
 Version 2 added ``rewards``, ``dones``, ``env_args`` and ``mask``, which is what robomimic's

@@ -13,16 +13,17 @@ from caveat.errors import user_errors
 def main(cfg) -> None:
     from caveat.eval.run import evaluate
     from caveat.eval.tasks import load
-    from caveat.sweep import eval_rows, job_dir, record_job
+    from caveat.sweep import eval_rows, job_dir, record_job, sweep_job
 
-    c = to_object(cfg)
-    if c.out_dir is None and job_dir() is not None:  # a multirun job: its own folder of the sweep
-        c.out_dir = str(job_dir())
-    out, summary = evaluate(c)
-    task = load(summary["task"])
-    print(task.markdown(summary).split("\n", 2)[2])
-    print(f"\nwrote {out}/" + ", ".join(task.outputs))
-    record_job("eval", eval_rows(summary), out)
+    with sweep_job("eval"):
+        c = to_object(cfg)
+        if c.out_dir is None and job_dir() is not None:  # a multirun job: its own folder of the sweep
+            c.out_dir = str(job_dir())
+        out, summary = evaluate(c)
+        task = load(summary["task"])
+        print(task.markdown(summary).split("\n", 2)[2])
+        print(f"\nwrote {out}/" + ", ".join(task.outputs))
+        record_job("eval", eval_rows(summary), out)
 
 
 register_configs()

@@ -89,6 +89,8 @@ def _trial(cfg_yaml: str, name: str, index: int, checkpoint: str | None, threads
 
 def evaluate(c: EvalConfig) -> tuple[Path, dict]:
     """Every variant's trials, then the task's summary, report and pictures in ``out_dir``."""
+    from caveat.geometry.embree import resolve_backend
+
     task = load(c.task)
     vs = variants(c)
     for v in vs.values():
@@ -122,7 +124,8 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
                    checkpoints=ckpts, title=f"{c.env.family}: {label} ({trials_label(c)}, seed {c.seed})",
                    protocol={"layouts": c.layouts, "starts": c.starts, "first_layout": c.first_layout,
                              "layout_seeds": c.layout_seeds, "max_distance": c.max_distance,
-                             "max_steps": c.max_steps})
+                             "max_steps": c.max_steps},
+                   ray_backend=resolve_backend(c.sensors.ray_backend, c.env.family == "mesh"))
     task.write(out, summary)
     task.pictures(c, vs, results, out)
     return out, summary

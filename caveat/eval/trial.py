@@ -97,6 +97,8 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
             obs = hooks.observe(obs)
             trial["distance"].append(info["distance"])
             trial["poses"].append(info["pose_world"].tolist())
+            if viz is not None:
+                viz.after(step, info)
             stop = hooks.stop_after_step(step, info, trial)
             if stop:
                 reason = stop

@@ -57,7 +57,7 @@ LATER_KEYS = {("expert", "demo_noise_p"): 0.0, ("expert", "demo_noise_pos"): 0.3
               ("learner", "plan_labels"): False,
               ("learner", "inference", "backend"): "torch",
               ("learner", "inference", "onnx_dir"): None,
-              ("learner", "inference", "pace_m"): 0.0, ("sensors", "ray_backend"): "auto"}
+              ("learner", "inference", "pace_m"): 0.0, ("sensors", "ray_backend"): "caveat"}
 
 
 def canonical(d: dict) -> dict:
@@ -79,8 +79,14 @@ def canonical(d: dict) -> dict:
 
 
 def identity(c: CollectConfig) -> str:
-    """The resolved configuration that determines the episodes' content, as YAML (stored in the file)."""
-    return OmegaConf.to_yaml(canonical(OmegaConf.to_container(OmegaConf.structured(c), resolve=True)), sort_keys=True)
+    """The resolved configuration that determines the episodes' content, as YAML (stored in the file).
+    ``sensors.ray_backend`` is stored as the backend it resolves to for this family (``auto`` means
+    Embree for meshes where embreex is installed), so files keep one caster per identity."""
+    from caveat.geometry.embree import resolve_backend
+
+    d = OmegaConf.to_container(OmegaConf.structured(c), resolve=True)
+    d["sensors"]["ray_backend"] = resolve_backend(c.sensors.ray_backend, c.env.family == "mesh")
+    return OmegaConf.to_yaml(canonical(d), sort_keys=True)
 
 
 def same_identity(stored: str, ident: str) -> bool:

@@ -6,7 +6,7 @@ exactly (12 triangles), a cylinder as a prism whose polygon is fine enough that 
 within ``tolerance`` of the true surface (0.2 mm by default), with both caps. Embree does not cull
 back faces, so a beam that starts inside a closed solid reports its exit, as the exact caster does.
 Misses, and hits beyond ``max_range``, are ``inf``; Embree computes in float32, so ranges agree with
-the exact caster to about 1e-6 of the range (``tests/sim/test_sensors.py`` checks 1 mm).
+the exact caster to about 1e-6 of the range (``tests/geometry/test_raycast.py`` checks 1 mm).
 
 Which backend a scene uses is ``sensors.ray_backend`` (:func:`make_caster`): ``auto`` takes Embree
 for scenes with a triangle mesh when embreex is installed, where it is several times faster
@@ -90,7 +90,7 @@ class EmbreeCaster:
         ``max_range``. ``groups`` is accepted for the exact caster's interface and checked the same
         way; Embree does not need it."""
         d = np.ascontiguousarray(np.asarray(dirs, dtype=np.float32).reshape(-1, 3))
-        if groups is not None and (groups[0] != 0 or groups[-1] != len(d)):
+        if groups is not None and (len(groups) == 0 or groups[0] != 0 or groups[-1] != len(d)):
             raise ValueError("groups must start at 0 and end at the number of rays")
         if not len(self.triangles) or not len(d):
             return np.full(len(d), np.inf)
@@ -100,13 +100,23 @@ class EmbreeCaster:
         return np.where((np.asarray(hit["primID"]) >= 0) & (t <= max_range), t, np.inf)
 
 
-def make_caster(primitives: PrimitiveSet, backend: str = "auto"):
-    """The ray caster for a scene: ``caveat`` (exact, :class:`RayCaster`), ``embree``, or ``auto``
-    (Embree for scenes with a triangle mesh when embreex is installed, else the exact caster)."""
-    from caveat.geometry.raycast import RayCaster
-
+def resolve_backend(backend: str, has_mesh: bool) -> str:
+    """The backend ``backend`` means for a scene with (``has_mesh``) or without a triangle mesh:
+    ``caveat`` or ``embree`` (``auto``: Embree for meshes when embreex is installed). Collection
+    identities and evaluation summaries record this, not ``auto``, so that installing the extra
+    never mixes two casters under one name."""
     if backend not in BACKENDS:
         raise ConfigError(f"sensors.ray_backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
-    if backend == "embree" or (backend == "auto" and len(primitives.mesh.triangles) and available()):
+    if backend == "auto":
+        return "embree" if has_mesh and available() else "caveat"
+    return backend
+
+
+def make_caster(primitives: PrimitiveSet, backend: str = "auto"):
+    """The ray caster for a scene: ``caveat`` (exact, :class:`RayCaster`), ``embree``, or ``auto``
+    (:func:`resolve_backend`)."""
+    from caveat.geometry.raycast import RayCaster
+
+    if resolve_backend(backend, bool(len(primitives.mesh.triangles))) == "embree":
         return EmbreeCaster(primitives)
     return RayCaster(primitives)

@@ -26,12 +26,13 @@ from caveat.models.policy import DiffusionPolicy
 
 
 def pace_plan(plan: np.ndarray, current: np.ndarray, pace: float) -> np.ndarray:
-    """``plan`` (H, 4) ``[x, y, z, yaw]`` moved along its own path so that every hop is at least
-    ``pace`` m long, never past the path's end. The path is the polyline from ``current`` (``[x, y,
-    z, yaw]``) through the waypoints; waypoint k moves to arc length ``max(s_k, min(k * pace, s_H))``,
-    where ``s_k`` is its own. Headings are interpolated along the same arc (unwrapped). A plan whose
-    hops already reach ``pace`` is returned unchanged; one that ends within ``pace`` of the current
-    position keeps its end."""
+    """``plan`` (H, 4) ``[x, y, z, yaw]`` moved along its own path so that waypoint k lies at least
+    ``k * pace`` m along it, never past the path's end. The path is the polyline from ``current``
+    (``[x, y, z, yaw]``) through the waypoints; waypoint k moves to arc length ``max(s_k, min(k *
+    pace, s_H))``, where ``s_k`` is its own (so the straight line between two moved waypoints can be
+    shorter than ``pace`` where it cuts a corner). Headings are interpolated along the same arc
+    (unwrapped). A plan whose waypoints already lie that far along is returned unchanged; one that
+    ends within ``pace`` of the current position keeps its end."""
     plan = np.asarray(plan, float)
     pts = np.vstack([np.asarray(current, float)[None, :4], plan])
     pts[:, 3] = np.unwrap(pts[:, 3])
@@ -114,20 +115,26 @@ class RecedingHorizonPlanner:
         state = self.generator.get_state() if self.keep_unguided and callback is not None else None
         plan = pol.sample_from_state(h, init=None if init is None else init.clone(), guidance=callback,
                                      sampler=c.sampler, steps=c.steps, generator=self.generator, pose=pose)
-        if state is not None:  # the same sample without the SDF's corrections (for viewers)
+        spent = 0.0  # the unguided twin is for viewers: not part of the planner's latency
+        if state is not None:  # the same sample without the SDF's corrections
+            t1 = time.perf_counter()
             again = torch.Generator().manual_seed(0)
             again.set_state(state)
-            self.last_unguided = pol.sample_from_state(h, init=init, guidance=None, sampler=c.sampler, steps=c.steps,
-                                                       generator=again, pose=pose)[0].cpu().numpy()
+            twin = pol.sample_from_state(h, init=init, guidance=None, sampler=c.sampler, steps=c.steps,
+                                         generator=again, pose=pose)[0].cpu().numpy()
+            spent = time.perf_counter() - t1
+        current = np.r_[np.asarray(obs["pose"], float)[:3], quat_to_yaw(np.asarray(obs["pose"], float)[3:7])]
         if not bool(torch.isfinite(plan).all()):
             plan = self._invalid_plan(plan, obs)
+            state = None  # a hover replaced the plan: no twin to compare with
         elif c.pace_m > 0:  # the path the UAV will fly: the next rolling initialisation shifts this one
-            p = np.asarray(obs["pose"], float)
-            paced = pace_plan(plan[0].cpu().numpy(), np.r_[p[:3], quat_to_yaw(p[3:7])], c.pace_m)
+            paced = pace_plan(plan[0].cpu().numpy(), current, c.pace_m)
             plan = torch.as_tensor(paced[None], dtype=plan.dtype, device=plan.device)
+        self.last_unguided = None if state is None else (pace_plan(twin, current, c.pace_m) if c.pace_m > 0
+                                                         else twin)
         self.prev = plan  # odometry frame; None after an invalid plan
         self.steps += 1
-        self.latency_ms.append(1e3 * (time.perf_counter() - t0))
+        self.latency_ms.append(1e3 * (time.perf_counter() - t0 - spent))
         return (plan if plan is not None else self._hover(obs))[0].cpu().numpy()
 
     def _invalid_plan(self, plan: torch.Tensor, obs: dict) -> None:

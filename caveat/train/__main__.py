@@ -16,14 +16,15 @@ from caveat.errors import user_errors
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="train")
 @user_errors
 def main(cfg) -> None:
-    from caveat.sweep import job_dir, record_job, train_rows
+    from caveat.sweep import job_dir, record_job, sweep_job, train_rows
     from caveat.train.trainer import train
 
-    c = to_object(cfg)
-    if c.run_dir is None and not c.resume and job_dir() is not None:  # a multirun job: its own folder
-        c.run_dir = str(job_dir())
-    run = train(c)
-    record_job("train", train_rows(run), run)
+    with sweep_job("train"):
+        c = to_object(cfg)
+        if c.run_dir is None and not c.resume and job_dir() is not None:  # a multirun job: its own folder
+            c.run_dir = str(job_dir())
+        run = train(c)
+        record_job("train", train_rows(run), run)
 
 
 register_configs()

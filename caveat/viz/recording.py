@@ -13,13 +13,14 @@ One recording per trial or episode, opened with ``rerun FILE.rrd``. Entities (wo
 | ``world/waypoint`` | Points3D | the waypoint executed |
 | ``camera/image`` | Image | the grey camera |
 | ``sdf/slice`` | Image | the local SDF of the step's scan (``inference.guidance``), blue inside, red near walls |
-| ``metrics/coverage`` | Scalars | coverage (%), on the ``step`` and ``distance_cm`` timelines |
+| ``metrics/coverage`` | Scalars | coverage (%) after the step, at the distance flown after it |
 | ``events/fallback`` | TextLog | each invalid-motion fallback (evaluations) |
 | ``events/perturbed`` | TextLog | each step whose waypoint noise injection moved (demonstrations) |
 | ``trial`` | TextDocument, static | the trial's description (JSON) |
 
 Timelines: ``step`` (decision step) and ``distance_cm`` (distance flown, cm), so the coverage plot
-reads against distance as the protocol's curve does.
+reads against distance as the protocol's curve does. A step's sensor data and plan sit at the
+distance flown before it, its coverage at the distance after it.
 """
 
 from __future__ import annotations
@@ -64,7 +65,8 @@ class TrialRecording:
         rr = self.rr = _rerun()
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.rec = rr.RecordingStream("caveat", recording_id=f"{self.path.stem}-{meta.get('seed', 0)}")
+        # one id per file: trials of two variants (trial_000.rrd in two folders) open as two recordings
+        self.rec = rr.RecordingStream("caveat", recording_id=str(self.path.resolve()))
         self.rec.save(str(self.path))
         self.rec.log("trial", rr.TextDocument(json.dumps(meta, indent=1, default=str), media_type="text/markdown"),
                      static=True)
@@ -76,14 +78,14 @@ class TrialRecording:
         self.track: list[np.ndarray] = []
 
     def step(self, k: int, distance: float, pose: np.ndarray, points: np.ndarray, image: np.ndarray,
-             plan: np.ndarray, waypoint: np.ndarray, coverage: float, sdf: np.ndarray | None = None,
+             plan: np.ndarray, waypoint: np.ndarray, sdf: np.ndarray | None = None,
              unguided: np.ndarray | None = None, events: dict[str, str] | None = None) -> None:
-        """Step ``k``: ``pose`` [x, y, z, yaw], ``points`` (N, 3), ``plan`` and ``unguided`` (H, 4),
-        ``waypoint`` (4,), all world frame; ``image`` (H, W) uint8; ``sdf`` (nx, ny) metres;
-        ``events``: ``{kind: text}`` logged under ``events/<kind>``."""
+        """What the UAV saw and decided at step ``k``, ``distance`` m into the trial: ``pose``
+        [x, y, z, yaw], ``points`` (N, 3), ``plan`` and ``unguided`` (H, 4), ``waypoint`` (4,), all
+        world frame; ``image`` (H, W) uint8; ``sdf`` (nx, ny) metres; ``events``: ``{kind: text}``
+        logged under ``events/<kind>``."""
         rr, rec = self.rr, self.rec
-        rec.set_time("step", sequence=int(k))
-        rec.set_time("distance_cm", sequence=int(round(100 * float(distance))))
+        self._time(k, distance)
         p = np.asarray(pose, float)
         self.track.append(p[:3])
         finite = np.isfinite(points).all(axis=1)
@@ -104,9 +106,17 @@ class TrialRecording:
         rec.log("camera/image", rr.Image(np.asarray(image, np.uint8)))
         if sdf is not None:
             rec.log("sdf/slice", rr.Image(sdf_image(sdf)))
-        rec.log("metrics/coverage", rr.Scalars(float(coverage)))
         for kind, text in (events or {}).items():
             rec.log(f"events/{kind}", rr.TextLog(f"step {k}: {text}", level="WARN"))
+
+    def coverage(self, k: int, distance: float, coverage: float) -> None:
+        """Coverage (%) after step ``k``, at the distance flown after it (the protocol's curve)."""
+        self._time(k, distance)
+        self.rec.log("metrics/coverage", self.rr.Scalars(float(coverage)))
+
+    def _time(self, k: int, distance: float) -> None:
+        self.rec.set_time("step", sequence=int(k))
+        self.rec.set_time("distance_cm", sequence=int(round(100 * float(distance))))
 
     def close(self) -> Path:
         self.rec.flush()
@@ -119,7 +129,7 @@ def read_recording(path: str | Path, index: str = "step"):
     component, e.g. ``/world/os2:Points3D:positions``), through Rerun's dataframe API: a catalog
     server on 127.0.0.1 only, for the duration of the call (``rerun-sdk[catalog]``, in ``[viz]``)."""
     rr = _rerun()
-    with rr.server.Server(host="127.0.0.1", datasets={"trial": [str(path)]}) as server:
+    with rr.server.Server(host="127.0.0.1", datasets={"trial": [str(path)]}, temporary=True) as server:
         client = server.client()  # held: the query runs through it
         dataset = client.get_dataset("trial")
         return dataset.reader(index=index).to_arrow_table()
@@ -180,9 +190,13 @@ class EvalRecorder:
                         c.inference.guidance).values
         self.rec.step(k, distance, np.r_[s.pos, s.yaw], points_world(obs["points"], obs["pose"], mount, env.odom),
                       obs["image"], plan_world(plan, env.odom), plan_world(np.asarray(action)[None], env.odom)[0],
-                      float(env.coverage.percent), sdf=sdf, unguided=unguided,
+                      sdf=sdf, unguided=unguided,
                       events={"fallback": "the plan's first waypoint would collide; the fallback flew a neighbouring "
                               "motion"} if replaced else None)
+
+    def after(self, k: int, info: dict) -> None:
+        """Coverage after step ``k`` (the environment's ``info`` once the step is flown)."""
+        self.rec.coverage(k, info["distance"], info["coverage"])
 
     def close(self) -> None:
         self.rec.close()
@@ -227,10 +241,11 @@ def record_demo(path: str | Path, episode: int, out: str | Path | None = None) -
         plan = ep.plans[k] if ep.plans is not None else ep.actions[k:k + h]
         rec.step(k, float(ep.distance[k - 1]) if k else 0.0, np.r_[pw, yaw],
                  points_world(ep.points[k], pose7, mount, odom), ep.image[k], plan_world(plan, odom),
-                 plan_world(ep.executed[k][None], odom)[0], float(ep.coverage[k - 1]) if k else 0.0,
+                 plan_world(ep.executed[k][None], odom)[0],
                  sdf=local_sdf(ep.points[k].astype(float), pose7, mount, guidance).values,
                  events={"perturbed": "noise injection moved the executed waypoint off the label"}
                  if ep.source[k] == 1 else None)
+        rec.coverage(k, float(ep.distance[k]), float(ep.coverage[k]))
     return rec.close()
 
 

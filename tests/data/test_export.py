@@ -139,3 +139,20 @@ def test_lerobot_export_follows_the_v3_schema_and_keeps_every_value(tmp_path):
     assert stats["action"]["count"] == [43] and np.shape(stats["observation.images.camera"]["mean"]) == (1, 1, 1)
     with pytest.raises(ConfigError, match="not empty"):
         to_lerobot([str(a)], out)
+
+
+def test_collection_env_args_recreate_its_environment_through_gymnasium():
+    import gymnasium
+
+    import caveat  # noqa: F401  (registers the ids)
+    from caveat.config import CollectConfig, compose
+    from caveat.expert.collect import robomimic_env_args
+
+    c = compose(CollectConfig, {"env": {"family": "four_rooms", "max_steps": 77},
+                                "sensors": {"os2": {"columns": 512}}, "flight": {"v_max": 0.4}})
+    args = json.loads(robomimic_env_args(c))
+    assert args["env_name"] == "caveat/Explore-v0" and args["type"] == 2
+    env = gymnasium.make(args["env_name"], **args["env_kwargs"]).unwrapped
+    assert (env.cfg.env.family, env.cfg.env.max_steps) == ("four_rooms", 77)
+    assert env.cfg.sensors.os2.columns == 512 and env.cfg.flight.v_max == 0.4
+    env.close()

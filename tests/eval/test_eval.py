@@ -126,12 +126,15 @@ def test_collect_train_eval_end_to_end(tmp_path):
             f"step_{3 * (job + 1):08d}.pt"
     assert "| 1 | train.max_steps=6 |" in stdout
     stdout = run_module("-m", "caveat.eval", "-m", "env=two_rooms", "planner=caveat", "trials=1", "max_steps=4",
-                        "trial_plots=0", "progress=false", "checkpoint=sw_train/0,sw_train/1",
+                        "trial_plots=0", "progress=false", "checkpoint=sw_train/0,nowhere,sw_train/1",
                         "hydra.sweep.dir=sw_eval", *small, cwd=tmp_path)
     rows = json.loads((tmp_path / "sw_eval" / "sweep_summary.json").read_text())
-    assert [(r["overrides"], r["variant"], r["trials"]) for r in rows] == [
-        ("checkpoint=sw_train/0", "caveat", 1), ("checkpoint=sw_train/1", "caveat", 1)]
-    for job, r in enumerate(rows):
+    assert [(r["overrides"], r.get("variant"), r.get("trials")) for r in rows] == [
+        ("checkpoint=sw_train/0", "caveat", 1), ("checkpoint=nowhere", None, None),
+        ("checkpoint=sw_train/1", "caveat", 1)]
+    assert "nowhere" in rows[1]["error"]  # a bad job fails alone, with its message; the sweep goes on
+    rows = [rows[0], rows[2]]
+    for job, r in zip((0, 2), rows, strict=True):
         ran = json.loads((tmp_path / "sw_eval" / str(job) / "summary.json").read_text())
         assert r["auc"] == ran["variants"]["caveat"]["auc"] and 0 < r["auc"] <= 100 and r["collisions"] == 0
     assert "Every job: env=two_rooms planner=caveat" in (tmp_path / "sw_eval" / "sweep_summary.md").read_text()

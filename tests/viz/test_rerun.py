@@ -54,7 +54,7 @@ def test_a_demonstration_reads_back_with_its_entities_lengths_and_frames(demo, t
         pts = np.asarray(column(t, "/world/os2:Points3D:positions")[k], float)
         assert len(pts) == ep.points.shape[1] and scene.primitives.distance(pts, cap=1.0).max() < 1e-3
     cov = [v[0] for v in column(t, "/metrics/coverage:Scalars:scalars")]
-    np.testing.assert_allclose(cov, np.r_[0.0, ep.coverage[:-1]], atol=1e-4)  # coverage before each step
+    np.testing.assert_allclose(cov, ep.coverage, atol=1e-4)  # coverage after each step
     strips = column(t, "/world/trajectory:LineStrips3D:strips")
     assert [len(s[0]) for s in strips] == list(range(1, n + 1))  # the path flown so far
     perturbed = column(t, "/events/perturbed:TextLog:text") if "/events/perturbed:TextLog:text" in \
