@@ -52,8 +52,9 @@ def main() -> None:
             m, lo, hi = r
             ax.errorbar([int(steps)], [m], yerr=[[m - lo], [hi - m]], fmt="o", capsize=4, color=f"C{i}")
             ax.annotate(label, (int(steps), m), textcoords="offset points", xytext=(6, 4), fontsize=8)
-        ax.set(xscale="log", xlim=(1500, 30000), xlabel="recorded demonstration steps", title=title)
-        ticks = [2000, 4000, 8000, 16000]
+        most = max(int(p.split(":")[1]) for p in a.points)
+        ax.set(xscale="log", xlim=(1500, 1.9 * most), xlabel="recorded demonstration steps", title=title)
+        ticks = [t for t in (2000, 4000, 8000, 16000, 32000, 64000, 128000) if t <= 1.9 * most]
         ax.set_xticks(ticks, [f"{t // 1000} k" for t in ticks])
         ax.minorticks_off()
         if a.reference:
