@@ -13,7 +13,7 @@ LAYERS = [
     ["errors"],
     ["utils", "tasks"],
     ["config"],
-    ["parallel"],
+    ["parallel", "sweep"],
     ["geometry"],
     ["sim", "envs"],
     ["data"],
@@ -22,7 +22,7 @@ LAYERS = [
     ["train"],
     ["inference"],
     ["eval"],
-    ["demo", "bench", "dagger", "deploy"],
+    ["demo", "bench", "dagger", "deploy", "viz"],
 ]
 RANK = {name: i for i, layer in enumerate(LAYERS) for name in layer}
 

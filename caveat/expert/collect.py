@@ -63,8 +63,14 @@ LATER_KEYS = {("expert", "demo_noise_p"): 0.0, ("expert", "demo_noise_pos"): 0.3
 def canonical(d: dict) -> dict:
     """A collection config (a plain dict) reduced to what determines its episodes: the entry point's
     keys (``IDENTITY_EXCLUDE``), the mesh settings of a procedural family, the learner section of an
-    expert-flown collection and the ``LATER_KEYS`` at their earlier value are dropped."""
+    expert-flown collection and the ``LATER_KEYS`` at their earlier value are dropped; an ``auto`` ray
+    backend becomes the backend it resolves to."""
     d = {k: v for k, v in d.items() if k not in IDENTITY_EXCLUDE}
+    sensors = d.get("sensors")
+    if isinstance(sensors, dict) and sensors.get("ray_backend") == "auto":  # the caster it means here
+        from caveat.geometry.embree import resolve_backend
+
+        d["sensors"] = {**sensors, "ray_backend": resolve_backend("auto", d.get("env", {}).get("family") == "mesh")}
     if d.get("env", {}).get("family") != "mesh":  # the mesh settings cannot change a procedural family's episodes
         d["env"] = {k: v for k, v in d.get("env", {}).items() if k != "mesh"}
     if (d.get("learner") or {}).get("policy") is None:  # no learner: the expert flies and labels
@@ -80,13 +86,9 @@ def canonical(d: dict) -> dict:
 
 def identity(c: CollectConfig) -> str:
     """The resolved configuration that determines the episodes' content, as YAML (stored in the file).
-    ``sensors.ray_backend`` is stored as the backend it resolves to for this family (``auto`` means
-    Embree for meshes where embreex is installed), so files keep one caster per identity."""
-    from caveat.geometry.embree import resolve_backend
-
-    d = OmegaConf.to_container(OmegaConf.structured(c), resolve=True)
-    d["sensors"]["ray_backend"] = resolve_backend(c.sensors.ray_backend, c.env.family == "mesh")
-    return OmegaConf.to_yaml(canonical(d), sort_keys=True)
+    ``sensors.ray_backend`` counts as the backend it resolves to for the family (:func:`canonical`:
+    ``auto`` means Embree for meshes where embreex is installed), so files keep one caster per identity."""
+    return OmegaConf.to_yaml(canonical(OmegaConf.to_container(OmegaConf.structured(c), resolve=True)), sort_keys=True)
 
 
 def same_identity(stored: str, ident: str) -> bool:
