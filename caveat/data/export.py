@@ -110,8 +110,7 @@ def _features(ep: Episode, with_plans: bool) -> dict[str, dict[str, Any]]:
     }
     if with_plans:
         f["action.plan"] = {"dtype": "float32", "shape": list(ep.plans.shape[1:]), "names": ["waypoint", "xyzyaw"]}
-    for k in ("timestamp",):
-        f[k] = {"dtype": "float32", "shape": [1], "names": None}
+    f["timestamp"] = {"dtype": "float32", "shape": [1], "names": None}
     for k in ("frame_index", "episode_index", "index", "task_index"):
         f[k] = {"dtype": "int64", "shape": [1], "names": None}
     return f
@@ -190,10 +189,8 @@ def to_lerobot(sources: list[str], out: str | Path, fps: float | None = None, fi
     refs = [(f, n) for f in files for n in demo_names(f)]
     if not refs:
         raise ConfigError(f"no episodes in {', '.join(files)}")
-    families = []
-    for f in files:
-        fam = str(check_file(f).get("env_family", "unknown"))
-        families.append(fam) if fam not in families else None
+    family_of = {f: str(check_file(f).get("env_family", "unknown")) for f in files}
+    families = list(dict.fromkeys(family_of.values()))  # one task per family, in file order
     if fps is None:
         cfg = OmegaConf.to_container(OmegaConf.create(str(check_file(files[0]).get("config") or "{}")))
         fps = 1.0 / float(((cfg or {}).get("flight") or {}).get("decision_dt", 1.0))
@@ -202,7 +199,7 @@ def to_lerobot(sources: list[str], out: str | Path, fps: float | None = None, fi
     features = _features(first, with_plans)
     stats = {k: _Stats() for k, v in features.items() if v["dtype"] != "image"}
     stats["observation.images.camera"] = _Stats()
-    fields = [(k, v) for k, v in features.items()]
+    fields = list(features.items())
 
     episodes, batch, batch_bytes, file_index, index = [], [], 0, 0, 0
 
@@ -222,7 +219,7 @@ def to_lerobot(sources: list[str], out: str | Path, fps: float | None = None, fi
             raise ConfigError(f"{f}:{n}: image {ep.image.shape[1:]} / points {ep.points.shape[1:]} differ from the "
                               f"first episode's {first.image.shape[1:]} / {first.points.shape[1:]}: one LeRobot "
                               "dataset holds one shape per feature")
-        task = families.index(str(check_file(f).get("env_family", "unknown")))
+        task = families.index(family_of[f])
         cols = _columns(ep, e, index, task, fps, with_plans)
         for k, s in stats.items():
             s.add(ep.image[..., None] / 255.0 if k == "observation.images.camera" else np.asarray(cols[k], float))
