@@ -212,8 +212,12 @@ def _complex(family: str, seed: int, p: ComplexParams) -> Scene:
     rng = family_rng(family, seed)
     nx, ny = draw_int(rng, p.cells), draw_int(rng, p.cells)
     h, t = draw(rng, p.height), draw(rng, p.thickness)
-    wx = rng.uniform(*p.cell_size, size=nx)
-    wy = rng.uniform(*p.cell_size, size=ny)
+    # a union of ranges picks one interval per layout (no draw for a plain range: the other families
+    # keep their scenes); every cell and door of the layout is then drawn from that interval
+    cell_size = _pick(rng, p.cell_size, lambda a, b: max(b - a, 1e-9))
+    door_width = _pick(rng, p.door_width, lambda a, b: max(b - a, 1e-9))
+    wx = rng.uniform(*cell_size, size=nx)
+    wy = rng.uniform(*cell_size, size=ny)
     forced: set = set()
     for _ in range(draw_int(rng, p.corridors)):
         if rng.random() < 0.5:  # a corridor row: narrow, open along x
@@ -226,7 +230,7 @@ def _complex(family: str, seed: int, p: ComplexParams) -> Scene:
             forced |= {(i, j, 0, 1) for j in range(ny - 1)}
     xs, ys = np.concatenate([[0.0], np.cumsum(wx)]), np.concatenate([[0.0], np.cumsum(wy)])
     state = connect_grid(rng, nx, ny, p.p_loop, p.p_open, forced_open=forced)
-    plan = grid_plan(rng, xs, ys, state, h, t, p.door_width, p.door_height)
+    plan = grid_plan(rng, xs, ys, state, h, t, door_width, p.door_height)
     assert all(state[e] == OPEN for e in forced)
     return _finish(family, seed, rng, plan, p)
 
@@ -388,3 +392,25 @@ class LongRoomWideParams(LongRoomParams):
 
 def occluded_long_room_wide(seed: int, p: LongRoomWideParams) -> Scene:
     return _long_room("occluded_long_room_wide", seed, p)
+
+
+@dataclass(frozen=True)
+class ComplexDenseParams(ComplexParams):
+    """Dense building-like grids: more and smaller rooms, narrower corridors and doors than any other
+    training family, on both sides of A_test's ranges but never inside them (docs/simulator.md)."""
+
+    cells: tuple = ((4, 4), (6, 6))  # around A_test's 5 x 5
+    cell_size: tuple = ((1.8, 2.05), (2.65, 3.0))  # around (2.1, 2.6); one interval per layout
+    corridor_width: tuple = ((0.92, 0.98), (1.3, 1.5))  # around (1.0, 1.25)
+    corridors: tuple = ((1, 2), (5, 5))  # around (3, 4)
+    p_loop: float = 0.4
+    p_open: float = 0.05
+    door_width: tuple = ((0.76, 0.79), (0.89, 1.0))  # around (0.8, 0.88); one interval per layout
+    height: tuple = WIDE_HEIGHT
+    thickness: tuple = WIDE_THICKNESS
+    clutter_density: float = 0.13
+    # no free-standing panels: a 1.8-3 m room has no place for one PANEL_GAP from every wall
+
+
+def complex_topology_dense(seed: int, p: ComplexDenseParams) -> Scene:
+    return _complex("complex_topology_dense", seed, p)

@@ -65,6 +65,8 @@ FAMILIES: dict[str, Family] = {
                                     "wide"),
     "occluded_long_room_wide": Family("occluded_long_room_wide", fam.occluded_long_room_wide,
                                       fam.LongRoomWideParams, "wide"),
+    "complex_topology_dense": Family("complex_topology_dense", fam.complex_topology_dense,
+                                     fam.ComplexDenseParams, "wide"),
     "servoing": Family("servoing", servoing.servoing, servoing.ServoingParams, "servoing"),
     "servoing_test": Family("servoing_test", servoing.servoing_test, servoing.ServoingTestParams, "servoing"),
     "mesh": Family("mesh", mesh_scene.mesh_family, mesh_scene.MeshParams, "mesh", _mesh_params),

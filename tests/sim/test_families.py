@@ -117,7 +117,8 @@ def _intervals(r):
 WIDE = {"two_rooms_wide": ("complex_topology_test", "occluded_long_room_test"),
         "four_rooms_wide": ("complex_topology_test", "occluded_long_room_test"),
         "complex_topology_wide": ("complex_topology_test",),
-        "occluded_long_room_wide": ("occluded_long_room_test",)}
+        "occluded_long_room_wide": ("occluded_long_room_test",),
+        "complex_topology_dense": ("complex_topology_test",)}
 
 
 @pytest.mark.parametrize("wide", list(WIDE))
@@ -140,7 +141,8 @@ def test_wide_families_avoid_every_test_range_and_have_panels(wide):
         assert_valid(s)
         panels += sum(1 for b in s.boxes if b.kind == "partition" and b.material == "panel"
                       and b.half[2] < 0.5 * s.bounds[1][2])  # free-standing: shorter than the room
-    assert panels >= 1
+    # the dense family's 1.8-3 m rooms leave no place for a panel PANEL_GAP from every wall: it has none
+    assert panels >= 1 if wide != "complex_topology_dense" else panels == 0
 
 
 def test_draw_from_a_union_of_ranges_never_lands_in_a_gap_and_a_plain_range_draws_once():
