@@ -509,6 +509,9 @@ class TrainConfig:
     # picks bf16 where the device computes it natively (CUDA with bf16, CPUs with AMX or AVX512-BF16)
     # and fp32 elsewhere (docs/benchmarks.md)
     precision: str = "fp32"
+    # keep freed memory for reuse instead of returning it to the OS after every step (glibc; faster on
+    # CPU, the process keeps its peak memory; caveat.utils.reuse_freed_memory, docs/benchmarks.md)
+    reuse_memory: bool = True
 
     def __post_init__(self) -> None:
         _check(self.precision in ("fp32", "bf16", "auto"),

@@ -51,6 +51,31 @@ def resolve_precision(name: str, device):
     return torch.bfloat16 if name == "bf16" else None
 
 
+_M_TRIM_THRESHOLD, _M_MMAP_MAX = -1, -4  # mallopt parameters (glibc's malloc.h)
+
+
+def reuse_freed_memory() -> bool:
+    """Keep freed heap memory in this process for the next allocation (glibc only; True if applied).
+
+    glibc serves every allocation above its mmap threshold (128 KiB to 32 MiB, adaptive) with a fresh
+    ``mmap`` and unmaps it on free, so each training step pays page faults and kernel zeroing for the
+    same activation tensors again: about a third of a CPU training step's time here was system time.
+    This serves all allocations from the heap and never trims it: the process keeps its peak memory
+    (a few GiB for ``model=small``) and reuses it. Process-wide and not undone; a no-op elsewhere.
+    """
+    import ctypes
+    import ctypes.util
+    import platform
+
+    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+    except OSError:
+        return False
+    return bool(libc.mallopt(_M_MMAP_MAX, 0)) and bool(libc.mallopt(_M_TRIM_THRESHOLD, 1 << 40))
+
+
 def step_seed(*parts: int) -> int:
     """A 63-bit seed from integers (run seed, step, rank, ...): stable, order-sensitive."""
     import numpy as np

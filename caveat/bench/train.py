@@ -9,12 +9,19 @@ one encodes all 33 observations of every window. ``bf16_windows_per_s``: the sha
 float32 steps so both see the same machine load; ``bf16_loss_rel_diff``: relative difference of the
 two losses on the same batch, noise and timesteps from the same initial weights. Synthetic
 observations at the real sizes (1024 points, 100 x 160 images); data loading excluded.
+
+Every step uses the trainer's optimiser (fused AdamW) in a process that reuses freed memory, as the
+trainer does (``train.reuse_memory``). ``before_*`` is the baseline for both, measured in the same
+run: fresh processes with the per-parameter AdamW loop and glibc's default allocator, alternated
+with fresh processes in the trainer's settings (``after_*``) so both see the same machine load.
 """
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import statistics
 import time
+from types import SimpleNamespace
 
 import torch
 from omegaconf import OmegaConf
@@ -22,7 +29,17 @@ from omegaconf import OmegaConf
 from caveat.config import ModelConfig
 from caveat.data.dataset import naive_windows
 from caveat.models.policy import DiffusionPolicy
-from caveat.utils import native_bf16
+from caveat.train.trainer import make_optimizer
+from caveat.utils import native_bf16, reuse_freed_memory
+
+_OPT = SimpleNamespace(lr=1e-4, betas=(0.9, 0.999), eps=1e-8, weight_decay=1e-6)
+
+
+def _optimizer(policy: DiffusionPolicy, fused: bool = True) -> torch.optim.AdamW:
+    if fused:
+        return make_optimizer(policy.parameters(), _OPT, "cpu")
+    return torch.optim.AdamW(policy.parameters(), lr=_OPT.lr, betas=_OPT.betas, eps=_OPT.eps,
+                             weight_decay=_OPT.weight_decay, foreach=False, fused=False)
 
 
 def _segments(policy: DiffusionPolicy, s: int, k: int, n: int = 1024, hw=(100, 160)) -> dict:
@@ -50,14 +67,14 @@ def _time(policy, opt, batch, repeat: int) -> float:
     return statistics.median([_step(policy, opt, batch, i)[0] for i in range(repeat + 1)][1:])
 
 
-def _fp32_vs_bf16(cfg, batch, repeat: int) -> tuple[float, float, float]:
+def _fp32_vs_bf16(cfg, batch, repeat: int, fused: bool = True) -> tuple[float, float, float]:
     """Median step seconds of float32 and bf16 autocast, interleaved, and the relative loss difference
     of their first step (same weights, batch, noise and timesteps)."""
     pair = []
     for _ in range(2):
         torch.manual_seed(0)
         policy = DiffusionPolicy(cfg)
-        pair.append((policy, torch.optim.AdamW(policy.parameters(), lr=1e-4)))
+        pair.append((policy, _optimizer(policy, fused)))
     t32, t16, first = [], [], None
     for i in range(repeat + 1):
         if i % 2:  # alternate which goes first, so neither always runs on a warmer cache
@@ -74,11 +91,45 @@ def _fp32_vs_bf16(cfg, batch, repeat: int) -> tuple[float, float, float]:
     return statistics.median(t32), statistics.median(t16), first
 
 
+def _config(model: str) -> ModelConfig:
+    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(ModelConfig), {"name": model}))
+
+
+def _settings_child(trainer_settings: bool, model: str, windows: int, k: int, repeat: int) -> tuple[float, float]:
+    """In a fresh process: median float32 and bf16 step seconds, in the trainer's settings (fused AdamW,
+    freed memory reused) or in the baseline's (per-parameter AdamW, glibc's default allocator)."""
+    torch.set_num_threads(torch.get_num_threads())
+    if trainer_settings:
+        reuse_freed_memory()
+    torch.manual_seed(0)
+    cfg = _config(model)
+    t32, t16, _ = _fp32_vs_bf16(cfg, _segments(DiffusionPolicy(cfg), windows // k, k), repeat, fused=trainer_settings)
+    return t32, t16
+
+
+def _settings_ab(model: str, windows: int, k: int, repeat: int, rounds: int = 2) -> dict:
+    """Baseline and trainer settings, each in ``rounds`` fresh processes, alternated."""
+    times = {False: [], True: []}
+    ctx = mp.get_context("spawn")
+    for _ in range(rounds):
+        for setting in (False, True):
+            with ctx.Pool(1) as pool:
+                times[setting].append(pool.apply(_settings_child, (setting, model, windows, k, repeat)))
+    out = {}
+    for setting, name in ((False, "before"), (True, "after")):
+        t32, t16 = (statistics.median(x) for x in zip(*times[setting], strict=True))
+        out |= {f"{name}_fp32_windows_per_s": round(windows / t32, 1),
+                f"{name}_bf16_windows_per_s": round(windows / t16, 1)}
+    out["after_over_before_bf16"] = round(out["after_bf16_windows_per_s"] / out["before_bf16_windows_per_s"], 2)
+    return out
+
+
 def run(repeat: int = 5, seed: int = 0, model: str = "small", windows: int = 32, k: int = 16) -> dict:
+    reuse_freed_memory()  # the trainer's settings (train.reuse_memory, fused AdamW) throughout
     torch.manual_seed(seed)
-    cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(ModelConfig), {"name": model}))
+    cfg = _config(model)
     policy = DiffusionPolicy(cfg)
-    opt = torch.optim.AdamW(policy.parameters(), lr=1e-4)
+    opt = _optimizer(policy)
     shared = _segments(policy, windows // k, k)
     naive = naive_windows(shared, cfg.window)
     repeat = max(2, min(repeat, 5))
@@ -96,6 +147,7 @@ def run(repeat: int = 5, seed: int = 0, model: str = "small", windows: int = 32,
         "bf16_windows_per_s": round(windows / t16, 1),
         "bf16_speedup": round(t32 / t16, 2),
         "bf16_loss_rel_diff": float(f"{rel:.1e}"),
+        **_settings_ab(model, windows, k, 2 * repeat),
         "native_bf16": native_bf16(torch.device("cpu")),
         "threads": torch.get_num_threads(),
     }

@@ -48,7 +48,7 @@ from caveat.train.checkpoint import (
     save_checkpoint,
     state_shapes,
 )
-from caveat.utils import progress, resolve_device, resolve_precision, step_seed
+from caveat.utils import progress, resolve_device, resolve_precision, reuse_freed_memory, step_seed
 
 # config keys that may change between a run and its resumption
 # precision is compared as resolved (``auto`` is bf16 on one machine and fp32 on another), see _setup_run
@@ -101,11 +101,18 @@ def ema_decay(n: int, power: float, inv_gamma: float, max_value: float) -> float
 
 
 def make_ema(policy: DiffusionPolicy, cfg) -> AveragedModel:
-    def avg(avg_p, p, n):
+    def avg(avg_ps, ps, n):  # avg <- d * avg + (1 - d) * p, as one fused update over all tensors
         d = ema_decay(int(n), cfg.ema_power, cfg.ema_inv_gamma, cfg.ema_max)
-        return d * avg_p + (1.0 - d) * p
+        torch._foreach_lerp_(avg_ps, ps, 1.0 - d)
 
-    return AveragedModel(policy, avg_fn=avg, use_buffers=True)
+    return AveragedModel(policy, multi_avg_fn=avg, use_buffers=True)
+
+
+def make_optimizer(params, t, device) -> torch.optim.AdamW:
+    """AdamW of ``train`` config ``t``; its fused kernel on CPU and CUDA (one pass over all parameters,
+    the same update as the per-parameter loop to rounding; docs/benchmarks.md)."""
+    return torch.optim.AdamW(params, lr=t.lr, betas=tuple(t.betas), eps=t.eps, weight_decay=t.weight_decay,
+                             fused=torch.device(device).type in ("cpu", "cuda"))
 
 
 def cosine_with_warmup(optimizer, warmup: int, total: int) -> torch.optim.lr_scheduler.LambdaLR:
@@ -207,6 +214,8 @@ class Trainer:
         self.rank, self.world = _dist()
         self.device = resolve_device(c.train.device)
         self.autocast_dtype = resolve_precision(c.train.precision, self.device)  # torch.bfloat16, or None: fp32
+        if c.train.reuse_memory and self.device.type == "cpu":
+            reuse_freed_memory()
         self.precision = "fp32" if self.autocast_dtype is None else "bf16"
         t = c.train
         self.files = find_demo_files(c.data)
@@ -229,8 +238,7 @@ class Trainer:
             t.epochs * windows_per_epoch / (self.per_step * t.segment_windows))
         if t.max_steps is not None:
             self.total = min(self.total, math.ceil(t.epochs * windows_per_epoch / (self.per_step * t.segment_windows)))
-        self.opt = torch.optim.AdamW(self.policy.parameters(), lr=t.lr, betas=tuple(t.betas), eps=t.eps,
-                                     weight_decay=t.weight_decay)
+        self.opt = make_optimizer(self.policy.parameters(), t, self.device)
         self.sched = cosine_with_warmup(self.opt, t.warmup_steps, self.total)
         self.ema = make_ema(self.policy, t) if t.ema else None
         self.start = 0

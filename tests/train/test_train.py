@@ -141,6 +141,38 @@ def test_ema_decay_schedule():
     assert ema_decay(10**9, 0.75, 1.0, 0.9999) == 0.9999
 
 
+def test_fused_optimiser_and_ema_match_their_per_parameter_references():
+    from types import SimpleNamespace
+
+    from caveat.train.trainer import make_ema, make_optimizer
+
+    t = SimpleNamespace(lr=1e-2, betas=(0.9, 0.999), eps=1e-8, weight_decay=1e-2, ema_power=0.75,
+                        ema_inv_gamma=1.0, ema_max=0.9999)
+    torch.manual_seed(0)
+    nets = [torch.nn.Sequential(torch.nn.Linear(5, 7), torch.nn.LayerNorm(7), torch.nn.Linear(7, 2)) for _ in range(2)]
+    nets[1].load_state_dict(nets[0].state_dict())
+    fused = make_optimizer(nets[0].parameters(), t, "cpu")
+    plain = torch.optim.AdamW(nets[1].parameters(), lr=t.lr, betas=t.betas, eps=t.eps, weight_decay=t.weight_decay,
+                              foreach=False, fused=False)
+    assert fused.defaults["fused"]
+    ema = make_ema(nets[0], t)
+    reference = {}
+    x = torch.randn(16, 5)
+    for n in range(1, 6):
+        for net, opt in zip(nets, (fused, plain), strict=True):
+            opt.zero_grad()
+            net(x).square().sum().backward()
+            opt.step()
+        ema.update_parameters(nets[0])  # the first update copies; update n averages with n - 1 before it
+        d = ema_decay(n - 1, t.ema_power, t.ema_inv_gamma, t.ema_max)
+        reference = {k: d * reference.get(k, 0) + (1 - d) * v for k, v in nets[0].state_dict().items()}
+    for a, b in zip(nets[0].parameters(), nets[1].parameters(), strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+    for k, v in ema.module.state_dict().items():
+        torch.testing.assert_close(v, reference[k], rtol=1e-5, atol=1e-6)
+    assert not torch.equal(ema.module[0].weight, nets[0][0].weight)  # it averages, it does not copy
+
+
 def test_two_process_ddp_step(demo, tmp_path):
     script = tmp_path / "ddp_train.py"
     script.write_text("from tests.train.fixtures import tiny_run\n"
