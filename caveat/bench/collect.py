@@ -22,9 +22,11 @@ from omegaconf import OmegaConf
 
 def families() -> list[str]:
     """``dataset=small``'s training families."""
+    from pathlib import Path
+
     from caveat.config import CONFIG_DIR
 
-    return list(OmegaConf.load(CONFIG_DIR / "dataset" / "small.yaml").families)
+    return list(OmegaConf.load(Path(CONFIG_DIR) / "dataset" / "small.yaml").families)
 
 
 FAST_CAMERA = {"native_width": 320, "native_height": 200}

@@ -74,7 +74,9 @@ def _ortools(cost: np.ndarray, time_limit: float) -> list[int]:
     c[:, 0] = 0  # open path: returning to the start is free
     manager = pywrapcp.RoutingIndexManager(n, 1, 0)
     routing = pywrapcp.RoutingModel(manager)
-    cb = routing.RegisterTransitCallback(lambda i, j: int(c[manager.IndexToNode(i), manager.IndexToNode(j)]))
+    # the costs as a matrix OR-Tools reads natively: the same arc costs, and so the same tours, as a
+    # Python transit callback, without a Python call per arc evaluation (5x faster, docs/benchmarks.md)
+    cb = routing.RegisterTransitMatrix(c.tolist())
     routing.SetArcCostEvaluatorOfAllVehicles(cb)
     params = pywrapcp.DefaultRoutingSearchParameters()
     params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC

@@ -20,3 +20,15 @@ def test_sim_bench_prints_one_json_object_with_baselines():
         return
     for k in ("embree_rays_per_s", "mesh_embree_rays_per_s", "caveat_vs_embree", "mesh_caveat_vs_embree"):
         assert result[k] > 0, k
+
+
+def test_collect_bench_pass_records_and_times_its_episodes(monkeypatch):
+    from caveat.bench import collect
+
+    assert collect.families() == ["two_rooms", "four_rooms", "complex_topology", "occluded_long_room"]
+    monkeypatch.setattr(collect, "families", lambda: ["two_rooms"])
+    timers = collect._Timers()
+    steps, seconds, episodes = collect._pass({}, 0, timers)
+    assert steps == len(episodes[0].actions) > 10 and seconds > 0
+    assert set(timers.seconds) == {"expert", "camera", "lidar", "flight"}
+    assert episodes[0].image.shape[1:] == (100, 160)
