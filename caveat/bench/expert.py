@@ -8,6 +8,9 @@
 * ``dilate_ms``: the planning grid's inflation (the (2k+1)^3-cube dilation of the occupied voxels,
   k = 2 by default) over the whole final map, as three separable 1-D running maxima; baseline in the same run:
   ``scipy.ndimage.binary_dilation`` with the cube (the same mask, test);
+* ``tsp_ms``: the tour over 30 random asymmetric instances of 12-30 viewpoints (OR-Tools' greedy
+  descent, costs as a matrix); baseline in the same run: the same search with the costs read
+  through a Python callback (``tsp_callback_ms``, the same tours, checked);
 * ``expert_step_ms_median``: a full ``FrontierExpert.act`` (integration, frontier update,
   viewpoints, tour, refinement, path, safety check) along a whole episode.
 """
@@ -35,6 +38,27 @@ def _python_carve(state, origin_g, ends_g):
             i, j, k = int(p[0]), int(p[1]), int(p[2])
             if 0 <= i < nx and 0 <= j < ny and 0 <= k < nz:
                 state[i, j, k] = 2 if s == n else max(state[i, j, k], 1)
+
+
+def _tsp(seed: int, n: int = 30) -> tuple[float, float]:
+    """Mean seconds per tour with the costs as a matrix and through a Python callback (same tours)."""
+    from caveat.expert.tsp import _ortools
+
+    rng = np.random.default_rng(seed)
+    costs = []
+    for _ in range(n):
+        k = int(rng.integers(12, 31))
+        pts = rng.uniform(0, 20, (k, 2))
+        costs.append(np.linalg.norm(pts[:, None] - pts[None], axis=2) * rng.uniform(1, 1.5, (k, k)))
+    _ortools(costs[0], 2.0)  # warm-up: OR-Tools' first model
+    seconds = {}
+    for arcs in ("matrix", "callback"):
+        t0 = time.perf_counter()
+        seconds[arcs] = [_ortools(c, 2.0, arcs) for c in costs]
+        seconds[arcs + "_s"] = (time.perf_counter() - t0) / n
+    if seconds["matrix"] != seconds["callback"]:
+        raise RuntimeError("the matrix and the callback gave different tours")
+    return seconds["matrix_s"], seconds["callback_s"]
 
 
 def run(repeat: int = 30, seed: int = 0) -> dict:
@@ -107,6 +131,7 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
     t_dilate = median_seconds(lambda: dilate_cube(occupied, k), max(3, repeat // 3))
     t_scipy_dilate = median_seconds(lambda: ndimage.binary_dilation(occupied, np.ones((2 * k + 1,) * 3, bool)),
                                     max(3, repeat // 3))
+    t_tsp, t_tsp_cb = _tsp(seed)
     env.close()
     return {
         "scene": f"four_rooms seed {seed}, expert episode of {ro.steps} steps, {ro.coverage[-1]:.1f} % coverage",
@@ -120,6 +145,9 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
         "dilate_ms": round(1e3 * t_dilate, 2),
         "scipy_binary_dilation_ms": round(1e3 * t_scipy_dilate, 2),
         "dilate_speedup": round(t_scipy_dilate / t_dilate, 1),
+        "tsp_ms": round(1e3 * t_tsp, 2),
+        "tsp_callback_ms": round(1e3 * t_tsp_cb, 2),
+        "tsp_speedup": round(t_tsp_cb / t_tsp, 1),
         "expert_step_ms_median": round(1e3 * statistics.median(times), 1),
         "expert_step_ms_p90": round(1e3 * float(np.percentile(times, 90)), 1),
         "map_voxels": int(m.grid.size),

@@ -65,7 +65,10 @@ def brute_force(cost: np.ndarray) -> tuple[list[int], float]:
     return list(best), path_cost(cost, best)
 
 
-def _ortools(cost: np.ndarray, time_limit: float) -> list[int]:
+def _ortools(cost: np.ndarray, time_limit: float, arc_costs: str = "matrix") -> list[int]:
+    """OR-Tools' greedy descent from the cheapest-arc path. ``arc_costs="callback"`` reads the costs
+    through a Python transit callback instead of a matrix: the same tours, 5x slower (the former
+    code, kept as the expert benchmark's baseline)."""
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
     n = cost.shape[0]
@@ -75,8 +78,11 @@ def _ortools(cost: np.ndarray, time_limit: float) -> list[int]:
     manager = pywrapcp.RoutingIndexManager(n, 1, 0)
     routing = pywrapcp.RoutingModel(manager)
     # the costs as a matrix OR-Tools reads natively: the same arc costs, and so the same tours, as a
-    # Python transit callback, without a Python call per arc evaluation (5x faster, docs/benchmarks.md)
-    cb = routing.RegisterTransitMatrix(c.tolist())
+    # Python transit callback, without a Python call per arc evaluation (docs/benchmarks.md)
+    if arc_costs == "matrix":
+        cb = routing.RegisterTransitMatrix(c.tolist())
+    else:
+        cb = routing.RegisterTransitCallback(lambda i, j: int(c[manager.IndexToNode(i), manager.IndexToNode(j)]))
     routing.SetArcCostEvaluatorOfAllVehicles(cb)
     params = pywrapcp.DefaultRoutingSearchParameters()
     params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC

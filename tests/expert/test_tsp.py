@@ -35,29 +35,10 @@ def test_large_instances_use_ortools_deterministically():
         solve_open_atsp(np.zeros((3, 4)))
 
 
-def _callback_tours(cost: np.ndarray) -> list[int]:
-    """Reference: the same search with the arc costs from a Python transit callback (the former code)."""
-    from ortools.constraint_solver import pywrapcp, routing_enums_pb2
-
-    scale = 1000.0 / max(float(np.max(cost[np.isfinite(cost)])), 1e-9)
-    c = np.where(np.isfinite(cost), cost * scale, 1e9).round().astype(np.int64)
-    c[:, 0] = 0
-    manager = pywrapcp.RoutingIndexManager(len(c), 1, 0)
-    routing = pywrapcp.RoutingModel(manager)
-    cb = routing.RegisterTransitCallback(lambda i, j: int(c[manager.IndexToNode(i), manager.IndexToNode(j)]))
-    routing.SetArcCostEvaluatorOfAllVehicles(cb)
-    params = pywrapcp.DefaultRoutingSearchParameters()
-    params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
-    params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GREEDY_DESCENT
-    params.time_limit.FromMilliseconds(2000)
-    sol = routing.SolveWithParameters(params)
-    order, idx = [], routing.Start(0)
-    while not routing.IsEnd(idx := sol.Value(routing.NextVar(idx))):
-        order.append(manager.IndexToNode(idx))
-    return order
-
 
 def test_ortools_cost_matrix_gives_the_tours_of_a_python_callback():
+    from caveat.expert.tsp import _ortools
+
     rng = np.random.default_rng(3)
     for k in range(30):
         n = int(rng.integers(12, 30))
@@ -65,4 +46,5 @@ def test_ortools_cost_matrix_gives_the_tours_of_a_python_callback():
         cost = np.linalg.norm(pts[:, None] - pts[None], axis=2) * rng.uniform(1, 1.5, (n, n))  # asymmetric
         if k % 3 == 0:
             cost[rng.integers(n), rng.integers(n)] = np.inf
-        assert solve_open_atsp(cost, exact_max=8) == _callback_tours(cost)
+        order = solve_open_atsp(cost, exact_max=8)
+        assert order == _ortools(cost, 2.0, arc_costs="callback") and sorted(order) == list(range(1, n))
