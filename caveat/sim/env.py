@@ -203,9 +203,7 @@ class CaveatEnv(gym.Env):
     def render(self):
         if self.render_mode != "rgb_array" or self.world is None or self.world.camera is None:
             return None
-        cam = self.world.camera
-        cam.renderer.update_scene(self.world.data, camera=cam.camera_id, scene_option=cam.option)
-        return cam.renderer.render()
+        return self.world.camera.rgb(self.world.data)
 
     def close(self) -> None:
         if self.world is not None:

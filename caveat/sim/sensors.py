@@ -154,33 +154,82 @@ def _headless_gl_fallback() -> None:
         gl_context.GLContext = GLContext
 
 
+_GL_CONTEXTS: dict[int, object] = {}  # process id -> this process's OpenGL context
+
+
+def _gl_context():
+    """The process's one OpenGL context, created on first use and current on return. Every camera of
+    the process renders into its own MuJoCo offscreen framebuffer within it: creating a context costs
+    about 0.3 s on software GL (a new scene, so each collection episode, paid it), one per process
+    is paid once. Keyed by process id: a forked child never uses its parent's context."""
+    from mujoco.rendering.classic import gl_context
+
+    ctx = _GL_CONTEXTS.get(os.getpid())
+    if ctx is None:
+        ctx = _GL_CONTEXTS[os.getpid()] = gl_context.GLContext(64, 64)  # rendering goes to MuJoCo's framebuffer
+    ctx.make_current()
+    return ctx
+
+
 class Camera:
     """Forward mono camera: renders the UAV's camera offscreen at the native size (640 x 400),
     converts to gray and resizes to ``width x height``. Needs a GL context: ``MUJOCO_GL=egl``
     renders headless (set by :mod:`caveat.sim` if unset). Shadows and MSAA are off: on software GL
-    they cost about 10x."""
+    they cost about 10x. The pixels are those of ``mujoco.Renderer`` (tested); the GL context is
+    the process's one (:func:`_gl_context`), each camera has its own MuJoCo render context."""
 
     def __init__(self, model, cfg: CameraConfig, camera_id: int, hidden_groups: tuple[int, ...] = (3,)) -> None:
         self.cfg = cfg
         self.camera_id = camera_id
+        self.model = model
+        self.context = None
         _headless_gl_fallback()
+        if cfg.native_width > model.vis.global_.offwidth or cfg.native_height > model.vis.global_.offheight:
+            raise ValueError(f"camera {cfg.native_width} x {cfg.native_height} exceeds the model's offscreen "
+                             f"framebuffer ({model.vis.global_.offwidth} x {model.vis.global_.offheight})")
         try:
-            self.renderer = mujoco.Renderer(model, cfg.native_height, cfg.native_width)
+            _gl_context()
+            self.context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
         except mujoco.FatalError as e:
             raise RuntimeError(
                 f"cannot create an OpenGL context for the camera ({e}). Without a display, set "
                 "MUJOCO_GL=egl before MuJoCo is imported (importing caveat first does it), or disable "
                 "the camera with sensors.camera.enabled=false") from e
-        self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-        self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+        self.scene = mujoco.MjvScene(model=model, maxgeom=10000)
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
         self.option = mujoco.MjvOption()
         for g in hidden_groups:
             self.option.geomgroup[g] = 0
+        self.view = mujoco.MjvCamera()
+        self.view.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self.view.fixedcamid = camera_id
+        self.rect = mujoco.MjrRect(0, 0, cfg.native_width, cfg.native_height)
+        self._rgb = np.empty((cfg.native_height, cfg.native_width, 3), np.uint8)
+
+    def _draw(self, data) -> np.ndarray:
+        """Render into this camera's framebuffer; its RGB pixels, rows bottom to top (OpenGL's order)."""
+        if self.context is None:
+            raise RuntimeError("the camera is closed")
+        mujoco.mjv_updateScene(self.model, data, self.option, None, self.view, mujoco.mjtCatBit.mjCAT_ALL.value,
+                               self.scene)
+        _gl_context()
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.context)  # this camera's buffer
+        mujoco.mjr_render(self.rect, self.scene, self.context)
+        mujoco.mjr_readPixels(self._rgb, None, self.rect, self.context)
+        return self._rgb
+
+    def rgb(self, data) -> np.ndarray:
+        """The camera's (native_height, native_width, 3) uint8 colour image (a new array)."""
+        return self._draw(data)[::-1].copy()
 
     def render(self, data) -> np.ndarray:
-        self.renderer.update_scene(data, camera=self.camera_id, scene_option=self.option)
-        gray = to_gray(self.renderer.render())
-        return resize_gray(gray, self.cfg.height, self.cfg.width)
+        """The recorded (height, width) gray image."""
+        gray = to_gray(self._draw(data))[::-1]
+        return resize_gray(np.ascontiguousarray(gray), self.cfg.height, self.cfg.width)
 
     def close(self) -> None:
-        self.renderer.close()
+        if self.context is not None:
+            _gl_context()
+            self.context.free()
+            self.context = None

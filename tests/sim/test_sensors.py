@@ -79,6 +79,37 @@ def test_camera_image_is_structured_and_changes_with_pose():
     w.close()
 
 
+def test_camera_pixels_are_mujoco_renderers_and_cameras_share_the_gl_context():
+    import mujoco
+
+    from caveat.sim.registry import make_scene
+    from caveat.sim.sensors import _GL_CONTEXTS, resize_gray, to_gray
+
+    worlds = [World(make_scene(f, 1), sim_config()) for f in ("four_rooms", "complex_topology_test")]
+    alone = [w.render() for w in worlds]
+    assert len(_GL_CONTEXTS) == 1  # one OpenGL context for the process, whatever the number of cameras
+    for w in worlds:
+        cam = w.camera
+        ref = mujoco.Renderer(w.model, cam.cfg.native_height, cam.cfg.native_width)  # its own GL context
+        ref.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        ref.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+        for dyaw in (0.0, 2.0):
+            s = w.state
+            w.set_state(FlightState(s.pos.copy(), s.yaw + dyaw))
+            ref.update_scene(w.data, camera=cam.camera_id, scene_option=cam.option)
+            rgb = ref.render()
+            np.testing.assert_array_equal(cam.rgb(w.data), rgb)
+            np.testing.assert_array_equal(w.render(), resize_gray(to_gray(rgb), cam.cfg.height, cam.cfg.width))
+            w.set_state(s)
+        ref.close()
+    worlds[0].close()  # closing one camera leaves the others rendering as before
+    np.testing.assert_array_equal(worlds[1].render(), alone[1])
+    cam = worlds[1].camera
+    worlds[1].close()
+    with pytest.raises(RuntimeError, match="closed"):
+        cam.render(worlds[1].data)
+
+
 def test_camera_never_sees_the_cage():
     room = tiny_room(length=6.0)
     # a camera mounted behind the cage would see it if the cage group were drawn
