@@ -249,3 +249,26 @@ def test_resume_compares_the_precision_as_resolved(demo, tmp_path, monkeypatch):
         train(bf16)
     c.resume = True
     assert load_checkpoint(train(c))["step"] == 6
+
+
+def test_reuse_freed_memory_keeps_large_blocks_for_the_next_allocation():
+    import platform
+    import resource
+
+    from caveat.utils import reuse_freed_memory
+
+    glibc = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
+    assert reuse_freed_memory() == glibc
+    if not glibc:
+        return
+
+    def faults_of_cycles(n: int) -> int:  # 16 MB written, freed, allocated again
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        for _ in range(n):
+            x = torch.ones(4_000_000)
+            assert float(x[-1]) == 1.0
+            del x
+        return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+
+    faults_of_cycles(20)  # the heap first grows to hold the blocks (aligned allocations leave gaps)
+    assert faults_of_cycles(20) < 0.1 * 20 * 3906  # an mmap per block faults its 3,906 pages every time
