@@ -98,7 +98,6 @@ def _config(model: str) -> ModelConfig:
 def _settings_child(trainer_settings: bool, model: str, windows: int, k: int, repeat: int) -> tuple[float, float]:
     """In a fresh process: median float32 and bf16 step seconds, in the trainer's settings (fused AdamW,
     freed memory reused) or in the baseline's (per-parameter AdamW, glibc's default allocator)."""
-    torch.set_num_threads(torch.get_num_threads())
     if trainer_settings:
         reuse_freed_memory()
     torch.manual_seed(0)
