@@ -59,7 +59,7 @@ def reuse_freed_memory() -> bool:
 
     glibc serves every allocation above its mmap threshold (128 KiB to 32 MiB, adaptive) with a fresh
     ``mmap`` and unmaps it on free, so each training step pays page faults and kernel zeroing for the
-    same activation tensors again: about a third of a CPU training step's time here was system time.
+    same activation tensors again (a third of the training benchmark's process time was system time).
     This serves all allocations from the heap and never trims it: the process keeps its peak memory
     (a few GiB for ``model=small``) and reuses it. Process-wide and not undone; a no-op elsewhere.
     """

@@ -8,7 +8,7 @@
 * ``dilate_ms``: the planning grid's inflation (the (2k+1)^3-cube dilation of the occupied voxels,
   k = 2 by default) over the whole final map, as three separable 1-D running maxima; baseline in the same run:
   ``scipy.ndimage.binary_dilation`` with the cube (the same mask, test);
-* ``tsp_ms``: the tour over 30 random asymmetric instances of 12-30 viewpoints (OR-Tools' greedy
+* ``tsp_ms``: the tour over 30 random asymmetric instances of 11-29 viewpoints and the start (OR-Tools' greedy
   descent, costs as a matrix); baseline in the same run: the same search with the costs read
   through a Python callback (``tsp_callback_ms``, the same tours, checked);
 * ``expert_step_ms_median``: a full ``FrontierExpert.act`` (integration, frontier update,

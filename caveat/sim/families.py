@@ -212,8 +212,9 @@ def _complex(family: str, seed: int, p: ComplexParams) -> Scene:
     rng = family_rng(family, seed)
     nx, ny = draw_int(rng, p.cells), draw_int(rng, p.cells)
     h, t = draw(rng, p.height), draw(rng, p.thickness)
-    # a union of ranges picks one interval per layout (no draw for a plain range: the other families
-    # keep their scenes); every cell and door of the layout is then drawn from that interval
+    # a union of ranges picks one interval per layout for the cells and, independently, one for the doors
+    # (no draw for a plain range: the other families keep their scenes); every cell, or door, of the
+    # layout is then drawn from its interval
     cell_size = _pick(rng, p.cell_size, lambda a, b: max(b - a, 1e-9))
     door_width = _pick(rng, p.door_width, lambda a, b: max(b - a, 1e-9))
     wx = rng.uniform(*cell_size, size=nx)
@@ -396,8 +397,9 @@ def occluded_long_room_wide(seed: int, p: LongRoomWideParams) -> Scene:
 
 @dataclass(frozen=True)
 class ComplexDenseParams(ComplexParams):
-    """Dense building-like grids: more and smaller rooms, narrower corridors and doors than any other
-    training family, on both sides of A_test's ranges but never inside them (docs/simulator.md)."""
+    """Dense building-like grids: smaller rooms, narrower corridors and doors than any other training
+    family reaches, on both sides of A_test's ranges but never inside them (docs/simulator.md). Room
+    size and door width each pick one interval per layout, independently (weighted by length)."""
 
     cells: tuple = ((4, 4), (6, 6))  # around A_test's 5 x 5
     cell_size: tuple = ((1.8, 2.05), (2.65, 3.0))  # around (2.1, 2.6); one interval per layout
@@ -409,7 +411,7 @@ class ComplexDenseParams(ComplexParams):
     height: tuple = WIDE_HEIGHT
     thickness: tuple = WIDE_THICKNESS
     clutter_density: float = 0.13
-    # no free-standing panels: a 1.8-3 m room has no place for one PANEL_GAP from every wall
+    # no free-standing panels (the default (0, 0)): this family varies room and door sizes only
 
 
 def complex_topology_dense(seed: int, p: ComplexDenseParams) -> Scene:

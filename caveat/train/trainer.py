@@ -53,7 +53,7 @@ from caveat.utils import progress, resolve_device, resolve_precision, reuse_free
 # config keys that may change between a run and its resumption
 # precision is compared as resolved (``auto`` is bf16 on one machine and fp32 on another), see _setup_run
 RESUME_FREE = {"progress", "workers", "device", "log_every", "val_every", "ckpt_every", "keep_checkpoints",
-               "precision"}
+               "precision", "reuse_memory"}
 
 
 class StepBatches(Sampler):
@@ -111,8 +111,14 @@ def make_ema(policy: DiffusionPolicy, cfg) -> AveragedModel:
 def make_optimizer(params, t, device) -> torch.optim.AdamW:
     """AdamW of ``train`` config ``t``; its fused kernel on CPU and CUDA (one pass over all parameters,
     the same update as the per-parameter loop to rounding; docs/benchmarks.md)."""
-    return torch.optim.AdamW(params, lr=t.lr, betas=tuple(t.betas), eps=t.eps, weight_decay=t.weight_decay,
-                             fused=torch.device(device).type in ("cpu", "cuda"))
+    params = list(params)
+    kwargs = {"lr": t.lr, "betas": tuple(t.betas), "eps": t.eps, "weight_decay": t.weight_decay}
+    if torch.device(device).type in ("cpu", "cuda"):
+        try:
+            return torch.optim.AdamW(params, fused=True, **kwargs)
+        except RuntimeError:  # a torch without the fused kernel for this device (CPU: before 2.4)
+            pass
+    return torch.optim.AdamW(params, **kwargs)
 
 
 def cosine_with_warmup(optimizer, warmup: int, total: int) -> torch.optim.lr_scheduler.LambdaLR:

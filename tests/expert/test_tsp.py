@@ -46,5 +46,7 @@ def test_ortools_cost_matrix_gives_the_tours_of_a_python_callback():
         cost = np.linalg.norm(pts[:, None] - pts[None], axis=2) * rng.uniform(1, 1.5, (n, n))  # asymmetric
         if k % 3 == 0:
             cost[rng.integers(n), rng.integers(n)] = np.inf
-        order = solve_open_atsp(cost, exact_max=8)
-        assert order == _ortools(cost, 2.0, arc_costs="callback") and sorted(order) == list(range(1, n))
+        cost[:, 0] = 0.0  # as solve_open_atsp hands it over: the return to the start is free
+        order = _ortools(cost, 2.0, arc_costs="matrix")
+        assert order == _ortools(cost, 2.0, arc_costs="callback") == solve_open_atsp(cost, exact_max=8)
+        assert sorted(order) == list(range(1, n))

@@ -141,7 +141,7 @@ def test_wide_families_avoid_every_test_range_and_have_panels(wide):
         assert_valid(s)
         panels += sum(1 for b in s.boxes if b.kind == "partition" and b.material == "panel"
                       and b.half[2] < 0.5 * s.bounds[1][2])  # free-standing: shorter than the room
-    # the dense family's 1.8-3 m rooms leave no place for a panel PANEL_GAP from every wall: it has none
+    # the dense family varies room and door sizes only: it has no free-standing panels
     assert panels >= 1 if wide != "complex_topology_dense" else panels == 0
 
 

@@ -262,13 +262,13 @@ def test_reuse_freed_memory_keeps_large_blocks_for_the_next_allocation():
     if not glibc:
         return
 
-    def faults_of_cycles(n: int) -> int:  # 16 MB written, freed, allocated again
-        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    def faults_of_cycles(n: int) -> int:  # 40 MB written, freed, allocated again (glibc maps anything
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt  # above 32 MiB afresh by default)
         for _ in range(n):
-            x = torch.ones(4_000_000)
+            x = torch.ones(10_000_000)
             assert float(x[-1]) == 1.0
             del x
         return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
 
     faults_of_cycles(20)  # the heap first grows to hold the blocks (aligned allocations leave gaps)
-    assert faults_of_cycles(20) < 0.1 * 20 * 3906  # an mmap per block faults its 3,906 pages every time
+    assert faults_of_cycles(20) < 0.1 * 20 * 9766  # an mmap per block faults its 9,766 pages every time
