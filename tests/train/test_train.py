@@ -234,14 +234,15 @@ def test_bf16_autocast_matches_float32_and_trains(demo, tmp_path):
 
 
 def test_resume_compares_the_precision_as_resolved(demo, tmp_path, monkeypatch):
-    """A checkpoint from before ``train.precision`` existed (no key: it trained in float32) resumes under the
-    default; resuming it in bf16 is refused by name."""
+    """A checkpoint from before ``train.precision`` and ``train.reuse_memory`` existed (no keys: it trained in
+    float32) resumes under the defaults; resuming it in bf16 is refused by name."""
     c = tiny_run([str(demo)], str(tmp_path / "r"))
     train_until_crash(c, 4, monkeypatch)
     ckpt = load_checkpoint(latest_run(tmp_path / "r"))
     assert ckpt["precision"] == "fp32"
     old = {k: v for k, v in ckpt.items() if k not in ("precision", "path")}
     old["config"]["train"].pop("precision")
+    old["config"]["train"].pop("reuse_memory")  # nor train.reuse_memory, which may change on resume
     torch.save(old, ckpt["path"])
     bf16 = tiny_run([str(demo)], str(tmp_path / "r"), precision="bf16")
     bf16.resume = True
