@@ -1,0 +1,12 @@
+# The SDF clearance threshold below the paper's 0.5 m (docs/results.md, "The clearance threshold"):
+# A_test's doors are 0.80-0.88 m wide, so with d_min 0.5 m a waypoint in a doorway is closer than
+# d_min to both jambs and guidance pushes it toward one of them. The threshold is chosen on
+# training families, never on a test family:
+# python -m caveat.eval ablation=clearance env=complex_topology_dense checkpoint=caveat-small
+defaults:
+  - ablation_schema
+name: clearance
+variants:
+  d_min_0.5: {planner: caveat, inference.guidance.d_min: 0.5}
+  d_min_0.4: {planner: caveat, inference.guidance.d_min: 0.4}
+  d_min_0.3: {planner: caveat, inference.guidance.d_min: 0.3}
