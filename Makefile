@@ -23,7 +23,7 @@ test: install
 	# it comes without them (its dataset code needs only h5py, numpy, torch, tqdm and termcolor)
 	$(PIP) install --quiet --no-deps robomimic==0.3.0 && $(PIP) install --quiet termcolor
 	$(PYTHON) -m ruff check .
-	$(PYTHON) -m pytest -q
+	$(PYTHON) -m pytest -q --durations=15
 
 test-fast: install
 	$(PYTHON) -m pytest -q -m "not slow"

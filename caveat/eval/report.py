@@ -132,10 +132,8 @@ def compare(variants: dict) -> list[dict]:
     return rows
 
 
-def pair_runs(a: str, b: str) -> dict:
-    """:func:`paired` AUC comparison of variants of two evaluation folders, ``DIR[:VARIANT]`` each (default
-    variant ``caveat``), e.g. two policies evaluated with the same protocol. Only trials with the same
-    index, seed, scene and start are paired; none in common is an error."""
+def _shared_trials(a: str, b: str) -> tuple[list[float], list[float]]:
+    """Per-trial AUCs of the trials that two evaluation folders ``DIR[:VARIANT]`` share, in index order."""
     def load(spec: str) -> dict:
         d, _, name = spec.partition(":")
         path = Path(d) / "summary.json"
@@ -153,7 +151,24 @@ def pair_runs(a: str, b: str) -> dict:
     if not common:
         raise DataNotFoundError(f"{a} and {b} share no trial (same index, seed, scene and start): not the same "
                                 "environment and protocol")
-    return paired([ia[i][0] for i in common], [ib[i][0] for i in common])
+    return [ia[i][0] for i in common], [ib[i][0] for i in common]
+
+
+def pair_runs(a: str | list[str], b: str | list[str]) -> dict:
+    """:func:`paired` AUC comparison of variants of two evaluation folders, ``DIR[:VARIANT]`` each (default
+    variant ``caveat``), e.g. two policies evaluated with the same protocol. Only trials with the same
+    index, seed, scene and start are paired; none in common is an error. Lists of folders pool the
+    trials of each pair ``a[k]``, ``b[k]`` (e.g. one folder per environment) into one comparison."""
+    a, b = ([a], [b]) if isinstance(a, str) and isinstance(b, str) else (list(a), list(b))
+    if len(a) != len(b) or not a:
+        raise DataNotFoundError(f"pooling pairs folder k of one side with folder k of the other: {len(a)} "
+                                f"folders against {len(b)}")
+    xa, xb = [], []
+    for fa, fb in zip(a, b, strict=True):
+        pa, pb = _shared_trials(fa, fb)
+        xa += pa
+        xb += pb
+    return paired(xa, xb)
 
 
 def _p(x) -> str:
@@ -258,14 +273,15 @@ def rerender(out_dir: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     """``python -m caveat.eval.report DIR...``: re-render evaluation folders from their summary.json.
     ``python -m caveat.eval.report --pair DIR_A[:VARIANT] DIR_B[:VARIANT]``: the paired AUC difference
-    A - B over the trials the two share (e.g. two policies under the same protocol)."""
+    A - B over the trials the two share (e.g. two policies under the same protocol); comma-separated
+    lists of folders pool folder k of A with folder k of B (e.g. one folder per environment)."""
     import sys
 
     args = sys.argv[1:] if argv is None else argv
     if args[:1] == ["--pair"]:
         if len(args) != 3:
             raise DataNotFoundError("--pair takes two evaluation folders: --pair DIR_A[:VARIANT] DIR_B[:VARIANT]")
-        r = pair_runs(args[1], args[2])
+        r = pair_runs(args[1].split(","), args[2].split(","))
         lo, hi = r["ci95"]
         print(f"{args[1]} - {args[2]} over {r['n']} paired trials: {r['mean_diff']:+.1f} AUC points, 95 % CI "
               f"[{lo:+.1f}, {hi:+.1f}], paired t p {_p(r['t_p'])}, Wilcoxon p {_p(r['wilcoxon_p'])}, "

@@ -198,6 +198,14 @@ def test_two_evaluation_folders_pair_only_the_trials_they_share(tmp_path, capsys
     assert report.main(["--pair", str(tmp_path / "a"), str(tmp_path / "b")]) == 0
     assert "over 3 paired trials" in capsys.readouterr().out
     folder("elsewhere", [50.0, 50.0, 50.0], start=(5, 5, 1, 0))  # another environment: other starts
+    c, d = folder("c", [10.0, 20.0]), folder("d", [30.0, 10.0])  # a second environment, pooled with the first
+    pooled = report.pair_runs([str(tmp_path / "a"), str(tmp_path / "c")],
+                              [str(tmp_path / "b:other"), str(tmp_path / "d")])
+    assert pooled == report.paired(a + c, b + d) and pooled["n"] == 5
+    assert report.main(["--pair", f"{tmp_path / 'a'},{tmp_path / 'c'}", f"{tmp_path / 'b'},{tmp_path / 'd'}"]) == 0
+    assert "over 5 paired trials" in capsys.readouterr().out
+    with pytest.raises(DataNotFoundError, match="2 folders against 1"):
+        report.pair_runs([str(tmp_path / "a"), str(tmp_path / "c")], [str(tmp_path / "b")])
     with pytest.raises(DataNotFoundError, match="share no trial"):
         report.pair_runs(str(tmp_path / "a"), str(tmp_path / "elsewhere"))
     with pytest.raises(DataNotFoundError, match="no variant 'expert'"):
