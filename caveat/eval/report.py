@@ -154,17 +154,36 @@ def _shared_trials(a: str, b: str) -> tuple[list[float], list[float]]:
     return [ia[i][0] for i in common], [ib[i][0] for i in common]
 
 
+def _folder_key(spec: str) -> tuple[str, str]:
+    d, _, name = spec.partition(":")
+    return str(Path(d).resolve()), name or "caveat"
+
+
 def pair_runs(a: str | list[str], b: str | list[str]) -> dict:
     """:func:`paired` AUC comparison of variants of two evaluation folders, ``DIR[:VARIANT]`` each (default
     variant ``caveat``), e.g. two policies evaluated with the same protocol. Only trials with the same
     index, seed, scene and start are paired; none in common is an error. Lists of folders pool the
-    trials of each pair ``a[k]``, ``b[k]`` (e.g. one folder per environment) into one comparison."""
-    a, b = ([a], [b]) if isinstance(a, str) and isinstance(b, str) else (list(a), list(b))
-    if len(a) != len(b) or not a:
-        raise DataNotFoundError(f"pooling pairs folder k of one side with folder k of the other: {len(a)} "
-                                f"folders against {len(b)}")
+    trials of each pair ``a[k]``, ``b[k]`` (e.g. one folder per environment) into one comparison; the
+    pairs are pooled in the order of their folder names, so the bootstrap CI does not depend on the
+    order they are listed in. A folder listed twice on one side is refused (its trials would count
+    twice)."""
+    a = [a] if isinstance(a, str) else list(a)
+    b = [b] if isinstance(b, str) else list(b)
+    if not a or not b:
+        raise DataNotFoundError("no evaluation folder to pair: give at least one on each side")
+    if len(a) != len(b):
+        raise DataNotFoundError(f"A lists {len(a)} evaluation folders and B lists {len(b)}: folder k of A is "
+                                "paired with folder k of B, so both sides need as many")
+    for side in (a, b):
+        if any(not spec.partition(":")[0].strip() for spec in side):
+            raise DataNotFoundError(f"an empty evaluation folder name in {','.join(side)!r} (a trailing or "
+                                    "doubled comma?)")
+        keys = [_folder_key(spec) for spec in side]
+        if len(set(keys)) != len(keys):
+            raise DataNotFoundError(f"an evaluation folder is listed twice in {','.join(side)!r}: its trials "
+                                    "would count twice")
     xa, xb = [], []
-    for fa, fb in zip(a, b, strict=True):
+    for fa, fb in sorted(zip(a, b, strict=True), key=lambda pair: (_folder_key(pair[0]), _folder_key(pair[1]))):
         pa, pb = _shared_trials(fa, fb)
         xa += pa
         xb += pb
@@ -280,7 +299,8 @@ def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     if args[:1] == ["--pair"]:
         if len(args) != 3:
-            raise DataNotFoundError("--pair takes two evaluation folders: --pair DIR_A[:VARIANT] DIR_B[:VARIANT]")
+            raise DataNotFoundError("--pair takes two evaluation folders, or two comma-separated lists of them: "
+                                    "--pair DIR_A[:VARIANT][,...] DIR_B[:VARIANT][,...]")
         r = pair_runs(args[1].split(","), args[2].split(","))
         lo, hi = r["ci95"]
         print(f"{args[1]} - {args[2]} over {r['n']} paired trials: {r['mean_diff']:+.1f} AUC points, 95 % CI "

@@ -198,14 +198,23 @@ def test_two_evaluation_folders_pair_only_the_trials_they_share(tmp_path, capsys
     assert report.main(["--pair", str(tmp_path / "a"), str(tmp_path / "b")]) == 0
     assert "over 3 paired trials" in capsys.readouterr().out
     folder("elsewhere", [50.0, 50.0, 50.0], start=(5, 5, 1, 0))  # another environment: other starts
-    c, d = folder("c", [10.0, 20.0]), folder("d", [30.0, 10.0])  # a second environment, pooled with the first
-    pooled = report.pair_runs([str(tmp_path / "a"), str(tmp_path / "c")],
-                              [str(tmp_path / "b:other"), str(tmp_path / "d")])
+    # a second environment (other starts), pooled with the first: folder k of one side pairs with folder k
+    c, d = folder("c", [10.0, 20.0], start=(2, 2, 1, 0)), folder("d", [30.0, 10.0], start=(2, 2, 1, 0))
+    A, B, C, D = (str(tmp_path / n) for n in ("a", "b:other", "c", "d"))
+    pooled = report.pair_runs([A, C], [B, D])
     assert pooled == report.paired(a + c, b + d) and pooled["n"] == 5
-    assert report.main(["--pair", f"{tmp_path / 'a'},{tmp_path / 'c'}", f"{tmp_path / 'b'},{tmp_path / 'd'}"]) == 0
+    assert report.pair_runs([C, A], [D, B]) == pooled  # the order the pairs are listed in does not matter
+    with pytest.raises(DataNotFoundError, match="share no trial"):  # a with d: other environments
+        report.pair_runs([A, C], [D, B])
+    assert report.main(["--pair", f"{A},{C}", f"{tmp_path / 'b'},{D}"]) == 0
     assert "over 5 paired trials" in capsys.readouterr().out
-    with pytest.raises(DataNotFoundError, match="2 folders against 1"):
-        report.pair_runs([str(tmp_path / "a"), str(tmp_path / "c")], [str(tmp_path / "b")])
+    with pytest.raises(DataNotFoundError, match="A lists 2 evaluation folders and B lists 1"):
+        report.pair_runs([A, C], [B])
+    with pytest.raises(DataNotFoundError, match="empty evaluation folder name"):
+        report.pair_runs(f"{A},".split(","), f"{B},".split(","))  # what --pair makes of a trailing comma
+    with pytest.raises(DataNotFoundError, match="listed twice"):
+        report.pair_runs([A, A], [B, D])
+    assert report.pair_runs(A, [B]) == report.pair_runs(A, B)  # one folder, as a string or a list
     with pytest.raises(DataNotFoundError, match="share no trial"):
         report.pair_runs(str(tmp_path / "a"), str(tmp_path / "elsewhere"))
     with pytest.raises(DataNotFoundError, match="no variant 'expert'"):
