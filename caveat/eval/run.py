@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from datetime import datetime
 from pathlib import Path
 
@@ -52,6 +53,21 @@ def checkpoint_of(c: EvalConfig) -> str | None:
             raise CheckpointError(f"checkpoints.{c.policy}: {e}; train it (docs/servoing.md) or set "
                                   f"checkpoints.{c.policy}=RUN_DIR") from e
     return resolve_checkpoint(c)
+
+
+def weights_sha256(path: str | None) -> str | None:
+    """SHA-256 of the weights a variant flew: a checkpoint file, or a policy folder's ``model.safetensors``
+    (None for planners without a policy). A summary's paths can be machine-local; the digest ties it to
+    the exact weights."""
+    if path is None:
+        return None
+    f = Path(path)
+    f = f / "model.safetensors" if f.is_dir() else f
+    h = hashlib.sha256()
+    with open(f, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def variants(c: EvalConfig) -> dict[str, EvalConfig]:
@@ -121,7 +137,8 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
             out.rmdir()
     summary = task.summarize(results, vs, c)
     summary.update(task=c.task, env=c.env.family, seed=c.seed, checkpoint=next((k for k in ckpts.values() if k), None),
-                   checkpoints=ckpts, title=f"{c.env.family}: {label} ({trials_label(c)}, seed {c.seed})",
+                   checkpoints=ckpts, weights_sha256={k: weights_sha256(v) for k, v in ckpts.items()},
+                   title=f"{c.env.family}: {label} ({trials_label(c)}, seed {c.seed})",
                    protocol={"layouts": c.layouts, "starts": c.starts, "first_layout": c.first_layout,
                              "layout_seeds": c.layout_seeds, "max_distance": c.max_distance,
                              "max_steps": c.max_steps},

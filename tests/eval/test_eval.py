@@ -300,3 +300,9 @@ def test_every_planner_flies_a_mesh_with_the_same_outputs(tmp_path):
         assert v["trials"] == 2 and v["collisions"] == 0 and 550 < v["reference_m3"] < 700, name
         assert [t["start"] for t in v["per_trial"]] == [t["start"] for t in summary["variants"]["caveat"]["per_trial"]]
     assert len(summary["comparisons"]) == 3 and len(list((tmp_path / "ev" / "trajectories").glob("*.png"))) == 4
+    import hashlib  # the summary names the exact weights flown, whatever machine-local path they had
+    from pathlib import Path
+
+    ckpt = Path(summary["checkpoints"]["caveat"])
+    assert ckpt.is_file() and summary["weights_sha256"]["caveat"] == hashlib.sha256(ckpt.read_bytes()).hexdigest()
+    assert summary["weights_sha256"]["expert"] is None
