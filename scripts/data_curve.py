@@ -1,5 +1,6 @@
 """AUC against recorded demonstration steps, per test family, from protocol-v2 evaluation folders:
-``python scripts/data_curve.py OUT.png LABEL:STEPS:B_DIR[@VARIANT]:A_DIR[@VARIANT] ...`` (docs/results.md).
+``python scripts/data_curve.py OUT.png LABEL:STEPS:B_DIR[@VARIANT]:A_DIR[@VARIANT] ...`` (docs/results.md);
+a LABEL starting with ``<`` is written on its point's left.
 
 Each point is the mean AUC of the CAVEAT variant over its 20 trials with a 95 % bootstrap interval
 (10,000 resamples, seed 0); ``-`` for a family not evaluated. The expert's and the random walk's means
@@ -51,7 +52,9 @@ def main() -> None:
                 continue
             m, lo, hi = r
             ax.errorbar([int(steps)], [m], yerr=[[m - lo], [hi - m]], fmt="o", capsize=4, color=f"C{i}")
-            ax.annotate(label, (int(steps), m), textcoords="offset points", xytext=(6, 4), fontsize=8)
+            left = label.startswith("<")  # "<LABEL": the label on the point's left, clear of its neighbours
+            ax.annotate(label.lstrip("<"), (int(steps), m), textcoords="offset points", xytext=(-6 if left else 6, 4),
+                        ha="right" if left else "left", fontsize=8)
         most = max(int(p.split(":")[1]) for p in a.points)
         ax.set(xscale="log", xlim=(1500, 1.9 * most), xlabel="recorded demonstration steps", title=title)
         ticks = [t for t in (2000, 4000, 8000, 16000, 32000, 64000, 128000) if t <= 1.9 * most]
