@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from datetime import datetime
 from pathlib import Path
@@ -138,6 +139,7 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
     summary = task.summarize(results, vs, c)
     summary.update(task=c.task, env=c.env.family, seed=c.seed, checkpoint=next((k for k in ckpts.values() if k), None),
                    checkpoints=ckpts, weights_sha256={k: weights_sha256(v) for k, v in ckpts.items()},
+                   inference={k: dataclasses.asdict(v.inference) for k, v in vs.items() if ckpts[k]},
                    title=f"{c.env.family}: {label} ({trials_label(c)}, seed {c.seed})",
                    protocol={"layouts": c.layouts, "starts": c.starts, "first_layout": c.first_layout,
                              "layout_seeds": c.layout_seeds, "max_distance": c.max_distance,

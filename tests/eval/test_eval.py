@@ -306,3 +306,4 @@ def test_every_planner_flies_a_mesh_with_the_same_outputs(tmp_path):
     ckpt = Path(summary["checkpoints"]["caveat"])
     assert ckpt.is_file() and summary["weights_sha256"]["caveat"] == hashlib.sha256(ckpt.read_bytes()).hexdigest()
     assert summary["weights_sha256"]["expert"] is None
+    assert list(summary["inference"]) == ["caveat"] and summary["inference"]["caveat"]["guidance"]["d_min"] == 0.5
