@@ -132,15 +132,20 @@ def compare(variants: dict) -> list[dict]:
     return rows
 
 
+def _split_spec(spec: str) -> tuple[str, str]:
+    """``DIR[:VARIANT]`` as (DIR, VARIANT), the variant ``caveat`` by default."""
+    d, _, name = spec.partition(":")
+    return d, name or "caveat"
+
+
 def _shared_trials(a: str, b: str) -> tuple[list[float], list[float]]:
     """Per-trial AUCs of the trials that two evaluation folders ``DIR[:VARIANT]`` share, in index order."""
     def load(spec: str) -> dict:
-        d, _, name = spec.partition(":")
+        d, name = _split_spec(spec)
         path = Path(d) / "summary.json"
         if not path.is_file():
             raise DataNotFoundError(f"{d} holds no summary.json: not an evaluation folder")
         variants = json.loads(path.read_text())["variants"]
-        name = name or "caveat"
         if name not in variants:
             raise DataNotFoundError(f"{d} has no variant {name!r} (has {sorted(variants)})")
         return _by_index(variants[name])
@@ -155,8 +160,8 @@ def _shared_trials(a: str, b: str) -> tuple[list[float], list[float]]:
 
 
 def _folder_key(spec: str) -> tuple[str, str]:
-    d, _, name = spec.partition(":")
-    return str(Path(d).resolve()), name or "caveat"
+    d, name = _split_spec(spec)
+    return str(Path(d).resolve()), name
 
 
 def pair_runs(a: str | list[str], b: str | list[str]) -> dict:
@@ -175,7 +180,7 @@ def pair_runs(a: str | list[str], b: str | list[str]) -> dict:
         raise DataNotFoundError(f"A lists {len(a)} evaluation folders and B lists {len(b)}: folder k of A is "
                                 "paired with folder k of B, so both sides need as many")
     for side in (a, b):
-        if any(not spec.partition(":")[0].strip() for spec in side):
+        if any(not _split_spec(spec)[0].strip() for spec in side):
             raise DataNotFoundError(f"an empty evaluation folder name in {','.join(side)!r} (a trailing or "
                                     "doubled comma?)")
         keys = [_folder_key(spec) for spec in side]

@@ -63,12 +63,8 @@ def weights_sha256(path: str | None) -> str | None:
     if path is None:
         return None
     f = Path(path)
-    f = f / "model.safetensors" if f.is_dir() else f
-    h = hashlib.sha256()
-    with open(f, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+    with open(f / "model.safetensors" if f.is_dir() else f, "rb") as fh:
+        return hashlib.file_digest(fh, "sha256").hexdigest()
 
 
 def variants(c: EvalConfig) -> dict[str, EvalConfig]:
@@ -137,8 +133,9 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
         if created and out.is_dir() and not any(out.iterdir()):
             out.rmdir()
     summary = task.summarize(results, vs, c)
+    digests = {p: weights_sha256(p) for p in set(ckpts.values())}  # variants often share one checkpoint
     summary.update(task=c.task, env=c.env.family, seed=c.seed, checkpoint=next((k for k in ckpts.values() if k), None),
-                   checkpoints=ckpts, weights_sha256={k: weights_sha256(v) for k, v in ckpts.items()},
+                   checkpoints=ckpts, weights_sha256={k: digests[v] for k, v in ckpts.items()},
                    inference={k: dataclasses.asdict(v.inference) for k, v in vs.items() if ckpts[k]},
                    title=f"{c.env.family}: {label} ({trials_label(c)}, seed {c.seed})",
                    protocol={"layouts": c.layouts, "starts": c.starts, "first_layout": c.first_layout,
