@@ -607,6 +607,48 @@ class GuidanceConfig:
 
 
 @dataclass
+class NoveltyConfig:
+    """Plan selection away from where the UAV has been (beyond the paper; off by default).
+
+    The policy's memory is its 33-step window: once a room has left it, nothing stops the policy from
+    flying back into it. With ``enabled``, the planner keeps the odometry positions of its last
+    ``memory`` decision steps (positions only: no obstacle, occupancy or map information). At each
+    step its usual sample is scored by how far its waypoints lie from the positions visited more than
+    ``skip_recent`` steps ago: the mean over waypoints of the distance to the nearest one, in the
+    horizontal plane, capped at ``radius``. A plan that scores below ``radius - margin`` could be
+    bettered, so ``candidates - 1`` more plans are sampled from fresh noise (same state, same SDF
+    guidance, their own seeded generator), and the best-scoring one replaces the usual sample if it
+    scores at least ``margin`` more. Steps that never trigger fly exactly the plan the planner
+    would fly without it (docs/policy.md, "Plan selection by novelty").
+
+    Args:
+        enabled: select plans by novelty (the paper's planner: false).
+        candidates: plans compared at a triggered step, the usual sample included (>= 2).
+        memory: decision steps of positions kept (the oldest are forgotten).
+        skip_recent: the latest positions are never counted as visited (the UAV is always near them).
+        radius: m, the distance from every visited position at which a waypoint counts as novel.
+        margin: m, how much higher an alternative must score to replace the usual sample.
+        seed: the alternatives' generator (reset with the planner).
+    """
+
+    enabled: bool = False
+    candidates: int = 8
+    memory: int = 400
+    skip_recent: int = 8
+    radius: float = 2.0
+    margin: float = 0.25
+    seed: int = 1
+
+    def __post_init__(self) -> None:
+        _check(self.candidates >= 2, f"inference.novelty.candidates must be >= 2, got {self.candidates!r}")
+        _check(self.memory > self.skip_recent >= 0,
+               "inference.novelty needs memory > skip_recent >= 0 (steps)")
+        _check(math.isfinite(self.radius) and self.radius > 0 and math.isfinite(self.margin)
+               and 0 <= self.margin < self.radius,
+               f"inference.novelty needs radius > 0 and 0 <= margin < radius (m), got {self.radius!r}, {self.margin!r}")
+
+
+@dataclass
 class PlannerConfig:
     """Receding-horizon planner (``caveat.inference``).
 
@@ -620,6 +662,7 @@ class PlannerConfig:
             ``caveat.inference.onnx``, the ``[deploy]`` extra; same plans within 1e-4).
         onnx_dir: the ONNX backend's graphs (``python -m caveat.deploy.export``); None: exported from
             the policy when the planner is made.
+        novelty: plan selection away from the positions already visited (beyond the paper; off).
         pace_m: 0 flies the plan as sampled. Above 0, the plan is stretched along its own path (the
             current position, then its waypoints) so that waypoint k lies at least k x pace_m along
             it, never past the path's end (:func:`caveat.inference.planner.pace_plan`); with ``flight.v_max
@@ -631,6 +674,7 @@ class PlannerConfig:
     steps: int = 10  # DDIM steps (DDPM always uses all training steps)
     rolling: RollingConfig = field(default_factory=RollingConfig)
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    novelty: NoveltyConfig = field(default_factory=NoveltyConfig)
     seed: int = 0
     device: str = "cpu"
     # a plan with NaN or inf values (corrupt weights, inputs far outside the training data): "error" raises

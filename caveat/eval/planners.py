@@ -68,6 +68,11 @@ class CaveatPlanner:
     def invalid_plans(self) -> int:
         return self.planner.invalid_plans
 
+    @property
+    def novelty_switches(self) -> int | None:
+        """Steps at which plan selection by novelty replaced the usual sample; None when it is off."""
+        return self.planner.novelty_switches if self.cfg.inference.novelty.enabled else None
+
 
 class _MapPlanner:
     expert_kind = "fuel"

@@ -13,7 +13,8 @@ from caveat.errors import DataNotFoundError, user_errors
 from caveat.eval.metrics import THRESHOLDS, auc, distance_to, finite_or_none, fmt, on_grid
 
 PER_TRIAL = ("index", "seed", "layout", "start_index", "scene_seed", "start", "collisions", "fallbacks",
-             "invalid_plans", "steps", "reason", "plan_ms_median", "distance", "coverage", "reference_m3")
+             "invalid_plans", "novelty_switches", "steps", "reason", "plan_ms_median", "distance", "coverage",
+             "reference_m3")
 
 
 def _std(x) -> float:
@@ -65,6 +66,8 @@ def summarize(results: dict[str, list[dict]], max_distance: float, grid_step: fl
             "plan_ms": float(np.mean([t["plan_ms_median"] for t in trials])),
             "reasons": {r: sum(t["reason"] == r for t in trials) for r in sorted({t["reason"] for t in trials})},
         }
+        if all("novelty_switches" in t for t in trials):
+            v["novelty_switches"] = int(sum(t["novelty_switches"] for t in trials))
         if all("reference_m3" in t for t in trials):
             v["reference_m3"] = float(np.mean([t["reference_m3"] for t in trials]))
         for pct in THRESHOLDS:

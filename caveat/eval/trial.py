@@ -113,6 +113,9 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
     extra = hooks.result(reason, trial, env)
     reason = extra.pop("reason", reason)
     lat = np.asarray(planner.latency_ms or [0.0])
+    switches = getattr(planner, "novelty_switches", None)
+    if switches is not None:
+        extra["novelty_switches"] = int(switches)
     return {"index": index, "seed": seed, "layout": index // cfg.starts, "start_index": index % cfg.starts,
             "scene_seed": env.scene.seed, "start": list(env.start),
             "distance": trial["distance"], **{k: v for k, v in trial.items() if k not in ("distance",)},

@@ -13,6 +13,7 @@ frame.
 from __future__ import annotations
 
 import time
+from collections import deque
 from collections.abc import Mapping
 
 import numpy as np
@@ -44,6 +45,17 @@ def pace_plan(plan: np.ndarray, current: np.ndarray, pace: float) -> np.ndarray:
         out = plan.copy()
     out[:, 3] = wrap_angle(out[:, 3])
     return out
+
+
+def novelty_score(plans_xy: np.ndarray, visited_xy: np.ndarray, radius: float) -> np.ndarray:
+    """Scores (B,) of plans (B, H, 2): the mean over waypoints of the horizontal distance (m) to the
+    nearest visited position (M, 2), capped at ``radius``; ``radius`` for every plan when nothing has
+    been visited."""
+    plans_xy = np.asarray(plans_xy, float)
+    if len(visited_xy) == 0:
+        return np.full(len(plans_xy), float(radius))
+    d = np.linalg.norm(plans_xy[:, :, None, :] - np.asarray(visited_xy, float)[None, None], axis=-1).min(axis=-1)
+    return np.minimum(d, radius).mean(axis=1)
 
 
 def rolling_init(prev: torch.Tensor, cfg: RollingConfig, generator: torch.Generator) -> torch.Tensor:
@@ -94,6 +106,12 @@ class RecedingHorizonPlanner:
         self.steps = 0
         self.invalid_plans = 0  # non-finite plans replaced by a hover (on_invalid_plan=hover)
         self.last_unguided: np.ndarray | None = None  # with keep_unguided: the last plan sampled without guidance
+        nov = self.cfg.novelty
+        self.visited: deque[np.ndarray] = deque(maxlen=nov.memory)  # novelty: odometry x, y of past steps
+        self.novelty_generator = torch.Generator().manual_seed(  # its own stream: the usual samples stay as they were
+            (self.cfg.seed if seed is None else int(seed)) * 7919 + nov.seed)
+        self.novelty_triggers = 0  # steps at which alternatives were sampled
+        self.novelty_switches = 0  # steps at which one of them replaced the usual sample
 
     @torch.inference_mode()
     def act(self, obs: dict) -> np.ndarray:
@@ -124,6 +142,11 @@ class RecedingHorizonPlanner:
                                          generator=again, pose=pose)[0].cpu().numpy()
             spent = time.perf_counter() - t1
         current = np.r_[np.asarray(obs["pose"], float)[:3], quat_to_yaw(np.asarray(obs["pose"], float)[3:7])]
+        if c.novelty.enabled and bool(torch.isfinite(plan).all()):
+            chosen = self._select_novel(plan, h, pose, callback)
+            if chosen is not plan:
+                plan, state = chosen, None  # the unguided twin belongs to the usual sample
+            self.visited.append(current[:2].copy())
         if not bool(torch.isfinite(plan).all()):
             plan = self._invalid_plan(plan, obs)
             state = None  # a hover replaced the plan: no twin to compare with
@@ -136,6 +159,32 @@ class RecedingHorizonPlanner:
         self.steps += 1
         self.latency_ms.append(1e3 * (time.perf_counter() - t0 - spent))
         return (plan if plan is not None else self._hover(obs))[0].cpu().numpy()
+
+    def _select_novel(self, plan: torch.Tensor, h: torch.Tensor, pose: torch.Tensor, callback) -> torch.Tensor:
+        """``plan`` (1, H, 4), or the alternative that leads farther from the visited positions
+        (:class:`~caveat.config.NoveltyConfig`)."""
+        nov, c = self.cfg.novelty, self.cfg
+        old = list(self.visited)[:len(self.visited) - nov.skip_recent]
+        if not old:
+            return plan
+        old = np.asarray(old)
+        first = float(novelty_score(plan[:, :, :2].cpu().numpy(), old, nov.radius)[0])
+        if first >= nov.radius - nov.margin:
+            return plan
+        self.novelty_triggers += 1
+        k = nov.candidates - 1
+        alts = self.policy.sample_from_state(h.expand(k, -1), init=None, guidance=callback, sampler=c.sampler,
+                                             steps=c.steps, generator=self.novelty_generator,
+                                             pose=pose.expand(k, -1))
+        finite = torch.isfinite(alts).flatten(1).all(dim=1).cpu().numpy()
+        if not finite.any():
+            return plan
+        scores = np.where(finite, novelty_score(alts[:, :, :2].cpu().numpy(), old, nov.radius), -np.inf)
+        best = int(np.argmax(scores))
+        if scores[best] < first + nov.margin:
+            return plan
+        self.novelty_switches += 1
+        return alts[best:best + 1]
 
     def _invalid_plan(self, plan: torch.Tensor, obs: dict) -> None:
         n = int((~torch.isfinite(plan)).sum())

@@ -1,0 +1,11 @@
+# Plan selection by novelty (beyond the paper; docs/policy.md, "Plan selection by novelty"): the planner
+# keeps its own past odometry positions and, when its usual sample leads back over them, samples
+# alternatives from fresh noise and flies the one that leads farthest from them. Compared with the
+# paper's planner on the same trials:
+# python -m caveat.eval ablation=novelty env=occluded_long_room checkpoint=caveat-small
+defaults:
+  - ablation_schema
+name: novelty
+variants:
+  caveat: {planner: caveat}
+  novelty: {planner: caveat, inference.novelty.enabled: true}
