@@ -619,7 +619,7 @@ class NoveltyConfig:
     bettered, so ``candidates - 1`` more plans are sampled from fresh noise (same state, same SDF
     guidance, their own seeded generator), and the best-scoring one replaces the usual sample if it
     scores at least ``margin`` more. Steps that never trigger fly exactly the plan the planner
-    would fly without it (docs/policy.md, "Plan selection by novelty").
+    would fly without it (docs/evaluation.md, "Plan selection by novelty").
 
     Args:
         enabled: select plans by novelty (the paper's planner: false).

@@ -173,9 +173,13 @@ class RecedingHorizonPlanner:
             return plan
         self.novelty_triggers += 1
         k = nov.candidates - 1
-        alts = self.policy.sample_from_state(h.expand(k, -1), init=None, guidance=callback, sampler=c.sampler,
-                                             steps=c.steps, generator=self.novelty_generator,
-                                             pose=pose.expand(k, -1))
+        def sample(n: int) -> torch.Tensor:
+            return self.policy.sample_from_state(h.expand(n, -1), init=None, guidance=callback, sampler=c.sampler,
+                                                 steps=c.steps, generator=self.novelty_generator,
+                                                 pose=pose.expand(n, -1))
+
+        # the ONNX graphs plan one state at a time
+        alts = torch.cat([sample(1) for _ in range(k)]) if c.backend == "onnx" else sample(k)
         finite = torch.isfinite(alts).flatten(1).all(dim=1).cpu().numpy()
         if not finite.any():
             return plan

@@ -1,4 +1,4 @@
-# Plan selection by novelty (beyond the paper; docs/policy.md, "Plan selection by novelty"): the planner
+# Plan selection by novelty (beyond the paper; docs/evaluation.md, "Plan selection by novelty"): the planner
 # keeps its own past odometry positions and, when its usual sample leads back over them, samples
 # alternatives from fresh noise and flies the one that leads farthest from them. Compared with the
 # paper's planner on the same trials:

@@ -2,11 +2,11 @@ import numpy as np
 import pytest
 import torch
 
-from caveat.config import GuidanceConfig, PlannerConfig, RollingConfig, sim_config
+from caveat.config import GuidanceConfig, NoveltyConfig, PlannerConfig, RollingConfig, sim_config
 from caveat.errors import ConfigError
 from caveat.eval.planners import _current_odom, would_collide
 from caveat.inference.fallback import fallback_waypoint
-from caveat.inference.planner import RecedingHorizonPlanner, pace_plan, rolling_init
+from caveat.inference.planner import RecedingHorizonPlanner, novelty_score, pace_plan, rolling_init
 from caveat.inference.sdf import LocalSDF, blocked_segments, guide, local_sdf
 from caveat.models.policy import DiffusionPolicy
 from caveat.sim.env import CaveatEnv
@@ -234,3 +234,71 @@ def test_guidance_in_the_local_frame_moves_waypoints_as_in_the_odometry_frame(wa
     out = guide(to_norm(np.c_[local, np.zeros((4, 2))])[None], wall_sdf, np.zeros(2), SCALE, LOW, cfg, origin, yaw)
     np.testing.assert_allclose(to_metric(out[0])[:, :2] @ rot.T + origin, odom_out, atol=1e-9)
     assert not np.allclose(odom_out, plan)  # the case moves waypoints at all
+
+
+def test_novelty_score_is_the_capped_mean_distance_to_the_nearest_visited_position():
+    rng = np.random.default_rng(3)
+    plans, visited = rng.uniform(-4, 4, (5, 8, 2)), rng.uniform(-4, 4, (30, 2))
+    ref = [np.mean([min(min(np.hypot(*(w - v)) for v in visited), 1.5) for w in plan]) for plan in plans]
+    np.testing.assert_allclose(novelty_score(plans, visited, 1.5), ref, rtol=1e-12)
+    assert novelty_score(plans, visited[:0], 1.5).tolist() == [1.5] * 5  # nothing visited: all novel
+    line = np.stack([np.linspace(0.5, 4, 8), np.zeros(8)], 1)[None]
+    assert novelty_score(line, np.array([[0.0, 0.0]]), 10.0)[0] == pytest.approx(np.linspace(0.5, 4, 8).mean())
+
+
+def _walk(k):
+    """Observations of a UAV flying along +x at 0.5 m per step (the same scan and image)."""
+    rng = np.random.default_rng(0)
+    pts, img = rng.normal(0, 2, (64, 3)).astype(np.float32) + [3, 0, 0], rng.integers(0, 255, (24, 32), np.uint8)
+    return {"points": pts, "image": img, "pose": np.array([0.5 * k, 0, 1.2, 1, 0, 0, 0], np.float32)}
+
+
+def test_novelty_off_or_never_triggered_flies_the_usual_plans():
+    torch.manual_seed(0)
+    policy = DiffusionPolicy(tiny_model()).eval()
+    base = RecedingHorizonPlanner(policy, PlannerConfig())
+    # a radius this small makes every plan novel enough: alternatives are never sampled
+    quiet = RecedingHorizonPlanner(policy, PlannerConfig(novelty=NoveltyConfig(enabled=True, radius=1e-6, margin=0,
+                                                                               skip_recent=1)))
+    for k in range(6):
+        np.testing.assert_array_equal(base.act(_walk(k)), quiet.act(_walk(k)))
+    assert quiet.novelty_triggers == quiet.novelty_switches == 0 and len(quiet.visited) == 6
+    assert len(base.visited) == 0  # off: nothing is remembered
+
+
+def test_novelty_replaces_a_plan_leading_back_and_rolls_from_the_chosen_one(monkeypatch):
+    torch.manual_seed(0)
+    policy = DiffusionPolicy(tiny_model()).eval()
+    cfg = PlannerConfig(novelty=NoveltyConfig(enabled=True, candidates=3, skip_recent=2, radius=2.0, margin=0.25))
+    planner = RecedingHorizonPlanner(policy, cfg)
+    calls = []
+
+    def fake(h, init=None, guidance=None, sampler="ddim", steps=10, generator=None, pose=None):
+        # the usual sample turns back along -x over the visited track; the alternatives go sideways
+        # (+y, 1 m) and onward (+x, 3 m), the latter farthest from every visited position
+        calls.append(h.shape[0])
+        x0 = float(pose[0, 0])
+        t = torch.linspace(0.3, 2.4, 8)
+        if h.shape[0] == 1:
+            return torch.stack([x0 - t, torch.zeros(8), torch.full((8,), 1.2), torch.zeros(8)], -1)[None]
+        side = torch.stack([torch.full((8,), x0), t / 2.4, torch.full((8,), 1.2), torch.zeros(8)], -1)
+        onward = torch.stack([x0 + 1.25 * t, torch.zeros(8), torch.full((8,), 1.2), torch.zeros(8)], -1)
+        return torch.stack([side, onward])
+
+    monkeypatch.setattr(planner.policy, "sample_from_state", fake)
+    plans = [planner.act(_walk(k)) for k in range(5)]
+    # steps 0-2: no position older than skip_recent yet, so the usual (backward) plan is flown
+    assert all(p[-1, 0] < 0.5 * k for k, p in enumerate(plans[:3])) and calls[:3] == [1, 1, 1]
+    assert calls[3:] == [1, 2, 1, 2]  # then alternatives (candidates - 1 = 2) are sampled at every step
+    assert planner.novelty_triggers == planner.novelty_switches == 2
+    assert plans[3][-1, 0] == pytest.approx(1.5 + 3.0) and plans[4][-1, 0] == pytest.approx(2.0 + 3.0)
+    np.testing.assert_array_equal(planner.prev[0].numpy(), plans[4])  # the next rolling init starts from it
+    planner.reset(seed=4)
+    assert len(planner.visited) == 0 and planner.novelty_switches == 0
+
+
+def test_novelty_settings_are_checked():
+    for bad in ({"candidates": 1}, {"memory": 4, "skip_recent": 4}, {"radius": 0.0}, {"margin": 2.0},
+                {"radius": float("nan")}):
+        with pytest.raises(ConfigError, match="inference.novelty"):
+            NoveltyConfig(**bad)

@@ -8,7 +8,7 @@ import torch
 
 pytest.importorskip("onnxruntime")
 
-from caveat.config import GuidanceConfig, PlannerConfig, RollingConfig  # noqa: E402
+from caveat.config import GuidanceConfig, NoveltyConfig, PlannerConfig, RollingConfig  # noqa: E402
 from caveat.data.format import read_episodes  # noqa: E402
 from caveat.errors import CheckpointError, ConfigError  # noqa: E402
 from caveat.inference.onnx import GRAPHS, MANIFEST, export_graphs, onnx_policy, write_graphs  # noqa: E402
@@ -49,6 +49,21 @@ def test_onnx_plans_equal_torch_plans(exported):
         b = RecedingHorizonPlanner(load_policy(run), PlannerConfig(**cfg, backend="onnx", onnx_dir=str(folder)))
         obs = observations(ep, 2)
         np.testing.assert_allclose([b.act(o) for o in obs], [a.act(o) for o in obs], atol=1e-4, rtol=0)
+
+
+def test_novelty_selection_on_onnx_equals_torch(exported):
+    """The ONNX graphs plan one state at a time, so the alternatives are sampled one by one there: the
+    same noise in the same order as torch's batch, the same choices."""
+    run, folder, ep = exported
+    nov = NoveltyConfig(enabled=True, candidates=3, skip_recent=1, radius=50.0, margin=0.0)  # triggers every step
+    plans, switches = {}, {}
+    for backend in ("torch", "onnx"):
+        planner = RecedingHorizonPlanner(load_policy(run), PlannerConfig(backend=backend, onnx_dir=str(folder),
+                                                                         novelty=nov))
+        plans[backend] = np.stack([planner.act(o) for o in observations(ep, 5)])
+        switches[backend] = planner.novelty_switches
+    assert switches["torch"] == switches["onnx"] >= 1
+    np.testing.assert_allclose(plans["onnx"], plans["torch"], atol=1e-4, rtol=0)
 
 
 def test_an_export_is_refused_for_another_policy_and_bad_settings(exported):
