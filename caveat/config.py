@@ -629,6 +629,11 @@ class NoveltyConfig:
         radius: m, the distance from every visited position at which a waypoint counts as novel.
         margin: m, how much higher an alternative must score to replace the usual sample.
         seed: the alternatives' generator (reset with the planner).
+        free_only: a waypoint scores 0 where the current scan's SDF (the guidance's) lies within
+            ``guidance.d_min`` of an obstacle, outside its grid, or behind an obstacle (a blocked
+            segment from the UAV): places next to walls are never visited, so they look novel.
+        rolled: the alternatives start from the rolled previous plan, each with its own noise (Eq. 2),
+            instead of fresh noise, so that they agree with the plan being flown on its first waypoints.
     """
 
     enabled: bool = False
@@ -638,6 +643,8 @@ class NoveltyConfig:
     radius: float = 2.0
     margin: float = 0.25
     seed: int = 1
+    free_only: bool = False
+    rolled: bool = False
 
     def __post_init__(self) -> None:
         _check(self.candidates >= 2, f"inference.novelty.candidates must be >= 2, got {self.candidates!r}")

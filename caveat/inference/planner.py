@@ -19,10 +19,10 @@ from collections.abc import Mapping
 import numpy as np
 import torch
 
-from caveat.config import PlannerConfig, RollingConfig
+from caveat.config import GuidanceConfig, PlannerConfig, RollingConfig
 from caveat.errors import ObservationError, PlanError
 from caveat.geometry.transforms import quat_to_yaw, wrap_angle
-from caveat.inference.sdf import guide, local_sdf
+from caveat.inference.sdf import LocalSDF, blocked_segments, guide, local_sdf
 from caveat.models.policy import DiffusionPolicy
 
 
@@ -47,15 +47,29 @@ def pace_plan(plan: np.ndarray, current: np.ndarray, pace: float) -> np.ndarray:
     return out
 
 
-def novelty_score(plans_xy: np.ndarray, visited_xy: np.ndarray, radius: float) -> np.ndarray:
+def novelty_score(plans_xy: np.ndarray, visited_xy: np.ndarray, radius: float,
+                  free: np.ndarray | None = None) -> np.ndarray:
     """Scores (B,) of plans (B, H, 2): the mean over waypoints of the horizontal distance (m) to the
-    nearest visited position (M, 2), capped at ``radius``; ``radius`` for every plan when nothing has
-    been visited."""
+    nearest visited position (M, 2), capped at ``radius`` (``radius`` when nothing has been visited);
+    waypoints where ``free`` (B, H) is false count 0."""
     plans_xy = np.asarray(plans_xy, float)
     if len(visited_xy) == 0:
-        return np.full(len(plans_xy), float(radius))
-    d = np.linalg.norm(plans_xy[:, :, None, :] - np.asarray(visited_xy, float)[None, None], axis=-1).min(axis=-1)
-    return np.minimum(d, radius).mean(axis=1)
+        d = np.full(plans_xy.shape[:2], float(radius))
+    else:
+        d = np.linalg.norm(plans_xy[:, :, None, :] - np.asarray(visited_xy, float)[None, None], axis=-1).min(axis=-1)
+    d = np.minimum(d, radius)
+    return (d if free is None else np.where(free, d, 0.0)).mean(axis=1)
+
+
+def free_waypoints(plans_xy: np.ndarray, sdf: LocalSDF, start: np.ndarray, cfg: GuidanceConfig) -> np.ndarray:
+    """(B, H) whether each waypoint lies inside the SDF's grid, at least ``cfg.d_min`` from the scan's
+    obstacles, and on an unblocked segment from ``start``."""
+    out = np.zeros(np.shape(plans_xy)[:2], bool)
+    for b, p in enumerate(np.asarray(plans_xy, float)):
+        v, _, inside = sdf(p)
+        blocked, _ = blocked_segments(sdf, start, p, cfg)
+        out[b] = inside & (v >= cfg.d_min) & ~blocked
+    return out
 
 
 def rolling_init(prev: torch.Tensor, cfg: RollingConfig, generator: torch.Generator) -> torch.Tensor:
@@ -143,7 +157,7 @@ class RecedingHorizonPlanner:
             spent = time.perf_counter() - t1
         current = np.r_[np.asarray(obs["pose"], float)[:3], quat_to_yaw(np.asarray(obs["pose"], float)[3:7])]
         if c.novelty.enabled and bool(torch.isfinite(plan).all()):
-            chosen = self._select_novel(plan, h, pose, callback)
+            chosen = self._select_novel(plan, h, pose, callback, obs)
             if chosen is not plan:
                 plan, state = chosen, None  # the unguided twin belongs to the usual sample
             self.visited.append(current[:2].copy())
@@ -160,7 +174,8 @@ class RecedingHorizonPlanner:
         self.latency_ms.append(1e3 * (time.perf_counter() - t0 - spent))
         return (plan if plan is not None else self._hover(obs))[0].cpu().numpy()
 
-    def _select_novel(self, plan: torch.Tensor, h: torch.Tensor, pose: torch.Tensor, callback) -> torch.Tensor:
+    def _select_novel(self, plan: torch.Tensor, h: torch.Tensor, pose: torch.Tensor, callback,
+                      obs: dict) -> torch.Tensor:
         """``plan`` (1, H, 4), or the alternative that leads farther from the visited positions
         (:class:`~caveat.config.NoveltyConfig`)."""
         nov, c = self.cfg.novelty, self.cfg
@@ -168,13 +183,26 @@ class RecedingHorizonPlanner:
         if not old:
             return plan
         old = np.asarray(old)
-        first = float(novelty_score(plan[:, :, :2].cpu().numpy(), old, nov.radius)[0])
+        free = None
+        if nov.free_only:
+            p = np.asarray(obs["pose"], float)
+            sdf = local_sdf(np.asarray(obs["points"], float), p, self.mount, c.guidance)
+
+            def free(x: np.ndarray) -> np.ndarray:
+                return free_waypoints(x, sdf, p[:2], c.guidance)
+        xy = plan[:, :, :2].cpu().numpy()
+        first = float(novelty_score(xy, old, nov.radius, None if free is None else free(xy))[0])
         if first >= nov.radius - nov.margin:
             return plan
         self.novelty_triggers += 1
         k = nov.candidates - 1
+        prev = None
+        if nov.rolled and c.rolling.enabled and self.prev is not None:
+            prev = self.policy.normalizer.normalize(self.policy.plan_to_model(self.prev, pose))
+
         def sample(n: int) -> torch.Tensor:
-            return self.policy.sample_from_state(h.expand(n, -1), init=None, guidance=callback, sampler=c.sampler,
+            init = None if prev is None else rolling_init(prev.expand(n, -1, -1), c.rolling, self.novelty_generator)
+            return self.policy.sample_from_state(h.expand(n, -1), init=init, guidance=callback, sampler=c.sampler,
                                                  steps=c.steps, generator=self.novelty_generator,
                                                  pose=pose.expand(n, -1))
 
@@ -183,7 +211,8 @@ class RecedingHorizonPlanner:
         finite = torch.isfinite(alts).flatten(1).all(dim=1).cpu().numpy()
         if not finite.any():
             return plan
-        scores = np.where(finite, novelty_score(alts[:, :, :2].cpu().numpy(), old, nov.radius), -np.inf)
+        xy = np.where(finite[:, None, None], alts[:, :, :2].cpu().numpy(), 0.0)
+        scores = np.where(finite, novelty_score(xy, old, nov.radius, None if free is None else free(xy)), -np.inf)
         best = int(np.argmax(scores))
         if scores[best] < first + nov.margin:
             return plan

@@ -9,3 +9,7 @@ name: novelty
 variants:
   caveat: {planner: caveat}
   novelty: {planner: caveat, inference.novelty.enabled: true}
+  # the second version: only waypoints the scan's SDF shows as free count as novel, and the
+  # alternatives are rolled from the previous plan
+  novelty_free_rolled: {planner: caveat, inference.novelty.enabled: true, inference.novelty.free_only: true,
+                        inference.novelty.rolled: true}

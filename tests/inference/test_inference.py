@@ -6,7 +6,7 @@ from caveat.config import GuidanceConfig, NoveltyConfig, PlannerConfig, RollingC
 from caveat.errors import ConfigError
 from caveat.eval.planners import _current_odom, would_collide
 from caveat.inference.fallback import fallback_waypoint
-from caveat.inference.planner import RecedingHorizonPlanner, novelty_score, pace_plan, rolling_init
+from caveat.inference.planner import RecedingHorizonPlanner, free_waypoints, novelty_score, pace_plan, rolling_init
 from caveat.inference.sdf import LocalSDF, blocked_segments, guide, local_sdf
 from caveat.models.policy import DiffusionPolicy
 from caveat.sim.env import CaveatEnv
@@ -246,6 +246,16 @@ def test_novelty_score_is_the_capped_mean_distance_to_the_nearest_visited_positi
     assert novelty_score(line, np.array([[0.0, 0.0]]), 10.0)[0] == pytest.approx(np.linspace(0.5, 4, 8).mean())
 
 
+def test_free_waypoints_exclude_those_near_behind_or_beyond_the_scan(wall_sdf):
+    g = GuidanceConfig()  # d_min 0.5 m; the wall's face is at x = 2.0
+    plans = np.array([[[1.0, 0.0], [1.4, 1.0], [1.7, 0.0], [3.2, 0.0], [0.0, 6.5], [-1.0, -2.0]]])
+    free = free_waypoints(plans, wall_sdf, np.zeros(2), g)
+    # free; free (0.6 m from the face); 0.3 m from it; behind the wall; outside the grid; free
+    assert free.tolist() == [[True, True, False, False, False, True]]
+    visited = np.array([[10.0, 10.0]])  # far from everything: each waypoint scores the cap
+    assert novelty_score(plans, visited, 2.0, free)[0] == pytest.approx(2.0 * 3 / 6)
+
+
 def _walk(k):
     """Observations of a UAV flying along +x at 0.5 m per step (the same scan and image)."""
     rng = np.random.default_rng(0)
@@ -295,6 +305,31 @@ def test_novelty_replaces_a_plan_leading_back_and_rolls_from_the_chosen_one(monk
     np.testing.assert_array_equal(planner.prev[0].numpy(), plans[4])  # the next rolling init starts from it
     planner.reset(seed=4)
     assert len(planner.visited) == 0 and planner.novelty_switches == 0
+
+
+def test_rolled_alternatives_keep_the_previous_plans_first_waypoints(monkeypatch):
+    torch.manual_seed(0)
+    policy = DiffusionPolicy(tiny_model()).eval()
+    cfg = PlannerConfig(guidance=GuidanceConfig(enabled=False),
+                        novelty=NoveltyConfig(enabled=True, candidates=4, skip_recent=1, radius=50.0, margin=0.0,
+                                              rolled=True))
+    planner = RecedingHorizonPlanner(policy, cfg)
+    inits = []
+    real = planner.policy.sample_from_state
+
+    def spy(h, init=None, **kw):
+        inits.append(None if init is None else init.clone())
+        return real(h, init=init, **kw)
+
+    monkeypatch.setattr(planner.policy, "sample_from_state", spy)
+    for k in range(3):
+        planner.act(_walk(k))
+    assert planner.novelty_triggers >= 1
+    usual, alts = inits[-2], inits[-1]  # the last step: the usual sample, then its 3 alternatives
+    assert alts.shape[0] == 3
+    n = cfg.rolling.n_fixed  # every alternative keeps the rolled plan's first waypoints, then differs
+    torch.testing.assert_close(alts[:, :n], usual.expand(3, -1, -1)[:, :n])
+    assert (alts[:, n:] - usual[:, n:]).abs().amax() > 1e-3
 
 
 def test_novelty_settings_are_checked():
