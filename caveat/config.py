@@ -619,7 +619,8 @@ class NoveltyConfig:
     bettered, so ``candidates - 1`` more plans are sampled from fresh noise (same state, same SDF
     guidance, their own seeded generator), and the best-scoring one replaces the usual sample if it
     scores at least ``margin`` more. Steps that never trigger fly exactly the plan the planner
-    would fly without it (docs/evaluation.md, "Plan selection by novelty").
+    would fly without it (docs/evaluation.md, "Plan selection by novelty"). Plans are scored as
+    sampled, before ``pace_m`` stretches them.
 
     Args:
         enabled: select plans by novelty (the paper's planner: false).
@@ -630,10 +631,13 @@ class NoveltyConfig:
         margin: m, how much higher an alternative must score to replace the usual sample.
         seed: the alternatives' generator (reset with the planner).
         free_only: a waypoint scores 0 where the current scan's SDF (the guidance's) lies within
-            ``guidance.d_min`` of an obstacle, outside its grid, or behind an obstacle (a blocked
-            segment from the UAV): places next to walls are never visited, so they look novel.
+            ``guidance.d_min`` of an obstacle, outside its grid, or on a segment from the UAV that the
+            guidance's test calls blocked (it meets an obstacle, leaves the grid or runs along one):
+            places next to walls are never visited, so without this they look novel.
         rolled: the alternatives start from the rolled previous plan, each with its own noise (Eq. 2),
-            instead of fresh noise, so that they agree with the plan being flown on its first waypoints.
+            instead of fresh noise, so that they agree with the plan being flown on its first
+            waypoints. Where there is no previous plan to roll (the first step, after a hover, or with
+            ``rolling.enabled=false``) they start from fresh noise.
     """
 
     enabled: bool = False
@@ -649,7 +653,7 @@ class NoveltyConfig:
     def __post_init__(self) -> None:
         _check(self.candidates >= 2, f"inference.novelty.candidates must be >= 2, got {self.candidates!r}")
         _check(self.memory > self.skip_recent >= 0,
-               "inference.novelty needs memory > skip_recent >= 0 (steps)")
+               f"inference.novelty needs memory > skip_recent >= 0 (steps), got {self.memory!r}, {self.skip_recent!r}")
         _check(math.isfinite(self.radius) and self.radius > 0 and math.isfinite(self.margin)
                and 0 <= self.margin < self.radius,
                f"inference.novelty needs radius > 0 and 0 <= margin < radius (m), got {self.radius!r}, {self.margin!r}")

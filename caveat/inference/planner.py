@@ -122,8 +122,10 @@ class RecedingHorizonPlanner:
         self.last_unguided: np.ndarray | None = None  # with keep_unguided: the last plan sampled without guidance
         nov = self.cfg.novelty
         self.visited: deque[np.ndarray] = deque(maxlen=nov.memory)  # novelty: odometry x, y of past steps
-        self.novelty_generator = torch.Generator().manual_seed(  # its own stream: the usual samples stay as they were
-            (self.cfg.seed if seed is None else int(seed)) * 7919 + nov.seed)
+        self.novelty_generator = None  # its own stream, so that the usual samples stay as they were
+        if nov.enabled:
+            base = self.cfg.seed if seed is None else int(seed)
+            self.novelty_generator = torch.Generator().manual_seed((base * 7919 + nov.seed) % 2 ** 63)
         self.novelty_triggers = 0  # steps at which alternatives were sampled
         self.novelty_switches = 0  # steps at which one of them replaced the usual sample
 
@@ -143,7 +145,11 @@ class RecedingHorizonPlanner:
         if c.rolling.enabled and self.prev is not None:  # the previous plan, seen from the current pose
             init = rolling_init(pol.normalizer.normalize(pol.plan_to_model(self.prev, pose)), c.rolling,
                                 self.generator)
-        callback = self._guidance(obs) if c.guidance.enabled else None
+        sdf = None  # the scan's SDF, built once for guidance and for novelty's free_only
+        if c.guidance.enabled or (c.novelty.enabled and c.novelty.free_only):
+            sdf = local_sdf(np.asarray(obs["points"], float), np.asarray(obs["pose"], float), self.mount,
+                            c.guidance)
+        callback = self._guidance(obs, sdf) if c.guidance.enabled else None
         state = self.generator.get_state() if self.keep_unguided and callback is not None else None
         plan = pol.sample_from_state(h, init=None if init is None else init.clone(), guidance=callback,
                                      sampler=c.sampler, steps=c.steps, generator=self.generator, pose=pose)
@@ -156,11 +162,12 @@ class RecedingHorizonPlanner:
                                          generator=again, pose=pose)[0].cpu().numpy()
             spent = time.perf_counter() - t1
         current = np.r_[np.asarray(obs["pose"], float)[:3], quat_to_yaw(np.asarray(obs["pose"], float)[3:7])]
-        if c.novelty.enabled and bool(torch.isfinite(plan).all()):
-            chosen = self._select_novel(plan, h, pose, callback, obs)
-            if chosen is not plan:
-                plan, state = chosen, None  # the unguided twin belongs to the usual sample
-            self.visited.append(current[:2].copy())
+        if c.novelty.enabled:
+            if bool(torch.isfinite(plan).all()):
+                chosen = self._select_novel(plan, h, pose, callback, obs, sdf)
+                if chosen is not plan:
+                    plan, state = chosen, None  # the unguided twin belongs to the usual sample
+            self.visited.append(current[:2].copy())  # every decision step, a hover's too
         if not bool(torch.isfinite(plan).all()):
             plan = self._invalid_plan(plan, obs)
             state = None  # a hover replaced the plan: no twin to compare with
@@ -174,24 +181,22 @@ class RecedingHorizonPlanner:
         self.latency_ms.append(1e3 * (time.perf_counter() - t0 - spent))
         return (plan if plan is not None else self._hover(obs))[0].cpu().numpy()
 
-    def _select_novel(self, plan: torch.Tensor, h: torch.Tensor, pose: torch.Tensor, callback,
-                      obs: dict) -> torch.Tensor:
+    def _select_novel(self, plan: torch.Tensor, h: torch.Tensor, pose: torch.Tensor, callback, obs: dict,
+                      sdf: LocalSDF | None) -> torch.Tensor:
         """``plan`` (1, H, 4), or the alternative that leads farther from the visited positions
-        (:class:`~caveat.config.NoveltyConfig`)."""
+        (:class:`~caveat.config.NoveltyConfig`). Plans are scored as sampled (before ``pace_m``)."""
         nov, c = self.cfg.novelty, self.cfg
         old = list(self.visited)[:len(self.visited) - nov.skip_recent]
         if not old:
             return plan
         old = np.asarray(old)
-        free = None
-        if nov.free_only:
-            p = np.asarray(obs["pose"], float)
-            sdf = local_sdf(np.asarray(obs["points"], float), p, self.mount, c.guidance)
+        start = np.asarray(obs["pose"], float)[:2]
 
-            def free(x: np.ndarray) -> np.ndarray:
-                return free_waypoints(x, sdf, p[:2], c.guidance)
-        xy = plan[:, :, :2].cpu().numpy()
-        first = float(novelty_score(xy, old, nov.radius, None if free is None else free(xy))[0])
+        def score(xy: np.ndarray) -> np.ndarray:
+            free = free_waypoints(xy, sdf, start, c.guidance) if nov.free_only else None
+            return novelty_score(xy, old, nov.radius, free)
+
+        first = float(score(plan[:, :, :2].cpu().numpy())[0])
         if first >= nov.radius - nov.margin:
             return plan
         self.novelty_triggers += 1
@@ -212,7 +217,7 @@ class RecedingHorizonPlanner:
         if not finite.any():
             return plan
         xy = np.where(finite[:, None, None], alts[:, :, :2].cpu().numpy(), 0.0)
-        scores = np.where(finite, novelty_score(xy, old, nov.radius, None if free is None else free(xy)), -np.inf)
+        scores = np.where(finite, score(xy), -np.inf)
         best = int(np.argmax(scores))
         if scores[best] < first + nov.margin:
             return plan
@@ -284,10 +289,9 @@ class RecedingHorizonPlanner:
                 raise ObservationError(f"observation {k!r} has shape {tuple(np.shape(obs[k]))} but the policy was "
                                        f"trained on {shape}: use the sensor settings of its demonstrations")
 
-    def _guidance(self, obs: dict):
+    def _guidance(self, obs: dict, sdf: LocalSDF):
         g = self.cfg.guidance
         pose = np.asarray(obs["pose"], float)
-        sdf = local_sdf(np.asarray(obs["points"], float), pose, self.mount, g)
         local = self.policy.cfg.action_frame == "local"
         origin = pose[:2] if local else np.zeros(2)  # the model frame's origin and heading in odometry
         yaw = quat_to_yaw(pose[3:7]) if local else 0.0

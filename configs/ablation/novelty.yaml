@@ -1,7 +1,7 @@
 # Plan selection by novelty (beyond the paper; docs/evaluation.md, "Plan selection by novelty"): the planner
 # keeps its own past odometry positions and, when its usual sample leads back over them, samples
-# alternatives from fresh noise and flies the one that leads farthest from them. Compared with the
-# paper's planner on the same trials:
+# alternatives and flies the one that leads farthest from them if it beats the usual sample by a
+# margin. Two versions, compared with the paper's planner on the same trials:
 # python -m caveat.eval ablation=novelty env=occluded_long_room checkpoint=caveat-small
 defaults:
   - ablation_schema

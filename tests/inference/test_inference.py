@@ -276,6 +276,22 @@ def test_novelty_off_or_never_triggered_flies_the_usual_plans():
     assert len(base.visited) == 0  # off: nothing is remembered
 
 
+def test_novelty_triggered_without_a_switch_flies_the_usual_plans(monkeypatch):
+    """The alternatives draw from their own generator: sampling them and keeping the usual plan leaves
+    every later usual plan as the paper's planner samples it."""
+    import caveat.inference.planner as planner_module
+
+    torch.manual_seed(0)
+    policy = DiffusionPolicy(tiny_model()).eval()
+    base = RecedingHorizonPlanner(policy, PlannerConfig())
+    busy = RecedingHorizonPlanner(policy, PlannerConfig(novelty=NoveltyConfig(enabled=True, skip_recent=1,
+                                                                              candidates=3)))
+    monkeypatch.setattr(planner_module, "novelty_score", lambda xy, *a, **k: np.zeros(len(xy)))  # never better
+    for k in range(6):
+        np.testing.assert_array_equal(base.act(_walk(k)), busy.act(_walk(k)))
+    assert busy.novelty_triggers == 4 and busy.novelty_switches == 0  # from step 2 on
+
+
 def test_novelty_replaces_a_plan_leading_back_and_rolls_from_the_chosen_one(monkeypatch):
     torch.manual_seed(0)
     policy = DiffusionPolicy(tiny_model()).eval()
@@ -304,7 +320,42 @@ def test_novelty_replaces_a_plan_leading_back_and_rolls_from_the_chosen_one(monk
     assert plans[3][-1, 0] == pytest.approx(1.5 + 3.0) and plans[4][-1, 0] == pytest.approx(2.0 + 3.0)
     np.testing.assert_array_equal(planner.prev[0].numpy(), plans[4])  # the next rolling init starts from it
     planner.reset(seed=4)
-    assert len(planner.visited) == 0 and planner.novelty_switches == 0
+    assert len(planner.visited) == 0 and planner.novelty_switches == planner.novelty_triggers == 0
+    state = planner.novelty_generator.get_state()
+    planner.reset(seed=4)
+    assert torch.equal(planner.novelty_generator.get_state(), state)  # reseeded with the trial's seed
+    planner.reset(seed=2 ** 64 - 1)  # any seed torch accepts
+
+
+def test_free_only_prefers_a_free_alternative_to_one_through_a_wall(monkeypatch):
+    """A wall 2 m ahead (sensor frame) and a usual plan that turns back over the visited track: the
+    alternative straight through the wall leads farthest from the track, the sideways one is free."""
+    wall = np.concatenate([wall_points(2.0, 2.6), np.zeros((len(wall_points(2.0, 2.6)), 1))], 1).astype(np.float32)
+    img = np.random.default_rng(0).integers(0, 255, (24, 32), np.uint8)
+
+    def obs(k):
+        return {"points": wall, "image": img, "pose": np.array([0.5 * k, 0, 1.2, 1, 0, 0, 0], np.float32)}
+
+    def fake(h, init=None, guidance=None, sampler="ddim", steps=10, generator=None, pose=None):
+        x0, t = float(pose[0, 0]), torch.linspace(0.3, 2.4, 8)
+        z, zero = torch.full((8,), 1.2), torch.zeros(8)
+        if h.shape[0] == 1:
+            return torch.stack([x0 - t, zero, z, zero], -1)[None]
+        through = torch.stack([x0 + 1.25 * t, zero, z, zero], -1)
+        sideways = torch.stack([torch.full((8,), x0), -t, z, zero], -1)
+        return torch.stack([through, sideways])
+
+    torch.manual_seed(0)
+    chosen = {}
+    for free_only in (False, True):
+        nov = NoveltyConfig(enabled=True, candidates=3, skip_recent=1, free_only=free_only)
+        planner = RecedingHorizonPlanner(DiffusionPolicy(tiny_model()).eval(),
+                                         PlannerConfig(guidance=GuidanceConfig(enabled=False), novelty=nov))
+        monkeypatch.setattr(planner.policy, "sample_from_state", fake)
+        plans = [planner.act(obs(k)) for k in range(4)]
+        chosen[free_only] = plans[-1]
+    assert chosen[False][-1, 0] == pytest.approx(1.5 + 3.0)  # through the wall
+    assert chosen[True][-1, 1] == pytest.approx(-2.4) and chosen[True][-1, 0] == pytest.approx(1.5)  # sideways
 
 
 def test_rolled_alternatives_keep_the_previous_plans_first_waypoints(monkeypatch):
@@ -328,6 +379,7 @@ def test_rolled_alternatives_keep_the_previous_plans_first_waypoints(monkeypatch
     usual, alts = inits[-2], inits[-1]  # the last step: the usual sample, then its 3 alternatives
     assert alts.shape[0] == 3
     n = cfg.rolling.n_fixed  # every alternative keeps the rolled plan's first waypoints, then differs
+    assert n >= 1
     torch.testing.assert_close(alts[:, :n], usual.expand(3, -1, -1)[:, :n])
     assert (alts[:, n:] - usual[:, n:]).abs().amax() > 1e-3
 

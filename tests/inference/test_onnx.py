@@ -52,10 +52,12 @@ def test_onnx_plans_equal_torch_plans(exported):
 
 
 def test_novelty_selection_on_onnx_equals_torch(exported):
-    """The ONNX graphs plan one state at a time, so the alternatives are sampled one by one there: the
-    same noise in the same order as torch's batch, the same choices."""
+    """The ONNX graphs plan one state at a time, so the alternatives are sampled one by one there. With
+    DDIM (noise drawn once, at the start) and 8-waypoint plans that is the same noise in the same order
+    as torch's batch, so the same choices; DDPM draws noise at every step, and the two backends' draws
+    then differ."""
     run, folder, ep = exported
-    nov = NoveltyConfig(enabled=True, candidates=3, skip_recent=1, radius=50.0, margin=0.0)  # triggers every step
+    nov = NoveltyConfig(enabled=True, candidates=3, skip_recent=1, radius=50.0, margin=0.0)  # triggers from step 2
     plans, switches = {}, {}
     for backend in ("torch", "onnx"):
         planner = RecedingHorizonPlanner(load_policy(run), PlannerConfig(backend=backend, onnx_dir=str(folder),
