@@ -141,10 +141,10 @@ class RecedingHorizonPlanner:
         img = torch.as_tensor(np.array(obs["image"]), device=self.device)[None]  # a copy: env images are read-only
         pose = torch.as_tensor(np.asarray(obs["pose"], np.float32), device=self.device)[None]
         h = pol.state(self._window_features(pts, img, pose))
-        init = None
-        if c.rolling.enabled and self.prev is not None:  # the previous plan, seen from the current pose
-            init = rolling_init(pol.normalizer.normalize(pol.plan_to_model(self.prev, pose)), c.rolling,
-                                self.generator)
+        rolled = None  # the previous plan, seen from the current pose (normalized model units)
+        if c.rolling.enabled and self.prev is not None:
+            rolled = pol.normalizer.normalize(pol.plan_to_model(self.prev, pose))
+        init = None if rolled is None else rolling_init(rolled, c.rolling, self.generator)
         sdf = None  # the scan's SDF, built once for guidance and for novelty's free_only
         if c.guidance.enabled or (c.novelty.enabled and c.novelty.free_only):
             sdf = local_sdf(np.asarray(obs["points"], float), np.asarray(obs["pose"], float), self.mount,
@@ -164,7 +164,7 @@ class RecedingHorizonPlanner:
         current = np.r_[np.asarray(obs["pose"], float)[:3], quat_to_yaw(np.asarray(obs["pose"], float)[3:7])]
         if c.novelty.enabled:
             if bool(torch.isfinite(plan).all()):
-                chosen = self._select_novel(plan, h, pose, callback, obs, sdf)
+                chosen = self._select_novel(plan, h, pose, callback, obs, sdf, rolled)
                 if chosen is not plan:
                     plan, state = chosen, None  # the unguided twin belongs to the usual sample
             self.visited.append(current[:2].copy())  # every decision step, a hover's too
@@ -182,9 +182,10 @@ class RecedingHorizonPlanner:
         return (plan if plan is not None else self._hover(obs))[0].cpu().numpy()
 
     def _select_novel(self, plan: torch.Tensor, h: torch.Tensor, pose: torch.Tensor, callback, obs: dict,
-                      sdf: LocalSDF | None) -> torch.Tensor:
+                      sdf: LocalSDF | None, rolled: torch.Tensor | None) -> torch.Tensor:
         """``plan`` (1, H, 4), or the alternative that leads farther from the visited positions
-        (:class:`~caveat.config.NoveltyConfig`). Plans are scored as sampled (before ``pace_m``)."""
+        (:class:`~caveat.config.NoveltyConfig`). Plans are scored as sampled (before ``pace_m``);
+        ``rolled`` is the normalized previous plan the usual sample was rolled from (None: none)."""
         nov, c = self.cfg.novelty, self.cfg
         old = list(self.visited)[:len(self.visited) - nov.skip_recent]
         if not old:
@@ -201,9 +202,7 @@ class RecedingHorizonPlanner:
             return plan
         self.novelty_triggers += 1
         k = nov.candidates - 1
-        prev = None
-        if nov.rolled and c.rolling.enabled and self.prev is not None:
-            prev = self.policy.normalizer.normalize(self.policy.plan_to_model(self.prev, pose))
+        prev = rolled if nov.rolled else None
 
         def sample(n: int) -> torch.Tensor:
             init = None if prev is None else rolling_init(prev.expand(n, -1, -1), c.rolling, self.novelty_generator)
