@@ -141,19 +141,21 @@ def _split_spec(spec: str) -> tuple[str, str]:
     return d, name or "caveat"
 
 
+def _load_variant(spec: str) -> dict[int, tuple[float, dict]]:
+    """One variant of an evaluation folder ``DIR[:VARIANT]``: trial index -> (AUC, trial record)."""
+    d, name = _split_spec(spec)
+    path = Path(d) / "summary.json"
+    if not path.is_file():
+        raise DataNotFoundError(f"{d} holds no summary.json: not an evaluation folder")
+    variants = json.loads(path.read_text())["variants"]
+    if name not in variants:
+        raise DataNotFoundError(f"{d} has no variant {name!r} (has {sorted(variants)})")
+    return _by_index(variants[name])
+
+
 def _shared_trials(a: str, b: str) -> tuple[list[float], list[float]]:
     """Per-trial AUCs of the trials that two evaluation folders ``DIR[:VARIANT]`` share, in index order."""
-    def load(spec: str) -> dict:
-        d, name = _split_spec(spec)
-        path = Path(d) / "summary.json"
-        if not path.is_file():
-            raise DataNotFoundError(f"{d} holds no summary.json: not an evaluation folder")
-        variants = json.loads(path.read_text())["variants"]
-        if name not in variants:
-            raise DataNotFoundError(f"{d} has no variant {name!r} (has {sorted(variants)})")
-        return _by_index(variants[name])
-
-    ia, ib = load(a), load(b)
+    ia, ib = _load_variant(a), _load_variant(b)
     same = lambda i: all(ia[i][1][k] == ib[i][1][k] for k in ("seed", "scene_seed", "start"))  # noqa: E731
     common = sorted(i for i in set(ia) & set(ib) if same(i))
     if not common:
@@ -196,6 +198,38 @@ def pair_runs(a: str | list[str], b: str | list[str]) -> dict:
         xa += pa
         xb += pb
     return paired(xa, xb)
+
+
+def _trials(spec: str) -> list[tuple[tuple, float]]:
+    """The trials of one evaluation folder ``DIR[:VARIANT]``: ((seed, scene seed, start), AUC) in index order."""
+    by = _load_variant(spec)
+    return [((t["seed"], t["scene_seed"], tuple(t["start"])), x) for x, t in (by[i] for i in sorted(by))]
+
+
+def pool_runs(groups: list[list[str]]) -> dict:
+    """Mean AUC of each group of evaluation folders ``DIR[:VARIANT]`` pooled over all their trials (e.g. one
+    policy flown in several environments), and, over the groups (e.g. training seeds of one recipe), the
+    mean, sample standard deviation and range of those means. Every group must fly the same trials: the
+    same seeds, scenes and starts, folder by folder in the order of their folder names."""
+    if not groups or any(not g for g in groups):
+        raise DataNotFoundError("no evaluation folder to pool: give at least one comma-separated list of them")
+    per = []
+    for g in groups:
+        if any(not _split_spec(spec)[0].strip() for spec in g):
+            raise DataNotFoundError(f"an empty evaluation folder name in {','.join(g)!r} (a trailing or "
+                                    "doubled comma?)")
+        keys = [_folder_key(spec) for spec in g]
+        if len(set(keys)) != len(keys):
+            raise DataNotFoundError(f"an evaluation folder is listed twice in {','.join(g)!r}: its trials "
+                                    "would count twice")
+        per.append([t for spec in sorted(g, key=_folder_key) for t in _trials(spec)])
+    for g, trials in zip(groups[1:], per[1:], strict=True):
+        if [k for k, _ in trials] != [k for k, _ in per[0]]:
+            raise DataNotFoundError(f"{','.join(g)} does not fly the trials of {','.join(groups[0])} (the same "
+                                    "seeds, scenes and starts, folder by folder): their means would not compare")
+    means = [float(np.mean([x for _, x in trials])) for trials in per]
+    return {"trials": len(per[0]), "means": means, "mean": float(np.mean(means)), "std": _std(means),
+            "min": float(min(means)), "max": float(max(means))}
 
 
 def _p(x) -> str:
@@ -301,10 +335,25 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m caveat.eval.report DIR...``: re-render evaluation folders from their summary.json.
     ``python -m caveat.eval.report --pair DIR_A[:VARIANT] DIR_B[:VARIANT]``: the paired AUC difference
     A - B over the trials the two share (e.g. two policies under the same protocol); comma-separated
-    lists of folders pool folder k of A with folder k of B (e.g. one folder per environment)."""
+    lists of folders pool folder k of A with folder k of B (e.g. one folder per environment).
+    ``python -m caveat.eval.report --pool DIR[:VARIANT][,...] [DIR[:VARIANT][,...] ...]``: each list's mean AUC
+    over all its trials, and over several lists (e.g. training seeds of one recipe, flown on the same
+    trials) the mean, standard deviation and range of those means."""
     import sys
 
     args = sys.argv[1:] if argv is None else argv
+    if args[:1] in (["-h"], ["--help"]):
+        print(main.__doc__)
+        return 0
+    if args[:1] == ["--pool"]:
+        groups = [g.split(",") for g in args[1:]]
+        r = pool_runs(groups)
+        for g, m in zip(args[1:], r["means"], strict=True):
+            print(f"{g}: mean AUC {m:.1f} over {r['trials']} trials")
+        if len(groups) > 1:
+            print(f"over the {len(groups)} groups: mean {r['mean']:.1f}, standard deviation {r['std']:.1f}, "
+                  f"range {r['min']:.1f}-{r['max']:.1f} ({r['max'] - r['min']:.1f} points)")
+        return 0
     if args[:1] == ["--pair"]:
         if len(args) != 3:
             raise DataNotFoundError("--pair takes two evaluation folders, or two comma-separated lists of them: "

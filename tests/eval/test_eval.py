@@ -307,3 +307,36 @@ def test_every_planner_flies_a_mesh_with_the_same_outputs(tmp_path):
     assert ckpt.is_file() and summary["weights_sha256"]["caveat"] == hashlib.sha256(ckpt.read_bytes()).hexdigest()
     assert summary["weights_sha256"]["expert"] is None
     assert list(summary["inference"]) == ["caveat"] and summary["inference"]["caveat"]["guidance"]["d_min"] == 0.5
+
+
+def test_pooling_evaluation_folders_gives_each_groups_mean_and_their_spread(tmp_path, capsys):
+
+    def folder(name, covs, start=(0, 0, 1, 0)):
+        trials = [{**synthetic_trial(i, cov), "start": list(start)} for i, cov in enumerate(covs)]
+        s = report.summarize({"caveat": trials}, 4.0, 1.0, 4.0)
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "summary.json").write_text(json.dumps(s))
+        return s["variants"]["caveat"]["auc_per_trial"]
+
+    # two seeds of one recipe, each flown in two environments (other starts)
+    s0 = folder("s0_a", [80.0, 90.0, 70.0]) + folder("s0_b", [10.0, 20.0], start=(2, 2, 1, 0))
+    s1 = folder("s1_a", [40.0, 95.0, 60.0]) + folder("s1_b", [30.0, 10.0], start=(2, 2, 1, 0))
+    P = lambda *names: [str(tmp_path / n) for n in names]  # noqa: E731
+    r = report.pool_runs([P("s0_a", "s0_b"), P("s1_b", "s1_a")])  # the order of the folders does not matter
+    m0, m1 = float(np.mean(s0)), float(np.mean(s1))
+    assert r["trials"] == 5 and r["means"] == pytest.approx([m0, m1])
+    assert r["mean"] == pytest.approx((m0 + m1) / 2) and r["std"] == pytest.approx(abs(m0 - m1) / np.sqrt(2))
+    assert (r["min"], r["max"]) == (pytest.approx(min(m0, m1)), pytest.approx(max(m0, m1)))
+    assert report.pool_runs([P("s0_a", "s0_b")])["std"] == 0.0  # one group: no spread
+    assert report.main(["--pool", ",".join(P("s0_a", "s0_b")), ",".join(P("s1_a", "s1_b"))]) == 0
+    out = capsys.readouterr().out
+    assert f"mean AUC {m0:.1f} over 5 trials" in out and f"range {min(m0, m1):.1f}-{max(m0, m1):.1f}" in out
+    with pytest.raises(DataNotFoundError, match="does not fly the trials"):  # one environment against two
+        report.pool_runs([P("s0_a", "s0_b"), P("s1_a")])
+    with pytest.raises(DataNotFoundError, match="listed twice"):
+        report.pool_runs([P("s0_a", "s0_a")])
+    with pytest.raises(DataNotFoundError, match="empty evaluation folder name"):
+        report.pool_runs([[str(tmp_path / "s0_a"), ""]])
+    with pytest.raises(DataNotFoundError, match="no evaluation folder to pool"):
+        report.pool_runs([])
+    assert report.main(["--help"]) == 0 and "--pool" in capsys.readouterr().out
