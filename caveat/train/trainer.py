@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 import time
 from datetime import datetime
 from pathlib import Path
@@ -48,7 +49,7 @@ from caveat.train.checkpoint import (
     save_checkpoint,
     state_shapes,
 )
-from caveat.utils import progress, resolve_device, resolve_precision, reuse_freed_memory, step_seed
+from caveat.utils import native_bf16, progress, resolve_device, resolve_precision, reuse_freed_memory, step_seed
 
 # config keys that may change between a run and its resumption
 # precision is compared as resolved (``auto`` is bf16 on one machine and fp32 on another), see _setup_run
@@ -420,6 +421,10 @@ class Trainer:
                   f" model {c.model.name}: {counts['total'] / 1e6:.2f} M parameters; device {self.device}"
                   f" ({'bf16 autocast' if self.precision == 'bf16' else 'fp32'}); "
                   f"steps {self.start} -> {self.total}" + (f"; {self.world} processes" if self.world > 1 else ""))
+            if self.precision == "bf16" and not native_bf16(self.device):
+                print(f"note: train.precision=bf16 on a {self.device.type} without native bfloat16 (AMX or AVX512-BF16 "
+                      "on a CPU): autocast is emulated and slower than float32 (0.57x on a 2-core Cascade Lake Xeon, "
+                      "docs/benchmarks.md); train.precision=auto trains in float32 here", file=sys.stderr)
         sampler = StepBatches(len(self.train_ds), self.per_step, t.seed, self.start, self.total, self.rank, self.world)
         loader = DataLoader(self.train_ds, batch_sampler=sampler, num_workers=t.workers, collate_fn=collate,
                             persistent_workers=False)

@@ -233,6 +233,21 @@ def test_bf16_autocast_matches_float32_and_trains(demo, tmp_path):
         tiny_run([str(demo)], str(tmp_path / "bad"), precision="fp16")
 
 
+@pytest.mark.parametrize("native", [False, True])
+def test_bf16_on_a_cpu_without_native_bfloat16_says_it_is_slower(demo, tmp_path, monkeypatch, capsys, native):
+    """Emulated bf16 autocast runs at about 0.6x float32 (docs/benchmarks.md): an explicit
+    ``train.precision=bf16`` says so where the CPU lacks AMX and AVX512-BF16, and trains in bf16 as asked."""
+    import caveat.train.trainer as trainer_mod
+
+    monkeypatch.setattr(trainer_mod, "native_bf16", lambda device: native)
+    trainer = Trainer(tiny_run([str(demo)], str(tmp_path / "run"), precision="bf16", max_steps=1,
+                               val_every=10**6, ckpt_every=10**6))
+    trainer.run()
+    err = capsys.readouterr().err
+    assert trainer.precision == "bf16"
+    assert ("without native bfloat16" in err and "train.precision=auto" in err) == (not native)
+
+
 def test_resume_compares_the_precision_as_resolved(demo, tmp_path, monkeypatch):
     """A checkpoint from before ``train.precision`` and ``train.reuse_memory`` existed (no keys: it trained in
     float32) resumes under the defaults; resuming it in bf16 is refused by name."""
