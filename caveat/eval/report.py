@@ -209,8 +209,8 @@ def _trials(spec: str) -> list[tuple[tuple, float]]:
 def pool_runs(groups: list[list[str]]) -> dict:
     """Mean AUC of each group of evaluation folders ``DIR[:VARIANT]`` pooled over all their trials (e.g. one
     policy flown in several environments), and, over the groups (e.g. training seeds of one recipe), the
-    mean, sample standard deviation and range of those means. Every group must fly the same trials: the
-    same seeds, scenes and starts, folder by folder in the order of their folder names."""
+    mean, sample standard deviation and range of those means. Every group must fly the same trials (the
+    same seeds, scenes and starts), in folders listed in any order and named as they like."""
     if not groups or any(not g for g in groups):
         raise DataNotFoundError("no evaluation folder to pool: give at least one comma-separated list of them")
     per = []
@@ -222,9 +222,9 @@ def pool_runs(groups: list[list[str]]) -> dict:
         if len(set(keys)) != len(keys):
             raise DataNotFoundError(f"an evaluation folder is listed twice in {','.join(g)!r}: its trials "
                                     "would count twice")
-        per.append([t for spec in sorted(g, key=_folder_key) for t in _trials(spec)])
+        per.append([t for spec in g for t in _trials(spec)])
     for g, trials in zip(groups[1:], per[1:], strict=True):
-        if [k for k, _ in trials] != [k for k, _ in per[0]]:
+        if sorted(k for k, _ in trials) != sorted(k for k, _ in per[0]):
             raise DataNotFoundError(f"{','.join(g)} does not fly the trials of {','.join(groups[0])} (the same "
                                     "seeds, scenes and starts, folder by folder): their means would not compare")
     means = [float(np.mean([x for _, x in trials])) for trials in per]

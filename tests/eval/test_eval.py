@@ -328,6 +328,8 @@ def test_pooling_evaluation_folders_gives_each_groups_mean_and_their_spread(tmp_
     assert r["mean"] == pytest.approx((m0 + m1) / 2) and r["std"] == pytest.approx(abs(m0 - m1) / np.sqrt(2))
     assert (r["min"], r["max"]) == (pytest.approx(min(m0, m1)), pytest.approx(max(m0, m1)))
     assert report.pool_runs([P("s0_a", "s0_b")])["std"] == 0.0  # one group: no spread
+    folder("z_other_name_a", [40.0, 95.0, 60.0])  # a seed's folders named otherwise: their name order differs
+    assert report.pool_runs([P("s0_a", "s0_b"), P("s1_b", "z_other_name_a")])["means"] == pytest.approx([m0, m1])
     assert report.main(["--pool", ",".join(P("s0_a", "s0_b")), ",".join(P("s1_a", "s1_b"))]) == 0
     out = capsys.readouterr().out
     assert f"mean AUC {m0:.1f} over 5 trials" in out and f"range {min(m0, m1):.1f}-{max(m0, m1):.1f}" in out
