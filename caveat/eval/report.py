@@ -169,6 +169,17 @@ def _folder_key(spec: str) -> tuple[str, str]:
     return str(Path(d).resolve()), name
 
 
+def _check_folder_list(specs: list[str]) -> None:
+    """Refuse an empty folder name or a folder listed twice in one comma-separated list ``DIR[:VARIANT],...``."""
+    if any(not _split_spec(spec)[0].strip() for spec in specs):
+        raise DataNotFoundError(f"an empty evaluation folder name in {','.join(specs)!r} (a trailing or "
+                                "doubled comma?)")
+    keys = [_folder_key(spec) for spec in specs]
+    if len(set(keys)) != len(keys):
+        raise DataNotFoundError(f"an evaluation folder is listed twice in {','.join(specs)!r}: its trials "
+                                "would count twice")
+
+
 def pair_runs(a: str | list[str], b: str | list[str]) -> dict:
     """:func:`paired` AUC comparison of variants of two evaluation folders, ``DIR[:VARIANT]`` each (default
     variant ``caveat``), e.g. two policies evaluated with the same protocol. Only trials with the same
@@ -185,13 +196,7 @@ def pair_runs(a: str | list[str], b: str | list[str]) -> dict:
         raise DataNotFoundError(f"A lists {len(a)} evaluation folders and B lists {len(b)}: folder k of A is "
                                 "paired with folder k of B, so both sides need as many")
     for side in (a, b):
-        if any(not _split_spec(spec)[0].strip() for spec in side):
-            raise DataNotFoundError(f"an empty evaluation folder name in {','.join(side)!r} (a trailing or "
-                                    "doubled comma?)")
-        keys = [_folder_key(spec) for spec in side]
-        if len(set(keys)) != len(keys):
-            raise DataNotFoundError(f"an evaluation folder is listed twice in {','.join(side)!r}: its trials "
-                                    "would count twice")
+        _check_folder_list(side)
     xa, xb = [], []
     for fa, fb in sorted(zip(a, b, strict=True), key=lambda pair: (_folder_key(pair[0]), _folder_key(pair[1]))):
         pa, pb = _shared_trials(fa, fb)
@@ -215,18 +220,12 @@ def pool_runs(groups: list[list[str]]) -> dict:
         raise DataNotFoundError("no evaluation folder to pool: give at least one comma-separated list of them")
     per = []
     for g in groups:
-        if any(not _split_spec(spec)[0].strip() for spec in g):
-            raise DataNotFoundError(f"an empty evaluation folder name in {','.join(g)!r} (a trailing or "
-                                    "doubled comma?)")
-        keys = [_folder_key(spec) for spec in g]
-        if len(set(keys)) != len(keys):
-            raise DataNotFoundError(f"an evaluation folder is listed twice in {','.join(g)!r}: its trials "
-                                    "would count twice")
+        _check_folder_list(g)
         per.append([t for spec in g for t in _trials(spec)])
     for g, trials in zip(groups[1:], per[1:], strict=True):
         if sorted(k for k, _ in trials) != sorted(k for k, _ in per[0]):
             raise DataNotFoundError(f"{','.join(g)} does not fly the trials of {','.join(groups[0])} (the same "
-                                    "seeds, scenes and starts, folder by folder): their means would not compare")
+                                    "seeds, scenes and starts): their means would not compare")
     means = [float(np.mean([x for _, x in trials])) for trials in per]
     return {"trials": len(per[0]), "means": means, "mean": float(np.mean(means)), "std": _std(means),
             "min": float(min(means)), "max": float(max(means))}
