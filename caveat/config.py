@@ -424,6 +424,8 @@ class ModelConfig:
                f"model.horizon {self.horizon} must be divisible by 2^(len(unet_dims) - 1)")
         _check(len(self.image_channels) == 3, "model.image_channels needs three stages")
         _check(self.diffusion_steps >= 10, "model.diffusion_steps must be >= 10")
+        _check(self.beta_schedule in ("squaredcos_cap_v2", "linear", "scaled_linear"),
+               f"model.beta_schedule must be squaredcos_cap_v2, linear or scaled_linear, got {self.beta_schedule!r}")
 
 
 AUG_OPS = ("brightness", "contrast", "gaussian_blur", "motion_blur", "distortion", "noise")  # applied in this order

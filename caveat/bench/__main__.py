@@ -1,5 +1,5 @@
-"""``python -m caveat.bench sim|expert|collect|train|inference|deploy [--json] [--repeat N]``: hot-path benchmarks with
-in-run baselines."""
+"""``python -m caveat.bench sim|expert|collect|train|inference|deploy|startup [--json] [--repeat N]``:
+hot-path benchmarks with in-run baselines."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from caveat.errors import user_errors
 
 BENCHES = {"sim": "caveat.bench.sim", "expert": "caveat.bench.expert", "collect": "caveat.bench.collect",
            "train": "caveat.bench.train",
-           "inference": "caveat.bench.inference", "deploy": "caveat.bench.deploy"}
+           "inference": "caveat.bench.inference", "deploy": "caveat.bench.deploy", "startup": "caveat.bench.startup"}
 
 
 @user_errors

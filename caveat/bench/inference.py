@@ -33,7 +33,7 @@ def plan_step(policy: DiffusionPolicy, cache: torch.Tensor, obs: dict, sampler: 
 
 
 def _scheduler_steps(ddpm) -> None:
-    """The 100 ``DDPMScheduler.step`` calls of one DDPM plan, without the network (its share of DDPM-100)."""
+    """The 100 ``DDPM.step`` calls of one DDPM plan, without the network (its share of DDPM-100)."""
     x, eps, g = torch.zeros(1, 8, 4), torch.zeros(1, 8, 4), torch.Generator().manual_seed(0)
     ddpm.set_timesteps(100)
     for t in ddpm.timesteps:

@@ -28,10 +28,10 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import torch
-from diffusers import DDIMScheduler, DDPMScheduler
 from torch import nn
 
 from caveat.config import ModelConfig
+from caveat.models.diffusion import DDIM, DDPM
 from caveat.models.encoders import ObservationEncoder
 from caveat.models.unet import ConditionalUnet1D
 
@@ -65,14 +65,10 @@ class ActionNormalizer(nn.Module):
         return (self.high - self.low) / 2
 
 
-def make_schedulers(cfg: ModelConfig) -> tuple[DDPMScheduler, DDIMScheduler]:
+def make_schedulers(cfg: ModelConfig) -> tuple[DDPM, DDIM]:
     """The paper's diffusion: 100 steps, squared-cosine schedule, fixed-small variance, epsilon
-    prediction, clipped samples; DDIM shares the training schedule."""
-    ddpm = DDPMScheduler(num_train_timesteps=cfg.diffusion_steps, beta_schedule=cfg.beta_schedule,
-                         variance_type="fixed_small", clip_sample=True, prediction_type="epsilon")
-    ddim = DDIMScheduler(num_train_timesteps=cfg.diffusion_steps, beta_schedule=cfg.beta_schedule,
-                         clip_sample=True, prediction_type="epsilon", set_alpha_to_one=True, steps_offset=0)
-    return ddpm, ddim
+    prediction, clipped samples; DDIM shares the training schedule (caveat.models.diffusion)."""
+    return DDPM(cfg.diffusion_steps, cfg.beta_schedule), DDIM(cfg.diffusion_steps, cfg.beta_schedule)
 
 
 def preprocess(points: torch.Tensor, image: torch.Tensor, pose: torch.Tensor, points_scale: float):

@@ -32,3 +32,14 @@ def test_collect_bench_pass_records_and_times_its_episodes(monkeypatch):
     assert steps == len(episodes[0].actions) > 10 and seconds > 0
     assert set(timers.seconds) == {"expert", "camera", "lidar", "flight"}
     assert episodes[0].image.shape[1:] == (100, 160)
+
+
+def test_commands_start_without_diffusers_or_dynamo():
+    """The policy's schedulers are caveat.models.diffusion: no command imports diffusers (or, through it,
+    torch._dynamo, about 3.7 s of CPU per process); the start-up bench measures what that saves."""
+    from caveat.bench.startup import ENTRIES, _import_cost
+
+    code = ("import sys; " + "; ".join(f"import {m}" for m in [*ENTRIES.values(), "caveat.demo", "caveat.dagger"])
+            + "; bad = [m for m in ('diffusers', 'torch._dynamo') if m in sys.modules]; assert not bad, bad")
+    cpu, wall = _import_cost(code)
+    assert cpu > 0 and wall > 0

@@ -3,6 +3,7 @@ import pytest
 import torch
 
 from caveat.data.dataset import collate, naive_windows
+from caveat.models.diffusion import make_betas
 from caveat.models.encoders import ImageEncoder, PointEncoder
 from caveat.models.policy import DiffusionPolicy
 from caveat.models.unet import ConditionalUnet1D
@@ -32,12 +33,17 @@ def test_image_encoder_and_unet_shapes():
 
 def test_scheduler_settings_are_the_papers():
     p = DiffusionPolicy(tiny_model())
-    c = p.ddpm.config
-    assert c.num_train_timesteps == 100 and c.beta_schedule == "squaredcos_cap_v2"
-    assert c.variance_type == "fixed_small" and c.prediction_type == "epsilon" and c.clip_sample
+    assert p.ddpm.train_steps == p.ddim.train_steps == 100
+    assert torch.equal(p.ddpm.betas, make_betas("squaredcos_cap_v2", 100))  # the squared-cosine schedule
+    assert p.ddpm.betas[-1] == pytest.approx(0.999) and 0.999 < p.ddpm.alphas_cumprod[0] < 1
     p.ddim.set_timesteps(10)
     assert p.ddim.timesteps.tolist() == [90, 80, 70, 60, 50, 40, 30, 20, 10, 0]
-    assert p.ddim.config.set_alpha_to_one and p.ddim.config.steps_offset == 0
+    # epsilon prediction with clipped clean samples: given the true noise, DDIM's last step (to alpha-bar
+    # 1) returns the clean sample; one outside [-1, 1] comes back clipped
+    x0 = torch.tensor([[0.3, -0.7, 2.0, -3.0]]).expand(8, 4)[None]
+    noise = torch.randn(1, 8, 4, generator=torch.Generator().manual_seed(0))
+    xt = p.ddim.add_noise(x0, noise, torch.tensor([0]))
+    torch.testing.assert_close(p.ddim.step(noise, torch.tensor(0), xt).prev_sample, x0.clamp(-1, 1))
 
 
 def segment_batch(policy, s=2, k=5, n=32, hw=(24, 32), seed=0):
