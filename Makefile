@@ -7,6 +7,7 @@ PIP ?= $(PYTHON) -m pip
 # disk (an unpinned torch would pull a multi-GB CUDA build); override it elsewhere, e.g.
 # make TORCH_SPEC="torch --index-url https://download.pytorch.org/whl/cu124" demo
 TORCH_SPEC ?= torch==2.13.0
+XDIST ?= -n auto --maxprocesses=4 --dist loadgroup
 
 .PHONY: install demo test test-fast lint bench clean
 
@@ -23,10 +24,12 @@ test: install
 	# it comes without them (its dataset code needs only h5py, numpy, torch, tqdm and termcolor)
 	$(PIP) install --quiet --no-deps robomimic==0.3.0 && $(PIP) install --quiet termcolor
 	$(PYTHON) -m ruff check .
-	$(PYTHON) -m pytest -q --durations=15
+	# one pytest-xdist worker per core (at most 4), each with its share of the cores (tests/conftest.py);
+	# the tests that open loopback ports (xdist_group "loopback") run one at a time on one worker
+	$(PYTHON) -m pytest -q --durations=15 $(XDIST)
 
 test-fast: install
-	$(PYTHON) -m pytest -q -m "not slow"
+	$(PYTHON) -m pytest -q -m "not slow" $(XDIST)
 
 lint:
 	$(PYTHON) -m ruff check .

@@ -21,6 +21,23 @@ TEST_FAMILIES = names("test")  # A_test, B_test
 FAMILIES = TRAIN_FAMILIES + TEST_FAMILIES
 
 
+def pytest_configure(config) -> None:
+    """Under pytest-xdist (`make test` runs one worker per core), each worker and every process it
+    starts (subprocess.run, spawned pools: they inherit OMP_NUM_THREADS) get an equal share of the
+    cores. Intra-op threads of busy processes that oversubscribe the cores spin against each other (a
+    tiny training step ran about 10x slower beside the suite than alone). Tests that open loopback
+    ports (DDS, Rerun's catalog server, Ray, torch.distributed) carry
+    ``@pytest.mark.xdist_group("loopback")``: with ``--dist loadgroup`` they run one at a time, on one
+    worker."""
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    if workers > 1:
+        import torch
+
+        share = max(1, (os.cpu_count() or 1) // workers)
+        os.environ["OMP_NUM_THREADS"] = str(share)
+        torch.set_num_threads(share)
+
+
 def tiny_room(length: float = 3.0, width: float = 2.5, height: float = 2.4, crate: bool = True) -> Scene:
     """A closed box room (floor, ceiling, four walls), optionally with one crate in a corner."""
     boxes, openings = Plan((0.0, 0.0), (length, width), height, 0.1).boxes(np.random.default_rng(0))

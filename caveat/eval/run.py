@@ -160,8 +160,11 @@ def _run_trials(c: EvalConfig, vs: dict, ckpts: dict, out: Path) -> dict[str, li
     print(f"evaluating {', '.join(vs)} on {c.env.family} ({c.layouts} layouts x {c.starts} starts each) -> {out}")
     for k in dict.fromkeys(x for x in ckpts.values() if x):
         print(f"checkpoint: {k} ({', '.join(n for n, x in ckpts.items() if x == k)})")
-    # grouped by checkpoint, so that a worker loads each policy once; one torch thread per worker process
-    threads = 1 if c.workers > 1 or c.runner == "ray" else 2
+    import torch
+
+    # grouped by checkpoint, so that a worker loads each policy once; one torch thread per worker process,
+    # or two in this process (fewer where it was given fewer, e.g. by OMP_NUM_THREADS)
+    threads = 1 if c.workers > 1 or c.runner == "ray" else min(2, torch.get_num_threads())
     jobs = [(OmegaConf.to_yaml(OmegaConf.structured(v)), name, i, ckpts[name], threads)
             for name, v in sorted(vs.items(), key=lambda kv: str(ckpts[kv[0]])) for i in range(c.n_trials)]
     results: dict[str, list[dict]] = {name: [] for name in vs}

@@ -29,7 +29,7 @@ class PolicyLearner:
         if multiprocessing.parent_process() is not None and c.workers > 1:
             # a worker of local collection: the workers share the cores, and oversubscribed intra-op
             # threads spin against each other (Ray already gives each task one thread)
-            torch.set_num_threads(max(1, (os.cpu_count() or 1) // c.workers))
+            torch.set_num_threads(min(torch.get_num_threads(), max(1, (os.cpu_count() or 1) // c.workers)))
         self.policy = load_policy(c.learner.policy)
         self.planner = RecedingHorizonPlanner(self.policy, c.learner.inference, tuple(c.sensors.os2.mount))
         self.step = c.flight.v_max * c.flight.decision_dt

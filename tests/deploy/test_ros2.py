@@ -13,6 +13,8 @@ import pytest
 pytest.importorskip("cyclonedds")
 rosbags = pytest.importorskip("rosbags.typesys")
 
+pytestmark = pytest.mark.xdist_group("loopback")  # opens loopback ports: one at a time (conftest)
+
 from omegaconf import OmegaConf  # noqa: E402
 
 from caveat.config import DdsConfig, Ros2NodeConfig, SimBridgeConfig  # noqa: E402

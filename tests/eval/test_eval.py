@@ -140,6 +140,7 @@ def test_collect_train_eval_end_to_end(tmp_path):
     assert "Every job: env=two_rooms planner=caveat" in (tmp_path / "sw_eval" / "sweep_summary.md").read_text()
 
 
+@pytest.mark.xdist_group("loopback")
 @pytest.mark.slow
 def test_ray_runner_gives_the_local_runners_trials(tmp_path):
     from caveat.eval.run import evaluate

@@ -59,6 +59,7 @@ def test_any_episode_can_be_regenerated_alone(reference):
     assert ep.attrs["scene_seed"] == stored.attrs["scene_seed"]
 
 
+@pytest.mark.xdist_group("loopback")
 def test_runner_equivalence(reference, tmp_path):
     two = tmp_path / "pool.h5"
     C.collect(tiny(episodes=3, seed=5, out=str(two), workers=2))

@@ -46,7 +46,8 @@ def test_overfits_a_tiny_dataset(tmp_path):
     """Loss drops >= 10x and DDIM-10 samples (EMA weights) reproduce the training plans within 0.1 in
     normalized units, averaged over windows and four sampling seeds."""
     demo = write_synthetic(tmp_path / "one.h5", lengths=(12,))
-    c = tiny_run([str(demo)], str(tmp_path / "runs"), max_steps=2000, lr=1e-3, warmup_steps=20, batch=20,
+    # 1400 steps at lr 3e-3 (sample error 0.065 on a 2-core Cascade Lake) where 2000 at 1e-3 took 43 % longer
+    c = tiny_run([str(demo)], str(tmp_path / "runs"), max_steps=1400, lr=3e-3, warmup_steps=20, batch=20,
                  segment_windows=5, val_every=10**6, ckpt_every=10**6, log_every=10**6, val_fraction=0.0,
                  epochs=1e6)
     c.model.unet_dims, c.model.z_dim, c.model.h_dim = [64, 128], 64, 64
@@ -173,6 +174,7 @@ def test_fused_optimiser_and_ema_match_their_per_parameter_references():
     assert not torch.equal(ema.module[0].weight, nets[0][0].weight)  # it averages, it does not copy
 
 
+@pytest.mark.xdist_group("loopback")
 def test_two_process_ddp_step(demo, tmp_path):
     script = tmp_path / "ddp_train.py"
     script.write_text("from tests.train.fixtures import tiny_run\n"

@@ -14,6 +14,8 @@ from tests.conftest import ROOT
 pytest.importorskip("rerun")
 pytest.importorskip("datafusion")  # rerun-sdk[catalog]: the dataframe API
 
+pytestmark = pytest.mark.xdist_group("loopback")  # opens loopback ports: one at a time (conftest)
+
 SMALL = {"sensors": {"os2": {"columns": 256}}}
 
 
