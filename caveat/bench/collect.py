@@ -53,8 +53,10 @@ class _Timers:
         setattr(obj, method, timed)
 
 
-def _pass(camera: dict, seed: int, timers: _Timers | None = None) -> tuple[int, float, list]:
-    """Record one episode per family; (steps, seconds, the timed episodes)."""
+def _pass(camera: dict, seed: int, timers: _Timers | None = None,
+          max_steps: int | None = None) -> tuple[int, float, list]:
+    """Record one episode per family (after an untimed warm-up episode), of at most ``max_steps``
+    decision steps (None: the family's own cap); (steps, seconds, the timed episodes)."""
     from caveat.config import CollectConfig, to_object
     from caveat.expert.collect import episode_seed, record_episode
     from caveat.expert.planner import make_expert
@@ -63,7 +65,8 @@ def _pass(camera: dict, seed: int, timers: _Timers | None = None) -> tuple[int, 
     steps, seconds, episodes = 0, 0.0, []
     for family in families():
         c = to_object(OmegaConf.merge(OmegaConf.structured(CollectConfig),
-                                      {"env": {"family": family}, "seed": seed,
+                                      {"env": {"family": family, **({"max_steps": max_steps} if max_steps else {})},
+                                       "seed": seed,
                                        "sensors": {"camera": {"width": 160, "height": 100, **camera}}}))
         env = CaveatEnv(c)
         expert = make_expert(c.expert, c.flight, c.sensors.forward)

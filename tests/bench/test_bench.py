@@ -28,8 +28,8 @@ def test_collect_bench_pass_records_and_times_its_episodes(monkeypatch):
     assert collect.families() == ["two_rooms", "four_rooms", "complex_topology", "occluded_long_room"]
     monkeypatch.setattr(collect, "families", lambda: ["two_rooms"])
     timers = collect._Timers()
-    steps, seconds, episodes = collect._pass({}, 0, timers)
-    assert steps == len(episodes[0].actions) > 10 and seconds > 0
+    steps, seconds, episodes = collect._pass({}, 0, timers, max_steps=16)
+    assert steps == len(episodes[0].actions) == 16 and seconds > 0
     assert set(timers.seconds) == {"expert", "camera", "lidar", "flight"}
     assert episodes[0].image.shape[1:] == (100, 160)
 
