@@ -11,6 +11,9 @@ Measured, each as the median over ``repeat`` runs after a warm-up:
   collision sweep, OS-2 + FPS, forward LiDAR, camera, coverage update) along a scripted tour;
 * ``mesh_lidar_rays_per_s``: an OS-2 frame inside a ~100k-triangle building mesh (BVH), against
   ``mj_multiRay`` on the same mesh;
+* ``free_space_ms``: the connectivity check of scene building on ``occluded_long_room_test``, with
+  the distance kernel's xy bins, against visiting every solid for every point
+  (``free_space_unbinned_ms``; the grids are checked equal);
 * with embreex installed (the ``[embree]`` extra), Intel Embree on the same beams of both scenes
   (``embree_rays_per_s``, ``mesh_embree_rays_per_s``; the box scene triangulated,
   :mod:`caveat.geometry.embree`), which decides ``sensors.ray_backend=auto``.
@@ -81,6 +84,32 @@ def _embree_case(prefix: str, primitives, origin, dirs, max_range: float, t_cast
             f"{prefix}embree_vs_mj_multiRay": round(t_mj / t_emb, 2)}
 
 
+def _free_space_case(repeat: int) -> dict:
+    """The connectivity check of scene building (``check_space``: clearance on a 0.1 m grid of the
+    flight band) for ``occluded_long_room_test`` seed 0, with the distance kernel's xy bins, against
+    the same check visiting every solid for every point (the in-run baseline; the same grid, exactly)."""
+    from caveat.geometry import distance
+    from caveat.sim.families import check_space
+    from caveat.sim.registry import make_scene
+
+    scene = make_scene("occluded_long_room_test", 0)
+    t_bins = median_seconds(lambda: check_space(scene), repeat)
+    binned = check_space(scene).clearance
+    saved = distance.BIN_MIN_POINTS
+    distance.BIN_MIN_POINTS = 1 << 62  # never bin: every point against every solid
+    try:
+        t_all = median_seconds(lambda: check_space(scene), repeat)
+        same = bool(np.array_equal(check_space(scene).clearance, binned))
+    finally:
+        distance.BIN_MIN_POINTS = saved
+    if not same:
+        raise RuntimeError("binned and unbinned clearance grids differ")
+    solids = len(scene.primitives.box_center) + len(scene.primitives.cyl_center)
+    return {"free_space_scene": f"occluded_long_room_test seed 0 ({binned.size} grid points, {solids} solids)",
+            "free_space_ms": round(1e3 * t_bins, 1), "free_space_unbinned_ms": round(1e3 * t_all, 1),
+            "free_space_speedup": round(t_all / t_bins, 1)}
+
+
 def run(repeat: int = 30, seed: int = 0) -> dict:
     import mujoco
 
@@ -138,6 +167,7 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
     env.close()
 
     mesh = _mesh_case(cfg, repeat)
+    free = _free_space_case(max(1, repeat // 10))
 
     return {
         "scene": f"four_rooms seed {seed} ({world.model.ngeom - 1} geoms)",
@@ -157,6 +187,7 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
         "env_steps_per_s": round(1.0 / t_step, 1),
         "env_step_ms": round(1e3 * t_step, 2),
         **mesh,
+        **free,
         "machine": f"{platform.machine()} {os.cpu_count()} cpu, {platform.python_implementation()} "
                    f"{platform.python_version()}, mujoco {mujoco.__version__}, MUJOCO_GL={os.environ.get('MUJOCO_GL')}",
     }

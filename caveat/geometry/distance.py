@@ -28,6 +28,13 @@ from caveat.geometry.bvh import TriangleBVH, bvh_nearest_d2, degenerate  # noqa:
 # ---------------------------------------------------------------------------------------------
 # numba kernels
 
+# PrimitiveSet.distance bins the boxes and cylinders in xy cells of BIN_CELL metres for queries of
+# at least BIN_MIN_POINTS points against at least BIN_MIN_SOLIDS of them (docs/benchmarks.md, "Scene
+# building"); the result equals the unbinned kernel's exactly
+BIN_CELL = 1.0
+BIN_MIN_POINTS = 2048
+BIN_MIN_SOLIDS = 16
+
 
 @nb.njit(cache=True, fastmath=False)
 def _box_sdf(px, py, pz, c, r, h):
@@ -77,6 +84,36 @@ def _distance_kernel(points, cap, bc, br, bh, cc, cr, crad, chalf, tris, n_lo, n
     for i in range(points.shape[0]):
         out[i] = _point_distance(points[i, 0], points[i, 1], points[i, 2], cap, bc, br, bh, cc, cr, crad, chalf,
                                  tris, n_lo, n_hi, n_right, n_start, n_count, n_order)
+
+
+@nb.njit(cache=True)
+def _binned_distance_kernel(points, cap, x0, y0, cell, nx, ny, starts, ids, bc, br, bh, cc, cr, crad, chalf, tris,
+                            n_lo, n_hi, n_right, n_start, n_count, n_order, out):
+    """``_distance_kernel`` for many points: each point visits only the boxes and cylinders listed in
+    its xy cell (``starts``/``ids``, CSR), those whose AABB grown by ``cap`` reaches that cell. The
+    others are farther than ``cap`` and could never lower ``best``, so the result is the same, bit for
+    bit."""
+    nb_ = bc.shape[0]
+    for i in range(points.shape[0]):
+        px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+        ix = min(max(int(math.floor((px - x0) / cell)), 0), nx - 1)
+        iy = min(max(int(math.floor((py - y0) / cell)), 0), ny - 1)
+        c = ix * ny + iy
+        best = cap
+        for j in range(starts[c], starts[c + 1]):
+            k = ids[j]
+            if k < nb_:
+                d = _box_sdf(px, py, pz, bc[k], br[k], bh[k])
+            else:
+                q = k - nb_
+                d = _cyl_sdf(px, py, pz, cc[q], cr[q], crad[q], chalf[q])
+            if d < best:
+                best = d
+        if tris.shape[0] == 0 or best <= 0.0:
+            out[i] = best
+        else:
+            out[i] = math.sqrt(bvh_nearest_d2(px, py, pz, best * best, tris, n_lo, n_hi, n_right, n_start, n_count,
+                                              n_order))
 
 
 @nb.njit(cache=True)
@@ -164,8 +201,35 @@ class PrimitiveSet:
         """
         pts = _arr(points, (-1, 3))
         out = np.empty(len(pts))
-        _distance_kernel(pts, float(cap), *self._args(), out)
+        n_solids = len(self.box_center) + len(self.cyl_center)
+        if len(pts) >= BIN_MIN_POINTS and n_solids >= BIN_MIN_SOLIDS:  # free-space grids, coverage sets
+            _binned_distance_kernel(pts, float(cap), *self._bins(float(cap)), *self._args(), out)
+        else:  # a few points (the flight's collision checks): bins would cost more than they save
+            _distance_kernel(pts, float(cap), *self._args(), out)
         return out.reshape(np.shape(points)[:-1])
+
+    def _bins(self, cap: float, cell: float = BIN_CELL) -> tuple:
+        """xy cells of ``cell`` metres, each listing the boxes, then cylinders (index + B), whose
+        world AABB grown by ``cap`` (and a margin against rounding) overlaps it."""
+        from caveat.geometry.raycast import _aabbs
+
+        lo, hi = _aabbs(self)
+        grow = cap + 1e-6 * (1.0 + cap)
+        lo, hi = lo[:, :2] - grow, hi[:, :2] + grow
+        x0, y0 = lo[:, 0].min(), lo[:, 1].min()
+        nx = max(1, int(math.ceil((hi[:, 0].max() - x0) / cell)))
+        ny = max(1, int(math.ceil((hi[:, 1].max() - y0) / cell)))
+        i0 = np.clip(np.floor((lo - [x0, y0]) / cell).astype(np.int64), 0, [nx - 1, ny - 1])
+        i1 = np.clip(np.floor((hi - [x0, y0]) / cell).astype(np.int64), 0, [nx - 1, ny - 1])
+        lists: list[list[int]] = [[] for _ in range(nx * ny)]
+        for k in range(len(lo)):
+            for ix in range(i0[k, 0], i1[k, 0] + 1):
+                for iy in range(i0[k, 1], i1[k, 1] + 1):
+                    lists[ix * ny + iy].append(k)
+        starts = np.zeros(nx * ny + 1, np.int64)
+        starts[1:] = np.cumsum([len(x) for x in lists])
+        ids = np.fromiter((k for x in lists for k in x), np.int64, count=int(starts[-1]))
+        return float(x0), float(y0), float(cell), nx, ny, starts, ids
 
     def _args(self) -> tuple:
         return (self.box_center, self.box_rot, self.box_half, self.cyl_center, self.cyl_rot,

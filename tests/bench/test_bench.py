@@ -3,7 +3,7 @@ import subprocess
 import sys
 
 KEYS = {"lidar_rays_per_s", "mujoco_multiray_rays_per_s", "lidar_speedup_vs_mj_multiRay", "camera_fps",
-        "env_steps_per_s", "fps_ms", "fps_naive_ms", "machine"}
+        "env_steps_per_s", "fps_ms", "fps_naive_ms", "free_space_ms", "free_space_unbinned_ms", "machine"}
 
 
 def test_sim_bench_prints_one_json_object_with_baselines():

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from caveat.geometry import distance as D
 from caveat.geometry.bvh import TriangleBVH
 from caveat.geometry.distance import PrimitiveSet
 from caveat.geometry.transforms import axis_rotation, rot_z
@@ -38,6 +39,28 @@ def test_triangle_distance_matches_trimesh_and_respects_cap():
     ref = np.linalg.norm(trimesh.proximity.closest_point(soup, p)[0] - p, axis=1)
     for cap in (0.25, 0.8, 10.0):
         np.testing.assert_allclose(ps.distance(p, cap=cap), np.minimum(ref, cap), atol=1e-9)
+
+
+@pytest.mark.parametrize("family", ["occluded_long_room_test", "complex_topology"])
+def test_binned_queries_equal_the_unbinned_kernel_bit_for_bit(family):
+    """Large queries visit only the solids binned into their xy cell: the same distances, exactly, for
+    points inside and around a scene with boxes, cylinders and a triangle mesh, at small and large caps."""
+    from caveat.sim.registry import make_scene
+
+    scene = make_scene(family, 3)
+    ps = scene.primitives
+    rng = np.random.default_rng(0)
+    tris = rng.uniform(scene.bounds[0], scene.bounds[1], (40, 3, 3))  # a triangle soup through the scene
+    ps = PrimitiveSet(**{f: getattr(ps, f) for f in ("box_center", "box_rot", "box_half", "cyl_center", "cyl_rot",
+                                                     "cyl_radius", "cyl_half")}, mesh=TriangleBVH.build(tris))
+    assert len(ps.cyl_center) > 0 and len(ps.box_center) >= D.BIN_MIN_SOLIDS
+    p = rng.uniform(np.asarray(scene.bounds[0]) - 2, np.asarray(scene.bounds[1]) + 2, (3 * D.BIN_MIN_POINTS, 3))
+    for cap in (0.05, 0.6, 4.0):
+        ref = np.empty(len(p))
+        D._distance_kernel(p, cap, *ps._args(), ref)
+        got = ps.distance(p, cap=cap)
+        assert np.array_equal(got, ref), cap
+        assert 0.0 < (got < cap).mean() <= 1.0  # the points do reach the geometry
 
 
 def test_distances_combine_all_primitive_kinds():
