@@ -36,7 +36,7 @@ def _import_cost(code: str) -> tuple[float, float]:
 def _cpu_model() -> str:
     try:
         with open("/proc/cpuinfo") as f:
-            fields = dict(line.split(":", 1) for line in f if ":" in line)
+            fields = dict((k.strip(), v) for k, v in (line.split(":", 1) for line in f if ":" in line))
         return f"{fields['model name'].strip()} (model {fields['model'].strip()})"
     except (OSError, KeyError):
         return platform.processor() or platform.machine()
