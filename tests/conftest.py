@@ -7,14 +7,20 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
-import pytest
+# Under pytest-xdist each worker gets its share of the cores (pytest_configure below): set before numpy,
+# numba and torch are imported, so that their thread pools (OpenBLAS, OpenMP) read it too.
+if int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")) > 1:
+    os.environ["OMP_NUM_THREADS"] = str(max(1, len(os.sched_getaffinity(0))
+                                            // int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))
 
-import caveat  # noqa: F401  (sets the headless GL default before MuJoCo is imported)
-from caveat.config import SimConfig, sim_config
-from caveat.sim.layout import Plan
-from caveat.sim.registry import names
-from caveat.sim.scene import Box, Scene
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import caveat  # noqa: F401, E402  (sets the headless GL default before MuJoCo is imported)
+from caveat.config import SimConfig, sim_config  # noqa: E402
+from caveat.sim.layout import Plan  # noqa: E402
+from caveat.sim.registry import names  # noqa: E402
+from caveat.sim.scene import Box, Scene  # noqa: E402
 
 TRAIN_FAMILIES = names("train")  # A_train..D_train
 TEST_FAMILIES = names("test")  # A_test, B_test
@@ -29,13 +35,10 @@ def pytest_configure(config) -> None:
     ports (DDS, Rerun's catalog server, Ray, torch.distributed) carry
     ``@pytest.mark.xdist_group("loopback")``: with ``--dist loadgroup`` they run one at a time, on one
     worker."""
-    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
-    if workers > 1:
+    if int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")) > 1:
         import torch
 
-        share = max(1, (os.cpu_count() or 1) // workers)
-        os.environ["OMP_NUM_THREADS"] = str(share)
-        torch.set_num_threads(share)
+        torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))  # in case torch came in first
 
 
 def tiny_room(length: float = 3.0, width: float = 2.5, height: float = 2.4, crate: bool = True) -> Scene:

@@ -63,10 +63,10 @@ def _pass(camera: dict, seed: int, timers: _Timers | None = None,
     from caveat.sim.env import CaveatEnv
 
     steps, seconds, episodes = 0, 0.0, []
+    cap = {} if max_steps is None else {"max_steps": max_steps}
     for family in families():
         c = to_object(OmegaConf.merge(OmegaConf.structured(CollectConfig),
-                                      {"env": {"family": family, **({"max_steps": max_steps} if max_steps else {})},
-                                       "seed": seed,
+                                      {"env": {"family": family, **cap}, "seed": seed,
                                        "sensors": {"camera": {"width": 160, "height": 100, **camera}}}))
         env = CaveatEnv(c)
         expert = make_expert(c.expert, c.flight, c.sensors.forward)

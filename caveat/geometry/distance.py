@@ -96,8 +96,11 @@ def _binned_distance_kernel(points, cap, x0, y0, cell, nx, ny, starts, ids, bc, 
     nb_ = bc.shape[0]
     for i in range(points.shape[0]):
         px, py, pz = points[i, 0], points[i, 1], points[i, 2]
-        ix = min(max(int(math.floor((px - x0) / cell)), 0), nx - 1)
-        iy = min(max(int(math.floor((py - y0) / cell)), 0), ny - 1)
+        # clamped as floats, so that NaN or huge coordinates never reach an integer conversion (such
+        # points are farther than the cap from every solid in any cell)
+        fx, fy = (px - x0) / cell, (py - y0) / cell
+        ix = int(fx) if 0.0 <= fx < nx else (nx - 1 if fx >= nx else 0)
+        iy = int(fy) if 0.0 <= fy < ny else (ny - 1 if fy >= ny else 0)
         c = ix * ny + iy
         best = cap
         for j in range(starts[c], starts[c + 1]):
@@ -202,23 +205,30 @@ class PrimitiveSet:
         pts = _arr(points, (-1, 3))
         out = np.empty(len(pts))
         n_solids = len(self.box_center) + len(self.cyl_center)
-        if len(pts) >= BIN_MIN_POINTS and n_solids >= BIN_MIN_SOLIDS:  # free-space grids, coverage sets
-            _binned_distance_kernel(pts, float(cap), *self._bins(float(cap)), *self._args(), out)
-        else:  # a few points (the flight's collision checks): bins would cost more than they save
+        bins = self._bins(float(cap), len(pts)) if len(pts) >= BIN_MIN_POINTS and n_solids >= BIN_MIN_SOLIDS \
+            else None  # few points (the flight's collision checks): bins would cost more than they save
+        if bins is not None:  # free-space grids, coverage sets
+            _binned_distance_kernel(pts, float(cap), *bins, *self._args(), out)
+        else:
             _distance_kernel(pts, float(cap), *self._args(), out)
         return out.reshape(np.shape(points)[:-1])
 
-    def _bins(self, cap: float, cell: float = BIN_CELL) -> tuple:
+    def _bins(self, cap: float, n_points: int, cell: float = BIN_CELL) -> tuple | None:
         """xy cells of ``cell`` metres, each listing the boxes, then cylinders (index + B), whose
-        world AABB grown by ``cap`` (and a margin against rounding) overlaps it."""
+        world AABB grown by ``cap`` (and a margin against rounding) overlaps it; None where binning
+        does not apply (a non-finite cap or solid, or more cells than query points)."""
         from caveat.geometry.raycast import _aabbs
 
         lo, hi = _aabbs(self)
-        grow = cap + 1e-6 * (1.0 + cap)
+        grow = cap + 1e-6 * (1.0 + abs(cap))
         lo, hi = lo[:, :2] - grow, hi[:, :2] + grow
+        if not (math.isfinite(grow) and np.isfinite(lo).all() and np.isfinite(hi).all()):
+            return None
         x0, y0 = lo[:, 0].min(), lo[:, 1].min()
         nx = max(1, int(math.ceil((hi[:, 0].max() - x0) / cell)))
         ny = max(1, int(math.ceil((hi[:, 1].max() - y0) / cell)))
+        if nx * ny > n_points:  # a huge cap: the cells would outnumber the points
+            return None
         i0 = np.clip(np.floor((lo - [x0, y0]) / cell).astype(np.int64), 0, [nx - 1, ny - 1])
         i1 = np.clip(np.floor((hi - [x0, y0]) / cell).astype(np.int64), 0, [nx - 1, ny - 1])
         lists: list[list[int]] = [[] for _ in range(nx * ny)]

@@ -8,10 +8,10 @@ variance, DDIM with eta 0 and the last step taken to alpha-bar 1. Sampling steps
 
 The arithmetic is the one diffusers' ``DDPMScheduler`` and ``DDIMScheduler`` perform for this
 configuration, in the same float32 operations and order, so plans equal theirs to the last bit
-(``tests/models/test_diffusion.py`` checks against diffusers where it is installed): checkpoints,
-stored evaluations and the shipped policy's reference plan from before this module stay valid.
-Importing diffusers costs a process about 3.7 s of CPU (it imports ``torch._dynamo``), and every
-command and worker process that builds a policy paid it (docs/benchmarks.md, "Start-up").
+(``tests/models/test_diffusion.py`` checks against diffusers on the CPU in float32, where sampling
+runs): checkpoints, stored evaluations and the shipped policy's reference plan from before this
+module stay valid. Importing diffusers costs a process about 3.7 s of CPU (it imports
+``torch._dynamo``), and every process that loaded a policy paid it (docs/benchmarks.md, "Start-up").
 """
 
 from __future__ import annotations

@@ -35,11 +35,16 @@ def test_collect_bench_pass_records_and_times_its_episodes(monkeypatch):
 
 
 def test_commands_start_without_diffusers_or_dynamo():
-    """The policy's schedulers are caveat.models.diffusion: no command imports diffusers (or, through it,
-    torch._dynamo, about 3.7 s of CPU per process); the start-up bench measures what that saves."""
-    from caveat.bench.startup import ENTRIES, _import_cost
+    """The policy's schedulers are caveat.models.diffusion: no command's entry module imports diffusers,
+    and none that plans with a policy (evaluation, the demo, DAgger, the shipped-policy loader) imports
+    torch._dynamo through it, about 3.7 s of CPU per process; the start-up bench measures what that
+    saves. (Training's optimizer, torch.optim, imports torch._dynamo itself.)"""
+    from caveat.bench.startup import _import_cost
 
-    code = ("import sys; " + "; ".join(f"import {m}" for m in [*ENTRIES.values(), "caveat.demo", "caveat.dagger"])
-            + "; bad = [m for m in ('diffusers', 'torch._dynamo') if m in sys.modules]; assert not bad, bad")
+    modules = ["caveat.eval.run", "caveat.demo", "caveat.dagger", "caveat.inference.pretrained",
+               "caveat.train.trainer"]
+    code = ("import sys; " + "; ".join(f"import {m}" for m in modules) + "; from caveat.inference.pretrained "
+            "import load_policy; load_policy('caveat-small')"
+            "; bad = [m for m in ('diffusers', 'torch._dynamo') if m in sys.modules]; assert not bad, bad")
     cpu, wall = _import_cost(code)
     assert cpu > 0 and wall > 0

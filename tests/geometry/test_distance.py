@@ -61,6 +61,13 @@ def test_binned_queries_equal_the_unbinned_kernel_bit_for_bit(family):
         got = ps.distance(p, cap=cap)
         assert np.array_equal(got, ref), cap
         assert 0.0 < (got < cap).mean() <= 1.0  # the points do reach the geometry
+    # odd queries fall back or clamp, and still agree: NaN and far-away points, caps that are
+    # negative, huge or infinite
+    p[:5] = [[np.nan, 0, 1], [0, np.nan, 1], [1e30, 0, 1], [-1e30, 1e30, 1], [np.inf, -np.inf, 1]]
+    for cap in (-0.3, 1e4, np.inf):
+        ref = np.empty(len(p))
+        D._distance_kernel(p, cap, *ps._args(), ref)
+        assert np.array_equal(ps.distance(p, cap=cap), ref, equal_nan=True), cap
 
 
 def test_distances_combine_all_primitive_kinds():
