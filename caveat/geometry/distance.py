@@ -213,13 +213,27 @@ class PrimitiveSet:
             _distance_kernel(pts, float(cap), *self._args(), out)
         return out.reshape(np.shape(points)[:-1])
 
+    def aabbs(self) -> tuple[np.ndarray, np.ndarray]:
+        """World AABBs (lo, hi), each (B + C, 3): the boxes, then the cylinders (the ray caster's
+        candidate bounds, and the distance kernel's bins)."""
+        ext_b = np.abs(self.box_rot) @ self.box_half[:, :, None] if len(self.box_center) else np.zeros((0, 3, 1))
+        lo_b = self.box_center - ext_b[:, :, 0]
+        hi_b = self.box_center + ext_b[:, :, 0]
+        if len(self.cyl_center):
+            axis = self.cyl_rot[:, :, 2]
+            ext_c = np.abs(axis) * self.cyl_half[:, None] + self.cyl_radius[:, None] * np.sqrt(
+                np.clip(1.0 - axis**2, 0.0, 1.0))
+        else:
+            ext_c = np.zeros((0, 3))
+        lo = np.concatenate([lo_b, self.cyl_center - ext_c])
+        hi = np.concatenate([hi_b, self.cyl_center + ext_c])
+        return np.ascontiguousarray(lo), np.ascontiguousarray(hi)
+
     def _bins(self, cap: float, n_points: int, cell: float = BIN_CELL) -> tuple | None:
         """xy cells of ``cell`` metres, each listing the boxes, then cylinders (index + B), whose
         world AABB grown by ``cap`` (and a margin against rounding) overlaps it; None where binning
         does not apply (a non-finite cap or solid, or more cells than query points)."""
-        from caveat.geometry.raycast import _aabbs
-
-        lo, hi = _aabbs(self)
+        lo, hi = self.aabbs()
         grow = cap + 1e-6 * (1.0 + abs(cap))
         lo, hi = lo[:, :2] - grow, hi[:, :2] + grow
         if not (math.isfinite(grow) and np.isfinite(lo).all() and np.isfinite(hi).all()):

@@ -159,28 +159,12 @@ def _cast_kernel(origin, dirs, groups, max_range, bc, br, bh, cc, cr, crad, chal
             out[k] = best if best <= max_range else _INF
 
 
-def _aabbs(ps: PrimitiveSet) -> tuple[np.ndarray, np.ndarray]:
-    """World AABBs (P, 3) of the boxes, then the cylinders."""
-    ext_b = np.abs(ps.box_rot) @ ps.box_half[:, :, None] if len(ps.box_center) else np.zeros((0, 3, 1))
-    lo_b = ps.box_center - ext_b[:, :, 0]
-    hi_b = ps.box_center + ext_b[:, :, 0]
-    if len(ps.cyl_center):
-        axis = ps.cyl_rot[:, :, 2]
-        ext_c = np.abs(axis) * ps.cyl_half[:, None] + ps.cyl_radius[:, None] * np.sqrt(
-            np.clip(1.0 - axis**2, 0.0, 1.0))
-    else:
-        ext_c = np.zeros((0, 3))
-    lo = np.concatenate([lo_b, ps.cyl_center - ext_c])
-    hi = np.concatenate([hi_b, ps.cyl_center + ext_c])
-    return np.ascontiguousarray(lo), np.ascontiguousarray(hi)
-
-
 class RayCaster:
     """Casts ray bundles that share an origin against a :class:`PrimitiveSet`."""
 
     def __init__(self, primitives: PrimitiveSet) -> None:
         self.primitives = primitives
-        self._lo, self._hi = _aabbs(primitives)
+        self._lo, self._hi = primitives.aabbs()
 
     def cast(self, origin: np.ndarray, dirs: np.ndarray, max_range: float,
              groups: np.ndarray | None = None) -> np.ndarray:
