@@ -368,6 +368,9 @@ class SceneToolConfig(SimConfig):
     viewer: str = "auto"  # watch: auto (viewer if a display exists), viewer, frames
 
 
+BETA_SCHEDULES = ("squaredcos_cap_v2", "linear", "scaled_linear")  # caveat.models.diffusion.make_betas
+
+
 @dataclass
 class ModelConfig:
     """The recurrent multimodal diffusion policy (paper Sec. II-A); ``model=paper`` | ``model=small``.
@@ -424,8 +427,8 @@ class ModelConfig:
                f"model.horizon {self.horizon} must be divisible by 2^(len(unet_dims) - 1)")
         _check(len(self.image_channels) == 3, "model.image_channels needs three stages")
         _check(self.diffusion_steps >= 10, "model.diffusion_steps must be >= 10")
-        _check(self.beta_schedule in ("squaredcos_cap_v2", "linear", "scaled_linear"),
-               f"model.beta_schedule must be squaredcos_cap_v2, linear or scaled_linear, got {self.beta_schedule!r}")
+        _check(self.beta_schedule in BETA_SCHEDULES,
+               f"model.beta_schedule must be one of {', '.join(BETA_SCHEDULES)}, got {self.beta_schedule!r}")
 
 
 AUG_OPS = ("brightness", "contrast", "gaussian_blur", "motion_blur", "distortion", "noise")  # applied in this order

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import torch
 
-BETA_SCHEDULES = ("squaredcos_cap_v2", "linear", "scaled_linear")
+from caveat.config import BETA_SCHEDULES
 
 
 def make_betas(schedule: str, steps: int, beta_start: float = 1e-4, beta_end: float = 0.02) -> torch.Tensor:
