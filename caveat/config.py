@@ -9,6 +9,7 @@ says ``_deg``, radians otherwise.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -1065,14 +1066,22 @@ def to_object(cfg: Any) -> Any:
     return OmegaConf.to_object(cfg)
 
 
+@functools.cache
+def _schema_node(schema: type) -> Any:
+    """``OmegaConf.structured(schema)``, built once per schema: building it walks every nested dataclass
+    (a fifth of a second for EvalConfig), where the deep copy that ``OmegaConf.merge`` makes of its first
+    argument costs a fraction of that. Only :func:`compose` sees it, and merge never changes it."""
+    return OmegaConf.structured(schema)
+
+
 def compose(schema: type, *overrides: Any) -> Any:
     """The dataclass ``schema`` with nested-dict or DictConfig ``overrides`` merged in, validated. A wrong
     type or an unknown key is a :class:`ConfigError` naming the key."""
     from omegaconf.errors import OmegaConfBaseException
 
     try:
-        merged = OmegaConf.merge(OmegaConf.structured(schema), *(OmegaConf.create(o) if isinstance(o, dict) else o
-                                                                  for o in overrides))
+        merged = OmegaConf.merge(_schema_node(schema), *(OmegaConf.create(o) if isinstance(o, dict) else o
+                                                         for o in overrides))
     except OmegaConfBaseException as e:
         where = getattr(e, "full_key", None) or ", ".join(k for o in overrides for k in _dotted(o))
         raise ConfigError(f"{str(e).splitlines()[0]} (key {where})") from e

@@ -1,6 +1,8 @@
 """One way to spread independent jobs over processes, for collection, evaluation and the expert's
 quality run: ``runner=local`` (this process for one worker, else a pool of spawned processes, each
 with its own GL context) or ``runner=ray`` (Ray tasks on a local cluster unless one is running).
+:func:`run_all` never starts more local workers than it has jobs, so a single job runs in this process
+(a spawned worker costs a fresh interpreter and its imports, several seconds of CPU).
 
 A job is ``fn(*args)`` with picklable arguments. A failing job never kills the pool: the worker
 returns a :class:`Failure` (the error and its traceback), and the caller decides: retry, skip or
@@ -117,6 +119,8 @@ def run_all(fn: Callable, jobs: list[tuple], kind: str = "local", workers: int =
     else as :class:`JobError` with ``label(job)`` and the worker's traceback."""
     out: list = [None] * len(jobs)
     bar = progress(total=len(jobs), desc=desc, unit=unit, enabled=show)
+    if kind == "local":  # no idle workers: one job runs here
+        workers = max(1, min(int(workers), len(jobs)))
     with Runner(kind, workers) as runner:
         pending = {}
         queue = list(enumerate(jobs))

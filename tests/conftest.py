@@ -34,11 +34,21 @@ def pytest_configure(config) -> None:
     tiny training step ran about 10x slower beside the suite than alone). Tests that open loopback
     ports (DDS, Rerun's catalog server, Ray, torch.distributed) carry
     ``@pytest.mark.xdist_group("loopback")``: with ``--dist loadgroup`` they run one at a time, on one
-    worker."""
+    worker. A module whose tests share an expensive module-scoped fixture (an ONNX export, a reference
+    collection) is a group of its own, so that one worker builds the fixture once; a test's own
+    ``loopback`` mark overrides its module's group (the closest mark wins)."""
     if int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")) > 1:
         import torch
 
         torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))  # in case torch came in first
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """Modules with a ``slow`` test run first, each module's tests in their order. pytest-xdist hands
+    tests out in collection order, so a long end-to-end test no longer starts last and leaves the other
+    worker idle at the end; modules stay whole, so module-scoped fixtures are not rebuilt."""
+    slow = {item.path for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.path not in slow)  # stable: the order within each group stays
 
 
 def tiny_room(length: float = 3.0, width: float = 2.5, height: float = 2.4, crate: bool = True) -> Scene:

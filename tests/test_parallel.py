@@ -1,5 +1,7 @@
 """The one runner (caveat/parallel.py) that collection, evaluation and the quality run share."""
 
+import os
+
 import pytest
 
 from caveat.errors import ConfigError
@@ -22,6 +24,17 @@ def test_results_come_back_in_job_order_and_failures_name_their_job(workers):
     assert "Traceback" in str(err.value)  # the worker's own traceback travels with it
     with pytest.raises(ConfigError, match="x=4 is not allowed"):  # a user error stays a user error
         run_all(square, [(4,)], workers=workers, show=False)
+
+
+def pid(_: int) -> int:
+    return os.getpid()
+
+
+def test_local_workers_never_outnumber_the_jobs():
+    """A single job runs in this process (no pool to spawn); two jobs on two workers run in two others."""
+    assert run_all(pid, [(0,)], workers=2, show=False) == [os.getpid()]
+    pids = run_all(pid, [(0,), (1,), (2,), (3,)], workers=2, show=False)
+    assert os.getpid() not in pids and 1 <= len(set(pids)) <= 2
 
 
 def test_a_failed_job_is_returned_not_raised_by_the_runner():

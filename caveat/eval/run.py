@@ -9,7 +9,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from caveat.config import EvalConfig, to_object
+from caveat.config import EvalConfig, compose, to_object
 from caveat.errors import ConfigError
 from caveat.eval.planners import planner_class
 from caveat.eval.tasks import load
@@ -94,7 +94,7 @@ def _trial(cfg_yaml: str, name: str, index: int, checkpoint: str | None, threads
     import torch
 
     torch.set_num_threads(threads)
-    c = to_object(OmegaConf.merge(OmegaConf.structured(EvalConfig), OmegaConf.create(cfg_yaml)))
+    c = compose(EvalConfig, OmegaConf.create(cfg_yaml))
     if c.planner != "caveat":
         c.sensors.camera.enabled = False  # only the policy looks at images
     return name, load(c.task).run_trial(c, index, _policy(checkpoint))
@@ -168,9 +168,13 @@ def _run_trials(c: EvalConfig, vs: dict, ckpts: dict, out: Path) -> dict[str, li
     jobs = [(OmegaConf.to_yaml(OmegaConf.structured(v)), name, i, ckpts[name], threads)
             for name, v in sorted(vs.items(), key=lambda kv: str(ckpts[kv[0]])) for i in range(c.n_trials)]
     results: dict[str, list[dict]] = {name: [] for name in vs}
-    for name, r in run_all(_trial, jobs, c.runner, c.workers, desc="trials", unit="trial", show=c.progress,
-                           label=lambda j: f"{j[1]} trial {j[2]}"):
-        results[name].append(r)
+    own = torch.get_num_threads()  # a single job runs in this process (run_all), with a worker's threads
+    try:
+        for name, r in run_all(_trial, jobs, c.runner, c.workers, desc="trials", unit="trial", show=c.progress,
+                               label=lambda j: f"{j[1]} trial {j[2]}"):
+            results[name].append(r)
+    finally:
+        torch.set_num_threads(own)
     for trials in results.values():
         trials.sort(key=lambda r: r["index"])
     return results

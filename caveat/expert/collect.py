@@ -30,7 +30,7 @@ import hydra
 import numpy as np
 from omegaconf import OmegaConf
 
-from caveat.config import CONFIG_DIR, CollectConfig, register_configs, to_object
+from caveat.config import CONFIG_DIR, CollectConfig, compose, register_configs, to_object
 from caveat.data.format import (
     DemoFormatError,
     Episode,
@@ -105,7 +105,7 @@ def collect_config(c: CollectConfig, overrides: dict | None = None) -> CollectCo
     :class:`CollectConfig`) as a plain :class:`CollectConfig`, with ``overrides`` merged in."""
     fields = set(CollectConfig.__dataclass_fields__)
     plain = {k: v for k, v in OmegaConf.to_container(OmegaConf.structured(c)).items() if k in fields}
-    return to_object(OmegaConf.merge(OmegaConf.structured(CollectConfig), plain, overrides or {}))
+    return compose(CollectConfig, plain, overrides or {})
 
 
 # ---------------------------------------------------------------------------------------------
@@ -119,7 +119,7 @@ def _env_and_expert(cfg_yaml: str):
         from caveat.expert.planner import make_expert
         from caveat.sim.env import CaveatEnv
 
-        c = to_object(OmegaConf.merge(OmegaConf.structured(CollectConfig), OmegaConf.create(cfg_yaml)))
+        c = compose(CollectConfig, OmegaConf.create(cfg_yaml))
         _CACHE.clear()
         _CACHE[cfg_yaml] = (c, CaveatEnv(c), make_expert(c.expert, c.flight, c.sensors.forward), learner_of(c))
     return _CACHE[cfg_yaml]
@@ -239,7 +239,7 @@ def _collect_locked(c: CollectConfig, out: Path, parts: Path) -> CollectResult:
             p.unlink()
     todo = [i for i in range(c.episodes) if i not in existing and i not in done_parts]
     cfg_yaml = OmegaConf.to_yaml(OmegaConf.structured(c))
-    runner = Runner(c.runner, c.workers)
+    runner = Runner(c.runner, max(1, min(c.workers, len(todo))) if c.runner == "local" else c.workers)
     attempts = {i: 0 for i in todo}
     skipped: list[int] = []
     t0 = time.perf_counter()

@@ -281,6 +281,7 @@ def test_variants_fly_identical_scenes_and_starts(tmp_path):
     assert summary["protocol"]["layouts"] == 2 and "| 0 (2 starts) |" in (tmp_path / "ev" / "summary.md").read_text()
 
 
+@pytest.mark.slow
 def test_every_planner_flies_a_mesh_with_the_same_outputs(tmp_path):
     from caveat.eval.run import evaluate
     from caveat.train.trainer import train

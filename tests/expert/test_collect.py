@@ -13,6 +13,8 @@ from caveat.config import CollectConfig
 from caveat.data.format import DemoFormatError, check_file, read_episodes
 from caveat.expert import collect as C
 
+pytestmark = pytest.mark.xdist_group("collect")  # one worker collects the module's reference, once (conftest)
+
 TINY = ["env=two_rooms", "+env.params.length=[6.0,6.5]", "+env.params.width=[4.0,4.5]", "env.max_steps=12",
         "sensors.os2.columns=256", "sensors.os2.num_points=128", "sensors.camera.width=64",
         "sensors.camera.height=40", "sensors.forward.columns=48", "sensors.forward.rows=32", "progress=false"]

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 pytest.importorskip("onnxruntime")
+pytestmark = pytest.mark.xdist_group("onnx")  # one worker builds the module's export, once (conftest)
 
 from caveat.config import GuidanceConfig, NoveltyConfig, PlannerConfig, RollingConfig  # noqa: E402
 from caveat.data.format import read_episodes  # noqa: E402

@@ -18,6 +18,7 @@ import torch
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
+from omegaconf import OmegaConf
 
 from caveat.config import CollectConfig, DemoConfig, EvalConfig, PlannerConfig, SimConfig, TrainRunConfig, compose
 from caveat.data.dataset import SegmentDataset, list_episodes, observation_shapes
@@ -77,6 +78,21 @@ def test_config_values_are_accepted_or_refused_naming_the_key(field, value):
         assert key.split(".")[-1] in str(e), (key, value, str(e))
         return
     event("accepted")
+
+
+def test_composed_configs_never_share_state():
+    """compose merges into a copy of a schema node it builds once per schema (caveat/config.py): what one
+    call merged in, or what its caller then changed, never reaches the next call."""
+    fresh = OmegaConf.to_object(OmegaConf.structured(EvalConfig))
+    first = compose(EvalConfig, {"seed": 7, "inference": {"steps": 3}, "checkpoints": {"a": "x"}})
+    assert (first.seed, first.inference.steps, first.checkpoints) == (7, 3, {"a": "x"})
+    first.inference.guidance.d_min = 9.0
+    first.checkpoints["b"] = "y"
+    again = compose(EvalConfig)
+    assert again == fresh and again.inference is not first.inference
+    with pytest.raises(ConfigError, match="seed"):
+        compose(EvalConfig, {"seed": "many"})
+    assert compose(EvalConfig) == fresh  # a refused merge leaves nothing behind either
 
 
 # -- the demo reader -----------------------------------------------------------------------------

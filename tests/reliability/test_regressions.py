@@ -326,6 +326,7 @@ def test_unit_quaternions_from_the_env_pass_the_planner():
 
 
 # -- kill -9 during training (the matrix's training row, in small) ----------------------------------
+@pytest.mark.slow
 def test_training_killed_with_sigkill_resumes_to_the_uninterrupted_weights(demo, tmp_path):
     import signal
     import time

@@ -49,6 +49,7 @@ def test_watch_saves_frames_without_a_display(tmp_path, monkeypatch):
     assert (out / "topdown.png").stat().st_size > 1000
 
 
+@pytest.mark.slow
 def test_demo_runs_the_whole_pipeline_and_reports(tmp_path, capsys):
     from caveat.demo import run_demo
 

@@ -114,6 +114,7 @@ def test_the_look_ahead_is_what_the_expert_would_command_on_its_present_map(tiny
     assert expert.predicted.pos.tolist() == before.predicted.pos.tolist()
 
 
+@pytest.mark.slow
 def test_dagger_rounds_fine_tune_from_the_previous_policy_and_resume(tiny_policy, capsys):
     from caveat.config import DaggerConfig
     from caveat.dagger import run_dagger

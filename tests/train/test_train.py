@@ -42,6 +42,7 @@ def test_quick_run_logs_checkpoints_and_reloads(demo, tmp_path):
     assert (tmp_path / "runs" / "latest").read_text() == run.name
 
 
+@pytest.mark.slow
 def test_overfits_a_tiny_dataset(tmp_path):
     """Loss drops >= 10x and DDIM-10 samples (EMA weights) reproduce the training plans within 0.1 in
     normalized units, averaged over windows and four sampling seeds."""
