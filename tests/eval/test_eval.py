@@ -311,6 +311,32 @@ def test_every_planner_flies_a_mesh_with_the_same_outputs(tmp_path):
     assert list(summary["inference"]) == ["caveat"] and summary["inference"]["caveat"]["guidance"]["d_min"] == 0.5
 
 
+def test_a_single_trial_runs_in_this_process_and_flies_as_in_a_worker(tmp_path):
+    """With one trial and workers=2 the evaluation spawns no pool (caveat/parallel.py). The trial runs
+    here with a worker's single torch thread, and flies exactly as trial 0 of a two-trial evaluation,
+    which the pool's workers fly; the process keeps its own thread count."""
+    import torch
+
+    from caveat.eval.run import evaluate
+    from caveat.train.trainer import train
+    from tests.train.fixtures import tiny_run, write_synthetic
+
+    run = train(tiny_run([str(write_synthetic(tmp_path / "demo.h5"))], str(tmp_path / "runs")))
+    small = {"sensors": {"os2": {"columns": 256, "num_points": 64}, "camera": {"width": 32, "height": 24}},
+             "planner": "caveat", "max_steps": 5, "trial_plots": 0, "progress": False, "workers": 2,
+             "checkpoint": str(run)}
+    threads = torch.get_num_threads()
+    trials = {}
+    for n in (2, 1):
+        _, summary = evaluate(config(EvalConfig, **small, trials=n, out_dir=str(tmp_path / f"ev{n}")))
+        trials[n] = summary["variants"]["caveat"]["per_trial"]
+        assert torch.get_num_threads() == threads
+    assert len(trials[2]) == 2 and len(trials[1]) == 1
+    assert trials[1][0]["seed"] == trials[2][0]["seed"] and trials[1][0]["steps"] == 5
+    for key in ("coverage", "distance", "fallbacks"):  # the distance flown per step: the same waypoints
+        assert trials[1][0][key] == trials[2][0][key], key
+
+
 def test_pooling_evaluation_folders_gives_each_groups_mean_and_their_spread(tmp_path, capsys):
 
     def folder(name, covs, start=(0, 0, 1, 0)):
