@@ -34,9 +34,10 @@ def pytest_configure(config) -> None:
     tiny training step ran about 10x slower beside the suite than alone). Tests that open loopback
     ports (DDS, Rerun's catalog server, Ray, torch.distributed) carry
     ``@pytest.mark.xdist_group("loopback")``: with ``--dist loadgroup`` they run one at a time, on one
-    worker. A module whose tests share an expensive module-scoped fixture (an ONNX export, a reference
-    collection) is a group of its own, so that one worker builds the fixture once; a test's own
-    ``loopback`` mark overrides its module's group (the closest mark wins)."""
+    worker. The tests that share an expensive module-scoped fixture (an ONNX export, a reference
+    collection) are a group of their own, so that one worker builds the fixture once. xdist joins every
+    group mark of a test and its module into one name, so a ``loopback`` test never also carries a
+    module-wide group mark."""
     if int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")) > 1:
         import torch
 
@@ -44,8 +45,9 @@ def pytest_configure(config) -> None:
 
 
 def pytest_collection_modifyitems(config, items) -> None:
-    """Modules with a ``slow`` test run first, each module's tests in their order. pytest-xdist hands
-    tests out in collection order, so a long end-to-end test no longer starts last and leaves the other
+    """Modules with a ``slow`` test are collected first, each module's tests in their order. Under
+    ``--dist loadgroup`` xdist hands out the ``xdist_group`` groups first (largest first), then single
+    tests in collection order, so a long end-to-end test no longer starts last and leaves the other
     worker idle at the end; modules stay whole, so module-scoped fixtures are not rebuilt."""
     slow = {item.path for item in items if item.get_closest_marker("slow")}
     items.sort(key=lambda item: item.path not in slow)  # stable: the order within each group stays

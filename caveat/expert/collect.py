@@ -239,7 +239,9 @@ def _collect_locked(c: CollectConfig, out: Path, parts: Path) -> CollectResult:
             p.unlink()
     todo = [i for i in range(c.episodes) if i not in existing and i not in done_parts]
     cfg_yaml = OmegaConf.to_yaml(OmegaConf.structured(c))
-    runner = Runner(c.runner, max(1, min(c.workers, len(todo))) if c.runner == "local" else c.workers)
+    # workers > 1 keeps its pool even for a last episode: a learner flies there with a worker's torch threads,
+    # so a resumed collection stays byte for byte the uninterrupted one
+    runner = Runner(c.runner, c.workers)
     attempts = {i: 0 for i in todo}
     skipped: list[int] = []
     t0 = time.perf_counter()

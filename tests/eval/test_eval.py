@@ -325,12 +325,20 @@ def test_a_single_trial_runs_in_this_process_and_flies_as_in_a_worker(tmp_path):
     small = {"sensors": {"os2": {"columns": 256, "num_points": 64}, "camera": {"width": 32, "height": 24}},
              "planner": "caveat", "max_steps": 5, "trial_plots": 0, "progress": False, "workers": 2,
              "checkpoint": str(run)}
+    from caveat.eval import run as ev_run
+
     threads = torch.get_num_threads()
+    torch.set_num_threads(2)  # not a worker's 1, so that the restore below is seen
     trials = {}
-    for n in (2, 1):
-        _, summary = evaluate(config(EvalConfig, **small, trials=n, out_dir=str(tmp_path / f"ev{n}")))
-        trials[n] = summary["variants"]["caveat"]["per_trial"]
-        assert torch.get_num_threads() == threads
+    try:
+        for n in (2, 1):
+            ev_run._POLICIES.clear()
+            _, summary = evaluate(config(EvalConfig, **small, trials=n, out_dir=str(tmp_path / f"ev{n}")))
+            trials[n] = summary["variants"]["caveat"]["per_trial"]
+            assert torch.get_num_threads() == 2
+            assert len(ev_run._POLICIES) == (n == 1)  # the policy was loaded here only for the single trial
+    finally:
+        torch.set_num_threads(threads)
     assert len(trials[2]) == 2 and len(trials[1]) == 1
     assert trials[1][0]["seed"] == trials[2][0]["seed"] and trials[1][0]["steps"] == 5
     for key in ("coverage", "distance", "fallbacks"):  # the distance flown per step: the same waypoints

@@ -13,8 +13,6 @@ from caveat.config import CollectConfig
 from caveat.data.format import DemoFormatError, check_file, read_episodes
 from caveat.expert import collect as C
 
-pytestmark = pytest.mark.xdist_group("collect")  # one worker collects the module's reference, once (conftest)
-
 TINY = ["env=two_rooms", "+env.params.length=[6.0,6.5]", "+env.params.width=[4.0,4.5]", "env.max_steps=12",
         "sensors.os2.columns=256", "sensors.os2.num_points=128", "sensors.camera.width=64",
         "sensors.camera.height=40", "sensors.forward.columns=48", "sensors.forward.rows=32", "progress=false"]
@@ -27,6 +25,11 @@ def tiny(**kw) -> CollectConfig:
     return OmegaConf.to_object(OmegaConf.merge(base, {"env": {"family": "two_rooms"}}, dot))
 
 
+# the tests that read the module's reference collection run on one worker, which collects it once
+# (conftest); test_runner_equivalence is in the loopback group instead (xdist joins a test's group marks)
+REF = pytest.mark.xdist_group("collect")
+
+
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     out = tmp_path_factory.mktemp("ref") / "two_rooms.h5"
@@ -34,6 +37,7 @@ def reference(tmp_path_factory):
     return out
 
 
+@REF
 def test_layout_and_attributes(reference):
     attrs = check_file(reference)
     assert attrs["env_family"] == "two_rooms" and "expert" in attrs["config"]
@@ -53,6 +57,7 @@ def test_layout_and_attributes(reference):
         assert f["data/demo_0/obs/image"].chunks == (1, 40, 64)
 
 
+@REF
 def test_any_episode_can_be_regenerated_alone(reference):
     ep = C.regenerate(tiny(episodes=3, seed=5), 2)
     stored = read_episodes(reference)[2]
@@ -72,6 +77,7 @@ def test_runner_equivalence(reference, tmp_path):
     assert ray_out.read_bytes() == reference.read_bytes()
 
 
+@REF
 def test_resume_after_kill_9_gives_the_uninterrupted_file(reference, tmp_path):
     out = tmp_path / "killed.h5"
     cmd = [sys.executable, "-m", "caveat.expert.collect", *TINY, "episodes=3", "seed=5", f"out={out}"]
@@ -90,6 +96,7 @@ def test_resume_after_kill_9_gives_the_uninterrupted_file(reference, tmp_path):
     assert not parts.exists()
 
 
+@REF
 def test_extending_a_file_keeps_its_episodes(reference, tmp_path):
     out = tmp_path / "grow.h5"
     C.collect(tiny(episodes=2, seed=5, out=str(out)))
@@ -97,6 +104,7 @@ def test_extending_a_file_keeps_its_episodes(reference, tmp_path):
     assert r.collected == 1 and out.read_bytes() == reference.read_bytes()
 
 
+@REF
 def test_foreign_corrupt_or_mismatched_out_is_never_overwritten(reference, tmp_path):
     junk = tmp_path / "junk.h5"
     junk.write_bytes(b"precious data")
@@ -135,6 +143,7 @@ def test_failing_worker_is_reported_with_its_seed_and_retried_or_skipped(tmp_pat
         C.collect(tiny(episodes=2, seed=5, out=str(tmp_path / "fail.h5"), on_error="raise"))
 
 
+@REF
 def test_stats_cli_prints_table_one(reference):
     out = subprocess.run([sys.executable, "-m", "caveat.data.stats", str(reference)], capture_output=True,
                          text=True, timeout=60)
