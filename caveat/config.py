@@ -1068,9 +1068,9 @@ def to_object(cfg: Any) -> Any:
 
 @functools.cache
 def _schema_node(schema: type) -> Any:
-    """``OmegaConf.structured(schema)``, built once per schema: building it walks every nested dataclass
-    (a fifth of a second for EvalConfig), where the deep copy that ``OmegaConf.merge`` makes of its first
-    argument costs a fraction of that. Only :func:`compose` sees it, and merge never changes it."""
+    """``OmegaConf.structured(schema)``, built once per schema: building it walks every nested dataclass,
+    several times the cost of the deep copy that ``OmegaConf.merge`` makes of its first argument. Only
+    :func:`compose` sees it, and merge never changes it (tests/reliability/test_bad_inputs.py)."""
     return OmegaConf.structured(schema)
 
 

@@ -317,7 +317,7 @@ def test_a_single_trial_runs_in_this_process_and_flies_as_in_a_worker(tmp_path):
     which the pool's workers fly; the process keeps its own thread count."""
     import torch
 
-    from caveat.eval.run import evaluate
+    from caveat.eval import run as ev_run
     from caveat.train.trainer import train
     from tests.train.fixtures import tiny_run, write_synthetic
 
@@ -325,7 +325,6 @@ def test_a_single_trial_runs_in_this_process_and_flies_as_in_a_worker(tmp_path):
     small = {"sensors": {"os2": {"columns": 256, "num_points": 64}, "camera": {"width": 32, "height": 24}},
              "planner": "caveat", "max_steps": 5, "trial_plots": 0, "progress": False, "workers": 2,
              "checkpoint": str(run)}
-    from caveat.eval import run as ev_run
 
     threads = torch.get_num_threads()
     torch.set_num_threads(2)  # not a worker's 1, so that the restore below is seen
@@ -333,7 +332,7 @@ def test_a_single_trial_runs_in_this_process_and_flies_as_in_a_worker(tmp_path):
     try:
         for n in (2, 1):
             ev_run._POLICIES.clear()
-            _, summary = evaluate(config(EvalConfig, **small, trials=n, out_dir=str(tmp_path / f"ev{n}")))
+            _, summary = ev_run.evaluate(config(EvalConfig, **small, trials=n, out_dir=str(tmp_path / f"ev{n}")))
             trials[n] = summary["variants"]["caveat"]["per_trial"]
             assert torch.get_num_threads() == 2
             assert len(ev_run._POLICIES) == (n == 1)  # the policy was loaded here only for the single trial
