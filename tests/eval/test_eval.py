@@ -13,6 +13,7 @@ from caveat.eval.metrics import auc, distance_to, on_grid
 from caveat.eval.run import variants
 from caveat.expert.collect import regenerate
 from tests.conftest import run_module
+from tests.train.fixtures import tiny_model_args
 
 SMALL = {"sensors": {"os2": {"columns": 256}}, "env": {"family": "two_rooms", "max_steps": 30}}
 
@@ -97,9 +98,10 @@ def test_collect_train_eval_end_to_end(tmp_path):
     small = ["sensors.os2.columns=256", "env.max_steps=24"]
     run_module("-m", "caveat.expert.collect", "env=two_rooms", "episodes=2", "seed=0", "progress=false", *small,
          cwd=tmp_path)  # default output: data/demos/two_rooms.h5, where training looks by default
-    stdout = run_module("-m", "caveat.train", "train=quick", "progress=false", cwd=tmp_path)
+    # the tiny model: this test is the command line's plumbing (model=small trains in the demo's test)
+    stdout = run_module("-m", "caveat.train", "train=quick", "progress=false", *tiny_model_args(), cwd=tmp_path)
     assert "demo files (1): data/demos/two_rooms.h5" in stdout
-    stdout = run_module("-m", "caveat.eval", "env=two_rooms", "ablation=baselines", "trials=2", "workers=2",
+    stdout = run_module("-m", "caveat.eval", "env=two_rooms", "ablation=baselines", "trials=2",
                   "max_steps=6", "trial_plots=1", "out_dir=ev", "progress=false", *small, cwd=tmp_path)
     assert "checkpoint: runs/" in stdout  # the latest run's last checkpoint, named
     ev = tmp_path / "ev"
@@ -116,7 +118,7 @@ def test_collect_train_eval_end_to_end(tmp_path):
 
     # Hydra multirun: a training sweep, then an evaluation sweep over its runs (caveat/sweep.py)
     stdout = run_module("-m", "caveat.train", "-m", "train=quick", "train.max_steps=3,6", "progress=false",
-                        "hydra.sweep.dir=sw_train", cwd=tmp_path)
+                        "hydra.sweep.dir=sw_train", *tiny_model_args(), cwd=tmp_path)
     rows = json.loads((tmp_path / "sw_train" / "sweep_summary.json").read_text())
     assert [(r["job"], r["overrides"], r["step"]) for r in rows] == [(0, "train.max_steps=3", 3),
                                                                        (1, "train.max_steps=6", 6)]

@@ -14,6 +14,7 @@ from caveat.data.augment import fixed
 from caveat.eval import servo
 from caveat.eval.run import evaluate, variants
 from tests.conftest import run_module
+from tests.train.fixtures import tiny_model_args
 
 SMALL = ["sensors.os2.columns=256"]
 
@@ -112,7 +113,7 @@ def test_servoing_collect_train_eval_end_to_end(tmp_path):
     assert (tmp_path / "data/servoing/servoing.h5").is_file()  # the task's demo folder
     for name, extra in (("plain", []), ("augmented", ["train.augment.enabled=true"])):
         stdout = run_module("-m", "caveat.train", "task=servoing", "train=quick", f"run_dir=runs/servoing/{name}",
-                      "progress=false", *extra, cwd=tmp_path)
+                      "progress=false", *tiny_model_args(), *extra, cwd=tmp_path)
         assert "demo files (1): data/servoing/servoing.h5" in stdout
     stdout = run_module("-m", "caveat.eval", "task=servoing", "ablation=degradation", "trials=1", "workers=2",
                   "servoing.max_steps=4", "trial_plots=0", "out_dir=ev", "progress=false", *SMALL, cwd=tmp_path)

@@ -148,6 +148,12 @@ def checkpoint(tmp_path_factory) -> Path:
     return run / "checkpoints" / "step_00000003.pt"
 
 
+@pytest.fixture(scope="module")
+def clean(checkpoint) -> tuple[bytes, dict]:
+    """The checkpoint's bytes and its loaded dict, read once: ``mutate`` copies what it changes."""
+    return checkpoint.read_bytes(), torch.load(checkpoint, weights_only=True)
+
+
 MUTATIONS = ["nan", "inf", "shape", "drop", "dtype", "version", "config", "type"]
 
 
@@ -179,9 +185,9 @@ def mutate(ckpt: dict, how: str, which: int) -> dict:
 
 @suite(120)
 @given(how=st.sampled_from(MUTATIONS + ["truncate", "flip"]), which=st.integers(0, 10**6), data=st.data())
-def test_damaged_checkpoints_load_or_are_refused(checkpoint, tmp_path_factory, how, which, data):
+def test_damaged_checkpoints_load_or_are_refused(clean, tmp_path_factory, how, which, data):
     path = tmp_path_factory.mktemp("bad") / "bad.pt"
-    raw = bytearray(checkpoint.read_bytes())
+    raw = bytearray(clean[0])
     if how == "truncate":
         path.write_bytes(bytes(raw[: which % len(raw)]))
     elif how == "flip":
@@ -189,7 +195,7 @@ def test_damaged_checkpoints_load_or_are_refused(checkpoint, tmp_path_factory, h
             raw[at] = data.draw(st.integers(0, 255))
         path.write_bytes(bytes(raw))
     else:
-        torch.save(mutate(torch.load(checkpoint, weights_only=True), how, which), path)
+        torch.save(mutate(clean[1], how, which), path)
     try:
         policy = load_policy(path)
     except CheckpointError as e:

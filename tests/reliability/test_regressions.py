@@ -331,11 +331,12 @@ def test_training_killed_with_sigkill_resumes_to_the_uninterrupted_weights(demo,
     import signal
     import time
 
-    from tests.train.fixtures import TINY_MODEL
+    from tests.train.fixtures import tiny_model_args
 
-    model = [f"model.{k}={v}".replace(" ", "") for k, v in TINY_MODEL.items()]
+    # validation only at the end (train=quick validates every 3 steps): resuming across a validation is
+    # tests/train/test_train.py's resume test
     base = [sys.executable, "-m", "caveat.train", "train=quick", "train.max_steps=30", "train.ckpt_every=5",
-            "train.log_every=1", f"data=[{demo}]", "progress=false", *model]
+            "train.log_every=1", "train.val_every=1000", f"data=[{demo}]", "progress=false", *tiny_model_args()]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     subprocess.run([*base, f"run_dir={tmp_path / 'a'}", f"runs_dir={tmp_path / 'ra'}"], env=env, check=True,
                    capture_output=True, timeout=600)
@@ -363,7 +364,7 @@ def test_training_killed_with_sigkill_resumes_to_the_uninterrupted_weights(demo,
 # -- found in review --------------------------------------------------------------------------------
 def test_a_damaged_file_read_in_a_loader_worker_is_one_line(tmp_path):
     """The default train.workers=2 reads demo files in worker processes: the user still gets one line."""
-    from tests.train.fixtures import TINY_MODEL
+    from tests.train.fixtures import tiny_model_args
 
     data = write_synthetic(tmp_path / "demo.h5", lengths=(20, 14, 11))
     with h5py.File(data, "a") as f:  # finite at listing, NaN where a segment reads it
@@ -371,7 +372,7 @@ def test_a_damaged_file_read_in_a_loader_worker_is_one_line(tmp_path):
         bad = pose[()]
         bad[5, 0] = np.nan
         pose[...] = bad
-    model = [f"model.{k}={v}".replace(" ", "") for k, v in TINY_MODEL.items()]
+    model = tiny_model_args()
     out = cli("-m", "caveat.train", "train=quick", "train.workers=1", f"data=[{data}]", "progress=false", *model,
               cwd=tmp_path)
     assert_user_error(out, "demo_0", "NaN")

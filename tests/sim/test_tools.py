@@ -59,7 +59,7 @@ def test_demo_runs_the_whole_pipeline_and_reports(tmp_path, capsys):
         cfg = compose(config_name="demo", overrides=[
             "env=two_rooms", *room, "env.max_steps=30", "dataset=none", "episodes=2", f"out_dir={tmp_path}",
             "sensors.os2.columns=256", "sensors.os2.num_points=128", "progress=false", "train_preset=quick",
-            "eval_env=two_rooms", "layouts=1", "starts=1",
+            "eval_env=two_rooms", "layouts=1", "starts=1", "workers=1",  # pools: the end-to-end tests
             "eval_args=[" + ",".join(f'"{a}"' for a in [*room, "max_steps=5", "trial_plots=1"]) + "]"])
     result = run_demo(load_tool_config(cfg))
     rows = {r["explorer"]: r for r in result["rows"]}

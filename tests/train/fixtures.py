@@ -37,6 +37,11 @@ def write_synthetic(path: Path, lengths=(20, 14, 11), seed: int = 0) -> Path:
     return path
 
 
+def tiny_model_args() -> list[str]:
+    """TINY_MODEL as command-line overrides (``model.unet_dims=[32,64]``, ...) for the entry points."""
+    return [f"model.{k}={v}".replace(" ", "") for k, v in TINY_MODEL.items()]
+
+
 def tiny_run(data: list[str], runs_dir: str, **train) -> TrainRunConfig:
     base = OmegaConf.structured(TrainRunConfig)
     t = dict(name="test", batch=8, warmup_steps=2, epochs=1000, max_steps=6, segment_windows=4, log_every=2,

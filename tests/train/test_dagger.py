@@ -119,10 +119,10 @@ def test_dagger_rounds_fine_tune_from_the_previous_policy_and_resume(tiny_policy
     from caveat.config import DaggerConfig
     from caveat.dagger import run_dagger
     from caveat.train.checkpoint import load_checkpoint
-    from tests.train.fixtures import TINY_MODEL, tiny_model
+    from tests.train.fixtures import tiny_model, tiny_model_args
 
     root, run = tiny_policy
-    model = [f"model.{k}={v}".replace(" ", "") for k, v in TINY_MODEL.items()]
+    model = tiny_model_args()
     model.append(f"model.action_frame={tiny_model().action_frame}")  # the tiny run's (the dataclass default)
     c = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(DaggerConfig), {
         "env": ROOM, "sensors": SENSORS, "seed": 3, "progress": False, "policy": str(run), "rounds": 2,
