@@ -47,9 +47,8 @@ def test_overfits_a_tiny_dataset(tmp_path):
     """Loss drops >= 10x and DDIM-10 samples (EMA weights) reproduce the training plans within 0.1 in
     normalized units, averaged over windows and four sampling seeds."""
     demo = write_synthetic(tmp_path / "one.h5", lengths=(12,))
-    # 1400 steps at lr 3e-3 (2000 at 1e-3 took 43 % longer); each batch holds the 5 segments twice (20:
-    # four times, about 1.6x the CPU time); sample error 0.065 on a 2-core Cascade Lake either way
-    c = tiny_run([str(demo)], str(tmp_path / "runs"), max_steps=1400, lr=3e-3, warmup_steps=20, batch=10,
+    # 1400 steps at lr 3e-3 (sample error 0.065 on a 2-core Cascade Lake) where 2000 at 1e-3 took 43 % longer
+    c = tiny_run([str(demo)], str(tmp_path / "runs"), max_steps=1400, lr=3e-3, warmup_steps=20, batch=20,
                  segment_windows=5, val_every=10**6, ckpt_every=10**6, log_every=10**6, val_fraction=0.0,
                  epochs=1e6)
     c.model.unet_dims, c.model.z_dim, c.model.h_dim = [64, 128], 64, 64
