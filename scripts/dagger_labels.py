@@ -1,8 +1,9 @@
 """How the labels of demo files compare: ``python scripts/dagger_labels.py DIR [DIR ...]`` (docs/results.md,
 "A second DAgger round"). One line per folder of ``*.h5`` demo files.
 
-A step's label is its stored 8-waypoint plan (``plans``: a DAgger round's whole-plan labels) or, in an
-expert's demonstrations, its next 8 executed waypoints (``actions``; the last one repeated at the end).
+The labels are training's (:meth:`caveat.data.dataset.SegmentDataset.all_plans`): a step's stored 8-waypoint
+plan (``plans``: a DAgger round's whole-plan labels, every step) or, in an expert's demonstrations, its next
+8 commands (the steps that have 8 ahead).
 
 - **shift disagreement:** the mean xy distance between waypoints 1-7 of one step's label and waypoints 0-6
   of the next step's: 0 when consecutive labels are one plan followed step by step;
@@ -20,28 +21,21 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-
-def labels(ep: h5py.Group) -> np.ndarray:
-    if "plans" in ep:
-        return ep["plans"][()]
-    actions = ep["actions"][()]
-    ahead = np.minimum(np.arange(len(actions))[:, None] + np.arange(8), len(actions) - 1)
-    return actions[ahead]
+from caveat.data.dataset import SegmentDataset, list_episodes
 
 
 def measures(files: list[Path]) -> dict[str, np.ndarray]:
     shift, reach, first, src, src_next = [], [], [], [], []
-    for path in files:
-        with h5py.File(path, "r") as f:
-            for name in f["data"]:
-                ep = f["data"][name]
-                plans, pose = labels(ep), ep["obs/pose"][()]
-                source = ep["source"][()] if "source" in ep else np.zeros(len(pose), np.uint8)
-                shift.append(np.linalg.norm(plans[:-1, 1:, :2] - plans[1:, :-1, :2], axis=-1).mean(-1))
-                reach.append(np.linalg.norm(plans[:, -1, :2] - pose[:, :2], axis=-1))
-                first.append(np.linalg.norm(plans[:, 0, :2] - pose[:, :2], axis=-1))
-                src.append(source)
-                src_next.append(source[:-1])
+    for ep in list_episodes([str(f) for f in files]):
+        plans, pose = SegmentDataset([ep]).all_plans()  # (n, 8, 4) labels and their steps' poses
+        with h5py.File(ep.file, "r") as f:
+            g = f["data"][ep.name]  # files older than ``source`` were all flown by the expert (caveat/data/format.py)
+            source = g["source"][:len(plans)] if "source" in g else np.zeros(len(plans), np.uint8)
+        shift.append(np.linalg.norm(plans[:-1, 1:, :2] - plans[1:, :-1, :2], axis=-1).mean(-1))
+        reach.append(np.linalg.norm(plans[:, -1, :2] - pose[:, :2], axis=-1))
+        first.append(np.linalg.norm(plans[:, 0, :2] - pose[:, :2], axis=-1))
+        src.append(source)
+        src_next.append(source[:-1])
     return {k: np.concatenate(v) for k, v in
             dict(shift=shift, reach=reach, first=first, source=src, shift_source=src_next).items()}
 

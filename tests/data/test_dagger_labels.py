@@ -16,15 +16,12 @@ SPEC.loader.exec_module(dagger_labels)
 def test_expert_labels_are_the_next_waypoints_and_shift_exactly(tmp_path):
     path = write_synthetic(tmp_path / "demo.h5", lengths=(12, 9))
     with h5py.File(path, "r") as f:
-        ep = f["data/demo_0"]
-        actions, pose = ep["actions"][()], ep["obs/pose"][()]
-        plans = dagger_labels.labels(ep)
-    assert plans.shape == (12, 8, 4)
-    np.testing.assert_array_equal(plans[3], actions[3:11])
-    np.testing.assert_array_equal(plans[10], actions[[10, 11, 11, 11, 11, 11, 11, 11]])  # the last one repeated
+        actions, pose = f["data/demo_0/actions"][()], f["data/demo_0/obs/pose"][()]
     m = dagger_labels.measures([path])
-    assert len(m["reach"]) == 21 and np.all(m["shift"] == 0)  # one plan followed step by step
-    np.testing.assert_allclose(m["reach"][:12], np.linalg.norm(plans[:, -1, :2] - pose[:, :2], axis=-1))
+    assert len(m["reach"]) == 5 + 2  # the steps with 8 commands ahead, as training labels them
+    assert np.all(m["shift"] == 0)  # one plan followed step by step
+    np.testing.assert_allclose(m["reach"][:5], np.linalg.norm(actions[7:12, :2] - pose[:5, :2], axis=-1))
+    np.testing.assert_allclose(m["first"][:5], np.linalg.norm(actions[:5, :2] - pose[:5, :2], axis=-1))
 
 
 def test_stored_plans_measure_their_disagreement_and_hover(tmp_path):
