@@ -141,8 +141,8 @@ def _split_spec(spec: str) -> tuple[str, str]:
     return d, name or "caveat"
 
 
-def _load_variant(spec: str) -> dict[int, tuple[float, dict]]:
-    """One variant of an evaluation folder ``DIR[:VARIANT]``: trial index -> (AUC, trial record)."""
+def _load_one(spec: str) -> dict[int, tuple[float, dict]]:
+    """One variant of one evaluation folder ``DIR[:VARIANT]``: trial index -> (AUC, trial record)."""
     d, name = _split_spec(spec)
     path = Path(d) / "summary.json"
     if not path.is_file():
@@ -153,28 +153,48 @@ def _load_variant(spec: str) -> dict[int, tuple[float, dict]]:
     return _by_index(variants[name])
 
 
+def _trial_key(t: dict) -> tuple:
+    return t["seed"], t["scene_seed"], tuple(t["start"])
+
+
+def _load_variant(spec: str) -> dict[int, tuple[float, dict]]:
+    """``DIR[:VARIANT]``: trial index -> (AUC, trial record). ``DIR1[:VARIANT]+DIR2[:VARIANT]+...`` (e.g. the
+    training seeds of one recipe, flown on the same trials): each trial's AUC averaged over the folders,
+    which must fly the same trials (the same indices, seeds, scenes and starts)."""
+    parts = spec.split("+")
+    loaded = [_load_one(part) for part in parts]
+    if len(loaded) == 1:
+        return loaded[0]
+    first = loaded[0]
+    for part, other in zip(parts[1:], loaded[1:], strict=True):
+        if set(other) != set(first) or any(_trial_key(other[i][1]) != _trial_key(first[i][1]) for i in first):
+            raise DataNotFoundError(f"{part} does not fly the trials of {parts[0]} (the same indices, seeds, "
+                                    f"scenes and starts): {spec!r} cannot average them trial by trial")
+    return {i: (float(np.mean([v[i][0] for v in loaded])), first[i][1]) for i in first}
+
+
 def _shared_trials(a: str, b: str) -> tuple[list[float], list[float]]:
     """Per-trial AUCs of the trials that two evaluation folders ``DIR[:VARIANT]`` share, in index order."""
     ia, ib = _load_variant(a), _load_variant(b)
-    same = lambda i: all(ia[i][1][k] == ib[i][1][k] for k in ("seed", "scene_seed", "start"))  # noqa: E731
-    common = sorted(i for i in set(ia) & set(ib) if same(i))
+    common = sorted(i for i in set(ia) & set(ib) if _trial_key(ia[i][1]) == _trial_key(ib[i][1]))
     if not common:
         raise DataNotFoundError(f"{a} and {b} share no trial (same index, seed, scene and start): not the same "
                                 "environment and protocol")
     return [ia[i][0] for i in common], [ib[i][0] for i in common]
 
 
-def _folder_key(spec: str) -> tuple[str, str]:
-    d, name = _split_spec(spec)
-    return str(Path(d).resolve()), name
+def _folder_key(spec: str) -> tuple:
+    """A list entry ``DIR[:VARIANT][+...]`` as the sorted (resolved folder, variant) pairs it reads."""
+    return tuple(sorted((str(Path(d).resolve()), name) for d, name in map(_split_spec, spec.split("+"))))
 
 
 def _check_folder_list(specs: list[str]) -> None:
-    """Refuse an empty folder name or a folder listed twice in one comma-separated list ``DIR[:VARIANT],...``."""
-    if any(not _split_spec(spec)[0].strip() for spec in specs):
+    """Refuse an empty folder name, or a folder listed twice, in one comma-separated list
+    ``DIR[:VARIANT][+...],...``: its trials would count twice."""
+    if any(not _split_spec(part)[0].strip() for spec in specs for part in spec.split("+")):
         raise DataNotFoundError(f"an empty evaluation folder name in {','.join(specs)!r} (a trailing or "
-                                "doubled comma?)")
-    keys = [_folder_key(spec) for spec in specs]
+                                "doubled comma or plus?)")
+    keys = [k for spec in specs for k in _folder_key(spec)]
     if len(set(keys)) != len(keys):
         raise DataNotFoundError(f"an evaluation folder is listed twice in {','.join(specs)!r}: its trials "
                                 "would count twice")
@@ -182,7 +202,9 @@ def _check_folder_list(specs: list[str]) -> None:
 
 def pair_runs(a: str | list[str], b: str | list[str]) -> dict:
     """:func:`paired` AUC comparison of variants of two evaluation folders, ``DIR[:VARIANT]`` each (default
-    variant ``caveat``), e.g. two policies evaluated with the same protocol. Only trials with the same
+    variant ``caveat``), e.g. two policies evaluated with the same protocol; ``DIR1+DIR2+...`` on a side
+    averages each trial's AUC over those folders first (e.g. several training seeds of one recipe, to
+    compare recipes rather than runs). Only trials with the same
     index, seed, scene and start are paired; none in common is an error. Lists of folders pool the
     trials of each pair ``a[k]``, ``b[k]`` (e.g. one folder per environment) into one comparison; the
     pairs are pooled in the order of their folder names, so the bootstrap CI does not depend on the
@@ -206,9 +228,9 @@ def pair_runs(a: str | list[str], b: str | list[str]) -> dict:
 
 
 def _trials(spec: str) -> list[tuple[tuple, float]]:
-    """The trials of one evaluation folder ``DIR[:VARIANT]``: ((seed, scene seed, start), AUC) in index order."""
+    """The trials of one evaluation folder ``DIR[:VARIANT][+...]``: ((seed, scene seed, start), AUC) in index order."""
     by = _load_variant(spec)
-    return [((t["seed"], t["scene_seed"], tuple(t["start"])), x) for x, t in (by[i] for i in sorted(by))]
+    return [(_trial_key(t), x) for x, t in (by[i] for i in sorted(by))]
 
 
 def pool_runs(groups: list[list[str]]) -> dict:
@@ -334,7 +356,9 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m caveat.eval.report DIR...``: re-render evaluation folders from their summary.json.
     ``python -m caveat.eval.report --pair DIR_A[:VARIANT] DIR_B[:VARIANT]``: the paired AUC difference
     A - B over the trials the two share (e.g. two policies under the same protocol); comma-separated
-    lists of folders pool folder k of A with folder k of B (e.g. one folder per environment).
+    lists of folders pool folder k of A with folder k of B (e.g. one folder per environment), and
+    ``DIR1+DIR2+...`` in place of a folder averages each trial's AUC over those folders (e.g. training
+    seeds of one recipe flown on the same trials).
     ``python -m caveat.eval.report --pool DIR[:VARIANT][,...] [DIR[:VARIANT][,...] ...]``: each list's mean AUC
     over all its trials, and over several lists (e.g. training seeds of one recipe, flown on the same
     trials) the mean, standard deviation and range of those means."""

@@ -222,6 +222,21 @@ def test_two_evaluation_folders_pair_only_the_trials_they_share(tmp_path, capsys
         report.pair_runs(str(tmp_path / "a"), str(tmp_path / "elsewhere"))
     with pytest.raises(DataNotFoundError, match="no variant 'expert'"):
         report.pair_runs(str(tmp_path / "a:expert"), str(tmp_path / "b"))
+    # DIR1+DIR2: each trial's AUC averaged over the folders (e.g. two training seeds of one recipe)
+    e = folder("e", [60.0, 70.0, 90.0])
+    E = str(tmp_path / "e")
+    mean_ae = [(x + y) / 2 for x, y in zip(a, e, strict=True)]
+    assert report.pair_runs(f"{A}+{E}", B) == report.paired(mean_ae, b)
+    assert report.pair_runs([f"{E}+{A}", C], [B, D]) == report.paired(mean_ae + c, b + d)  # order-free, pooled
+    assert report.main(["--pair", f"{A}+{E},{C}", f"{B},{D}"]) == 0
+    assert "over 5 paired trials" in capsys.readouterr().out
+    with pytest.raises(DataNotFoundError, match="does not fly the trials of"):
+        report.pair_runs(f"{A}+{C}", B)  # other starts: no trial-by-trial mean
+    with pytest.raises(DataNotFoundError, match="listed twice"):
+        report.pair_runs(f"{A}+{A}", B)
+    with pytest.raises(DataNotFoundError, match="empty evaluation folder name"):
+        report.pair_runs(f"{A}+", B)
+    assert report.pool_runs([[f"{A}+{E}"]])["means"] == [pytest.approx(np.mean(mean_ae))]
 
 
 def test_the_stall_rule_never_fires_while_coverage_grows_within_its_window():
