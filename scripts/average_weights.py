@@ -1,14 +1,16 @@
-"""Average the weights of two training runs of the same model into a new run folder (a "model soup").
+"""Average the weights of training runs of the same model into a new run folder (a "model soup").
 
     python scripts/average_weights.py runs/big_noise runs/big_noise2 runs/soup [--alpha 0.5]
+    python scripts/average_weights.py runs/a runs/b runs/c runs/soup3 [--weights 1 1 1]
 
-Both runs' last checkpoints must hold the same model; the new run's checkpoint holds
-``alpha * A + (1 - alpha) * B`` of their EMA weights (the weights evaluation and export use), as
-both its model and its EMA weights. Buffers such as the action normaliser must be equal in both, as
-they are when B was fine-tuned from A with ``init_from``. It keeps B's configuration, data
-fingerprint and step count. It evaluates and exports like any run; it holds no optimizer state, so
-``resume=true`` refuses it with a message. Used for
-the `caveat-small` v2 candidate in docs/results.md.
+Every run's last checkpoint must hold the same model. The new run's checkpoint holds the weighted
+mean of their EMA weights (the weights evaluation and export use), as both its model and its EMA
+weights: ``alpha * A + (1 - alpha) * B`` for two runs, or ``sum_i w_i * run_i / sum_i w_i`` with
+``--weights`` (default: equal weights). Buffers such as the action normaliser must be equal in all
+runs, as they are when the runs were fine-tuned from one initialisation with ``init_from``. It
+keeps the last run's configuration, data fingerprint and step count. It evaluates and exports like
+any run; it holds no optimizer state, so ``resume=true`` refuses it with a message. Used for the
+`caveat-small` v2 candidate and the three-seed soup in docs/results.md.
 """
 
 from __future__ import annotations
@@ -23,50 +25,80 @@ from caveat.errors import CaveatError
 from caveat.train.checkpoint import load_checkpoint, save_checkpoint
 
 
-def average(a: dict, b: dict, alpha: float, what: str) -> dict:
-    if a.keys() != b.keys():
-        raise SystemExit(f"error: the runs' {what} weights differ in their keys: not the same model")
+def average(states: list[dict], weights: list[float], what: str) -> dict:
+    """The weighted mean of ``states`` (weights summing to 1); non-float or normaliser entries must agree."""
+    first = states[0]
+    for i, s in enumerate(states[1:], start=2):
+        if s.keys() != first.keys():
+            raise SystemExit(f"error: run 1 and run {i} differ in their {what} weights' keys: not the same model")
     out = {}
-    for k in a:
-        if a[k].shape != b[k].shape:
-            raise SystemExit(f"error: {what}.{k} has shape {tuple(a[k].shape)} in one run and {tuple(b[k].shape)} "
-                             "in the other")
-        if a[k].is_floating_point() and "normalizer" not in k:
-            out[k] = alpha * a[k] + (1 - alpha) * b[k]
-        elif torch.equal(a[k], b[k]) or (a[k].is_floating_point() and torch.allclose(a[k], b[k], atol=1e-4)):
-            out[k] = b[k]  # equal (a normaliser recomputed from the data agrees to float32 rounding)
-        else:
-            raise SystemExit(f"error: {what}.{k} differs between the runs and cannot be averaged")
+    for k, ref in first.items():
+        for i, s in enumerate(states[1:], start=2):
+            if s[k].shape != ref.shape:
+                raise SystemExit(f"error: {what}.{k} has shape {tuple(ref.shape)} in run 1 and "
+                                 f"{tuple(s[k].shape)} in run {i}")
+        if ref.is_floating_point() and "normalizer" not in k:
+            out[k] = sum(w * s[k].double() for w, s in zip(weights, states)).to(ref.dtype)
+            continue
+        for i, s in enumerate(states[1:], start=2):
+            same = torch.equal(ref, s[k]) or (ref.is_floating_point() and torch.allclose(ref, s[k], atol=1e-4))
+            if not same:  # (a normaliser recomputed from the same data agrees to float32 rounding)
+                raise SystemExit(f"error: {what}.{k} differs between run 1 and run {i} and cannot be averaged")
+        out[k] = states[-1][k]
     return out
 
 
-def main() -> None:
+def soup_weights(n_runs: int, alpha: float | None, weights: list[float] | None) -> list[float]:
+    """Normalised weights of the runs, from ``--alpha`` (two runs) or ``--weights`` (any number)."""
+    if n_runs < 2:
+        raise SystemExit(f"error: a soup needs at least two runs, got {n_runs}")
+    if alpha is not None and weights is not None:
+        raise SystemExit("error: give --alpha or --weights, not both")
+    if alpha is not None:
+        if n_runs != 2:
+            raise SystemExit(f"error: --alpha weighs two runs; for {n_runs} runs use --weights")
+        if not 0 <= alpha <= 1:
+            raise SystemExit(f"error: --alpha must lie in [0, 1], got {alpha}")
+        return [alpha, 1 - alpha]
+    if weights is None:
+        return [1 / n_runs] * n_runs
+    if len(weights) != n_runs:
+        raise SystemExit(f"error: --weights has {len(weights)} values for {n_runs} runs")
+    if any(not w >= 0 for w in weights) or sum(weights) <= 0:  # `not w >= 0` also refuses NaN
+        raise SystemExit(f"error: --weights must be non-negative with a positive sum, got {weights}")
+    return [w / sum(weights) for w in weights]
+
+
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("run_a")
-    ap.add_argument("run_b")
-    ap.add_argument("out")
-    ap.add_argument("--alpha", type=float, default=0.5, help="weight of run A (default 0.5)")
-    args = ap.parse_args()
-    if not 0 <= args.alpha <= 1:
-        raise SystemExit(f"error: --alpha must lie in [0, 1], got {args.alpha}")
-    try:
-        a, b = load_checkpoint(args.run_a), load_checkpoint(args.run_b)
-    except CaveatError as e:
-        raise SystemExit(f"error: {e}") from None
-    out = Path(args.out)
+    ap.add_argument("runs", nargs="+", help="two or more run folders, then the new run folder")
+    ap.add_argument("--alpha", type=float, default=None, help="two runs: weight of the first (default 0.5)")
+    ap.add_argument("--weights", type=float, nargs="+", default=None, help="one weight per run (default: equal)")
+    args = ap.parse_args(argv)
+    if len(args.runs) < 3:
+        raise SystemExit("error: give at least two run folders and the new run folder")
+    *runs, out = args.runs
+    weights = soup_weights(len(runs), args.alpha, args.weights)
+    if len({Path(r).resolve() for r in runs}) != len(runs):
+        raise SystemExit("error: a run is named twice")
+    out = Path(out)
     if (out / "checkpoints").exists():
         raise SystemExit(f"error: {out} already holds checkpoints")
-    payload = {k: v for k, v in b.items() if k not in ("format_version", "step", "path")}
-    key = "ema" if a.get("ema") is not None and b.get("ema") is not None else "model"
-    payload["model"] = payload["ema"] = average(a[key], b[key], args.alpha, key)  # the weights that evaluate
+    try:
+        payloads = [load_checkpoint(r) for r in runs]
+    except CaveatError as e:
+        raise SystemExit(f"error: {e}") from None
+    last = payloads[-1]
+    payload = {k: v for k, v in last.items() if k not in ("format_version", "step", "path")}
+    key = "ema" if all(p.get("ema") is not None for p in payloads) else "model"
+    payload["model"] = payload["ema"] = average([p[key] for p in payloads], weights, key)  # the weights that evaluate
     payload.pop("optimizer", None)  # a soup is not a training state to resume
     payload.pop("scheduler", None)
     out.mkdir(parents=True, exist_ok=True)
-    for name in ("config.yaml",):
-        if (Path(args.run_b) / name).is_file():
-            shutil.copy(Path(args.run_b) / name, out / name)
-    path = save_checkpoint(out, int(b["step"]), payload)
-    print(f"wrote {path}: {args.alpha:g} x {a['path']} + {1 - args.alpha:g} x {b['path']}")
+    if (Path(runs[-1]) / "config.yaml").is_file():
+        shutil.copy(Path(runs[-1]) / "config.yaml", out / "config.yaml")
+    path = save_checkpoint(out, int(last["step"]), payload)
+    print(f"wrote {path}: " + " + ".join(f"{w:.4g} x {p['path']}" for w, p in zip(weights, payloads)))
 
 
 if __name__ == "__main__":
