@@ -38,7 +38,7 @@ def average(states: list[dict], weights: list[float], what: str) -> dict:
                 raise SystemExit(f"error: {what}.{k} has shape {tuple(ref.shape)} in run 1 and "
                                  f"{tuple(s[k].shape)} in run {i}")
         if ref.is_floating_point() and "normalizer" not in k:
-            out[k] = sum(w * s[k].double() for w, s in zip(weights, states)).to(ref.dtype)
+            out[k] = sum(w * s[k].double() for w, s in zip(weights, states, strict=True)).to(ref.dtype)
             continue
         for i, s in enumerate(states[1:], start=2):
             same = torch.equal(ref, s[k]) or (ref.is_floating_point() and torch.allclose(ref, s[k], atol=1e-4))
@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> None:
     if (Path(runs[-1]) / "config.yaml").is_file():
         shutil.copy(Path(runs[-1]) / "config.yaml", out / "config.yaml")
     path = save_checkpoint(out, int(last["step"]), payload)
-    print(f"wrote {path}: " + " + ".join(f"{w:.4g} x {p['path']}" for w, p in zip(weights, payloads)))
+    print(f"wrote {path}: " + " + ".join(f"{w:.4g} x {p['path']}" for w, p in zip(weights, payloads, strict=True)))
 
 
 if __name__ == "__main__":

@@ -236,8 +236,11 @@ def _trials(spec: str) -> list[tuple[tuple, float]]:
 def pool_runs(groups: list[list[str]]) -> dict:
     """Mean AUC of each group of evaluation folders ``DIR[:VARIANT]`` pooled over all their trials (e.g. one
     policy flown in several environments), and, over the groups (e.g. training seeds of one recipe), the
-    mean, sample standard deviation and range of those means. Every group must fly the same trials (the
-    same seeds, scenes and starts), in folders listed in any order and named as they like."""
+    mean, sample standard deviation and range of those means; and for each two groups, how far their
+    trials agree (``agreement``: the mean and largest absolute AUC difference of one trial between the
+    two, and the correlation of their trial AUCs, None where a group's AUCs are all equal). Every group
+    must fly the same trials (the same seeds, scenes and starts), in folders listed in any order and
+    named as they like."""
     if not groups or any(not g for g in groups):
         raise DataNotFoundError("no evaluation folder to pool: give at least one comma-separated list of them")
     per = []
@@ -249,8 +252,17 @@ def pool_runs(groups: list[list[str]]) -> dict:
             raise DataNotFoundError(f"{','.join(g)} does not fly the trials of {','.join(groups[0])} (the same "
                                     "seeds, scenes and starts): their means would not compare")
     means = [float(np.mean([x for _, x in trials])) for trials in per]
+    auc = [np.array([x for _, x in sorted(trials, key=lambda t: t[0])]) for trials in per]  # trial-aligned
+    agreement = []
+    for i in range(len(per)):
+        for j in range(i + 1, len(per)):
+            d = np.abs(auc[i] - auc[j])
+            corr = (float(np.corrcoef(auc[i], auc[j])[0, 1])
+                    if len(d) > 1 and auc[i].std() > 0 and auc[j].std() > 0 else None)
+            agreement.append({"groups": (i, j), "mean_abs_diff": float(d.mean()), "max_abs_diff": float(d.max()),
+                              "corr": corr})
     return {"trials": len(per[0]), "means": means, "mean": float(np.mean(means)), "std": _std(means),
-            "min": float(min(means)), "max": float(max(means))}
+            "min": float(min(means)), "max": float(max(means)), "agreement": agreement}
 
 
 def _p(x) -> str:
@@ -361,7 +373,8 @@ def main(argv: list[str] | None = None) -> int:
     seeds of one recipe flown on the same trials).
     ``python -m caveat.eval.report --pool DIR[:VARIANT][,...] [DIR[:VARIANT][,...] ...]``: each list's mean AUC
     over all its trials, and over several lists (e.g. training seeds of one recipe, flown on the same
-    trials) the mean, standard deviation and range of those means."""
+    trials) the mean, standard deviation and range of those means, and how far each two lists' trials
+    agree (mean and largest absolute AUC difference per trial, correlation)."""
     import sys
 
     args = sys.argv[1:] if argv is None else argv
@@ -376,6 +389,11 @@ def main(argv: list[str] | None = None) -> int:
         if len(groups) > 1:
             print(f"over the {len(groups)} groups: mean {r['mean']:.1f}, standard deviation {r['std']:.1f}, "
                   f"range {r['min']:.1f}-{r['max']:.1f} ({r['max'] - r['min']:.1f} points)")
+            for a in r["agreement"]:
+                i, j = a["groups"]
+                corr = "-" if a["corr"] is None else f"{a['corr']:+.2f}"
+                print(f"groups {i + 1} and {j + 1}, trial by trial: AUC differs by {a['mean_abs_diff']:.1f} points "
+                      f"on average, by {a['max_abs_diff']:.1f} at most; correlation {corr}")
         return 0
     if args[:1] == ["--pair"]:
         if len(args) != 3:

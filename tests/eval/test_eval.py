@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 import pytest
+import scipy.stats
 from omegaconf import OmegaConf
 
 from caveat.config import CollectConfig, EvalConfig
@@ -379,12 +380,24 @@ def test_pooling_evaluation_folders_gives_each_groups_mean_and_their_spread(tmp_
     assert r["trials"] == 5 and r["means"] == pytest.approx([m0, m1])
     assert r["mean"] == pytest.approx((m0 + m1) / 2) and r["std"] == pytest.approx(abs(m0 - m1) / np.sqrt(2))
     assert (r["min"], r["max"]) == (pytest.approx(min(m0, m1)), pytest.approx(max(m0, m1)))
+    # trial by trial (aligned by seed, scene and start, not by the order the folders are listed in)
+    (agree,) = r["agreement"]
+    d = np.abs(np.array(s0) - np.array(s1))
+    assert agree["groups"] == (0, 1) and agree["mean_abs_diff"] == pytest.approx(d.mean())
+    assert agree["max_abs_diff"] == pytest.approx(d.max()) and d.max() > 0
+    assert agree["corr"] == pytest.approx(scipy.stats.pearsonr(s0, s1)[0])
     assert report.pool_runs([P("s0_a", "s0_b")])["std"] == 0.0  # one group: no spread
+    folder("flat_a", [50.0, 50.0, 50.0])
+    folder("flat_b", [50.0, 50.0], start=(2, 2, 1, 0))
+    three = report.pool_runs([P("s0_a", "s0_b"), P("s1_a", "s1_b"), P("flat_a", "flat_b")])["agreement"]
+    assert [a["groups"] for a in three] == [(0, 1), (0, 2), (1, 2)]
+    assert three[1]["corr"] is None and three[1]["mean_abs_diff"] > 0  # one group's AUCs all equal: no correlation
     folder("z_other_name_a", [40.0, 95.0, 60.0])  # a seed's folders named otherwise: their name order differs
     assert report.pool_runs([P("s0_a", "s0_b"), P("s1_b", "z_other_name_a")])["means"] == pytest.approx([m0, m1])
     assert report.main(["--pool", ",".join(P("s0_a", "s0_b")), ",".join(P("s1_a", "s1_b"))]) == 0
     out = capsys.readouterr().out
     assert f"mean AUC {m0:.1f} over 5 trials" in out and f"range {min(m0, m1):.1f}-{max(m0, m1):.1f}" in out
+    assert f"groups 1 and 2, trial by trial: AUC differs by {d.mean():.1f} points on average" in out
     with pytest.raises(DataNotFoundError, match="does not fly the trials"):  # one environment against two
         report.pool_runs([P("s0_a", "s0_b"), P("s1_a")])
     with pytest.raises(DataNotFoundError, match="listed twice"):
