@@ -16,7 +16,9 @@ any run; it holds no optimizer state, so ``resume=true`` refuses it with a messa
 from __future__ import annotations
 
 import argparse
+import math
 import shutil
+import sys
 from pathlib import Path
 
 import torch
@@ -34,9 +36,9 @@ def average(states: list[dict], weights: list[float], what: str) -> dict:
     out = {}
     for k, ref in first.items():
         for i, s in enumerate(states[1:], start=2):
-            if s[k].shape != ref.shape:
-                raise SystemExit(f"error: {what}.{k} has shape {tuple(ref.shape)} in run 1 and "
-                                 f"{tuple(s[k].shape)} in run {i}")
+            if s[k].shape != ref.shape or s[k].dtype != ref.dtype:
+                raise SystemExit(f"error: {what}.{k} is {ref.dtype} {tuple(ref.shape)} in run 1 and "
+                                 f"{s[k].dtype} {tuple(s[k].shape)} in run {i}: not the same model")
         if ref.is_floating_point() and "normalizer" not in k:
             out[k] = sum(w * s[k].double() for w, s in zip(weights, states, strict=True)).to(ref.dtype)
             continue
@@ -64,9 +66,11 @@ def soup_weights(n_runs: int, alpha: float | None, weights: list[float] | None) 
         return [1 / n_runs] * n_runs
     if len(weights) != n_runs:
         raise SystemExit(f"error: --weights has {len(weights)} values for {n_runs} runs")
-    if any(not w >= 0 for w in weights) or sum(weights) <= 0:  # `not w >= 0` also refuses NaN
-        raise SystemExit(f"error: --weights must be non-negative with a positive sum, got {weights}")
-    return [w / sum(weights) for w in weights]
+    top = max(weights) if all(math.isfinite(w) for w in weights) else math.nan
+    if not (math.isfinite(top) and top > 0) or any(w < 0 for w in weights):
+        raise SystemExit(f"error: --weights must be finite and non-negative with a positive sum, got {weights}")
+    scaled = [w / top for w in weights]  # no overflow of the sum
+    return [w / sum(scaled) for w in scaled]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -79,8 +83,6 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit("error: give at least two run folders and the new run folder")
     *runs, out = args.runs
     weights = soup_weights(len(runs), args.alpha, args.weights)
-    if len({Path(r).resolve() for r in runs}) != len(runs):
-        raise SystemExit("error: a run is named twice")
     out = Path(out)
     if (out / "checkpoints").exists():
         raise SystemExit(f"error: {out} already holds checkpoints")
@@ -88,9 +90,14 @@ def main(argv: list[str] | None = None) -> None:
         payloads = [load_checkpoint(r) for r in runs]
     except CaveatError as e:
         raise SystemExit(f"error: {e}") from None
+    files = [str(Path(p["path"]).resolve()) for p in payloads]
+    if len(set(files)) != len(files):  # also a run named once as a folder and once by its checkpoint
+        raise SystemExit("error: a run is named twice: " + ", ".join(runs))
     last = payloads[-1]
     payload = {k: v for k, v in last.items() if k not in ("format_version", "step", "path")}
     key = "ema" if all(p.get("ema") is not None for p in payloads) else "model"
+    if key == "model":
+        print("warning: a run holds no EMA weights, so the runs' raw model weights are averaged", file=sys.stderr)
     payload["model"] = payload["ema"] = average([p[key] for p in payloads], weights, key)  # the weights that evaluate
     payload.pop("optimizer", None)  # a soup is not a training state to resume
     payload.pop("scheduler", None)

@@ -238,15 +238,20 @@ def pool_runs(groups: list[list[str]]) -> dict:
     policy flown in several environments), and, over the groups (e.g. training seeds of one recipe), the
     mean, sample standard deviation and range of those means; and for each two groups, how far their
     trials agree (``agreement``: the mean and largest absolute AUC difference of one trial between the
-    two, and the correlation of their trial AUCs, None where a group's AUCs are all equal). Every group
-    must fly the same trials (the same seeds, scenes and starts), in folders listed in any order and
-    named as they like."""
+    two, and the correlation of their trial AUCs, None for one trial or where a group's AUCs are all
+    equal). Every group must fly the same trials (the same seeds, scenes and starts), each once, in
+    folders listed in any order and named as they like."""
     if not groups or any(not g for g in groups):
         raise DataNotFoundError("no evaluation folder to pool: give at least one comma-separated list of them")
     per = []
     for g in groups:
         _check_folder_list(g)
         per.append([t for spec in g for t in _trials(spec)])
+        keys = [k for k, _ in per[-1]]
+        if len(set(keys)) != len(keys):  # e.g. two variants of one folder: trials would pair by chance
+            twice = next(k for k in keys if keys.count(k) > 1)
+            raise DataNotFoundError(f"{','.join(g)} flies the trial {twice} (seed, scene seed, start) more than once: "
+                                    "its trials cannot be told apart")
     for g, trials in zip(groups[1:], per[1:], strict=True):
         if sorted(k for k, _ in trials) != sorted(k for k, _ in per[0]):
             raise DataNotFoundError(f"{','.join(g)} does not fly the trials of {','.join(groups[0])} (the same "

@@ -392,6 +392,7 @@ def test_pooling_evaluation_folders_gives_each_groups_mean_and_their_spread(tmp_
     three = report.pool_runs([P("s0_a", "s0_b"), P("s1_a", "s1_b"), P("flat_a", "flat_b")])["agreement"]
     assert [a["groups"] for a in three] == [(0, 1), (0, 2), (1, 2)]
     assert three[1]["corr"] is None and three[1]["mean_abs_diff"] > 0  # one group's AUCs all equal: no correlation
+    assert three[2]["corr"] is None and three[0]["corr"] is not None
     folder("z_other_name_a", [40.0, 95.0, 60.0])  # a seed's folders named otherwise: their name order differs
     assert report.pool_runs([P("s0_a", "s0_b"), P("s1_b", "z_other_name_a")])["means"] == pytest.approx([m0, m1])
     assert report.main(["--pool", ",".join(P("s0_a", "s0_b")), ",".join(P("s1_a", "s1_b"))]) == 0
@@ -402,6 +403,12 @@ def test_pooling_evaluation_folders_gives_each_groups_mean_and_their_spread(tmp_
         report.pool_runs([P("s0_a", "s0_b"), P("s1_a")])
     with pytest.raises(DataNotFoundError, match="listed twice"):
         report.pool_runs([P("s0_a", "s0_a")])
+    s = json.loads((tmp_path / "s0_a" / "summary.json").read_text())  # one folder, two variants
+    s["variants"]["other"] = s["variants"]["caveat"]
+    (tmp_path / "s0_a" / "summary.json").write_text(json.dumps(s))
+    A0 = str(tmp_path / "s0_a")
+    with pytest.raises(DataNotFoundError, match="more than once"):  # its trials would pair by chance
+        report.pool_runs([[f"{A0}:caveat", f"{A0}:other"]])
     with pytest.raises(DataNotFoundError, match="empty evaluation folder name"):
         report.pool_runs([[str(tmp_path / "s0_a"), ""]])
     with pytest.raises(DataNotFoundError, match="no evaluation folder to pool"):
