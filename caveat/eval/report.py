@@ -243,21 +243,21 @@ def pool_runs(groups: list[list[str]]) -> dict:
     folders listed in any order and named as they like."""
     if not groups or any(not g for g in groups):
         raise DataNotFoundError("no evaluation folder to pool: give at least one comma-separated list of them")
-    per = []
+    per = []  # each group's trials sorted by their key, so that trial k of one group is trial k of another
     for g in groups:
         _check_folder_list(g)
-        per.append([t for spec in g for t in _trials(spec)])
+        per.append(sorted((t for spec in g for t in _trials(spec)), key=lambda t: t[0]))
         keys = [k for k, _ in per[-1]]
-        if len(set(keys)) != len(keys):  # e.g. two variants of one folder: trials would pair by chance
-            twice = next(k for k in keys if keys.count(k) > 1)
+        twice = next((a for a, b in zip(keys[:-1], keys[1:], strict=True) if a == b), None)
+        if twice is not None:  # e.g. two variants of one folder: trials would pair by chance
             raise DataNotFoundError(f"{','.join(g)} flies the trial {twice} (seed, scene seed, start) more than once: "
                                     "its trials cannot be told apart")
     for g, trials in zip(groups[1:], per[1:], strict=True):
-        if sorted(k for k, _ in trials) != sorted(k for k, _ in per[0]):
+        if [k for k, _ in trials] != [k for k, _ in per[0]]:
             raise DataNotFoundError(f"{','.join(g)} does not fly the trials of {','.join(groups[0])} (the same "
                                     "seeds, scenes and starts): their means would not compare")
     means = [float(np.mean([x for _, x in trials])) for trials in per]
-    auc = [np.array([x for _, x in sorted(trials, key=lambda t: t[0])]) for trials in per]  # trial-aligned
+    auc = [np.array([x for _, x in trials]) for trials in per]
     agreement = []
     for i in range(len(per)):
         for j in range(i + 1, len(per)):
