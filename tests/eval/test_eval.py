@@ -112,7 +112,14 @@ def test_collect_train_eval_end_to_end(tmp_path):
         assert v["trials"] == 2 and len(v["coverage_mean"]) == len(v["distance_grid"])
         assert 0 < v["auc"] <= 100 and v["collisions"] == 0, name
         assert [t["seed"] for t in v["per_trial"]] == [t["seed"] for t in summary["variants"]["expert"]["per_trial"]]
+        for t in v["per_trial"]:  # the flown path, for caveat.eval.paths
+            assert len(t["poses"]) == len(t["distance"]) == t["steps"] + 1 and len(t["poses"][0]) == 4
+            assert t["poses"][0][:3] == pytest.approx(t["start"][:3], abs=1e-3)
     assert summary["variants"]["caveat"]["plan_ms"] > 0
+    from caveat.eval.paths import compare_groups
+
+    paths = compare_groups([[f"{ev}:expert"], [f"{ev}:random_walk"]])
+    assert paths["pairs"][0]["gain_per_m"]["n"] == 2 and all(g["length"] > 0 for g in paths["groups"])
     assert "| caveat |" in (ev / "summary.md").read_text()
     assert (ev / "coverage_vs_distance.png").stat().st_size > 10_000
     assert len(list((ev / "trajectories").glob("*.png"))) == 3
