@@ -684,6 +684,10 @@ class PlannerConfig:
             current position, then its waypoints) so that waypoint k lies at least k x pace_m along
             it, never past the path's end (:func:`caveat.inference.planner.pace_plan`); with ``flight.v_max
             x flight.decision_dt`` it flies the policy's path at the expert's top speed.
+        history: what the GRU's state h_t summarises. ``window`` (the paper): the last ``model.window``
+            observations, from a zero state at every step. ``episode`` (beyond the paper): the same for
+            the first ``model.window`` steps, then the state is carried from step to step, so that it
+            summarises the whole episode (one GRU step per decision; torch backend only).
     """
 
 
@@ -703,6 +707,7 @@ class PlannerConfig:
     backend: str = "torch"  # torch | onnx
     onnx_dir: str | None = None
     pace_m: float = 0.0  # m: minimum hop along the plan's path; 0: the plan as sampled
+    history: str = "window"  # window (the paper) | episode: the GRU's state carried over the whole episode
 
     def __post_init__(self) -> None:
         _check(self.sampler in ("ddim", "ddpm"), f"planner sampler must be ddim or ddpm, got {self.sampler!r}")
@@ -711,6 +716,11 @@ class PlannerConfig:
                f"inference.on_invalid_plan must be error or hover, got {self.on_invalid_plan!r}")
         _check(self.world_bound > 0 and 0 < self.quat_tol < 1, "inference needs world_bound > 0, 0 < quat_tol < 1")
         _check(self.backend in ("torch", "onnx"), f"inference.backend must be torch or onnx, got {self.backend!r}")
+        _check(self.history in ("window", "episode"),
+               f"inference.history must be window or episode, got {self.history!r}")
+        _check(self.history == "window" or self.backend == "torch",
+               "inference.history=episode needs inference.backend=torch (the ONNX GRU graph runs a window from "
+               "a zero state)")
         _check(math.isfinite(self.pace_m) and 0 <= self.pace_m <= 10,
                f"inference.pace_m must be a hop length in [0, 10] m, got {self.pace_m!r}")
         _check(self.backend == "torch" or self.device == "cpu",

@@ -7,8 +7,8 @@ ground it has already covered (a *revisit*), or it covers less per metre where i
 ``upto`` metres into the two kinds of step and measures each; :func:`split_gap` says how much of the
 gap in coverage per metre between two planners each kind explains. A step is a revisit when the pose
 it reaches lies within ``radius`` m (horizontally) of a pose the UAV held more than ``skip`` steps
-earlier: ``skip`` = 33 is the policy's observation window, so a revisit is a return to a place that
-has left the policy's memory.
+earlier and had left since: ``skip`` = 33 is the policy's observation window, so a revisit is a return
+to a place that has left the policy's memory.
 
 The poses come from the evaluation's ``summary.json`` (``per_trial[i].poses``: x, y, z, yaw per step,
 written since 2026-12-18; older folders have none and are refused with a message).
@@ -18,90 +18,116 @@ from __future__ import annotations
 
 import numpy as np
 
-from caveat.errors import DataNotFoundError
+from caveat.errors import ConfigError, DataNotFoundError
 
 STATS = ("length", "m_per_step", "revisit_fraction", "gain_per_m", "gain_per_m_new", "gain_per_m_revisit",
-         "turn_deg_per_m")
+         "gain_per_m_still", "turn_deg_per_m")
+STILL_M = 0.01  # m: a step shorter than this (a hover, a turn in place) travels nowhere: neither new nor a revisit
+HEADING_M = 0.05  # m: the direction of travel is measured between poses at least this far apart
+
+
+def _empty(n_steps: int) -> dict:
+    return {"length": 0.0, "m_per_step": 0.0, "revisit_fraction": 0.0, "gain_per_m": None, "gain_per_m_new": None,
+            "gain_per_m_revisit": None, "gain_per_m_still": None, "turn_deg_per_m": None,
+            "_sums": {"steps": n_steps, "m": 0.0, "m_new": 0.0, "m_rev": 0.0, "gain": 0.0, "gain_new": 0.0,
+                      "gain_rev": 0.0, "gain_still": 0.0, "turn_deg": 0.0}}
+
+
+def _from_sums(t: dict) -> dict:
+    """The per-metre figures of (pooled) sums; None where their distance is 0."""
+    m = t["m"]
+
+    def per(x, metres):
+        return x / metres if metres > 0 else None
+
+    return {"length": m, "m_per_step": m / t["steps"] if t["steps"] else 0.0,
+            "revisit_fraction": t["m_rev"] / m if m > 0 else 0.0, "gain_per_m": per(t["gain"], m),
+            "gain_per_m_new": per(t["gain_new"], t["m_new"]), "gain_per_m_revisit": per(t["gain_rev"], t["m_rev"]),
+            "gain_per_m_still": per(t["gain_still"], m), "turn_deg_per_m": per(t["turn_deg"], m), "_sums": t}
 
 
 def path_stats(poses, distance, coverage, upto: float = 50.0, radius: float = 1.0, skip: int = 33) -> dict:
-    """Statistics of one trial's first ``upto`` m (all of it if shorter). ``poses``: per step (x, y, z,
-    yaw, ...), ``distance``: cumulative metres flown, ``coverage``: %, all oldest first and of one length.
+    """Statistics of one trial's first ``upto`` m (the steps that end within them; at least one step).
+    ``poses``: per step (x, y, z, yaw, ...), ``distance``: cumulative metres flown, ``coverage``: %, all
+    oldest first and of one length.
+
+    Step k (pose k to k + 1) *revisits* when pose k + 1 lies within ``radius`` m (horizontally) of a pose
+    j < k + 1 - ``skip`` that the UAV had left (some pose between j and k + 1 lies ``radius`` or more
+    from pose j: hovering in one place is no revisit). A step shorter than :data:`STILL_M` is *still*:
+    its gain (a turn in place) is neither kind's, its few millimetres count as new ground.
 
     Returns ``length`` (m flown), ``m_per_step``, ``revisit_fraction`` (the share of those metres flown on
     revisiting steps), ``gain_per_m`` (coverage points per metre), ``gain_per_m_new`` and
-    ``gain_per_m_revisit`` (the same on each kind of step; None where a kind covers no distance) and
-    ``turn_deg_per_m`` (the absolute change of the direction of travel, degrees per metre). The gains
-    add up: ``gain_per_m = (1 - r) gain_per_m_new + r gain_per_m_revisit`` with r the revisit fraction."""
+    ``gain_per_m_revisit`` (the gain of each kind of moving step per metre of that kind; None where a kind
+    covers no distance), ``gain_per_m_still`` (the still steps' gain per metre of the whole length) and
+    ``turn_deg_per_m`` (the absolute change of the direction of travel, degrees per metre). They add up:
+    ``gain_per_m = (1 - r) gain_per_m_new + r gain_per_m_revisit + gain_per_m_still``, r the revisit
+    fraction (a kind with no metres counts 0). A trial of no step has length 0 and None figures."""
     p = np.asarray(poses, float)
     d = np.asarray(distance, float)
     c = np.asarray(coverage, float)
     if p.ndim != 2 or p.shape[1] < 2 or not len(p) == len(d) == len(c):
-        raise ValueError(f"poses, distance and coverage need one entry per step: {p.shape}, {d.shape}, {c.shape}")
-    if len(p) < 2 or not np.isfinite(p[:, :2]).all() or not np.isfinite(d).all() or not np.isfinite(c).all():
-        raise ValueError("a trial needs at least two finite steps")
-    n = int(np.searchsorted(d, d[0] + upto, side="right"))  # steps 0..n-1 lie within the first upto m
-    n = max(n, 2)
+        raise DataNotFoundError(f"a trial needs poses (x, y, ...), distance and coverage of one entry per step: "
+                                f"got {p.shape}, {d.shape}, {c.shape}")
+    if not (np.isfinite(p[:, :2]).all() and np.isfinite(d).all() and np.isfinite(c).all()):
+        raise DataNotFoundError("a trial's poses, distance or coverage hold NaN or inf")
+    if len(p) < 2:
+        return _empty(0)
+    n = max(int(np.searchsorted(d, d[0] + upto, side="right")), 2)  # poses 0..n-1: the steps within upto m
     xy, d, c = p[:n, :2], d[:n], c[:n]
-    step_m = np.diff(d)
-    gain = np.diff(c)
-    # step k (from pose k to k+1) revisits when pose k+1 is within radius of a pose j <= k + 1 - skip - 1
-    gap = np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=-1)
-    older = np.arange(n)[None, :] < (np.arange(n)[:, None] - skip)
-    revisit = ((gap < radius) & older).any(axis=1)[1:]
-    length = float(step_m.sum())
-    new_m, rev_m = float(step_m[~revisit].sum()), float(step_m[revisit].sum())
-    move = np.diff(xy, axis=0)
-    moving = np.linalg.norm(move, axis=1) > 1e-3  # a hover has no direction of travel
-    heading = np.arctan2(move[moving, 1], move[moving, 0])
+    step_m, gain = np.diff(d), np.diff(c)
+    idx = np.arange(n)
+    gap = np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=-1)  # gap[i, j]: pose i to pose j
+    away = (gap >= radius) & (idx[:, None] > idx[None, :])  # [i, j]: pose i is radius or more from earlier pose j
+    left_at = np.where(away.any(axis=0), away.argmax(axis=0), n)  # the first pose that had left pose j
+    older = idx[None, :] < idx[:, None] - skip
+    revisit = ((gap < radius) & older & (left_at[None, :] < idx[:, None])).any(axis=1)[1:]
+    still = step_m < STILL_M
+    new, rev = ~revisit & ~still, revisit & ~still
+    # the direction of travel between poses HEADING_M or more apart (a hover's jitter has none)
+    keep = [0]
+    for i in range(1, n):
+        if np.linalg.norm(xy[i] - xy[keep[-1]]) >= HEADING_M:
+            keep.append(i)
+    move = np.diff(xy[keep], axis=0)
+    heading = np.arctan2(move[:, 1], move[:, 0])
     turn = np.abs(np.angle(np.exp(1j * np.diff(heading)))) if len(heading) > 1 else np.zeros(0)
-    return {
-        "length": length,
-        "m_per_step": length / (n - 1),
-        "revisit_fraction": rev_m / length if length > 0 else 0.0,
-        "gain_per_m": float(gain.sum()) / length if length > 0 else None,
-        "gain_per_m_new": float(gain[~revisit].sum()) / new_m if new_m > 0 else None,
-        "gain_per_m_revisit": float(gain[revisit].sum()) / rev_m if rev_m > 0 else None,
-        "turn_deg_per_m": float(np.degrees(turn.sum())) / length if length > 0 else None,
-    }
+    # a still step's few millimetres count as new ground, its gain as still: m_new + m_rev = m
+    return _from_sums({"steps": n - 1, "m": float(step_m.sum()), "m_new": float(step_m[~rev].sum()),
+                       "m_rev": float(step_m[rev].sum()), "gain": float(gain.sum()), "gain_new": float(gain[new].sum()),
+                       "gain_rev": float(gain[rev].sum()), "gain_still": float(gain[still].sum()),
+                       "turn_deg": float(np.degrees(turn.sum()))})
 
 
 def pooled(stats: list[dict]) -> dict:
-    """Trials' :func:`path_stats` pooled distance-weighted (the metres of all trials together), so that the
-    pooled gains still add up: ``gain_per_m = (1 - r) gain_per_m_new + r gain_per_m_revisit``."""
+    """Trials' :func:`path_stats` pooled over the metres of all trials together (``length``: the mean per
+    trial), so that the pooled figures add up as each trial's do."""
     if not stats:
-        raise ValueError("no trial to pool")
-    length = sum(s["length"] for s in stats)
-    rev = sum(s["revisit_fraction"] * s["length"] for s in stats)
-    new = length - rev
-
-    def gain(key: str, weight) -> float:
-        return sum((s[key] or 0.0) * weight(s) for s in stats)
-
-    g_new = gain("gain_per_m_new", lambda s: (1 - s["revisit_fraction"]) * s["length"])
-    g_rev = gain("gain_per_m_revisit", lambda s: s["revisit_fraction"] * s["length"])
-    steps = sum(s["length"] / s["m_per_step"] for s in stats if s["m_per_step"] > 0)
-    return {"trials": len(stats), "length": length / len(stats), "m_per_step": length / steps if steps else 0.0,
-            "revisit_fraction": rev / length if length else 0.0,
-            "gain_per_m": (g_new + g_rev) / length if length else None,
-            "gain_per_m_new": g_new / new if new > 0 else None,
-            "gain_per_m_revisit": g_rev / rev if rev > 0 else None,
-            "turn_deg_per_m": gain("turn_deg_per_m", lambda s: s["length"]) / length if length else None}
+        raise DataNotFoundError("no trial to pool")
+    sums = {k: sum(s["_sums"][k] for s in stats) for k in stats[0]["_sums"]}
+    out = _from_sums(sums)
+    out.update(trials=len(stats), length=sums["m"] / len(stats))
+    return out
 
 
 def split_gap(a: dict, b: dict) -> dict:
-    """How much of the gap in coverage per metre ``a - b`` (two :func:`pooled` results) comes from revisiting
-    more or less (``revisits``: ``a``'s revisit fraction with ``b``'s gains, minus ``b``) and how much from
-    the gains on each kind of ground (``gains``: the rest). The two add up to ``gap``."""
-    if None in (a["gain_per_m"], b["gain_per_m"], b["gain_per_m_new"]):
-        raise ValueError("both sides need flown distance to split a gap")
-    g_new, g_rev = b["gain_per_m_new"], b["gain_per_m_revisit"]
-    if g_rev is None:  # b never revisits: its revisit gain is unknown, use a's (then revisits explain via a's)
-        g_rev = a["gain_per_m_revisit"] or 0.0
+    """How much of the gap in coverage per metre ``a - b`` (two :func:`pooled` results) comes from the share
+    of revisits (``revisits``: ``a``'s revisit fraction with ``b``'s gains per metre of each kind, minus
+    ``b``) and how much from the gains (``gains``: the rest). The two add up to ``gap``. Where ``b`` has no
+    metres of a kind, ``a``'s gain of that kind stands in (``borrowed`` names it)."""
+    if a["gain_per_m"] is None or b["gain_per_m"] is None:
+        raise DataNotFoundError("both sides need flown distance to split a gap in coverage per metre")
+    borrowed = []
+    gains = {}
+    for key in ("gain_per_m_new", "gain_per_m_revisit"):
+        gains[key] = b[key]
+        if gains[key] is None:
+            borrowed.append(key)
+            gains[key] = a[key] or 0.0
     r = a["revisit_fraction"]
-    mixed = (1 - r) * g_new + r * g_rev
-    gap = a["gain_per_m"] - b["gain_per_m"]
-    return {"gap": gap, "revisits": mixed - b["gain_per_m"], "gains": a["gain_per_m"] - mixed}
+    mixed = (1 - r) * gains["gain_per_m_new"] + r * gains["gain_per_m_revisit"] + (b["gain_per_m_still"] or 0.0)
+    return {"gap": a["gain_per_m"] - b["gain_per_m"], "revisits": mixed - b["gain_per_m"],
+            "gains": a["gain_per_m"] - mixed, "borrowed": borrowed}
 
 
 def trial_paths(spec: str) -> list[tuple[tuple, dict]]:
@@ -135,43 +161,52 @@ def _fmt(x, spec: str) -> str:
 def compare_groups(groups: list[list[str]], upto: float = 50.0, radius: float = 1.0, skip: int = 33) -> dict:
     """Each group of evaluation folders' :func:`pooled` path statistics; for every later group that flies
     the first group's trials, the paired per-trial differences (first minus it) of the revisit fraction
-    and the coverage per metre (:func:`caveat.eval.report.paired`), and :func:`split_gap` of the pooled
-    gap."""
+    and the coverage per metre (:func:`caveat.eval.report.paired`, over the trials where both flew), and
+    :func:`split_gap` of the pooled gap; ``unpaired``: the later groups that fly other trials."""
     from caveat.eval.report import paired
 
     if not groups or any(not g for g in groups):
         raise DataNotFoundError("no evaluation folder to measure: give at least one comma-separated list of them")
-    per = [group_stats(g, upto=upto, radius=radius, skip=skip) for g in groups]
-    out = {"upto": upto, "radius": radius, "skip": skip, "groups": [pooled(s) for _, s in per], "pairs": []}
+    if not (np.isfinite(upto) and upto > 0 and np.isfinite(radius) and radius > 0 and int(skip) == skip >= 0):
+        raise ConfigError(f"path statistics need upto > 0 m, radius > 0 m and skip >= 0 steps, got upto={upto}, "
+                          f"radius={radius}, skip={skip}")
+    per = [group_stats(g, upto=upto, radius=radius, skip=int(skip)) for g in groups]
+    out = {"upto": upto, "radius": radius, "skip": int(skip), "groups": [pooled(s) for _, s in per], "pairs": [],
+           "unpaired": []}
     keys0, s0 = per[0]
     for j, (keys, s) in enumerate(per[1:], start=1):
         if keys != keys0:
-            continue  # different trials: pooled figures only
+            out["unpaired"].append(j)
+            continue
         pair = {"groups": (0, j), "split": split_gap(out["groups"][0], out["groups"][j])}
+        flown = [k for k, (x, y) in enumerate(zip(s0, s, strict=True)) if x["length"] > 0 and y["length"] > 0]
         for key in ("revisit_fraction", "gain_per_m"):
-            a = [x[key] or 0.0 for x in s0]
-            b = [x[key] or 0.0 for x in s]
-            pair[key] = paired(a, b)
+            pair[key] = paired([s0[k][key] for k in flown], [s[k][key] for k in flown])
         out["pairs"].append(pair)
     return out
 
 
 def print_comparison(names: list[str], r: dict) -> None:
     print(f"the first {r['upto']:g} m of each trial; a revisit: within {r['radius']:g} m of a pose more than "
-          f"{r['skip']} steps old")
-    print(f"{'group':<48} {'trials':>6} {'m':>6} {'m/step':>6} {'revisit':>7} {'cov/m':>6} {'new':>6} "
-          f"{'revisit':>7} {'turn':>6}")
+          f"{r['skip']} steps old, left since")
+    print(f"{'group':<48} {'trials':>6} {'m':>6} {'m/step':>6} {'revisits':>8} {'cov/m':>6} {'new':>6} "
+          f"{'on rev.':>7} {'still':>6} {'turn':>6}")
     for name, g in zip(names, r["groups"], strict=True):
         rev = 100 * g["revisit_fraction"]
-        print(f"{name[-48:]:<48} {g['trials']:>6} {g['length']:>6.1f} {g['m_per_step']:>6.2f} {rev:>6.1f}% "
+        print(f"{name[-48:]:<48} {g['trials']:>6} {g['length']:>6.1f} {g['m_per_step']:>6.2f} {rev:>7.1f}% "
               f"{_fmt(g['gain_per_m'], '6.2f'):>6} {_fmt(g['gain_per_m_new'], '6.2f'):>6} "
-              f"{_fmt(g['gain_per_m_revisit'], '7.2f'):>7} {_fmt(g['turn_deg_per_m'], '6.1f'):>6}")
-    print("(m: mean metres measured per trial; cov/m: coverage points per metre, on new ground and on revisits; "
-          "turn: degrees of change of the direction of travel per metre)")
+              f"{_fmt(g['gain_per_m_revisit'], '7.2f'):>7} {_fmt(g['gain_per_m_still'], '6.2f'):>6} "
+              f"{_fmt(g['turn_deg_per_m'], '6.1f'):>6}")
+    print("(m: mean metres measured per trial; revisits: their share of the metres; cov/m: coverage points per "
+          "metre, on new ground, on revisits, and while still (per metre of all); turn: degrees of change of "
+          "the direction of travel per metre)")
+    for j in r["unpaired"]:
+        print(f"group {j + 1} flies other trials than group 1: not paired")
     for p in r["pairs"]:
         i, j = p["groups"]
         rv, g, s = p["revisit_fraction"], p["gain_per_m"], p["split"]
-        print(f"groups {i + 1} - {j + 1}, paired over {g['n']} trials: revisit fraction "
+        note = f" ({', '.join(s['borrowed'])} of group {j + 1} unknown: group {i + 1}'s used)" if s["borrowed"] else ""
+        print(f"groups {i + 1} - {j + 1}, paired over {g['n']} trials: revisit share "
               f"{100 * rv['mean_diff']:+.1f} points [{100 * rv['ci95'][0]:+.1f}, {100 * rv['ci95'][1]:+.1f}], "
               f"coverage per metre {g['mean_diff']:+.2f} [{g['ci95'][0]:+.2f}, {g['ci95'][1]:+.2f}]; "
-              f"of the pooled gap {s['gap']:+.2f}, revisits {s['revisits']:+.2f} and gains {s['gains']:+.2f}")
+              f"of the pooled gap {s['gap']:+.2f}, revisits {s['revisits']:+.2f} and gains {s['gains']:+.2f}{note}")

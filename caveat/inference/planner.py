@@ -2,7 +2,8 @@
 
 Per decision step: the new observation is encoded once and appended to a cache of the last 33
 features (left-padded with zeros at the episode start, as in training); the GRU runs over the cached
-window from a zero state; an 8-waypoint plan is sampled (DDIM-10 or DDPM-100), starting from the
+window from a zero state (``history=episode``: once the window is full, its state is carried from step
+to step instead); an 8-waypoint plan is sampled (DDIM-10 or DDPM-100), starting from the
 rolled previous plan (Eq. 2) and corrected by the local SDF during the final denoising steps
 (Eq. 3). Only the first waypoint is meant to be executed; the next call replans.
 
@@ -114,6 +115,7 @@ class RecedingHorizonPlanner:
     def reset(self, seed: int | None = None) -> None:
         m = self.policy.cfg
         self.cache = torch.zeros(1, m.window, m.z_dim, device=self.device)
+        self.carried: torch.Tensor | None = None  # history=episode: the GRU's state over every step so far
         self.prev: torch.Tensor | None = None  # previous plan (1, H, 4), odometry frame
         self.generator = torch.Generator().manual_seed(self.cfg.seed if seed is None else int(seed))
         self.latency_ms: list[float] = []
@@ -140,7 +142,7 @@ class RecedingHorizonPlanner:
         pts = torch.as_tensor(np.asarray(obs["points"], np.float32), device=self.device)[None]
         img = torch.as_tensor(np.array(obs["image"]), device=self.device)[None]  # a copy: env images are read-only
         pose = torch.as_tensor(np.asarray(obs["pose"], np.float32), device=self.device)[None]
-        h = pol.state(self._window_features(pts, img, pose))
+        h = self._state(pts, img, pose)
         rolled = None  # the previous plan, seen from the current pose (normalized model units)
         if c.rolling.enabled and self.prev is not None:
             rolled = pol.normalizer.normalize(pol.plan_to_model(self.prev, pose))
@@ -237,6 +239,19 @@ class RecedingHorizonPlanner:
         pose = np.asarray(obs["pose"], float)
         wp = np.r_[pose[:3], quat_to_yaw(pose[3:7])]
         return torch.as_tensor(np.tile(wp, (1, self.policy.cfg.horizon, 1)), dtype=torch.float32)
+
+    def _state(self, pts: torch.Tensor, img: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+        """h_t (1, h_dim). ``history=window``: the GRU over the cached window from a zero state. ``episode``:
+        the GRU's state over every observation of the episode from a zero state at its first, which is
+        the window's state until the window is full (step ``window - 1``, no padding left) and carried
+        from there on."""
+        window = self._window_features(pts, img, pose)
+        if self.cfg.history == "window":
+            return self.policy.state(window)
+        self.carried = self.policy.gru(window[:, -1:], self.carried)[1]  # one GRU step: (layers, 1, h_dim)
+        if self.steps < self.policy.cfg.window - 1:  # the window still holds padding: as in training
+            return self.policy.state(window)
+        return self.carried[-1]
 
     def _window_features(self, pts: torch.Tensor, img: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
         """Features (1, window, z) of the last ``window`` observations: the new one is encoded once and

@@ -389,3 +389,29 @@ def test_novelty_settings_are_checked():
                 {"radius": float("nan")}):
         with pytest.raises(ConfigError, match="inference.novelty"):
             NoveltyConfig(**bad)
+
+
+def test_episode_history_flies_the_window_until_it_is_full_then_carries_the_grus_state():
+    torch.manual_seed(0)
+    cfg = tiny_model()
+    cfg.window = 4
+    policy = DiffusionPolicy(cfg).eval()
+    window = RecedingHorizonPlanner(policy, PlannerConfig())
+    episode = RecedingHorizonPlanner(policy, PlannerConfig(history="episode"))
+    rng = np.random.default_rng(1)
+    seen = [{**_walk(k), "image": rng.integers(0, 255, (24, 32), np.uint8)} for k in range(9)]
+    plans = [(window.act(o), episode.act(o)) for o in seen]
+    for k in range(cfg.window - 1):  # the window still holds padding: the very same plans
+        np.testing.assert_array_equal(*plans[k])
+    np.testing.assert_allclose(*plans[cfg.window - 1], atol=1e-5)  # full window = the episode so far
+    assert np.abs(plans[-1][0] - plans[-1][1]).max() > 1e-4  # beyond the window: the state remembers more
+    with torch.no_grad():  # an independent reference: the GRU over all nine observations from a zero state
+        z = torch.stack([policy.encode(torch.as_tensor(o["points"])[None], torch.as_tensor(o["image"])[None],
+                                       torch.as_tensor(o["pose"])[None])[0] for o in seen])[None]
+        torch.testing.assert_close(episode.carried[-1], policy.gru(z)[1][-1], atol=1e-5, rtol=1e-5)
+    episode.reset()
+    assert episode.carried is None
+    with pytest.raises(ConfigError, match="history=episode needs inference.backend=torch"):
+        PlannerConfig(history="episode", backend="onnx")
+    with pytest.raises(ConfigError, match="window or episode"):
+        PlannerConfig(history="all")
