@@ -57,7 +57,8 @@ LATER_KEYS = {("expert", "demo_noise_p"): 0.0, ("expert", "demo_noise_pos"): 0.3
               ("learner", "plan_labels"): False,
               ("learner", "inference", "backend"): "torch",
               ("learner", "inference", "onnx_dir"): None,
-              ("learner", "inference", "pace_m"): 0.0, ("sensors", "ray_backend"): "caveat"}
+              ("learner", "inference", "pace_m"): 0.0, ("learner", "inference", "history"): "window",
+              ("sensors", "ray_backend"): "caveat"}
 
 
 def canonical(d: dict) -> dict:
