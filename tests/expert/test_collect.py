@@ -187,3 +187,9 @@ def test_files_written_before_a_key_existed_keep_their_identity():
     before = yaml.safe_load(C.identity(dagger))
     assert before["learner"].pop("plan_labels") is True  # an old DAgger file: next-waypoint labels only
     assert not C.same_identity(yaml.safe_dump(before), C.identity(dagger))
+    dagger.learner.plan_labels = True
+    stored = yaml.safe_load(OmegaConf.to_yaml(OmegaConf.structured(dagger)))  # as a round written before history
+    assert stored["learner"]["inference"].pop("history") == "window"
+    assert C.same_identity(yaml.safe_dump(stored), C.identity(dagger))
+    dagger.learner.inference.history = "episode"  # a learner that remembers its episode flies other episodes
+    assert not C.same_identity(yaml.safe_dump(stored), C.identity(dagger))
