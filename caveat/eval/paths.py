@@ -1,5 +1,5 @@
 """Where the coverage per metre goes: path statistics of stored exploration trials (docs/evaluation.md,
-"Path statistics").
+"Path statistics"); ``python -m caveat.eval.paths DIR[:VARIANT][,...] ...`` (:func:`main`).
 
 Two planners can trail each other in coverage per metre for different reasons: one flies back over
 ground it has already covered (a *revisit*), or it covers less per metre where it is on new ground
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from caveat.errors import ConfigError, DataNotFoundError
+from caveat.errors import ConfigError, DataNotFoundError, user_errors
 
 STATS = ("length", "m_per_step", "revisit_fraction", "gain_per_m", "gain_per_m_new", "gain_per_m_revisit",
          "gain_per_m_still", "turn_deg_per_m")
@@ -210,3 +210,36 @@ def print_comparison(names: list[str], r: dict) -> None:
               f"{100 * rv['mean_diff']:+.1f} points [{100 * rv['ci95'][0]:+.1f}, {100 * rv['ci95'][1]:+.1f}], "
               f"coverage per metre {g['mean_diff']:+.2f} [{g['ci95'][0]:+.2f}, {g['ci95'][1]:+.2f}]; "
               f"of the pooled gap {s['gap']:+.2f}, revisits {s['revisits']:+.2f} and gains {s['gains']:+.2f}{note}")
+
+
+@user_errors
+def main(argv: list[str] | None = None) -> int:
+    """``python -m caveat.eval.paths DIR[:VARIANT][,...] [DIR[:VARIANT][,...] ...] [--upto M] [--radius M]
+    [--skip STEPS]``: where each comma-separated list of evaluation folders' coverage per metre goes over
+    the first M m (default 50) of its trials: the share of revisits, the coverage per metre on new
+    ground, on revisits and while still, turning; and for each later list that flies the first list's
+    trials, the paired differences and how much of the gap revisits explain (:func:`compare_groups`)."""
+    import sys
+
+    args = sys.argv[1:] if argv is None else argv
+    if not args or args[:1] in (["-h"], ["--help"]):
+        print(main.__doc__)
+        return 0
+    groups, opts, rest = [], {"--upto": 50.0, "--radius": 1.0, "--skip": 33}, iter(args)
+    for a in rest:
+        if a in opts:
+            value = next(rest, None)
+            try:
+                opts[a] = type(opts[a])(value)
+            except (TypeError, ValueError):
+                raise ConfigError(f"{a} takes a number, got {value!r}") from None
+        else:
+            groups.append(a)
+    r = compare_groups([g.split(",") for g in groups], upto=opts["--upto"], radius=opts["--radius"],
+                       skip=opts["--skip"])
+    print_comparison(groups, r)
+    return 0
+
+
+if __name__ == "__main__":
+    main()

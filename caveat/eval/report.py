@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from caveat.errors import ConfigError, DataNotFoundError, user_errors
+from caveat.errors import DataNotFoundError, user_errors
 from caveat.eval.metrics import THRESHOLDS, auc, distance_to, finite_or_none, fmt, on_grid
 
 PER_TRIAL = ("index", "seed", "layout", "start_index", "scene_seed", "start", "collisions", "fallbacks",
@@ -387,12 +387,8 @@ def main(argv: list[str] | None = None) -> int:
     ``python -m caveat.eval.report --pool DIR[:VARIANT][,...] [DIR[:VARIANT][,...] ...]``: each list's mean AUC
     over all its trials, and over several lists (e.g. training seeds of one recipe, flown on the same
     trials) the mean, standard deviation and range of those means, and how far each two lists' trials
-    agree (mean and largest absolute AUC difference per trial, correlation).
-    ``python -m caveat.eval.report --paths DIR[:VARIANT][,...] [...] [--upto M] [--radius M] [--skip STEPS]``:
-    where each list's coverage per metre goes over the first M m (default 50) of its trials: the share of
-    revisits, the coverage per metre on new ground and on revisits, turning (caveat.eval.paths), and
-    for each later list that flies the first list's trials, the paired differences and how much of the
-    gap revisits explain."""
+    agree (mean and largest absolute AUC difference per trial, correlation). Where the coverage per
+    metre goes (revisits, new ground): ``python -m caveat.eval.paths``."""
     import sys
 
     args = sys.argv[1:] if argv is None else argv
@@ -412,23 +408,6 @@ def main(argv: list[str] | None = None) -> int:
                 corr = "-" if a["corr"] is None else f"{a['corr']:+.2f}"
                 print(f"groups {i + 1} and {j + 1}, trial by trial: AUC differs by {a['mean_abs_diff']:.1f} points "
                       f"on average, by {a['max_abs_diff']:.1f} at most; correlation {corr}")
-        return 0
-    if args[:1] == ["--paths"]:
-        from caveat.eval.paths import compare_groups, print_comparison
-
-        groups, opts, rest = [], {"--upto": 50.0, "--radius": 1.0, "--skip": 33}, iter(args[1:])
-        for a in rest:
-            if a in opts:
-                value = next(rest, None)
-                try:
-                    opts[a] = type(opts[a])(value)
-                except (TypeError, ValueError):
-                    raise ConfigError(f"{a} takes a number, got {value!r}") from None
-            else:
-                groups.append(a)
-        r = compare_groups([g.split(",") for g in groups], upto=opts["--upto"], radius=opts["--radius"],
-                           skip=opts["--skip"])
-        print_comparison(groups, r)
         return 0
     if args[:1] == ["--pair"]:
         if len(args) != 3:

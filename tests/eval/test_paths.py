@@ -5,7 +5,7 @@ import pytest
 
 from caveat.errors import DataNotFoundError
 from caveat.eval import report
-from caveat.eval.paths import compare_groups, path_stats, pooled, split_gap
+from caveat.eval.paths import compare_groups, main, path_stats, pooled, split_gap
 
 
 def line(xs, ys=None):
@@ -147,20 +147,20 @@ def test_evaluation_folders_store_poses_and_compare_paths_paired(tmp_path, capsy
     pair = r["pairs"][0]
     assert pair["gain_per_m"]["mean_diff"] == pytest.approx(4.0 - 2.0)
     assert pair["revisit_fraction"]["mean_diff"] == pytest.approx(-r["groups"][1]["revisit_fraction"])
-    assert report.main(["--paths", A, B, "--skip", "5"]) == 0
+    assert main([A, B, "--skip", "5"]) == 0
     printed = capsys.readouterr().out
     assert "paired over 3 trials" in printed and "revisits" in printed
     with pytest.raises(SystemExit):  # a user error: its message, no traceback
-        report.main(["--paths", A, "--upto", "far"])
+        main([A, "--upto", "far"])
     assert "error: --upto takes a number, got 'far'" in capsys.readouterr().err
     for bad in (["--skip", "-1"], ["--radius", "0"], ["--upto", "-5"]):
         with pytest.raises(SystemExit):
-            report.main(["--paths", A, *bad])
+            main([A, *bad])
         assert "path statistics need upto > 0 m, radius > 0 m and skip >= 0" in capsys.readouterr().err
     other = {"x": [trial(i, straight, cov) for i in range(2)]}  # two trials only: not the same trials
     (tmp_path / "two").mkdir()
     (tmp_path / "two" / "summary.json").write_text(json.dumps(report.summarize(other, 40.0, 1.0, 40.0)))
-    assert report.main(["--paths", A, str(tmp_path / "two:x")]) == 0
+    assert main([A, str(tmp_path / "two:x")]) == 0
     assert "group 2 flies other trials than group 1: not paired" in capsys.readouterr().out
     old = json.loads(json.dumps(s))  # an evaluation from before poses were stored
     for t in old["variants"]["back"]["per_trial"]:
