@@ -20,17 +20,8 @@ import numpy as np
 
 from caveat.errors import ConfigError, DataNotFoundError, user_errors
 
-STATS = ("length", "m_per_step", "revisit_fraction", "gain_per_m", "gain_per_m_new", "gain_per_m_revisit",
-         "gain_per_m_still", "turn_deg_per_m")
 STILL_M = 0.01  # m: a step shorter than this (a hover, a turn in place) travels nowhere: neither new nor a revisit
 HEADING_M = 0.05  # m: the direction of travel is measured between poses at least this far apart
-
-
-def _empty(n_steps: int) -> dict:
-    return {"length": 0.0, "m_per_step": 0.0, "revisit_fraction": 0.0, "gain_per_m": None, "gain_per_m_new": None,
-            "gain_per_m_revisit": None, "gain_per_m_still": None, "turn_deg_per_m": None,
-            "_sums": {"steps": n_steps, "m": 0.0, "m_new": 0.0, "m_rev": 0.0, "gain": 0.0, "gain_new": 0.0,
-                      "gain_rev": 0.0, "gain_still": 0.0, "turn_deg": 0.0}}
 
 
 def _from_sums(t: dict) -> dict:
@@ -71,8 +62,9 @@ def path_stats(poses, distance, coverage, upto: float = 50.0, radius: float = 1.
                                 f"got {p.shape}, {d.shape}, {c.shape}")
     if not (np.isfinite(p[:, :2]).all() and np.isfinite(d).all() and np.isfinite(c).all()):
         raise DataNotFoundError("a trial's poses, distance or coverage hold NaN or inf")
-    if len(p) < 2:
-        return _empty(0)
+    if len(p) < 2:  # no step: every sum 0, every per-metre figure None
+        return _from_sums(dict.fromkeys(("steps", "m", "m_new", "m_rev", "gain", "gain_new", "gain_rev", "gain_still",
+                                         "turn_deg"), 0.0))
     n = max(int(np.searchsorted(d, d[0] + upto, side="right")), 2)  # poses 0..n-1: the steps within upto m
     xy, d, c = p[:n, :2], d[:n], c[:n]
     step_m, gain = np.diff(d), np.diff(c)
