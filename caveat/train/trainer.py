@@ -55,6 +55,9 @@ from caveat.utils import native_bf16, progress, resolve_device, resolve_precisio
 # precision is compared as resolved (``auto`` is bf16 on one machine and fp32 on another), see _setup_run
 RESUME_FREE = {"progress", "workers", "device", "log_every", "val_every", "ckpt_every", "keep_checkpoints",
                "precision", "reuse_memory"}
+# model keys init_from may change: no weight's shape or meaning depends on them (the GRU is recurrent, so
+# it runs over a window of any length)
+WEIGHTLESS = ("window",)
 
 
 class StepBatches(Sampler):
@@ -309,10 +312,14 @@ class Trainer:
         """Start from ``source``'s weights and normaliser (``init_from``); its model must be this run's."""
         model_cfg, state, where = initial_weights(source)
         mine = OmegaConf.to_container(OmegaConf.structured(self.c.model))
-        differs = sorted(k for k in mine if k != "name" and k in model_cfg and model_cfg[k] != mine[k])
+        differs = sorted(k for k in mine if k not in ("name", *WEIGHTLESS) and k in model_cfg
+                         and model_cfg[k] != mine[k])
         if differs:
             raise ConfigError(f"init_from={source}: its model differs from model={self.c.model.name} in "
                               f"{differs}; fine-tune with the model it was trained as")
+        for k in WEIGHTLESS:
+            if k in model_cfg and model_cfg[k] != mine[k] and self.rank == 0:
+                print(f"init_from: model.{k} {model_cfg[k]} -> {mine[k]} (no weight depends on it)")
         check_shapes(state_shapes(self.policy.state_dict()), state, where)
         self.policy.load_state_dict(state)
 

@@ -291,3 +291,25 @@ def test_reuse_freed_memory_keeps_large_blocks_for_the_next_allocation():
 
     faults_of_cycles(20)  # the heap first grows to hold the blocks (aligned allocations leave gaps)
     assert faults_of_cycles(20) < 0.1 * 20 * 9766  # an mmap per block faults its 9,766 pages every time
+
+
+def test_init_from_starts_from_the_sources_weights_and_refuses_another_model(demo, tmp_path, capsys):
+    from caveat.errors import ConfigError
+
+    source = train(tiny_run([str(demo)], str(tmp_path / "runs")))
+    ema = load_checkpoint(source)["ema"]
+    longer = tiny_run([str(demo)], str(tmp_path / "runs"), seed=3)
+    longer.init_from, longer.model.window = str(source), 9  # the window is free: the GRU runs over any length
+    trainer = Trainer(longer)
+    assert "model.window 33 -> 9" in capsys.readouterr().out
+    state = trainer.policy.state_dict()
+    assert set(state) == set(ema)
+    for k, v in ema.items():
+        torch.testing.assert_close(state[k], v, msg=k)
+    batch = collate([trainer.train_ds[0]])
+    assert batch["points"].shape[1] == 9 - 1 + 4  # segments now carry the longer history
+    assert torch.isfinite(trainer.policy.loss(batch, generator=torch.Generator().manual_seed(0)))
+    wider = tiny_run([str(demo)], str(tmp_path / "runs"))
+    wider.init_from, wider.model.z_dim = str(source), 48
+    with pytest.raises(ConfigError, match=r"differs from model=tiny in \['z_dim'\]"):
+        Trainer(wider)
