@@ -397,6 +397,8 @@ class ModelConfig:
         beta_schedule: the squared-cosine noise schedule (Sec. II-A).
         action_frame: the frame the model diffuses plans in; ``odometry`` is the paper's (Sec. II),
             ``local`` this project's (docs/design.md, interpretation 8).
+        trail: past positions read beside the window, relative to the current pose, every
+            ``trail_stride`` steps (not in the paper; docs/policy.md, "Trail memory"). 0 turns it off.
     """
 
 
@@ -419,9 +421,15 @@ class ModelConfig:
     beta_schedule: str = "squaredcos_cap_v2"
     points_scale: float = 10.0  # m: points are divided by this before the encoder
     action_frame: str = "odometry"  # odometry (the paper) | local (relative to the current pose; model=small)
+    trail: int = 0  # past positions the policy also reads (caveat/geometry/trail.py); 0: none (the paper)
+    trail_stride: int = 4  # steps between them: the trail reaches trail * trail_stride steps back
+    trail_hidden: list[int] = field(default_factory=lambda: [32, 64])  # the trail encoder's per-point MLP
 
     def __post_init__(self) -> None:
         _check(self.window >= 1 and self.horizon >= 1, "model.window and model.horizon must be positive")
+        _check(self.trail >= 0 and self.trail_stride >= 1 and len(self.trail_hidden) >= 1,
+               f"model.trail must be >= 0, model.trail_stride >= 1 and model.trail_hidden non-empty, got "
+               f"{self.trail}, {self.trail_stride} and {self.trail_hidden}")
         _check(self.action_frame in ("odometry", "local"),
                f"model.action_frame must be odometry or local, got {self.action_frame!r}")
         _check(self.horizon % (2 ** (len(self.unet_dims) - 1)) == 0,

@@ -12,7 +12,9 @@ the path the learner flew, not the expert's (docs/policy.md, "DAgger").
 
 Windows are served in *segments* of K consecutive windows of one episode: the W - 1 + K
 observations they need and their K plans, so that the policy encodes each observation once
-(:mod:`caveat.models.policy`). K = 1 gives the naive per-window batches.
+(:mod:`caveat.models.policy`). K = 1 gives the naive per-window batches. With ``trail`` M > 0 each
+item also holds every window's trail (:mod:`caveat.geometry.trail`): ``trail`` (K, M, 4), ``trail_valid``
+(K, M).
 
 The split is by trajectory: all episodes of all files are shuffled with ``split_seed`` (42) and a
 fraction ``val_fraction`` (2 %, at least one when there are two or more) is held out. HDF5 files
@@ -32,6 +34,7 @@ from torch.utils.data import Dataset
 
 from caveat.data.format import DemoFormatError, check_file, reading, split_indices
 from caveat.errors import DataNotFoundError
+from caveat.geometry.trail import TRAIL_FEATURES, trail_at
 
 
 @dataclass(frozen=True)
@@ -157,8 +160,10 @@ def split_episodes(eps: list[EpisodeRef], val_fraction: float, seed: int) -> tup
 class SegmentDataset(Dataset):
     """Item ``i``: a segment of K windows (see the module docstring) as numpy arrays."""
 
-    def __init__(self, episodes: list[EpisodeRef], window: int = 33, horizon: int = 8, k: int = 16) -> None:
+    def __init__(self, episodes: list[EpisodeRef], window: int = 33, horizon: int = 8, k: int = 16,
+                 trail: int = 0, trail_stride: int = 4) -> None:
         self.episodes, self.window, self.horizon, self.k = episodes, int(window), int(horizon), int(k)
+        self.trail, self.trail_stride = int(trail), int(trail_stride)  # model.trail: items gain trail keys
         self.chunks: list[tuple[int, int]] = []  # (episode, first window end t0)
         for e, ep in enumerate(episodes):
             if ep.plan_horizon and ep.plan_horizon != self.horizon:
@@ -217,6 +222,15 @@ class SegmentDataset(Dataset):
         out["image"][lo - a:hi - a] = img[lo:hi]
         out["pose"][lo - a:hi - a] = pose[lo:hi]
         out["obs_valid"][lo - a:hi - a] = True
+        if self.trail:  # each window's past positions, from the poses back to trail * stride steps before it
+            first = max(t0 - self.trail * self.trail_stride, 0)
+            ends = np.arange(t0, min(t0 + k, ep.length))
+            out["trail"] = np.zeros((k, self.trail, TRAIL_FEATURES), np.float32)
+            out["trail_valid"] = np.zeros((k, self.trail), bool)
+            if len(ends):
+                # the slice starts at the episode's first step or holds every step the trails reach
+                tr, ok = trail_at(pose[first:ends[-1] + 1], ends - first, self.trail, self.trail_stride)
+                out["trail"][:len(ends)], out["trail_valid"][:len(ends)] = tr, ok
         if ep.plan_horizon:
             plans = g["plans"][t0:min(t0 + k, ep.length)]
             out["actions"][:len(plans)] = plans
@@ -269,6 +283,7 @@ def naive_windows(batch: dict[str, torch.Tensor], window: int) -> dict[str, torc
             sl = slice(j, j + window)
             for key in ("points", "image", "pose", "obs_valid"):
                 out[key].append(batch[key][i, sl])
-            out["actions"].append(batch["actions"][i, j:j + 1])
-            out["window_valid"].append(batch["window_valid"][i, j:j + 1])
+            for key in ("actions", "window_valid", "trail", "trail_valid"):
+                if key in batch:
+                    out[key].append(batch[key][i, j:j + 1])
     return {key: torch.stack(v) for key, v in out.items()}

@@ -9,6 +9,9 @@ The graphs, each at batch 1 (one UAV, one decision):
 - ``denoiser.onnx``: ``x`` (1, H, 4) normalized plan, ``timestep`` (1,) int64, ``h`` (1, h_dim) ->
   ``eps`` (1, H, 4).
 
+A policy with a trail (``model.trail``) runs its trail encoder, a small MLP over at most a few dozen
+past positions, in torch on the GRU graph's output.
+
 ``manifest.json`` beside them names the policy they were exported from (a digest of its weights) and
 their shapes; loading them for another policy is refused. The sampling loop (DDIM or DDPM scheduler,
 rolling initialisation, SDF guidance) stays the planner's own, so the ONNX backend gives the torch
@@ -186,8 +189,9 @@ class OnnxPolicy(DiffusionPolicy):
                              f"{tuple(points.shape[1:])} and {tuple(image.shape[1:])}")
         return self._run("encoder", points=points.float(), image=image.to(torch.uint8), pose=pose.float())
 
-    def state(self, z_window: torch.Tensor) -> torch.Tensor:
-        return self._run("gru", z_window=z_window.float())
+    def state(self, z_window: torch.Tensor, trail: torch.Tensor | None = None,
+              trail_valid: torch.Tensor | None = None) -> torch.Tensor:
+        return self.with_trail(self._run("gru", z_window=z_window.float()), trail, trail_valid)
 
     def denoiser(self, h: torch.Tensor, timesteps: torch.Tensor) -> Callable[[torch.Tensor, int], torch.Tensor]:
         if h.shape[0] != 1:

@@ -3,9 +3,11 @@
 Per decision step: the new observation is encoded once and appended to a cache of the last 33
 features (left-padded with zeros at the episode start, as in training); the GRU runs over the cached
 window from a zero state (``history=episode``: once the window is full, its state is carried from step
-to step instead); an 8-waypoint plan is sampled (DDIM-10 or DDPM-100), starting from the
-rolled previous plan (Eq. 2) and corrected by the local SDF during the final denoising steps
-(Eq. 3). Only the first waypoint is meant to be executed; the next call replans.
+to step instead); a policy with a trail (``model.trail``) adds the poses of the episode so far, every
+``trail_stride`` steps back (caveat/geometry/trail.py, the same function as in training); an 8-waypoint
+plan is sampled (DDIM-10 or DDPM-100), starting from the rolled previous plan (Eq. 2) and corrected
+by the local SDF during the final denoising steps (Eq. 3). Only the first waypoint is meant to be
+executed; the next call replans.
 
 API (docs/design.md, contracts): ``reset()``, ``act(observation) -> plan (H, 4)`` in the odometry
 frame.
@@ -25,6 +27,7 @@ from caveat.errors import ObservationError, PlanError
 from caveat.geometry.transforms import quat_to_yaw, wrap_angle
 from caveat.inference.sdf import LocalSDF, blocked_segments, guide, local_sdf
 from caveat.models.policy import DiffusionPolicy
+from caveat.geometry.trail import trail_at
 
 
 def pace_plan(plan: np.ndarray, current: np.ndarray, pace: float) -> np.ndarray:
@@ -115,6 +118,7 @@ class RecedingHorizonPlanner:
     def reset(self, seed: int | None = None) -> None:
         m = self.policy.cfg
         self.cache = torch.zeros(1, m.window, m.z_dim, device=self.device)
+        self.poses: deque[np.ndarray] = deque(maxlen=m.trail * m.trail_stride + 1)  # what the trail reaches
         self.carried: torch.Tensor | None = None  # history=episode: the GRU's state over every step so far
         self.prev: torch.Tensor | None = None  # previous plan (1, H, 4), odometry frame
         self.generator = torch.Generator().manual_seed(self.cfg.seed if seed is None else int(seed))
@@ -246,12 +250,23 @@ class RecedingHorizonPlanner:
         the window's state until the window is full (step ``window - 1``, no padding left) and carried
         from there on."""
         window = self._window_features(pts, img, pose)
+        trail = self._trail(pose)
         if self.cfg.history == "window":
-            return self.policy.state(window)
+            return self.policy.state(window, *trail)
         self.carried = self.policy.gru(window[:, -1:], self.carried)[1]  # one GRU step: (layers, 1, h_dim)
         if self.steps < self.policy.cfg.window - 1:  # the window still holds padding: as in training
-            return self.policy.state(window)
-        return self.carried[-1]
+            return self.policy.state(window, *trail)
+        return self.policy.with_trail(self.carried[-1], *trail) if trail else self.carried[-1]
+
+    def _trail(self, pose: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """``(trail (1, M, 4), trail_valid (1, M))`` from the poses of this episode's steps so far, for a
+        policy with a trail; ``()`` for one without."""
+        m = self.policy.cfg
+        if not m.trail:
+            return ()
+        self.poses.append(pose[0].cpu().numpy().astype(np.float64))
+        trail, valid = trail_at(np.stack(self.poses), [len(self.poses) - 1], m.trail, m.trail_stride)
+        return torch.as_tensor(trail, device=self.device), torch.as_tensor(valid, device=self.device)
 
     def _window_features(self, pts: torch.Tensor, img: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
         """Features (1, window, z) of the last ``window`` observations: the new one is encoded once and

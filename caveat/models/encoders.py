@@ -77,3 +77,26 @@ class ObservationEncoder(nn.Module):
     def forward(self, points, image, pose) -> torch.Tensor:
         feats = torch.cat([self.points(points), self.image(image), self.pose(pose)], dim=-1)
         return self.fusion(feats)
+
+
+class TrailEncoder(nn.Module):
+    """The trail (B, M, 4) of past positions with its mask (B, M) -> a correction (B, out_dim) added to
+    the GRU's state (caveat/geometry/trail.py). A shared per-point MLP (Linear + LayerNorm + ReLU), max
+    pooling over the valid points, and a projection that starts at zero: a policy that gains a trail
+    when fine-tuned from one without starts out planning exactly as that policy."""
+
+    def __init__(self, hidden: list[int], out_dim: int, in_dim: int = 4) -> None:
+        super().__init__()
+        layers, d = [], in_dim
+        for h in hidden:
+            layers += [nn.Linear(d, h), nn.LayerNorm(h), nn.ReLU()]
+            d = h
+        self.mlp = nn.Sequential(*layers)
+        self.proj = nn.Linear(d, out_dim)
+        nn.init.zeros_(self.proj.weight)
+        nn.init.zeros_(self.proj.bias)
+
+    def forward(self, trail: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        f = self.mlp(trail)  # >= 0 after the ReLU, so a zero at invalid points never wins the max
+        f = f * valid[..., None].to(f.dtype)
+        return self.proj(f.max(dim=1).values)  # no valid point (the first step): the bias alone

@@ -12,7 +12,9 @@ left-padded with zeros in feature space (z = 0), in training and inference alike
 
 Keys of a batch (tensors): ``points`` (S, L, N, 3) float (sensor frame, m), ``image`` (S, L, H, W)
 uint8, ``pose`` (S, L, 7), ``obs_valid`` (S, L) bool, ``actions`` (S, K, H, 4) (odometry frame),
-``window_valid`` (S, K) bool.
+``window_valid`` (S, K) bool. A policy with a trail (``model.trail`` M > 0, caveat/geometry/trail.py)
+also reads ``trail`` (S, K, M, 4) float (m) and ``trail_valid`` (S, K, M) bool: each window's past
+positions, added to the GRU's state through :class:`~caveat.models.encoders.TrailEncoder`.
 
 Action frame (``model.action_frame``). Plans enter and leave the policy in the odometry frame (the
 contract in docs/design.md; interpretation 8 there). Inside, ``odometry`` (the paper;
@@ -32,7 +34,8 @@ from torch import nn
 
 from caveat.config import ModelConfig
 from caveat.models.diffusion import DDIM, DDPM
-from caveat.models.encoders import ObservationEncoder
+from caveat.models.encoders import ObservationEncoder, TrailEncoder
+from caveat.geometry.trail import TRAIL_FEATURES
 from caveat.models.unet import ConditionalUnet1D
 
 ACTION_DIM = 4
@@ -118,6 +121,7 @@ class DiffusionPolicy(nn.Module):
         self.gru = nn.GRU(cfg.z_dim, cfg.h_dim, batch_first=True)
         self.unet = ConditionalUnet1D(ACTION_DIM, cfg.h_dim, cfg.unet_dims, cfg.unet_kernel, cfg.unet_groups,
                                       cfg.step_dim)
+        self.trail_encoder = TrailEncoder(cfg.trail_hidden, cfg.h_dim, TRAIL_FEATURES) if cfg.trail else None
         self.normalizer = ActionNormalizer()
         self.ddpm, self.ddim = make_schedulers(cfg)
         self._traced: dict[int, torch.jit.ScriptModule] | None = None  # see optimize_for_inference
@@ -175,9 +179,26 @@ class DiffusionPolicy(nn.Module):
                 z[v] = self.encoder(p[v], i[v], q[v]).float()  # float32 also under bf16 autocast
         return z.reshape(*lead, self.cfg.z_dim)
 
-    def state(self, z_window: torch.Tensor) -> torch.Tensor:
-        """GRU over a window (B, W, z_dim) from a zero state -> h (B, h_dim)."""
-        return self.gru(z_window)[1][-1]
+    def state(self, z_window: torch.Tensor, trail: torch.Tensor | None = None,
+              trail_valid: torch.Tensor | None = None) -> torch.Tensor:
+        """GRU over a window (B, W, z_dim) from a zero state -> h (B, h_dim), plus the trail's
+        correction for a policy with one (``trail`` (B, M, 4), ``trail_valid`` (B, M))."""
+        return self.with_trail(self.gru(z_window)[1][-1], trail, trail_valid)
+
+    def with_trail(self, h: torch.Tensor, trail: torch.Tensor | None, trail_valid: torch.Tensor | None
+                   ) -> torch.Tensor:
+        """h (B, h_dim) plus the trail encoder's output; h itself for a policy without a trail."""
+        if self.trail_encoder is None:
+            return h
+        m = self.cfg.trail
+        if trail is None or trail_valid is None:
+            raise ValueError(f"this policy reads a trail of {m} past positions (model.trail): pass trail and "
+                             "trail_valid (caveat.geometry.trail.trail_at)")
+        if trail.shape[-2:] != (m, TRAIL_FEATURES) or trail_valid.shape != trail.shape[:-1]:
+            raise ValueError(f"trail must have shape (B, {m}, {TRAIL_FEATURES}) with trail_valid (B, {m}), got "
+                             f"{tuple(trail.shape)} and {tuple(trail_valid.shape)}")
+        scale = torch.tensor([self.cfg.points_scale] * 3 + [1.0], device=h.device)  # metres as the points'
+        return h + self.trail_encoder(trail.to(h.device).float() / scale, trail_valid.to(h.device)).float()
 
     def windows(self, z: torch.Tensor, k: int) -> torch.Tensor:
         """Segment features (S, L, z) -> the K windows ending at its last K steps (S * K, W, z)."""
@@ -187,7 +208,13 @@ class DiffusionPolicy(nn.Module):
     def condition(self, batch: dict) -> torch.Tensor:
         """h (S * K, h_dim) for every window of a segment batch."""
         z = self.encode(batch["points"], batch["image"], batch["pose"], batch["obs_valid"])
-        return self.state(self.windows(z, batch["actions"].shape[1]))
+        trail = valid = None
+        if self.trail_encoder is not None:
+            if "trail" not in batch:
+                raise ValueError(f"this policy reads a trail (model.trail={self.cfg.trail}): build its batches "
+                                 "with SegmentDataset(trail=..., trail_stride=...)")
+            trail, valid = batch["trail"].flatten(0, 1), batch["trail_valid"].flatten(0, 1)
+        return self.state(self.windows(z, batch["actions"].shape[1]), trail, valid)
 
     # -- action frame ------------------------------------------------------------------------------
     def plan_to_model(self, plan: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
@@ -261,9 +288,11 @@ class DiffusionPolicy(nn.Module):
     def sample(self, obs_window: dict, init: torch.Tensor | None = None, guidance: Guidance | None = None,
                sampler: str = "ddim", steps: int = 10, generator: torch.Generator | None = None) -> torch.Tensor:
         """Plans (B, H, 4) for observation windows: ``points`` (B, W, N, 3), ``image`` (B, W, H, W),
-        ``pose`` (B, W, 7), optional ``obs_valid`` (B, W)."""
+        ``pose`` (B, W, 7), optional ``obs_valid`` (B, W); ``trail`` (B, M, 4) and ``trail_valid`` (B, M)
+        for a policy with a trail."""
         z = self.encode(obs_window["points"], obs_window["image"], obs_window["pose"], obs_window.get("obs_valid"))
-        return self.sample_from_state(self.state(z), init, guidance, sampler, steps, generator,
+        h = self.state(z, obs_window.get("trail"), obs_window.get("trail_valid"))
+        return self.sample_from_state(h, init, guidance, sampler, steps, generator,
                                       pose=obs_window["pose"][:, -1])
 
 
@@ -284,4 +313,5 @@ def parameter_counts(policy: DiffusionPolicy) -> dict[str, int]:
 
     e = policy.encoder
     return {"points": n(e.points), "image": n(e.image), "pose": n(e.pose), "fusion": n(e.fusion),
-            "gru": n(policy.gru), "unet": n(policy.unet), "total": n(policy)}
+            "gru": n(policy.gru), **({"trail": n(policy.trail_encoder)} if policy.trail_encoder is not None else {}),
+            "unet": n(policy.unet), "total": n(policy)}

@@ -58,6 +58,9 @@ RESUME_FREE = {"progress", "workers", "device", "log_every", "val_every", "ckpt_
 # model keys init_from may change: no weight's shape or meaning depends on them (the GRU is recurrent, so
 # it runs over a window of any length)
 WEIGHTLESS = ("window",)
+# model keys of the trail (caveat/geometry/trail.py): a source without one (trail 0) may gain it, because
+# the trail encoder starts at zero output
+TRAIL_KEYS = ("trail", "trail_stride", "trail_hidden")
 
 
 class StepBatches(Sampler):
@@ -236,8 +239,9 @@ class Trainer:
         if not train_eps:
             raise DemoFormatError(f"no training episodes in {self.files}")
         m = c.model
-        self.train_ds = SegmentDataset(train_eps, m.window, m.horizon, t.segment_windows)
-        self.val_ds = SegmentDataset(val_eps, m.window, m.horizon, t.segment_windows) if val_eps else None
+        self.train_ds = SegmentDataset(train_eps, m.window, m.horizon, t.segment_windows, m.trail, m.trail_stride)
+        self.val_ds = (SegmentDataset(val_eps, m.window, m.horizon, t.segment_windows, m.trail, m.trail_stride)
+                       if val_eps else None)
         if len(self.train_ds) == 0:
             raise DemoFormatError(f"no training window: every episode is shorter than the horizon {m.horizon}")
         torch.manual_seed(t.seed)
@@ -312,14 +316,21 @@ class Trainer:
         """Start from ``source``'s weights and normaliser (``init_from``); its model must be this run's."""
         model_cfg, state, where = initial_weights(source)
         mine = OmegaConf.to_container(OmegaConf.structured(self.c.model))
-        differs = sorted(k for k in mine if k not in ("name", *WEIGHTLESS) and k in model_cfg
-                         and model_cfg[k] != mine[k])
+        gains_trail = mine["trail"] > 0 and model_cfg.get("trail", 0) == 0
+        free = ("name", *WEIGHTLESS, *(TRAIL_KEYS if gains_trail else ()))
+        differs = sorted(k for k in mine if k not in free and k in model_cfg and model_cfg[k] != mine[k])
         if differs:
             raise ConfigError(f"init_from={source}: its model differs from model={self.c.model.name} in "
                               f"{differs}; fine-tune with the model it was trained as")
         for k in WEIGHTLESS:
             if k in model_cfg and model_cfg[k] != mine[k] and self.rank == 0:
                 print(f"init_from: model.{k} {model_cfg[k]} -> {mine[k]} (no weight depends on it)")
+        if gains_trail:  # the new trail encoder keeps its initial weights: zero output, so the source's plans
+            own = self.policy.state_dict()
+            state = {**{k: v for k, v in own.items() if k.startswith("trail_encoder.")}, **state}
+            if self.rank == 0:
+                print(f"init_from: model.trail 0 -> {mine['trail']} (every {mine['trail_stride']} steps; the trail "
+                      "encoder starts at zero output)")
         check_shapes(state_shapes(self.policy.state_dict()), state, where)
         self.policy.load_state_dict(state)
 

@@ -69,6 +69,30 @@ def test_novelty_selection_on_onnx_equals_torch(exported):
     np.testing.assert_allclose(plans["onnx"], plans["torch"], atol=1e-4, rtol=0)
 
 
+def test_a_trail_runs_beside_the_onnx_graphs(exported):
+    """A policy with a trail (model.trail): the GRU graph's state plus the trail encoder (torch) gives
+    the torch policy's plans."""
+    import dataclasses
+
+    from caveat.inference.onnx import OnnxPolicy
+    from caveat.models.policy import DiffusionPolicy
+
+    run, folder, ep = exported
+    base = load_policy(run)
+    policy = DiffusionPolicy(dataclasses.replace(base.cfg, trail=4, trail_stride=2))
+    policy.load_state_dict({**policy.state_dict(), **base.state_dict()})
+    with torch.no_grad():
+        torch.nn.init.normal_(policy.trail_encoder.proj.weight, std=0.5)  # a trail that changes the plans
+    graphs = {g: (folder / f"{g}.onnx").read_bytes() for g in GRAPHS} | {MANIFEST: (folder / MANIFEST).read_bytes()}
+    plans = {}
+    for name, pol in (("torch", policy), ("onnx", OnnxPolicy(policy, graphs)), ("no trail", base)):
+        planner = RecedingHorizonPlanner(pol, PlannerConfig())
+        planner.reset(seed=3)
+        plans[name] = np.stack([planner.act(o) for o in observations(ep, 6)])
+    np.testing.assert_allclose(plans["onnx"], plans["torch"], atol=1e-4, rtol=0)
+    assert np.abs(plans["torch"] - plans["no trail"]).max() > 1e-3
+
+
 def test_an_export_is_refused_for_another_policy_and_bad_settings(exported):
     run, folder, _ = exported
     other = load_policy(run)

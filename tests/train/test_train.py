@@ -313,3 +313,19 @@ def test_init_from_starts_from_the_sources_weights_and_refuses_another_model(dem
     wider.init_from, wider.model.z_dim = str(source), 48
     with pytest.raises(ConfigError, match=r"differs from model=tiny in \['z_dim'\]"):
         Trainer(wider)
+    # a trail may be gained: its encoder starts at zero output, so the fine-tune starts at the source's plans
+    trailed = tiny_run([str(demo)], str(tmp_path / "runs"), seed=4)
+    trailed.init_from, trailed.model.trail, trailed.model.trail_stride = str(source), 5, 2
+    gained = Trainer(trailed)
+    assert "model.trail 0 -> 5 (every 2 steps" in capsys.readouterr().out
+    state = gained.policy.state_dict()
+    assert {k for k in state if k not in ema} == {k for k in state if k.startswith("trail_encoder.")} != set()
+    for k, v in ema.items():
+        torch.testing.assert_close(state[k], v, msg=k)
+    assert not state["trail_encoder.proj.weight"].any() and not state["trail_encoder.proj.bias"].any()
+    batch = collate([gained.train_ds[0]])
+    assert batch["trail"].shape == (1, 4, 5, 4)
+    plain = Trainer(tiny_run([str(demo)], str(tmp_path / "runs"), seed=5))
+    plain.policy.load_state_dict(ema)
+    torch.testing.assert_close(gained.policy.condition(batch),
+                               plain.policy.condition({k: v for k, v in batch.items() if not k.startswith("trail")}))
