@@ -197,8 +197,8 @@ class SegmentDataset(Dataset):
         where = f"{ep.file}:/data/{ep.name}, steps from {t0}"
         with reading(where):
             out = self._read(ep, t0)
-        for key in ("points", "pose", "actions"):
-            if not np.isfinite(out[key]).all():
+        for key in ("points", "pose", "actions", "trail"):  # the trail reads poses from before the window
+            if key in out and not np.isfinite(out[key]).all():
                 raise DemoFormatError(f"{where}: {key} contains NaN or inf (a corrupt file)")
         return out
 

@@ -9,8 +9,8 @@ The graphs, each at batch 1 (one UAV, one decision):
 - ``denoiser.onnx``: ``x`` (1, H, 4) normalized plan, ``timestep`` (1,) int64, ``h`` (1, h_dim) ->
   ``eps`` (1, H, 4).
 
-A policy with a trail (``model.trail``) runs its trail encoder, a small MLP over at most a few dozen
-past positions, in torch on the GRU graph's output.
+A policy with a trail (``model.trail`` M > 0) has a fourth graph, ``trail.onnx``: ``trail`` (1, M, 4)
+float32 (m) and ``trail_valid`` (1, M) bool -> ``dh`` (1, h_dim), added to the GRU graph's ``h``.
 
 ``manifest.json`` beside them names the policy they were exported from (a digest of its weights) and
 their shapes; loading them for another policy is refused. The sampling loop (DDIM or DDPM scheduler,
@@ -34,7 +34,12 @@ from torch import nn
 from caveat.errors import CheckpointError, ConfigError
 from caveat.models.policy import ACTION_DIM, DiffusionPolicy, preprocess
 
-GRAPHS = ("encoder", "gru", "denoiser")
+GRAPHS = ("encoder", "gru", "denoiser")  # and "trail" for a policy with one: graphs_of
+
+
+def graphs_of(policy: DiffusionPolicy) -> tuple[str, ...]:
+    """The graphs an export of ``policy`` holds."""
+    return GRAPHS + (("trail",) if policy.cfg.trail else ())
 MANIFEST = "manifest.json"
 OPSET = 18
 
@@ -75,6 +80,16 @@ class _Gru(nn.Module):
         return self.gru(z_window)[1][-1]
 
 
+class _Trail(nn.Module):
+    def __init__(self, policy: DiffusionPolicy) -> None:
+        super().__init__()
+        self.encoder = policy.trail_encoder
+        self.register_buffer("scale", torch.tensor([policy.cfg.points_scale] * 3 + [1.0]), persistent=False)
+
+    def forward(self, trail, trail_valid):
+        return self.encoder(trail / self.scale, trail_valid)
+
+
 class _Denoiser(nn.Module):
     def __init__(self, policy: DiffusionPolicy) -> None:
         super().__init__()
@@ -113,17 +128,19 @@ def export_graphs(policy: DiffusionPolicy) -> dict[str, bytes]:
         "gru": ((torch.zeros(1, m.window, m.z_dim),), ["z_window"], "h"),
         "denoiser": ((torch.zeros(1, m.horizon, ACTION_DIM), torch.zeros(1, dtype=torch.int64),
                       torch.zeros(1, m.h_dim)), ["x", "timestep", "h"], "eps"),
+        "trail": ((torch.zeros(1, m.trail, 4), torch.ones(1, m.trail, dtype=torch.bool)), ["trail", "trail_valid"],
+                  "dh"),
     }
-    wrap = {"encoder": _Encoder, "gru": _Gru, "denoiser": _Denoiser}
+    wrap = {"encoder": _Encoder, "gru": _Gru, "denoiser": _Denoiser, "trail": _Trail}
     out = {}
     # the exporter prints its progress; keep a caller's output clean
     with contextlib.redirect_stdout(io.StringIO()), torch.no_grad():
-        for name in GRAPHS:
+        for name in graphs_of(policy):
             args, names, output = ex[name]
             out[name] = _export(wrap[name](policy), args, names, output)
     manifest = {"format": "caveat-onnx/1", "policy_digest": policy_digest(policy), "opset": OPSET,
                 "points_shape": [n, 3], "image_shape": [ih, iw], "window": m.window, "horizon": m.horizon,
-                "z_dim": m.z_dim, "h_dim": m.h_dim, "model": m.name}
+                "z_dim": m.z_dim, "h_dim": m.h_dim, "model": m.name, "trail": m.trail, "trail_stride": m.trail_stride}
     out[MANIFEST] = json.dumps(manifest, indent=1).encode()
     return out
 
@@ -147,10 +164,11 @@ def read_graphs(folder: str | Path, policy: DiffusionPolicy) -> dict[str, bytes]
         raise CheckpointError(f"{folder} was exported from another policy (weights digest "
                               f"{manifest.get('policy_digest')}, this policy's {policy_digest(policy)}): export "
                               "this one again")
-    missing = [g for g in GRAPHS if not (folder / f"{g}.onnx").is_file()]
+    missing = [g for g in graphs_of(policy) if not (folder / f"{g}.onnx").is_file()]
     if missing:
         raise CheckpointError(f"{folder} lacks {', '.join(f'{g}.onnx' for g in missing)}")
-    return {g: (folder / f"{g}.onnx").read_bytes() for g in GRAPHS} | {MANIFEST: (folder / MANIFEST).read_bytes()}
+    return ({g: (folder / f"{g}.onnx").read_bytes() for g in graphs_of(policy)}
+            | {MANIFEST: (folder / MANIFEST).read_bytes()})
 
 
 def _session(blob: bytes, threads: int):
@@ -173,7 +191,7 @@ class OnnxPolicy(DiffusionPolicy):
         self.checkpoint = getattr(policy, "checkpoint", {})
         self.eval()
         n = threads or torch.get_num_threads()
-        self.sessions = {g: _session(graphs[g], n) for g in GRAPHS}
+        self.sessions = {g: _session(graphs[g], n) for g in graphs_of(policy)}
         manifest = json.loads(graphs[MANIFEST])
         self.points_shape, self.image_shape = tuple(manifest["points_shape"]), tuple(manifest["image_shape"])
 
@@ -191,7 +209,11 @@ class OnnxPolicy(DiffusionPolicy):
 
     def state(self, z_window: torch.Tensor, trail: torch.Tensor | None = None,
               trail_valid: torch.Tensor | None = None) -> torch.Tensor:
-        return self.with_trail(self._run("gru", z_window=z_window.float()), trail, trail_valid)
+        h = self._run("gru", z_window=z_window.float())
+        if self.trail_encoder is None:
+            return h
+        self.check_trail(trail, trail_valid)
+        return h + self._run("trail", trail=trail.float(), trail_valid=trail_valid.to(torch.bool))
 
     def denoiser(self, h: torch.Tensor, timesteps: torch.Tensor) -> Callable[[torch.Tensor, int], torch.Tensor]:
         if h.shape[0] != 1:

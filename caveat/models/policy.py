@@ -190,6 +190,12 @@ class DiffusionPolicy(nn.Module):
         """h (B, h_dim) plus the trail encoder's output; h itself for a policy without a trail."""
         if self.trail_encoder is None:
             return h
+        self.check_trail(trail, trail_valid)
+        scale = torch.tensor([self.cfg.points_scale] * 3 + [1.0], device=h.device)  # metres as the points'
+        return h + self.trail_encoder(trail.to(h.device).float() / scale, trail_valid.to(h.device)).float()
+
+    def check_trail(self, trail: torch.Tensor | None, trail_valid: torch.Tensor | None) -> None:
+        """Refuse a missing or misshapen trail by name (a policy with ``model.trail`` M > 0)."""
         m = self.cfg.trail
         if trail is None or trail_valid is None:
             raise ValueError(f"this policy reads a trail of {m} past positions (model.trail): pass trail and "
@@ -197,8 +203,6 @@ class DiffusionPolicy(nn.Module):
         if trail.shape[-2:] != (m, TRAIL_FEATURES) or trail_valid.shape != trail.shape[:-1]:
             raise ValueError(f"trail must have shape (B, {m}, {TRAIL_FEATURES}) with trail_valid (B, {m}), got "
                              f"{tuple(trail.shape)} and {tuple(trail_valid.shape)}")
-        scale = torch.tensor([self.cfg.points_scale] * 3 + [1.0], device=h.device)  # metres as the points'
-        return h + self.trail_encoder(trail.to(h.device).float() / scale, trail_valid.to(h.device)).float()
 
     def windows(self, z: torch.Tensor, k: int) -> torch.Tensor:
         """Segment features (S, L, z) -> the K windows ending at its last K steps (S * K, W, z)."""

@@ -25,7 +25,7 @@ from torch import nn
 from torch.optim.swa_utils import AveragedModel
 from torch.utils.data import DataLoader, Sampler
 
-from caveat.config import TrainRunConfig
+from caveat.config import ModelConfig, TrainRunConfig
 from caveat.data.augment import augment
 from caveat.data.dataset import (
     SegmentDataset,
@@ -175,6 +175,8 @@ def _check_resume(c: TrainRunConfig, saved: dict, files: list[str], saved_files:
     uninterrupted run, and the batches are a function of the episodes. Checkpoints older than the data
     fingerprint only get the file-list check."""
     now = _plain(c)
+    # model keys added since the run was written (the trail's) take their defaults, which it trained with
+    saved = {**saved, "model": {**OmegaConf.to_container(OmegaConf.structured(ModelConfig)), **saved["model"]}}
     diffs = []
     for section in ("model", "train"):
         for k in sorted(set(now[section]) | set(saved[section])):
@@ -317,7 +319,8 @@ class Trainer:
         model_cfg, state, where = initial_weights(source)
         mine = OmegaConf.to_container(OmegaConf.structured(self.c.model))
         gains_trail = mine["trail"] > 0 and model_cfg.get("trail", 0) == 0
-        free = ("name", *WEIGHTLESS, *(TRAIL_KEYS if gains_trail else ()))
+        no_trail = mine["trail"] == 0 and model_cfg.get("trail", 0) == 0  # its stride and widths weigh nothing
+        free = ("name", *WEIGHTLESS, *(TRAIL_KEYS if gains_trail or no_trail else ()))
         differs = sorted(k for k in mine if k not in free and k in model_cfg and model_cfg[k] != mine[k])
         if differs:
             raise ConfigError(f"init_from={source}: its model differs from model={self.c.model.name} in "

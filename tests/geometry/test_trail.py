@@ -142,3 +142,20 @@ def test_planner_reads_the_trail_training_reads(demo, monkeypatch):
         assert len(seen) == 25 and len(planner.poses) == 6 * 3 + 1  # only what the trail reaches is kept
         np.testing.assert_array_equal(np.stack([v[0] for _, v in seen]), ok)
         np.testing.assert_allclose(np.stack([tr[0] for tr, _ in seen]), ref, atol=1e-5)
+
+
+def test_a_corrupt_pose_only_the_trail_reaches_is_named(tmp_path):
+    from caveat.data.format import DemoFormatError, write_file
+    from tests.train.fixtures import synthetic_episode
+
+    import h5py
+
+    path = tmp_path / "corrupt.h5"
+    write_file(path, {0: lambda: synthetic_episode(30, 0)}, {"env_family": "synthetic", "config": ""})
+    eps = list_episodes([str(path)])
+    with h5py.File(path, "r+") as f:  # damaged after writing (the writer refuses NaN)
+        f["data"][eps[0].name]["obs/pose"][2, 0] = np.nan  # before the window at step 8 (4 .. 11), on its trail
+    chunk = SegmentDataset(eps, window=5, k=4).chunks.index((0, 8))
+    assert np.isfinite(SegmentDataset(eps, window=5, k=4)[chunk]["pose"]).all()  # no trail: nothing to see
+    with pytest.raises(DemoFormatError, match="trail contains NaN"):
+        SegmentDataset(eps, window=5, k=4, trail=6, trail_stride=3)[chunk]

@@ -69,28 +69,35 @@ def test_novelty_selection_on_onnx_equals_torch(exported):
     np.testing.assert_allclose(plans["onnx"], plans["torch"], atol=1e-4, rtol=0)
 
 
-def test_a_trail_runs_beside_the_onnx_graphs(exported):
-    """A policy with a trail (model.trail): the GRU graph's state plus the trail encoder (torch) gives
-    the torch policy's plans."""
+def test_a_trail_policy_exports_a_fourth_graph(exported, tmp_path):
+    """A policy with a trail (model.trail): trail.onnx beside the three graphs, the same plans as torch."""
     import dataclasses
+    import json
 
-    from caveat.inference.onnx import OnnxPolicy
+    from caveat.inference.onnx import read_graphs
     from caveat.models.policy import DiffusionPolicy
 
-    run, folder, ep = exported
+    run, _, ep = exported
     base = load_policy(run)
     policy = DiffusionPolicy(dataclasses.replace(base.cfg, trail=4, trail_stride=2))
     policy.load_state_dict({**policy.state_dict(), **base.state_dict()})
+    policy.checkpoint = base.checkpoint
     with torch.no_grad():
         torch.nn.init.normal_(policy.trail_encoder.proj.weight, std=0.5)  # a trail that changes the plans
-    graphs = {g: (folder / f"{g}.onnx").read_bytes() for g in GRAPHS} | {MANIFEST: (folder / MANIFEST).read_bytes()}
+    folder = write_graphs(export_graphs(policy), tmp_path / "trail")
+    assert sorted(p.name for p in folder.iterdir()) == sorted([*(f"{g}.onnx" for g in (*GRAPHS, "trail")), MANIFEST])
+    manifest = json.loads((folder / MANIFEST).read_text())
+    assert (manifest["trail"], manifest["trail_stride"]) == (4, 2)
     plans = {}
-    for name, pol in (("torch", policy), ("onnx", OnnxPolicy(policy, graphs)), ("no trail", base)):
+    for name, pol in (("torch", policy), ("onnx", onnx_policy(policy, folder)), ("no trail", base)):
         planner = RecedingHorizonPlanner(pol, PlannerConfig())
         planner.reset(seed=3)
         plans[name] = np.stack([planner.act(o) for o in observations(ep, 6)])
     np.testing.assert_allclose(plans["onnx"], plans["torch"], atol=1e-4, rtol=0)
     assert np.abs(plans["torch"] - plans["no trail"]).max() > 1e-3
+    (folder / "trail.onnx").unlink()
+    with pytest.raises(CheckpointError, match="lacks trail.onnx"):
+        read_graphs(folder, policy)
 
 
 def test_an_export_is_refused_for_another_policy_and_bad_settings(exported):

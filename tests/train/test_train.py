@@ -252,7 +252,7 @@ def test_bf16_on_a_cpu_without_native_bfloat16_says_it_is_slower(demo, tmp_path,
 
 
 def test_resume_compares_the_precision_as_resolved(demo, tmp_path, monkeypatch):
-    """A checkpoint from before ``train.precision`` and ``train.reuse_memory`` existed (no keys: it trained in
+    """A checkpoint from before ``train.precision``, ``train.reuse_memory`` and ``model.trail`` existed (no keys: it trained in
     float32) resumes under the defaults; resuming it in bf16 is refused by name."""
     c = tiny_run([str(demo)], str(tmp_path / "r"))
     train_until_crash(c, 4, monkeypatch)
@@ -261,6 +261,8 @@ def test_resume_compares_the_precision_as_resolved(demo, tmp_path, monkeypatch):
     old = {k: v for k, v in ckpt.items() if k not in ("precision", "path")}
     old["config"]["train"].pop("precision")
     old["config"]["train"].pop("reuse_memory")  # nor train.reuse_memory, which may change on resume
+    for k in ("trail", "trail_stride", "trail_hidden"):  # nor the trail: it trained without one
+        old["config"]["model"].pop(k)
     torch.save(old, ckpt["path"])
     bf16 = tiny_run([str(demo)], str(tmp_path / "r"), precision="bf16")
     bf16.resume = True
@@ -329,3 +331,26 @@ def test_init_from_starts_from_the_sources_weights_and_refuses_another_model(dem
     plain.policy.load_state_dict(ema)
     torch.testing.assert_close(gained.policy.condition(batch),
                                plain.policy.condition({k: v for k, v in batch.items() if not k.startswith("trail")}))
+
+
+def test_a_trail_run_trains_resumes_and_its_trail_is_not_dropped(demo, tmp_path, monkeypatch):
+    from caveat.errors import ConfigError
+
+    c = tiny_run([str(demo)], str(tmp_path / "r"))
+    c.model.trail, c.model.trail_stride = 5, 2
+    train_until_crash(c, 4, monkeypatch)
+    c.resume = True
+    run = train(c)
+    ckpt = load_checkpoint(run)
+    assert ckpt["step"] == 6 and ckpt["config"]["model"]["trail"] == 5
+    assert ckpt["ema"]["trail_encoder.proj.weight"].abs().sum() > 0  # trained: the zero start has moved
+    policy = load_policy(run)
+    assert policy.trail_encoder is not None and policy.cfg.trail_stride == 2
+    plain = tiny_run([str(demo)], str(tmp_path / "p"))
+    plain.init_from = str(run)
+    with pytest.raises(ConfigError, match=r"differs from model=tiny in \['trail', 'trail_stride'\]"):
+        Trainer(plain)
+    other = tiny_run([str(demo)], str(tmp_path / "p"))
+    other.init_from, other.model.trail, other.model.trail_stride = str(run), 5, 3
+    with pytest.raises(ConfigError, match=r"in \['trail_stride'\]"):
+        Trainer(other)
