@@ -24,10 +24,10 @@ import torch
 
 from caveat.config import GuidanceConfig, PlannerConfig, RollingConfig
 from caveat.errors import ObservationError, PlanError
+from caveat.geometry.trail import trail_at
 from caveat.geometry.transforms import quat_to_yaw, wrap_angle
 from caveat.inference.sdf import LocalSDF, blocked_segments, guide, local_sdf
 from caveat.models.policy import DiffusionPolicy
-from caveat.geometry.trail import trail_at
 
 
 def pace_plan(plan: np.ndarray, current: np.ndarray, pace: float) -> np.ndarray:

@@ -33,9 +33,9 @@ import torch
 from torch import nn
 
 from caveat.config import ModelConfig
+from caveat.geometry.trail import TRAIL_FEATURES
 from caveat.models.diffusion import DDIM, DDPM
 from caveat.models.encoders import ObservationEncoder, TrailEncoder
-from caveat.geometry.trail import TRAIL_FEATURES
 from caveat.models.unet import ConditionalUnet1D
 
 ACTION_DIM = 4

@@ -11,10 +11,10 @@ import torch
 from caveat.config import GuidanceConfig, PlannerConfig
 from caveat.data.dataset import SegmentDataset, collate, list_episodes, naive_windows
 from caveat.data.format import read_episodes
+from caveat.geometry.trail import trail_at
 from caveat.geometry.transforms import quat_to_yaw
 from caveat.inference.planner import RecedingHorizonPlanner
 from caveat.models.policy import DiffusionPolicy
-from caveat.geometry.trail import trail_at
 from tests.train.fixtures import tiny_model, write_synthetic
 
 
@@ -145,10 +145,10 @@ def test_planner_reads_the_trail_training_reads(demo, monkeypatch):
 
 
 def test_a_corrupt_pose_only_the_trail_reaches_is_named(tmp_path):
+    import h5py
+
     from caveat.data.format import DemoFormatError, write_file
     from tests.train.fixtures import synthetic_episode
-
-    import h5py
 
     path = tmp_path / "corrupt.h5"
     write_file(path, {0: lambda: synthetic_episode(30, 0)}, {"env_family": "synthetic", "config": ""})

@@ -252,8 +252,9 @@ def test_bf16_on_a_cpu_without_native_bfloat16_says_it_is_slower(demo, tmp_path,
 
 
 def test_resume_compares_the_precision_as_resolved(demo, tmp_path, monkeypatch):
-    """A checkpoint from before ``train.precision``, ``train.reuse_memory`` and ``model.trail`` existed (no keys: it trained in
-    float32) resumes under the defaults; resuming it in bf16 is refused by name."""
+    """A checkpoint from before ``train.precision``, ``train.reuse_memory`` and ``model.trail`` existed (no
+    keys: it trained in float32, without a trail) resumes under the defaults; resuming it in bf16 is
+    refused by name."""
     c = tiny_run([str(demo)], str(tmp_path / "r"))
     train_until_crash(c, 4, monkeypatch)
     ckpt = load_checkpoint(latest_run(tmp_path / "r"))
