@@ -94,6 +94,11 @@ def main(argv: list[str] | None = None) -> None:
     if len(set(files)) != len(files):  # also a run named once as a folder and once by its checkpoint
         raise SystemExit("error: a run is named twice: " + ", ".join(runs))
     last = payloads[-1]
+    for i, p in enumerate(payloads[:-1], start=1):  # keys no weight shows (the trail's stride) must agree too
+        model, ref = p["config"].get("model", {}), last["config"].get("model", {})
+        differs = sorted(k for k in set(model) | set(ref) if k != "window" and model.get(k) != ref.get(k))
+        if differs:
+            raise SystemExit(f"error: run {i} and run {len(payloads)} differ in model {differs}: not the same model")
     payload = {k: v for k, v in last.items() if k not in ("format_version", "step", "path")}
     key = "ema" if all(p.get("ema") is not None for p in payloads) else "model"
     if key == "model":

@@ -14,14 +14,15 @@ average_weights = importlib.util.module_from_spec(SPEC)
 SPEC.loader.exec_module(average_weights)
 
 
-def fake_run(path: Path, seed: int, step: int = 600, normalizer=None, counter: int = 7, ema: bool = True) -> Path:
+def fake_run(path: Path, seed: int, step: int = 600, normalizer=None, counter: int = 7, ema: bool = True,
+             model: dict | None = None) -> Path:
     g = torch.Generator().manual_seed(seed)
     state = {"net.weight": torch.randn(3, 4, generator=g), "net.bias": torch.randn(3, generator=g),
              "normalizer.scale": torch.ones(2) if normalizer is None else normalizer,
              "steps_seen": torch.tensor(counter)}
     raw = {k: v + 1.0 if v.is_floating_point() and "normalizer" not in k else v for k, v in state.items()}
     save_checkpoint(path, step, {"model": raw, "ema": state if ema else None, "optimizer": {"lr": 1e-3},
-                                 "config": {"seed": seed}})
+                                 "config": {"seed": seed, **({"model": model} if model else {})}})
     return path
 
 
@@ -79,6 +80,9 @@ def test_runs_that_cannot_be_averaged_are_refused(tmp_path):
         average_weights.main([str(a), str(load_checkpoint(a)["path"]), str(tmp_path / "soup")])
     with pytest.raises(SystemExit, match="steps_seen differs between run 1 and run 2"):  # a non-float buffer
         average_weights.main([str(a), str(fake_run(tmp_path / "d", 3, counter=8)), str(tmp_path / "soup")])
+    strides = [fake_run(tmp_path / f"s{s}", s, model={"trail": 4, "trail_stride": s}) for s in (2, 3)]
+    with pytest.raises(SystemExit, match=r"differ in model \['trail_stride'\]"):  # same weights' shapes
+        average_weights.main([*map(str, strides), str(tmp_path / "soup")])
     with pytest.raises(SystemExit, match="at least two run folders"):
         average_weights.main([str(a), str(tmp_path / "soup")])
     with pytest.raises(SystemExit, match="already holds checkpoints"):

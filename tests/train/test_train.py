@@ -347,6 +347,24 @@ def test_a_trail_run_trains_resumes_and_its_trail_is_not_dropped(demo, tmp_path,
     assert ckpt["ema"]["trail_encoder.proj.weight"].abs().sum() > 0  # trained: the zero start has moved
     policy = load_policy(run)
     assert policy.trail_encoder is not None and policy.cfg.trail_stride == 2
+    # scripts/trail_use.py: the same noise for every variant, so a silent trail scores the same on all
+    import importlib.util
+    from pathlib import Path
+
+    from caveat.train.checkpoint import save_checkpoint
+
+    spec = importlib.util.spec_from_file_location("trail_use", Path(__file__).parents[2] / "scripts/trail_use.py")
+    trail_use = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(trail_use)
+    used = trail_use.trail_use(str(run))
+    assert used["windows"] > 0 and all(np.isfinite(used[k]) for k in trail_use.VARIANTS)
+    assert used["masked"] != used["trail"]
+    silent = {k: v for k, v in ckpt.items() if k not in ("path", "format_version", "step")}
+    proj = "trail_encoder.proj.weight"
+    silent["ema"] = {**ckpt["ema"], proj: torch.zeros_like(ckpt["ema"][proj])}
+    save_checkpoint(tmp_path / "silent", 6, silent)
+    quiet = trail_use.trail_use(str(tmp_path / "silent"))
+    assert quiet["proj_abs_weight"] == 0 and quiet["trail"] == quiet["masked"] == quiet["swapped"]
     plain = tiny_run([str(demo)], str(tmp_path / "p"))
     plain.init_from = str(run)
     with pytest.raises(ConfigError, match=r"differs from model=tiny in \['trail', 'trail_stride'\]"):
