@@ -498,6 +498,7 @@ class TrainConfig:
     betas: list[float] = field(default_factory=lambda: [0.95, 0.999])
     eps: float = 1e-8
     weight_decay: float = 1e-6
+    trail_lr_scale: float = 1.0  # the trail encoder's learning rate, as a multiple of lr (model.trail)
     warmup_steps: int = 500
     grad_clip: float | None = None  # max global gradient norm (None: no clipping, as diffusion_policy)
     augment: AugmentConfig = field(default_factory=AugmentConfig)  # camera augmentations (off by default)
@@ -531,6 +532,8 @@ class TrainConfig:
         _check(self.precision in ("fp32", "bf16", "auto"),
                f"train.precision must be fp32, bf16 or auto, got {self.precision!r}")
         _check(self.lr > 0 and self.batch > 0 and self.epochs > 0, "train.lr, batch and epochs must be positive")
+        _check(math.isfinite(self.trail_lr_scale) and self.trail_lr_scale > 0,
+               f"train.trail_lr_scale must be positive, got {self.trail_lr_scale}")
         _check(self.segment_windows >= 1, "train.segment_windows must be >= 1")
         _check(0 <= self.val_fraction < 1, "train.val_fraction must be in [0, 1)")
         for name in ("log_every", "val_every", "ckpt_every"):

@@ -25,7 +25,7 @@ from torch import nn
 from torch.optim.swa_utils import AveragedModel
 from torch.utils.data import DataLoader, Sampler
 
-from caveat.config import ModelConfig, TrainRunConfig
+from caveat.config import ModelConfig, TrainConfig, TrainRunConfig
 from caveat.data.augment import augment
 from caveat.data.dataset import (
     SegmentDataset,
@@ -115,6 +115,16 @@ def make_ema(policy: DiffusionPolicy, cfg) -> AveragedModel:
     return AveragedModel(policy, multi_avg_fn=avg, use_buffers=True)
 
 
+def parameter_groups(policy: DiffusionPolicy, t) -> list[dict]:
+    """The optimiser's parameter groups: one at ``train.lr``; a policy with a trail puts its trail
+    encoder in a second at ``train.lr * train.trail_lr_scale`` (the schedule scales both alike)."""
+    trail = [p for n, p in policy.named_parameters() if n.startswith("trail_encoder.")]
+    rest = [p for n, p in policy.named_parameters() if not n.startswith("trail_encoder.")]
+    if not trail:
+        return [{"params": rest}]
+    return [{"params": rest}, {"params": trail, "lr": t.lr * t.trail_lr_scale}]
+
+
 def make_optimizer(params, t, device) -> torch.optim.AdamW:
     """AdamW of ``train`` config ``t``; its fused kernel on CPU and CUDA (one pass over all parameters,
     the same update as the per-parameter loop to rounding; docs/benchmarks.md)."""
@@ -175,8 +185,9 @@ def _check_resume(c: TrainRunConfig, saved: dict, files: list[str], saved_files:
     uninterrupted run, and the batches are a function of the episodes. Checkpoints older than the data
     fingerprint only get the file-list check."""
     now = _plain(c)
-    # model keys added since the run was written (the trail's) take their defaults, which it trained with
-    saved = {**saved, "model": {**OmegaConf.to_container(OmegaConf.structured(ModelConfig)), **saved["model"]}}
+    # keys added since the run was written (the trail's) take their defaults, which it trained with
+    saved = {**saved, "model": {**OmegaConf.to_container(OmegaConf.structured(ModelConfig)), **saved["model"]},
+             "train": {**OmegaConf.to_container(OmegaConf.structured(TrainConfig)), **saved["train"]}}
     diffs = []
     for section in ("model", "train"):
         for k in sorted(set(now[section]) | set(saved[section])):
@@ -254,7 +265,7 @@ class Trainer:
             t.epochs * windows_per_epoch / (self.per_step * t.segment_windows))
         if t.max_steps is not None:
             self.total = min(self.total, math.ceil(t.epochs * windows_per_epoch / (self.per_step * t.segment_windows)))
-        self.opt = make_optimizer(self.policy.parameters(), t, self.device)
+        self.opt = make_optimizer(parameter_groups(self.policy, t), t, self.device)
         self.sched = cosine_with_warmup(self.opt, t.warmup_steps, self.total)
         self.ema = make_ema(self.policy, t) if t.ema else None
         self.start = 0

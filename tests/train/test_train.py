@@ -264,6 +264,7 @@ def test_resume_compares_the_precision_as_resolved(demo, tmp_path, monkeypatch):
     old["config"]["train"].pop("reuse_memory")  # nor train.reuse_memory, which may change on resume
     for k in ("trail", "trail_stride", "trail_hidden"):  # nor the trail: it trained without one
         old["config"]["model"].pop(k)
+    old["config"]["train"].pop("trail_lr_scale")
     torch.save(old, ckpt["path"])
     bf16 = tiny_run([str(demo)], str(tmp_path / "r"), precision="bf16")
     bf16.resume = True
@@ -337,8 +338,13 @@ def test_init_from_starts_from_the_sources_weights_and_refuses_another_model(dem
 def test_a_trail_run_trains_resumes_and_its_trail_is_not_dropped(demo, tmp_path, monkeypatch):
     from caveat.errors import ConfigError
 
-    c = tiny_run([str(demo)], str(tmp_path / "r"))
+    c = tiny_run([str(demo)], str(tmp_path / "r"), trail_lr_scale=10.0)
     c.model.trail, c.model.trail_stride = 5, 2
+    first = Trainer(c)  # the trail encoder learns at 10 x lr, the schedule scaling both
+    groups = first.opt.param_groups
+    assert len(groups) == 2 and groups[1]["lr"] == pytest.approx(10 * groups[0]["lr"]) > 0
+    trail_params = sum(p.numel() for p in first.policy.trail_encoder.parameters())
+    assert sum(p.numel() for p in groups[1]["params"]) == trail_params
     train_until_crash(c, 4, monkeypatch)
     c.resume = True
     run = train(c)
