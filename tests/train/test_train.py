@@ -342,7 +342,8 @@ def test_a_trail_run_trains_resumes_and_its_trail_is_not_dropped(demo, tmp_path,
     c.model.trail, c.model.trail_stride = 5, 2
     first = Trainer(c)  # the trail encoder learns at 10 x lr, the schedule scaling both
     groups = first.opt.param_groups
-    assert len(groups) == 2 and groups[1]["lr"] == pytest.approx(10 * groups[0]["lr"]) > 0
+    assert len(groups) == 2 and groups[1]["initial_lr"] == pytest.approx(10 * groups[0]["initial_lr"])
+    assert groups[0]["initial_lr"] == c.train.lr > 0
     trail_params = sum(p.numel() for p in first.policy.trail_encoder.parameters())
     assert sum(p.numel() for p in groups[1]["params"]) == trail_params
     train_until_crash(c, 4, monkeypatch)
