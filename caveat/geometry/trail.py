@@ -15,14 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from caveat.geometry.transforms import quats_to_yaws
+
 TRAIL_FEATURES = 4  # forward, left, up offsets (m) and the age j / M of each trail point
-
-
-def yaws_of(poses: np.ndarray) -> np.ndarray:
-    """Yaw (T,) of poses (T, 7) [x, y, z, qw, qx, qy, qz]."""
-    p = np.asarray(poses, np.float64)
-    w, x, y, z = p[:, 3], p[:, 4], p[:, 5], p[:, 6]
-    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
 def trail_at(poses: np.ndarray, steps: np.ndarray | list[int], count: int, stride: int
@@ -46,7 +41,7 @@ def trail_at(poses: np.ndarray, steps: np.ndarray | list[int], count: int, strid
     valid = back >= 0
     src = p[np.clip(back, 0, None), :3]  # (K, count, 3)
     d = src - p[t, None, :3]
-    yaw = yaws_of(p)[t][:, None]
+    yaw = quats_to_yaws(p[t, 3:7])[:, None]
     c, s = np.cos(yaw), np.sin(yaw)
     out = np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1], d[..., 2],
                     np.broadcast_to(np.arange(1, count + 1) / count, back.shape)], axis=-1)

@@ -32,6 +32,13 @@ def quat_to_yaw(q: np.ndarray) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
+def quats_to_yaws(q: np.ndarray) -> np.ndarray:
+    """Yaw (...,) of unit quaternions (..., 4) (w, x, y, z): :func:`quat_to_yaw` over an array."""
+    q = np.asarray(q, np.float64)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
 def mat_to_quat(r: np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method), w >= 0."""
     m = np.asarray(r, dtype=float)

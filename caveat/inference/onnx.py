@@ -35,13 +35,13 @@ from caveat.errors import CheckpointError, ConfigError
 from caveat.models.policy import ACTION_DIM, DiffusionPolicy, preprocess
 
 GRAPHS = ("encoder", "gru", "denoiser")  # and "trail" for a policy with one: graphs_of
+MANIFEST = "manifest.json"
+OPSET = 18
 
 
 def graphs_of(policy: DiffusionPolicy) -> tuple[str, ...]:
     """The graphs an export of ``policy`` holds."""
     return GRAPHS + (("trail",) if policy.cfg.trail else ())
-MANIFEST = "manifest.json"
-OPSET = 18
 
 
 def policy_digest(policy: DiffusionPolicy) -> str:
@@ -78,16 +78,6 @@ class _Gru(nn.Module):
 
     def forward(self, z_window):
         return self.gru(z_window)[1][-1]
-
-
-class _Trail(nn.Module):
-    def __init__(self, policy: DiffusionPolicy) -> None:
-        super().__init__()
-        self.encoder = policy.trail_encoder
-        self.register_buffer("scale", torch.tensor([policy.cfg.points_scale] * 3 + [1.0]), persistent=False)
-
-    def forward(self, trail, trail_valid):
-        return self.encoder(trail / self.scale, trail_valid)
 
 
 class _Denoiser(nn.Module):
@@ -131,7 +121,8 @@ def export_graphs(policy: DiffusionPolicy) -> dict[str, bytes]:
         "trail": ((torch.zeros(1, m.trail, 4), torch.ones(1, m.trail, dtype=torch.bool)), ["trail", "trail_valid"],
                   "dh"),
     }
-    wrap = {"encoder": _Encoder, "gru": _Gru, "denoiser": _Denoiser, "trail": _Trail}
+    wrap = {"encoder": _Encoder, "gru": _Gru, "denoiser": _Denoiser,
+            "trail": lambda p: p.trail_encoder}  # it takes metres: its scaling is inside
     out = {}
     # the exporter prints its progress; keep a caller's output clean
     with contextlib.redirect_stdout(io.StringIO()), torch.no_grad():

@@ -83,10 +83,12 @@ class TrailEncoder(nn.Module):
     """The trail (B, M, 4) of past positions with its mask (B, M) -> a correction (B, out_dim) added to
     the GRU's state (caveat/geometry/trail.py). A shared per-point MLP (Linear + LayerNorm + ReLU), max
     pooling over the valid points, and a projection that starts at zero: a policy that gains a trail
-    when fine-tuned from one without starts out planning exactly as that policy."""
+    when fine-tuned from one without starts out planning exactly as that policy. Positions arrive in
+    metres and are divided by ``position_scale`` (the points' scale); the age is used as it is."""
 
-    def __init__(self, hidden: list[int], out_dim: int, in_dim: int = 4) -> None:
+    def __init__(self, hidden: list[int], out_dim: int, position_scale: float, in_dim: int = 4) -> None:
         super().__init__()
+        self.register_buffer("scale", torch.tensor([position_scale] * 3 + [1.0] * (in_dim - 3)), persistent=False)
         layers, d = [], in_dim
         for h in hidden:
             layers += [nn.Linear(d, h), nn.LayerNorm(h), nn.ReLU()]
@@ -97,6 +99,6 @@ class TrailEncoder(nn.Module):
         nn.init.zeros_(self.proj.bias)
 
     def forward(self, trail: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-        f = self.mlp(trail)  # >= 0 after the ReLU, so a zero at invalid points never wins the max
+        f = self.mlp(trail / self.scale)  # >= 0 after the ReLU, so a zero at invalid points never wins the max
         f = f * valid[..., None].to(f.dtype)
         return self.proj(f.max(dim=1).values)  # no valid point (the first step): the bias alone

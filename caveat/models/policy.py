@@ -121,7 +121,8 @@ class DiffusionPolicy(nn.Module):
         self.gru = nn.GRU(cfg.z_dim, cfg.h_dim, batch_first=True)
         self.unet = ConditionalUnet1D(ACTION_DIM, cfg.h_dim, cfg.unet_dims, cfg.unet_kernel, cfg.unet_groups,
                                       cfg.step_dim)
-        self.trail_encoder = TrailEncoder(cfg.trail_hidden, cfg.h_dim, TRAIL_FEATURES) if cfg.trail else None
+        self.trail_encoder = TrailEncoder(cfg.trail_hidden, cfg.h_dim, cfg.points_scale,
+                                                          TRAIL_FEATURES) if cfg.trail else None
         self.normalizer = ActionNormalizer()
         self.ddpm, self.ddim = make_schedulers(cfg)
         self._traced: dict[int, torch.jit.ScriptModule] | None = None  # see optimize_for_inference
@@ -191,8 +192,7 @@ class DiffusionPolicy(nn.Module):
         if self.trail_encoder is None:
             return h
         self.check_trail(trail, trail_valid)
-        scale = torch.tensor([self.cfg.points_scale] * 3 + [1.0], device=h.device)  # metres as the points'
-        return h + self.trail_encoder(trail.to(h.device).float() / scale, trail_valid.to(h.device)).float()
+        return h + self.trail_encoder(trail.to(h.device).float(), trail_valid.to(h.device)).float()
 
     def check_trail(self, trail: torch.Tensor | None, trail_valid: torch.Tensor | None) -> None:
         """Refuse a missing or misshapen trail by name (a policy with ``model.trail`` M > 0)."""
