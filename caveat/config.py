@@ -699,6 +699,8 @@ class PlannerConfig:
             observations, from a zero state at every step. ``episode`` (beyond the paper): the same for
             the first ``model.window`` steps, then the state is carried from step to step, so that it
             summarises the whole episode (one GRU step per decision; torch backend only).
+        trail_masked: a diagnostic for a policy with a trail (``model.trail``): its trail is masked out at
+            every step, as at an episode's first step, so the policy flies on its window alone.
     """
 
 
@@ -719,6 +721,7 @@ class PlannerConfig:
     onnx_dir: str | None = None
     pace_m: float = 0.0  # m: minimum hop along the plan's path; 0: the plan as sampled
     history: str = "window"  # window (the paper) | episode: the GRU's state carried over the whole episode
+    trail_masked: bool = False  # a trail policy flies with its trail masked out at every step (a diagnostic)
 
     def __post_init__(self) -> None:
         _check(self.sampler in ("ddim", "ddpm"), f"planner sampler must be ddim or ddpm, got {self.sampler!r}")

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from caveat.config import GuidanceConfig, PlannerConfig, RollingConfig
-from caveat.errors import ObservationError, PlanError
+from caveat.errors import ConfigError, ObservationError, PlanError
 from caveat.geometry.trail import trail_at
 from caveat.geometry.transforms import quat_to_yaw, wrap_angle
 from caveat.inference.sdf import LocalSDF, blocked_segments, guide, local_sdf
@@ -107,6 +107,9 @@ class RecedingHorizonPlanner:
 
             policy = onnx_policy(policy, self.cfg.onnx_dir)
         self.policy = policy.to(self.device).optimize_for_inference()
+        if self.cfg.trail_masked and not self.policy.cfg.trail:
+            raise ConfigError("inference.trail_masked=true needs a policy with a trail (model.trail > 0); "
+                              "this one reads none")
         self.mount = np.asarray(mount, float)
         self.keep_unguided = False  # true: also sample each plan without SDF guidance (last_unguided), for viewers
         norm = self.policy.normalizer  # constant: the guidance's conversions to normalized units
@@ -266,6 +269,8 @@ class RecedingHorizonPlanner:
             return ()
         self.poses.append(pose[0].cpu().numpy().astype(np.float64))
         trail, valid = trail_at(np.stack(self.poses), [len(self.poses) - 1], m.trail, m.trail_stride)
+        if self.cfg.trail_masked:  # the diagnostic: as at an episode's first step, every step
+            valid = np.zeros_like(valid)
         return torch.as_tensor(trail, device=self.device), torch.as_tensor(valid, device=self.device)
 
     def _window_features(self, pts: torch.Tensor, img: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:

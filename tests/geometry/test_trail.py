@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from caveat.config import GuidanceConfig, PlannerConfig
+from caveat.errors import ConfigError
 from caveat.data.dataset import SegmentDataset, collate, list_episodes, naive_windows
 from caveat.data.format import read_episodes
 from caveat.geometry.trail import trail_at
@@ -159,3 +160,27 @@ def test_a_corrupt_pose_only_the_trail_reaches_is_named(tmp_path):
     assert np.isfinite(SegmentDataset(eps, window=5, k=4)[chunk]["pose"]).all()  # no trail: nothing to see
     with pytest.raises(DemoFormatError, match="trail contains NaN"):
         SegmentDataset(eps, window=5, k=4, trail=6, trail_stride=3)[chunk]
+
+
+def test_a_masked_trail_flies_as_one_that_never_holds_a_point(demo):
+    """``inference.trail_masked``: every step's trail is as at an episode's first step. Reference: a
+    planner whose pose memory is emptied before each step, so its trail never holds a valid point."""
+    ep = read_episodes(demo)[0]
+    policy = DiffusionPolicy(trail_model()).eval()
+    policy.fit_normalizer(torch.from_numpy(ep.actions[:8][None]).repeat(4, 1, 1), torch.from_numpy(ep.pose[:4]))
+    torch.nn.init.normal_(policy.trail_encoder.proj.weight, std=0.5)  # as if trained: the trail moves the plans
+    cfg = PlannerConfig(guidance=GuidanceConfig(enabled=False))
+    masked = RecedingHorizonPlanner(policy, dataclasses.replace(cfg, trail_masked=True))
+    reference, reading = RecedingHorizonPlanner(policy, cfg), RecedingHorizonPlanner(policy, cfg)
+    for p in (masked, reference, reading):
+        p.reset(seed=0)
+    gap = 0.0
+    for t in range(12):
+        obs = {"points": ep.points[t], "image": ep.image[t], "pose": ep.pose[t]}
+        reference.poses.clear()
+        plan = masked.act(obs)
+        np.testing.assert_allclose(plan, reference.act(obs), atol=1e-6)
+        gap = max(gap, float(np.abs(plan - reading.act(obs)).max()))
+    assert gap > 1e-3  # a trail that holds points would have flown otherwise
+    with pytest.raises(ConfigError, match="trail_masked"):
+        RecedingHorizonPlanner(DiffusionPolicy(tiny_model()), dataclasses.replace(cfg, trail_masked=True))
