@@ -9,9 +9,9 @@ import pytest
 import torch
 
 from caveat.config import GuidanceConfig, PlannerConfig
-from caveat.errors import ConfigError
 from caveat.data.dataset import SegmentDataset, collate, list_episodes, naive_windows
 from caveat.data.format import read_episodes
+from caveat.errors import ConfigError
 from caveat.geometry.trail import trail_at
 from caveat.geometry.transforms import quat_to_yaw
 from caveat.inference.planner import RecedingHorizonPlanner
