@@ -700,7 +700,9 @@ class PlannerConfig:
             the first ``model.window`` steps, then the state is carried from step to step, so that it
             summarises the whole episode (one GRU step per decision; torch backend only).
         trail_masked: a diagnostic for a policy with a trail (``model.trail``): its trail is masked out at
-            every step, as at an episode's first step, so the policy flies on its window alone.
+            every step, as at an episode's first step: the policy flies on its window and the trail
+            encoder's empty-trail output. Training shows a trail this empty only at an episode's first
+            ``trail_stride`` steps, never beside a full window.
     """
 
 

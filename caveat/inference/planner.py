@@ -102,14 +102,14 @@ class RecedingHorizonPlanner:
                  mount: tuple[float, float, float] = (0.0, 0.0, 0.12)) -> None:
         self.cfg = cfg or PlannerConfig()
         self.device = torch.device(self.cfg.device)
+        if self.cfg.trail_masked and not policy.cfg.trail:
+            raise ConfigError("inference.trail_masked=true needs a policy with a trail (model.trail > 0); "
+                              "this one reads none")
         if self.cfg.backend == "onnx":
             from caveat.inference.onnx import onnx_policy
 
             policy = onnx_policy(policy, self.cfg.onnx_dir)
         self.policy = policy.to(self.device).optimize_for_inference()
-        if self.cfg.trail_masked and not self.policy.cfg.trail:
-            raise ConfigError("inference.trail_masked=true needs a policy with a trail (model.trail > 0); "
-                              "this one reads none")
         self.mount = np.asarray(mount, float)
         self.keep_unguided = False  # true: also sample each plan without SDF guidance (last_unguided), for viewers
         norm = self.policy.normalizer  # constant: the guidance's conversions to normalized units
@@ -270,7 +270,7 @@ class RecedingHorizonPlanner:
         self.poses.append(pose[0].cpu().numpy().astype(np.float64))
         trail, valid = trail_at(np.stack(self.poses), [len(self.poses) - 1], m.trail, m.trail_stride)
         if self.cfg.trail_masked:  # the diagnostic: as at an episode's first step, every step
-            valid = np.zeros_like(valid)
+            trail, valid = np.zeros_like(trail), np.zeros_like(valid)
         return torch.as_tensor(trail, device=self.device), torch.as_tensor(valid, device=self.device)
 
     def _window_features(self, pts: torch.Tensor, img: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:

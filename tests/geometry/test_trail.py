@@ -166,6 +166,7 @@ def test_a_masked_trail_flies_as_one_that_never_holds_a_point(demo):
     """``inference.trail_masked``: every step's trail is as at an episode's first step. Reference: a
     planner whose pose memory is emptied before each step, so its trail never holds a valid point."""
     ep = read_episodes(demo)[0]
+    torch.manual_seed(0)
     policy = DiffusionPolicy(trail_model()).eval()
     policy.fit_normalizer(torch.from_numpy(ep.actions[:8][None]).repeat(4, 1, 1), torch.from_numpy(ep.pose[:4]))
     torch.nn.init.normal_(policy.trail_encoder.proj.weight, std=0.5)  # as if trained: the trail moves the plans
