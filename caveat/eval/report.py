@@ -289,11 +289,45 @@ def _reach(v: dict, pct: int) -> str:
             f"({v[f'reached_{pct}']}/{v['trials']})")
 
 
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def planner_changes(summary: dict) -> dict[str, list[str]]:
+    """Per variant, the planner settings of its summary (``inference``) that differ from the defaults
+    (:class:`caveat.config.PlannerConfig`), as ``key=value`` overrides with dotted keys, so that e.g. a
+    run with ``inference.trail_masked=true`` reads differently from one without. Keys a summary lacks
+    (older summaries) or the defaults lack are left out."""
+    from dataclasses import asdict
+
+    from caveat.config import PlannerConfig
+
+    default = _flat(json.loads(json.dumps(asdict(PlannerConfig()))))
+    out = {}
+    for name, cfg in (summary.get("inference") or {}).items():
+        if not isinstance(cfg, dict):
+            continue
+        diff = [f"{k}={v if isinstance(v, str) else json.dumps(v)}" for k, v in _flat(cfg).items()
+                if k in default and default[k] != v]
+        if diff:
+            out[name] = diff
+    return out
+
+
 def markdown(summary: dict, title: str) -> str:
     cap = summary["auc_cap_m"]
     v2 = any("mean_curve_distance_to_80" in v for v in summary["variants"].values())
     dxx = "mean curve / median trial (reached)" if v2 else "mean over reached (reached)"
+    changes = planner_changes(summary)
     lines = [f"# {title}", "",
+             *(["Planner settings beyond the defaults (inference.*): "
+                + "; ".join(f"{n}: {', '.join(d)}" for n, d in changes.items()), ""] if changes else []),
              f"| variant | trials | AUC to {cap:.0f} m (%) | final coverage (%) | distance (m) | d80 (m), {dxx} | "
              "d90 (m) | d95 (m) | collisions | fallbacks | plan (ms) | ended by |",
              "|" + "---|" * 12]

@@ -194,6 +194,21 @@ def test_comparisons_pair_the_trials_by_index():
     assert "| a - b |" in md and "won / lost / tied" in md and "Welch" not in md
 
 
+def test_the_summary_names_planner_settings_beyond_the_defaults():
+    from dataclasses import asdict
+
+    from caveat.config import PlannerConfig
+
+    s = report.summarize({"a": [synthetic_trial(i, c) for i, c in enumerate([80.0, 60.0])]}, 4.0, 1.0, 4.0)
+    plain = json.loads(json.dumps(asdict(PlannerConfig())))
+    changed = {**plain, "trail_masked": True, "guidance": {**plain["guidance"], "d_min": 0.4}}
+    changed.pop("history")  # a key an older summary lacks is not a change
+    assert "beyond the defaults" not in report.markdown({**s, "inference": {"a": plain}}, "t")
+    assert "beyond the defaults" not in report.markdown(s, "t")  # summaries from before the record
+    md = report.markdown({**s, "inference": {"a": changed}}, "t")
+    assert "Planner settings beyond the defaults (inference.*): a: guidance.d_min=0.4, trail_masked=true" in md
+
+
 def test_two_evaluation_folders_pair_only_the_trials_they_share(tmp_path, capsys):
 
     def folder(name, covs, start=(0, 0, 1, 0)):
