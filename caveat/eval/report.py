@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 from scipy import stats
 
+from caveat.config import PlannerConfig
 from caveat.errors import DataNotFoundError, user_errors
 from caveat.eval.metrics import THRESHOLDS, auc, distance_to, finite_or_none, fmt, on_grid
 
@@ -304,10 +306,6 @@ def planner_changes(summary: dict) -> dict[str, list[str]]:
     (:class:`caveat.config.PlannerConfig`), as ``key=value`` overrides with dotted keys, so that e.g. a
     run with ``inference.trail_masked=true`` reads differently from one without. Keys a summary lacks
     (older summaries) or the defaults lack are left out."""
-    from dataclasses import asdict
-
-    from caveat.config import PlannerConfig
-
     default = _flat(json.loads(json.dumps(asdict(PlannerConfig()))))
     out = {}
     for name, cfg in (summary.get("inference") or {}).items():

@@ -121,8 +121,8 @@ class DiffusionPolicy(nn.Module):
         self.gru = nn.GRU(cfg.z_dim, cfg.h_dim, batch_first=True)
         self.unet = ConditionalUnet1D(ACTION_DIM, cfg.h_dim, cfg.unet_dims, cfg.unet_kernel, cfg.unet_groups,
                                       cfg.step_dim)
-        self.trail_encoder = TrailEncoder(cfg.trail_hidden, cfg.h_dim, cfg.points_scale,
-                                                          TRAIL_FEATURES) if cfg.trail else None
+        self.trail_encoder = (TrailEncoder(cfg.trail_hidden, cfg.h_dim, cfg.points_scale, TRAIL_FEATURES)
+                              if cfg.trail else None)
         self.normalizer = ActionNormalizer()
         self.ddpm, self.ddim = make_schedulers(cfg)
         self._traced: dict[int, torch.jit.ScriptModule] | None = None  # see optimize_for_inference
