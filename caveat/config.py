@@ -499,6 +499,10 @@ class TrainConfig:
     eps: float = 1e-8
     weight_decay: float = 1e-6
     trail_lr_scale: float = 1.0  # the trail encoder's learning rate, as a multiple of lr (model.trail)
+    # share of training windows whose trail is masked (emptied, as at an episode's first step), drawn
+    # per window and step, seeded by (seed, step): the policy learns to plan with and without its trail
+    # (model.trail; docs/policy.md, "Trail memory"). Validation reads every trail. 0: none.
+    trail_dropout: float = 0.0
     warmup_steps: int = 500
     grad_clip: float | None = None  # max global gradient norm (None: no clipping, as diffusion_policy)
     augment: AugmentConfig = field(default_factory=AugmentConfig)  # camera augmentations (off by default)
@@ -534,6 +538,7 @@ class TrainConfig:
         _check(self.lr > 0 and self.batch > 0 and self.epochs > 0, "train.lr, batch and epochs must be positive")
         _check(math.isfinite(self.trail_lr_scale) and self.trail_lr_scale > 0,
                f"train.trail_lr_scale must be positive, got {self.trail_lr_scale}")
+        _check(0 <= self.trail_dropout <= 1, f"train.trail_dropout must be in [0, 1], got {self.trail_dropout}")
         _check(self.segment_windows >= 1, "train.segment_windows must be >= 1")
         _check(0 <= self.val_fraction < 1, "train.val_fraction must be in [0, 1)")
         for name in ("log_every", "val_every", "ckpt_every"):
@@ -562,6 +567,8 @@ class TrainRunConfig:
             self.data = [spec.demo_dir]
         if self.runs_dir is None:
             self.runs_dir = spec.runs_dir
+        _check(not self.train.trail_dropout or self.model.trail > 0,
+               f"train.trail_dropout={self.train.trail_dropout} needs a policy with a trail (model.trail > 0)")
 
 
 @dataclass

@@ -99,6 +99,15 @@ class LossModule(nn.Module):
         return self.policy.loss(batch, generator=generator)
 
 
+def drop_trails(batch: dict, p: float, generator: torch.Generator) -> dict:
+    """``batch`` with the trail of each window masked with probability ``p`` (``train.trail_dropout``):
+    its points zeroed and all invalid, as at an episode's first step (caveat.geometry.trail.trail_at).
+    The draw is one per window of ``trail_valid`` (S, K, M); the other keys are passed through."""
+    keep = torch.rand(batch["trail_valid"].shape[:-1], generator=generator) >= p  # (S, K)
+    return {**batch, "trail": batch["trail"] * keep[..., None, None],
+            "trail_valid": batch["trail_valid"] & keep[..., None]}
+
+
 def ema_decay(n: int, power: float, inv_gamma: float, max_value: float) -> float:
     """diffusion_policy's EMA warm-up: decay = 1 - (1 + n / inv_gamma) ^ -power, clamped to [0, max]
     (0.999 after about 10 k updates with power 3/4, 0.9999 after 215 k)."""
@@ -354,6 +363,9 @@ class Trainer:
         if self.c.train.augment.enabled:  # on the fly, seeded by (augment seed, step, rank): resumable
             aug = torch.Generator().manual_seed(step_seed(self.c.train.augment.seed, step, self.rank, 0xA06))
             batch = {**batch, "image": augment(batch["image"], self.c.train.augment, aug)}
+        if self.c.train.trail_dropout:  # seeded by (seed, step, rank): resumable
+            drop = torch.Generator().manual_seed(step_seed(self.c.train.seed, step, self.rank, 0x7A1))
+            batch = drop_trails(batch, self.c.train.trail_dropout, drop)
         self.policy.train()
         with torch.autocast(self.device.type, dtype=self.autocast_dtype or torch.float32,
                             enabled=self.autocast_dtype is not None):

@@ -265,6 +265,7 @@ def test_resume_compares_the_precision_as_resolved(demo, tmp_path, monkeypatch):
     for k in ("trail", "trail_stride", "trail_hidden"):  # nor the trail: it trained without one
         old["config"]["model"].pop(k)
     old["config"]["train"].pop("trail_lr_scale")
+    old["config"]["train"].pop("trail_dropout")
     torch.save(old, ckpt["path"])
     bf16 = tiny_run([str(demo)], str(tmp_path / "r"), precision="bf16")
     bf16.resume = True
@@ -380,3 +381,58 @@ def test_a_trail_run_trains_resumes_and_its_trail_is_not_dropped(demo, tmp_path,
     other.init_from, other.model.trail, other.model.trail_stride = str(run), 5, 3
     with pytest.raises(ConfigError, match=r"in \['trail_stride'\]"):
         Trainer(other)
+
+
+def test_trail_dropout_masks_whole_windows_reproducibly_and_resumes(demo, tmp_path, monkeypatch):
+    """``train.trail_dropout``: a training window's trail is either kept as the dataset built it or
+    emptied whole (zero and invalid, as at an episode's first step), about p of them, the same draws on
+    a rerun and after a resume; validation reads every trail; a policy without a trail refuses it."""
+    from omegaconf import OmegaConf
+
+    from caveat.config import TrainRunConfig
+    from caveat.errors import ConfigError
+    from caveat.models.policy import DiffusionPolicy
+
+    seen = []
+    real = DiffusionPolicy.loss
+
+    def spy(self, batch, generator=None, **kw):
+        seen.append((self.training, batch["trail"].clone(), batch["trail_valid"].clone()))
+        return real(self, batch, generator, **kw)
+
+    def run(name, p, **kw):
+        c = tiny_run([str(demo)], str(tmp_path / name), **kw)
+        c.model.trail, c.model.trail_stride, c.train.trail_dropout = 5, 2, p
+        return c
+
+    monkeypatch.setattr(DiffusionPolicy, "loss", spy)
+    draws = {}
+    for name, p in (("kept", 0.0), ("half", 0.5), ("half2", 0.5), ("all", 1.0)):
+        seen.clear()
+        train(run(name, p, max_steps=4, val_every=2))
+        draws[name] = [(t, v) for training, t, v in seen if training]
+        assert all(v.any() for training, _, v in seen if not training)  # validation: trails kept
+    masked = {}
+    for name, steps in draws.items():
+        assert len(steps) == 4
+        whole = [(v.any(-1), ~v.any(-1) & (t == 0).all((-2, -1))) for t, v in steps]
+        assert all(torch.all(k | m) for k, m in whole)  # each window kept or emptied whole
+        masked[name] = sum(int(m.sum()) for _, m in whole) / sum(m.numel() for _, m in whole)
+    empty_at_start = masked["kept"]  # windows at an episode's start have no trail to read
+    assert masked["all"] == 1.0 and empty_at_start < 0.3
+    assert empty_at_start + 0.2 < masked["half"] < 0.8
+    for (a, va), (b, vb) in zip(draws["half"], draws["half2"], strict=True):
+        assert torch.equal(a, b) and torch.equal(va, vb)  # seeded by (seed, step)
+    assert any(not torch.equal(va, vb) for (_, va), (_, vb) in zip(draws["kept"], draws["half"], strict=True))
+    monkeypatch.setattr(DiffusionPolicy, "loss", real)
+    straight = load_checkpoint(train(run("a", 0.5)))
+    c = run("b", 0.5)
+    train_until_crash(c, 4, monkeypatch)
+    c.resume = True
+    resumed = load_checkpoint(train(c))
+    for name, v in straight["ema"].items():
+        torch.testing.assert_close(resumed["ema"][name], v, atol=0, rtol=0)
+    for bad in ({"train": {"trail_dropout": 1.5}}, {"train": {"trail_dropout": float("nan")}},
+                {"train": {"trail_dropout": 0.5}, "model": {"trail": 0}}):
+        with pytest.raises(ConfigError, match="trail_dropout"):
+            OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainRunConfig), bad))
