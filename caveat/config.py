@@ -500,7 +500,7 @@ class TrainConfig:
     weight_decay: float = 1e-6
     trail_lr_scale: float = 1.0  # the trail encoder's learning rate, as a multiple of lr (model.trail)
     # share of training windows whose trail is masked (emptied, as at an episode's first step), drawn
-    # per window and step, seeded by (seed, step): the policy learns to plan with and without its trail
+    # per window and step, seeded by (seed, step, rank): the policy learns to plan with and without its trail
     # (model.trail; docs/policy.md, "Trail memory"). Validation reads every trail. 0: none.
     trail_dropout: float = 0.0
     warmup_steps: int = 500

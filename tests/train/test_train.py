@@ -406,24 +406,34 @@ def test_trail_dropout_masks_whole_windows_reproducibly_and_resumes(demo, tmp_pa
         return c
 
     monkeypatch.setattr(DiffusionPolicy, "loss", spy)
-    draws = {}
+    draws, checks = {}, {}
     for name, p in (("kept", 0.0), ("half", 0.5), ("half2", 0.5), ("all", 1.0)):
         seen.clear()
         train(run(name, p, max_steps=4, val_every=2))
         draws[name] = [(t, v) for training, t, v in seen if training]
-        assert all(v.any() for training, _, v in seen if not training)  # validation: trails kept
-    masked = {}
-    for name, steps in draws.items():
+        checks[name] = [(t, v) for training, t, v in seen if not training]
+    assert len(checks["kept"]) >= 2 and any(v.any() for _, v in checks["kept"])
+    for name in ("half", "all"):  # validation reads every trail: the same as the undropped run's
+        for (a, va), (b, vb) in zip(checks[name], checks["kept"], strict=True):
+            assert torch.equal(a, b) and torch.equal(va, vb)
+    share, patterns = {}, {}
+    for name, steps in draws.items():  # the same batches in every run (the sampler is seeded alike)
         assert len(steps) == 4
-        whole = [(v.any(-1), ~v.any(-1) & (t == 0).all((-2, -1))) for t, v in steps]
-        assert all(torch.all(k | m) for k, m in whole)  # each window kept or emptied whole
-        masked[name] = sum(int(m.sum()) for _, m in whole) / sum(m.numel() for _, m in whole)
-    empty_at_start = masked["kept"]  # windows at an episode's start have no trail to read
-    assert masked["all"] == 1.0 and empty_at_start < 0.3
-    assert empty_at_start + 0.2 < masked["half"] < 0.8
+        dropped = []
+        for (t, v), (t0, v0) in zip(steps, draws["kept"], strict=True):
+            same = (t == t0).all((-2, -1)) & (v == v0).all(-1)  # (S, K) windows as the dataset built them
+            empty = (t == 0).all((-2, -1)) & ~v.any(-1)
+            assert torch.all(same | empty)  # each window kept as built or emptied whole
+            dropped.append(~same | (empty & ~v0.any(-1)))
+            patterns.setdefault(name, []).append((~same, v0.any(-1)))  # the draws where a trail was there
+        share[name] = sum(int(d.sum()) for d in dropped) / sum(d.numel() for d in dropped)
+    empty_at_start = share["kept"]  # windows with nothing to read (an episode's start, padding)
+    assert share["all"] == 1.0 and empty_at_start < 0.3
+    assert empty_at_start + 0.2 < share["half"] < 0.8
+    (first, had), *later = patterns["half"]
+    assert any(not torch.equal(first[had & h], d[had & h]) for d, h in later)  # drawn anew at every step
     for (a, va), (b, vb) in zip(draws["half"], draws["half2"], strict=True):
-        assert torch.equal(a, b) and torch.equal(va, vb)  # seeded by (seed, step)
-    assert any(not torch.equal(va, vb) for (_, va), (_, vb) in zip(draws["kept"], draws["half"], strict=True))
+        assert torch.equal(a, b) and torch.equal(va, vb)  # seeded by (seed, step, rank)
     monkeypatch.setattr(DiffusionPolicy, "loss", real)
     straight = load_checkpoint(train(run("a", 0.5)))
     c = run("b", 0.5)
