@@ -684,6 +684,54 @@ class NoveltyConfig:
 
 
 @dataclass
+class EscapeConfig:
+    """Escape from a loop (beyond the paper; off by default).
+
+    The evaluation ends a trial as ``stalled`` when the UAV has flown back and forth without gaining
+    coverage (docs/evaluation.md, "How a trial ends"); most of the policy's low trials on the test
+    families end so. The planner cannot see coverage, but it sees its own odometry. With ``enabled``,
+    it keeps the horizontal positions of its decision steps; once the path flown since the stretch
+    began reaches ``distance`` m and the UAV ends less than ``move`` m from the stretch's first position
+    at which that much lies behind it, it counts as looping. For this and the next ``steps - 1``
+    decision steps it flies the best of its usual sample and ``candidates - 1`` plans sampled from fresh
+    noise (the same state and SDF guidance, their own seeded generator): the plan whose waypoints lie
+    farthest from the positions of its last ``memory`` steps (:func:`caveat.inference.planner.novelty_score`
+    with ``radius``; waypoints that the scan's SDF shows within ``guidance.d_min`` of an obstacle, outside
+    its grid or behind one count 0). Then the stretch starts again at the current position. Positions
+    only: no obstacle, occupancy or map memory. Until the first loop, every plan is the one the planner
+    flies without it (docs/evaluation.md, "Escape from a loop").
+
+    Args:
+        enabled: escape from loops (the paper's planner: false).
+        distance: m of path (between decision-step positions) a stretch must reach before it is judged.
+        move: m; a stretch ending nearer its start than this is a loop.
+        steps: decision steps flown by selection once a loop is found (>= 1).
+        candidates: plans compared at each of those steps, the usual sample included (>= 2).
+        memory: decision steps of positions the alternatives are scored against.
+        radius: m, the distance from every remembered position at which a waypoint counts as new.
+        seed: the alternatives' generator (reset with the planner).
+    """
+
+    enabled: bool = False
+    distance: float = 15.0
+    move: float = 2.0
+    steps: int = 8
+    candidates: int = 16
+    memory: int = 400
+    radius: float = 3.0
+    seed: int = 2
+
+    def __post_init__(self) -> None:
+        _check(math.isfinite(self.distance) and math.isfinite(self.move) and self.distance > self.move > 0,
+               f"inference.escape needs distance > move > 0 (m), got {self.distance!r}, {self.move!r}")
+        _check(self.steps >= 1 and self.candidates >= 2 and self.memory >= 1,
+               f"inference.escape needs steps >= 1, candidates >= 2 and memory >= 1, got {self.steps!r}, "
+               f"{self.candidates!r}, {self.memory!r}")
+        _check(math.isfinite(self.radius) and self.radius > 0,
+               f"inference.escape.radius must be positive (m), got {self.radius!r}")
+
+
+@dataclass
 class PlannerConfig:
     """Receding-horizon planner (``caveat.inference``).
 
@@ -698,6 +746,7 @@ class PlannerConfig:
         onnx_dir: the ONNX backend's graphs (``python -m caveat.deploy.export``); None: exported from
             the policy when the planner is made.
         novelty: plan selection away from the positions already visited (beyond the paper; off).
+        escape: plan selection away from a loop, once the odometry shows one (beyond the paper; off).
         pace_m: 0 flies the plan as sampled. Above 0, the plan is stretched along its own path (the
             current position, then its waypoints) so that waypoint k lies at least k x pace_m along
             it, never past the path's end (:func:`caveat.inference.planner.pace_plan`); with ``flight.v_max
@@ -718,6 +767,7 @@ class PlannerConfig:
     rolling: RollingConfig = field(default_factory=RollingConfig)
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
     novelty: NoveltyConfig = field(default_factory=NoveltyConfig)
+    escape: EscapeConfig = field(default_factory=EscapeConfig)
     seed: int = 0
     device: str = "cpu"
     # a plan with NaN or inf values (corrupt weights, inputs far outside the training data): "error" raises

@@ -113,9 +113,10 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
     extra = hooks.result(reason, trial, env)
     reason = extra.pop("reason", reason)
     lat = np.asarray(planner.latency_ms or [0.0])
-    switches = getattr(planner, "novelty_switches", None)
-    if switches is not None:
-        extra["novelty_switches"] = int(switches)
+    for key in ("novelty_switches", "escape_triggers", "escape_switches"):
+        count = getattr(planner, key, None)
+        if count is not None:
+            extra[key] = int(count)
     return {"index": index, "seed": seed, "layout": index // cfg.starts, "start_index": index % cfg.starts,
             "scene_seed": env.scene.seed, "start": list(env.start),
             "distance": trial["distance"], **{k: v for k, v in trial.items() if k not in ("distance",)},

@@ -137,6 +137,17 @@ class RecedingHorizonPlanner:
             self.novelty_generator = torch.Generator().manual_seed((base * 7919 + nov.seed) % 2 ** 63)
         self.novelty_triggers = 0  # steps at which alternatives were sampled
         self.novelty_switches = 0  # steps at which one of them replaced the usual sample
+        esc = self.cfg.escape
+        self.recent: deque[np.ndarray] = deque(maxlen=esc.memory)  # escape: odometry x, y of past steps
+        self.stretch: list[np.ndarray] = []  # escape: positions since the current stretch began
+        self.stretch_m: list[float] = []  # and the path flown to each of them (m)
+        self.escape_left = 0  # decision steps still flown by selection
+        self.escape_generator = None
+        if esc.enabled:
+            base = self.cfg.seed if seed is None else int(seed)
+            self.escape_generator = torch.Generator().manual_seed((base * 7919 + esc.seed) % 2 ** 63)
+        self.escape_triggers = 0  # loops found
+        self.escape_switches = 0  # steps at which an alternative replaced the usual sample
 
     @torch.inference_mode()
     def act(self, obs: dict) -> np.ndarray:
@@ -155,7 +166,7 @@ class RecedingHorizonPlanner:
             rolled = pol.normalizer.normalize(pol.plan_to_model(self.prev, pose))
         init = None if rolled is None else rolling_init(rolled, c.rolling, self.generator)
         sdf = None  # the scan's SDF, built once for guidance and for novelty's free_only
-        if c.guidance.enabled or (c.novelty.enabled and c.novelty.free_only):
+        if c.guidance.enabled or (c.novelty.enabled and c.novelty.free_only) or c.escape.enabled:
             sdf = local_sdf(np.asarray(obs["points"], float), np.asarray(obs["pose"], float), self.mount,
                             c.guidance)
         callback = self._guidance(obs, sdf) if c.guidance.enabled else None
@@ -171,7 +182,20 @@ class RecedingHorizonPlanner:
                                          generator=again, pose=pose)[0].cpu().numpy()
             spent = time.perf_counter() - t1
         current = np.r_[np.asarray(obs["pose"], float)[:3], quat_to_yaw(np.asarray(obs["pose"], float)[3:7])]
-        if c.novelty.enabled:
+        if c.escape.enabled:
+            self.recent.append(current[:2].copy())
+            if self._looping(current[:2]):
+                self.escape_triggers += 1
+                self.escape_left = c.escape.steps
+        if self.escape_left > 0:
+            self.escape_left -= 1
+            if bool(torch.isfinite(plan).all()):
+                chosen = self._select_away(plan, h, pose, callback, obs, sdf)
+                if chosen is not plan:
+                    plan, state = chosen, None
+            if c.novelty.enabled:
+                self.visited.append(current[:2].copy())
+        elif c.novelty.enabled:
             if bool(torch.isfinite(plan).all()):
                 chosen = self._select_novel(plan, h, pose, callback, obs, sdf, rolled)
                 if chosen is not plan:
@@ -230,6 +254,53 @@ class RecedingHorizonPlanner:
         if scores[best] < first + nov.margin:
             return plan
         self.novelty_switches += 1
+        return alts[best:best + 1]
+
+    def _looping(self, xy: np.ndarray) -> bool:
+        """Adds ``xy`` to the current stretch; true (and the stretch restarts at ``xy``) when the stretch
+        holds at least ``escape.distance`` m of path and ends within ``escape.move`` m of the latest of
+        its positions with that much path behind it (:class:`~caveat.config.EscapeConfig`)."""
+        esc = self.cfg.escape
+        last = self.stretch_m[-1] + float(np.linalg.norm(xy - self.stretch[-1])) if self.stretch else 0.0
+        self.stretch.append(np.asarray(xy, float).copy())
+        self.stretch_m.append(last)
+        behind = np.flatnonzero(last - np.asarray(self.stretch_m) >= esc.distance)
+        if len(behind) == 0:
+            return False
+        a = int(behind[-1])
+        del self.stretch[:a], self.stretch_m[:a]  # older positions can never be the latest with enough path behind
+        if float(np.linalg.norm(xy - self.stretch[0])) >= esc.move:
+            return False
+        self.stretch, self.stretch_m = [self.stretch[-1]], [0.0]
+        return True
+
+    def _select_away(self, plan: torch.Tensor, h: torch.Tensor, pose: torch.Tensor, callback, obs: dict,
+                     sdf: LocalSDF) -> torch.Tensor:
+        """``plan`` (1, H, 4), or the fresh-noise alternative whose free waypoints lie farthest from the
+        remembered positions, if it scores higher (:class:`~caveat.config.EscapeConfig`)."""
+        esc, c = self.cfg.escape, self.cfg
+        start, old = np.asarray(obs["pose"], float)[:2], np.asarray(self.recent)
+
+        def score(xy: np.ndarray) -> np.ndarray:
+            return novelty_score(xy, old, esc.radius, free_waypoints(xy, sdf, start, c.guidance))
+
+        def sample(n: int) -> torch.Tensor:
+            return self.policy.sample_from_state(h.expand(n, -1), init=None, guidance=callback, sampler=c.sampler,
+                                                 steps=c.steps, generator=self.escape_generator,
+                                                 pose=pose.expand(n, -1))
+
+        k = esc.candidates - 1  # the ONNX graphs plan one state at a time
+        alts = torch.cat([sample(1) for _ in range(k)]) if c.backend == "onnx" else sample(k)
+        finite = torch.isfinite(alts).flatten(1).all(dim=1).cpu().numpy()
+        if not finite.any():
+            return plan
+        first = float(score(plan[:, :, :2].cpu().numpy())[0])
+        xy = np.where(finite[:, None, None], alts[:, :, :2].cpu().numpy(), 0.0)
+        scores = np.where(finite, score(xy), -np.inf)
+        best = int(np.argmax(scores))
+        if scores[best] <= first:
+            return plan
+        self.escape_switches += 1
         return alts[best:best + 1]
 
     def _invalid_plan(self, plan: torch.Tensor, obs: dict) -> None:

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from caveat.config import GuidanceConfig, NoveltyConfig, PlannerConfig, RollingConfig, sim_config
+from caveat.config import EscapeConfig, GuidanceConfig, NoveltyConfig, PlannerConfig, RollingConfig, sim_config
 from caveat.errors import ConfigError
 from caveat.eval.planners import _current_odom, would_collide
 from caveat.inference.fallback import fallback_waypoint
@@ -389,6 +389,87 @@ def test_novelty_settings_are_checked():
                 {"radius": float("nan")}):
         with pytest.raises(ConfigError, match="inference.novelty"):
             NoveltyConfig(**bad)
+
+
+def _loop_reference(xy, distance, move):
+    """Steps at which a loop is found, by brute force: from the stretch's first step s, the latest step
+    i >= s with at least ``distance`` of path from i to t, and the UAV at t within ``move`` of i."""
+    path = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))]
+    found, s = [], 0
+    for t in range(len(xy)):
+        ok = [i for i in range(s, t + 1) if path[t] - path[i] >= distance]
+        if ok and np.linalg.norm(xy[t] - xy[ok[-1]]) < move:
+            found.append(t)
+            s = t
+    return found
+
+
+def test_escape_finds_the_loops_of_an_independent_reference():
+    rng = np.random.default_rng(5)
+    # a wandering track with loops: a random walk whose steps turn sharply and often reverse
+    heading = np.cumsum(rng.normal(0, 1.4, 600))
+    xy = np.cumsum(np.stack([np.cos(heading), np.sin(heading)], 1) * rng.uniform(0.1, 0.6, (600, 1)), axis=0)
+    planner = RecedingHorizonPlanner(DiffusionPolicy(tiny_model()).eval(),
+                                     PlannerConfig(escape=EscapeConfig(enabled=True, distance=6.0, move=1.5)))
+    found = [t for t in range(len(xy)) if planner._looping(xy[t])]
+    ref = _loop_reference(xy, 6.0, 1.5)
+    assert found == ref and len(ref) >= 5  # the case has loops at all
+
+
+def test_escape_off_or_never_looping_flies_the_usual_plans():
+    torch.manual_seed(0)
+    policy = DiffusionPolicy(tiny_model()).eval()
+    base = RecedingHorizonPlanner(policy, PlannerConfig())
+    onward = RecedingHorizonPlanner(policy, PlannerConfig(escape=EscapeConfig(enabled=True, distance=2.0, move=1.0)))
+    for k in range(10):  # 0.5 m per step straight ahead: every 2 m stretch ends 2 m from its start
+        np.testing.assert_array_equal(base.act(_walk(k)), onward.act(_walk(k)))
+    assert onward.escape_triggers == onward.escape_switches == 0 and len(onward.recent) == 10
+    assert len(base.recent) == 0  # off: nothing is remembered
+
+
+def test_escape_flies_away_from_a_loop_for_its_steps_then_judges_a_new_stretch(monkeypatch):
+    torch.manual_seed(0)
+    cfg = PlannerConfig(guidance=GuidanceConfig(enabled=False),
+                        escape=EscapeConfig(enabled=True, distance=4.0, move=2.0, steps=2, candidates=3))
+    planner = RecedingHorizonPlanner(DiffusionPolicy(tiny_model()).eval(), cfg)
+    img = np.random.default_rng(0).integers(0, 255, (24, 32), np.uint8)
+    pts = np.random.default_rng(1).normal(0, 2, (64, 3)).astype(np.float32) + [3, 0, 0]
+    calls = []
+
+    def fake(h, init=None, guidance=None, sampler="ddim", steps=10, generator=None, pose=None):
+        # the usual sample shuttles back along x (the loop); the alternatives: one along the loop,
+        # one out to +y, farthest from every remembered position
+        calls.append((h.shape[0], init is None))
+        x0, t = float(pose[0, 0]), torch.linspace(0.3, 2.4, 8)
+        z, zero = torch.full((8,), 1.2), torch.zeros(8)
+        usual = torch.stack([x0 - t / 2.4, zero, z, zero], -1)
+        if h.shape[0] == 1:
+            return usual[None]
+        out = torch.stack([x0 + t, 1.25 * t, z, zero], -1)
+        return torch.stack([usual, out])
+
+    monkeypatch.setattr(planner.policy, "sample_from_state", fake)
+    xs = [0.0, 1.0] * 6  # back and forth, 1 m per step
+    plans = [planner.act({"points": pts, "image": img, "pose": np.array([x, 0, 1.2, 1, 0, 0, 0], np.float32)})
+             for x in xs]
+    # 4 m of path at step 4 ending where it began: a loop; again 4 steps after the restart (step 8)
+    assert planner.escape_triggers == 2 and planner.escape_switches == 4
+    escaping = [4, 5, 8, 9]
+    assert [k for k, p in enumerate(plans) if p[-1, 1] > 1.0] == escaping  # the +y plan, at those steps only
+    assert [n for n, _ in calls] == [1] * 4 + [1, 2] * 2 + [1] * 2 + [1, 2] * 2 + [1] * 2
+    assert all(fresh for n, fresh in calls if n == 2)  # alternatives start from fresh noise
+    planner.reset(seed=3)
+    assert planner.escape_triggers == 0 and len(planner.recent) == 0 and planner.stretch == []
+    state = planner.escape_generator.get_state()
+    planner.reset(seed=3)
+    assert torch.equal(planner.escape_generator.get_state(), state)
+
+
+def test_escape_settings_are_checked():
+    for bad in ({"distance": 2.0, "move": 2.0}, {"move": 0.0}, {"steps": 0}, {"candidates": 1}, {"memory": 0},
+                {"radius": 0.0}, {"distance": float("inf")}):
+        with pytest.raises(ConfigError, match="inference.escape"):
+            EscapeConfig(**bad)
 
 
 def test_episode_history_flies_the_window_until_it_is_full_then_carries_the_grus_state():
