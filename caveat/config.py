@@ -688,18 +688,19 @@ class EscapeConfig:
     """Escape from a loop (beyond the paper; off by default).
 
     The evaluation ends a trial as ``stalled`` when the UAV has flown back and forth without gaining
-    coverage (docs/evaluation.md, "How a trial ends"); most of the policy's low trials on the test
-    families end so. The planner cannot see coverage, but it sees its own odometry. With ``enabled``,
-    it keeps the horizontal positions of its decision steps; once the path flown since the stretch
-    began reaches ``distance`` m and the UAV ends less than ``move`` m from the stretch's first position
-    at which that much lies behind it, it counts as looping. For this and the next ``steps - 1``
-    decision steps it flies the best of its usual sample and ``candidates - 1`` plans sampled from fresh
-    noise (the same state and SDF guidance, their own seeded generator): the plan whose waypoints lie
-    farthest from the positions of its last ``memory`` steps (:func:`caveat.inference.planner.novelty_score`
-    with ``radius``; waypoints that the scan's SDF shows within ``guidance.d_min`` of an obstacle, outside
-    its grid or behind one count 0). Then the stretch starts again at the current position. Positions
-    only: no obstacle, occupancy or map memory. Until the first loop, every plan is the one the planner
-    flies without it (docs/evaluation.md, "Escape from a loop").
+    coverage (docs/evaluation.md, "Stopping rules that do not decide the result"); most of the policy's
+    low trials on the test families end so. The planner cannot see coverage, but it sees its own
+    odometry. With ``enabled``, it keeps the horizontal positions of its decision steps; once the path
+    flown since the stretch began reaches ``distance`` m and the UAV ends less than ``move`` m from the
+    stretch's first position at which that much lies behind it, it counts as looping. For this and the
+    next ``steps - 1`` decision steps it flies the best of its usual sample and ``candidates - 1`` plans
+    sampled from fresh noise (the same state and SDF guidance, their own seeded generator): the plan
+    whose waypoints lie farthest from the positions of its last ``memory`` steps
+    (:func:`caveat.inference.planner.novelty_score` with ``radius``; waypoints that the scan's SDF shows
+    within ``guidance.d_min`` of an obstacle, outside its grid or behind one count 0). Then the stretch
+    starts again at the current position. Positions only: no obstacle, occupancy or map memory. Until
+    the first loop, every plan is the one the planner flies without it (docs/evaluation.md, "Escape from
+    a loop").
 
     Args:
         enabled: escape from loops (the paper's planner: false).

@@ -14,10 +14,10 @@ from caveat.config import PlannerConfig
 from caveat.errors import DataNotFoundError, user_errors
 from caveat.eval.metrics import THRESHOLDS, auc, distance_to, finite_or_none, fmt, on_grid
 
+PLANNER_COUNTS = ("novelty_switches", "escape_triggers", "escape_switches")  # recorded where the option is on
 PER_TRIAL = ("index", "seed", "layout", "start_index", "scene_seed", "start", "collisions", "fallbacks",
-             "invalid_plans", "novelty_switches", "escape_triggers", "escape_switches", "steps", "reason",
-             "plan_ms_median", "distance", "coverage", "reference_m3",
-             "poses")  # poses: x, y, z, yaw per step, to the millimetre (caveat.eval.paths)
+             "invalid_plans", *PLANNER_COUNTS, "steps", "reason", "plan_ms_median", "distance", "coverage",
+             "reference_m3", "poses")  # poses: x, y, z, yaw per step, to the millimetre (caveat.eval.paths)
 
 
 def _record(t: dict) -> dict:
@@ -77,7 +77,7 @@ def summarize(results: dict[str, list[dict]], max_distance: float, grid_step: fl
             "plan_ms": float(np.mean([t["plan_ms_median"] for t in trials])),
             "reasons": {r: sum(t["reason"] == r for t in trials) for r in sorted({t["reason"] for t in trials})},
         }
-        for key in ("novelty_switches", "escape_triggers", "escape_switches"):
+        for key in PLANNER_COUNTS:
             if all(key in t for t in trials):
                 v[key] = int(sum(t[key] for t in trials))
         if all("reference_m3" in t for t in trials):

@@ -15,6 +15,7 @@ import numpy as np
 
 from caveat.config import EvalConfig
 from caveat.eval.planners import planner_class
+from caveat.eval.report import PLANNER_COUNTS
 from caveat.sim.env import CaveatEnv
 from caveat.tasks import resolve
 from caveat.utils import episode_seed
@@ -113,7 +114,7 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
     extra = hooks.result(reason, trial, env)
     reason = extra.pop("reason", reason)
     lat = np.asarray(planner.latency_ms or [0.0])
-    for key in ("novelty_switches", "escape_triggers", "escape_switches"):
+    for key in PLANNER_COUNTS:
         count = getattr(planner, key, None)
         if count is not None:
             extra[key] = int(count)

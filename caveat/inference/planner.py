@@ -76,6 +76,12 @@ def free_waypoints(plans_xy: np.ndarray, sdf: LocalSDF, start: np.ndarray, cfg: 
     return out
 
 
+def own_stream(seed: int, offset: int) -> torch.Generator:
+    """A generator of its own for a planner's alternative samples, seeded from the trial's ``seed`` and an
+    ``offset``, so that the usual samples stay as they were."""
+    return torch.Generator().manual_seed((int(seed) * 7919 + offset) % 2 ** 63)
+
+
 def rolling_init(prev: torch.Tensor, cfg: RollingConfig, generator: torch.Generator) -> torch.Tensor:
     """Eq. 2 on normalized plans (B, H, 4): shift the previous plan by the executed waypoint, keep the
     first ``n_fixed``, add noise of the given amplitudes to the next ones, fresh noise for the rest."""
@@ -131,10 +137,8 @@ class RecedingHorizonPlanner:
         self.last_unguided: np.ndarray | None = None  # with keep_unguided: the last plan sampled without guidance
         nov = self.cfg.novelty
         self.visited: deque[np.ndarray] = deque(maxlen=nov.memory)  # novelty: odometry x, y of past steps
-        self.novelty_generator = None  # its own stream, so that the usual samples stay as they were
-        if nov.enabled:
-            base = self.cfg.seed if seed is None else int(seed)
-            self.novelty_generator = torch.Generator().manual_seed((base * 7919 + nov.seed) % 2 ** 63)
+        base = self.cfg.seed if seed is None else int(seed)
+        self.novelty_generator = own_stream(base, nov.seed) if nov.enabled else None
         self.novelty_triggers = 0  # steps at which alternatives were sampled
         self.novelty_switches = 0  # steps at which one of them replaced the usual sample
         esc = self.cfg.escape
@@ -142,10 +146,7 @@ class RecedingHorizonPlanner:
         self.stretch: list[np.ndarray] = []  # escape: positions since the current stretch began
         self.stretch_m: list[float] = []  # and the path flown to each of them (m)
         self.escape_left = 0  # decision steps still flown by selection
-        self.escape_generator = None
-        if esc.enabled:
-            base = self.cfg.seed if seed is None else int(seed)
-            self.escape_generator = torch.Generator().manual_seed((base * 7919 + esc.seed) % 2 ** 63)
+        self.escape_generator = own_stream(base, esc.seed) if esc.enabled else None
         self.escape_triggers = 0  # loops found
         self.escape_switches = 0  # steps at which an alternative replaced the usual sample
 
@@ -234,22 +235,11 @@ class RecedingHorizonPlanner:
         if first >= nov.radius - nov.margin:
             return plan
         self.novelty_triggers += 1
-        k = nov.candidates - 1
-        prev = rolled if nov.rolled else None
-
-        def sample(n: int) -> torch.Tensor:
-            init = None if prev is None else rolling_init(prev.expand(n, -1, -1), c.rolling, self.novelty_generator)
-            return self.policy.sample_from_state(h.expand(n, -1), init=init, guidance=callback, sampler=c.sampler,
-                                                 steps=c.steps, generator=self.novelty_generator,
-                                                 pose=pose.expand(n, -1))
-
-        # the ONNX graphs plan one state at a time
-        alts = torch.cat([sample(1) for _ in range(k)]) if c.backend == "onnx" else sample(k)
-        finite = torch.isfinite(alts).flatten(1).all(dim=1).cpu().numpy()
-        if not finite.any():
+        found = self._alternatives(h, pose, callback, nov.candidates - 1, self.novelty_generator, score,
+                                   rolled if nov.rolled else None)
+        if found is None:
             return plan
-        xy = np.where(finite[:, None, None], alts[:, :, :2].cpu().numpy(), 0.0)
-        scores = np.where(finite, score(xy), -np.inf)
+        alts, scores = found
         best = int(np.argmax(scores))
         if scores[best] < first + nov.margin:
             return plan
@@ -284,24 +274,35 @@ class RecedingHorizonPlanner:
         def score(xy: np.ndarray) -> np.ndarray:
             return novelty_score(xy, old, esc.radius, free_waypoints(xy, sdf, start, c.guidance))
 
-        def sample(n: int) -> torch.Tensor:
-            return self.policy.sample_from_state(h.expand(n, -1), init=None, guidance=callback, sampler=c.sampler,
-                                                 steps=c.steps, generator=self.escape_generator,
-                                                 pose=pose.expand(n, -1))
-
-        k = esc.candidates - 1  # the ONNX graphs plan one state at a time
-        alts = torch.cat([sample(1) for _ in range(k)]) if c.backend == "onnx" else sample(k)
-        finite = torch.isfinite(alts).flatten(1).all(dim=1).cpu().numpy()
-        if not finite.any():
+        found = self._alternatives(h, pose, callback, esc.candidates - 1, self.escape_generator, score)
+        if found is None:
             return plan
-        first = float(score(plan[:, :, :2].cpu().numpy())[0])
-        xy = np.where(finite[:, None, None], alts[:, :, :2].cpu().numpy(), 0.0)
-        scores = np.where(finite, score(xy), -np.inf)
+        alts, scores = found
         best = int(np.argmax(scores))
-        if scores[best] <= first:
+        if scores[best] <= float(score(plan[:, :, :2].cpu().numpy())[0]):
             return plan
         self.escape_switches += 1
         return alts[best:best + 1]
+
+    def _alternatives(self, h: torch.Tensor, pose: torch.Tensor, callback, k: int, generator: torch.Generator,
+                      score, prev: torch.Tensor | None = None) -> tuple[torch.Tensor, np.ndarray] | None:
+        """``k`` alternative plans (k, H, 4) for state ``h`` from ``generator``: from fresh noise, or each
+        rolled from ``prev`` (the normalized previous plan) with its own noise; with ``score`` (x, y (B, H,
+        2) -> (B,)) of each, -inf for a non-finite plan. None when no alternative is finite."""
+        c = self.cfg
+
+        def sample(n: int) -> torch.Tensor:
+            init = None if prev is None else rolling_init(prev.expand(n, -1, -1), c.rolling, generator)
+            return self.policy.sample_from_state(h.expand(n, -1), init=init, guidance=callback, sampler=c.sampler,
+                                                 steps=c.steps, generator=generator, pose=pose.expand(n, -1))
+
+        # the ONNX graphs plan one state at a time
+        alts = torch.cat([sample(1) for _ in range(k)]) if c.backend == "onnx" else sample(k)
+        finite = torch.isfinite(alts).flatten(1).all(dim=1).cpu().numpy()
+        if not finite.any():
+            return None
+        xy = np.where(finite[:, None, None], alts[:, :, :2].cpu().numpy(), 0.0)
+        return alts, np.where(finite, score(xy), -np.inf)
 
     def _invalid_plan(self, plan: torch.Tensor, obs: dict) -> None:
         n = int((~torch.isfinite(plan)).sum())
