@@ -1,7 +1,7 @@
 """Trail memory: the UAV's own past positions, seen from its current pose (docs/policy.md, "Trail memory").
 
 The GRU sees the last ``window`` observations; what lies further back is forgotten, and the policy
-flies back into rooms it has left (docs/results.md, "Where the coverage per metre goes"). A trail is
+flies back into rooms it has left (docs/studies/revisits.md). A trail is
 the cheapest memory that does not forget: with ``model.trail = M`` and ``model.trail_stride = s``, the
 policy also reads the positions it held at steps ``t - s, t - 2 s, ..., t - M s``, relative to its
 current position and rotated into its current heading. It holds no geometry: odometry only, no map.
