@@ -9,6 +9,10 @@ is built until ``gymnasium.make``). Its one environment default: without a displ
 is set to ``egl`` when unset, so that MuJoCo (imported later) renders headless with software GL.
 It must precede ``import mujoco``; code that imports MuJoCo first should set ``MUJOCO_GL=egl``
 itself.
+
+``caveat.load_policy(source)`` loads a policy from a shipped name (``caveat-small``), a policy folder, a
+training run or a checkpoint file (:mod:`caveat.train.sources`); it is imported on first use, so
+``import caveat`` stays light.
 """
 
 import os
@@ -17,6 +21,15 @@ if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
     os.environ["MUJOCO_GL"] = "egl"
 
 __version__ = "0.1.0"
+__all__ = ["load_policy"]
+
+
+def __getattr__(name: str):
+    if name == "load_policy":  # torch and the model code load on first use, not with the package
+        from caveat.train.sources import load_policy
+
+        return load_policy
+    raise AttributeError(f"module 'caveat' has no attribute {name!r}")
 
 
 def _register_gym_ids() -> None:

@@ -631,108 +631,6 @@ class GuidanceConfig:
 
 
 @dataclass
-class NoveltyConfig:
-    """Plan selection away from where the UAV has been (beyond the paper; off by default).
-
-    The policy's memory is its 33-step window: once a room has left it, nothing stops the policy from
-    flying back into it. With ``enabled``, the planner keeps the odometry positions of its last
-    ``memory`` decision steps (positions only: no obstacle, occupancy or map information). At each
-    step its usual sample is scored by how far its waypoints lie from the positions visited more than
-    ``skip_recent`` steps ago: the mean over waypoints of the distance to the nearest one, in the
-    horizontal plane, capped at ``radius``. A plan that scores below ``radius - margin`` could be
-    bettered, so ``candidates - 1`` more plans are sampled from fresh noise (same state, same SDF
-    guidance, their own seeded generator), and the best-scoring one replaces the usual sample if it
-    scores at least ``margin`` more. Steps that never trigger fly exactly the plan the planner
-    would fly without it (docs/evaluation.md, "Plan selection by novelty"). Plans are scored as
-    sampled, before ``pace_m`` stretches them.
-
-    Args:
-        enabled: select plans by novelty (the paper's planner: false).
-        candidates: plans compared at a triggered step, the usual sample included (>= 2).
-        memory: decision steps of positions kept (the oldest are forgotten).
-        skip_recent: the latest positions are never counted as visited (the UAV is always near them).
-        radius: m, the distance from every visited position at which a waypoint counts as novel.
-        margin: m, how much higher an alternative must score to replace the usual sample.
-        seed: the alternatives' generator (reset with the planner).
-        free_only: a waypoint scores 0 where the current scan's SDF (the guidance's) lies within
-            ``guidance.d_min`` of an obstacle, outside its grid, or on a segment from the UAV that the
-            guidance's test calls blocked (it meets an obstacle, leaves the grid or runs along one):
-            places next to walls are never visited, so without this they look novel.
-        rolled: the alternatives start from the rolled previous plan, each with its own noise (Eq. 2),
-            instead of fresh noise, so that they agree with the plan being flown on its first
-            waypoints. Where there is no previous plan to roll (the first step, after a hover, or with
-            ``rolling.enabled=false``) they start from fresh noise.
-    """
-
-    enabled: bool = False
-    candidates: int = 8
-    memory: int = 400
-    skip_recent: int = 8
-    radius: float = 2.0
-    margin: float = 0.25
-    seed: int = 1
-    free_only: bool = False
-    rolled: bool = False
-
-    def __post_init__(self) -> None:
-        _check(self.candidates >= 2, f"inference.novelty.candidates must be >= 2, got {self.candidates!r}")
-        _check(self.memory > self.skip_recent >= 0,
-               f"inference.novelty needs memory > skip_recent >= 0 (steps), got {self.memory!r}, {self.skip_recent!r}")
-        _check(math.isfinite(self.radius) and self.radius > 0 and math.isfinite(self.margin)
-               and 0 <= self.margin < self.radius,
-               f"inference.novelty needs radius > 0 and 0 <= margin < radius (m), got {self.radius!r}, {self.margin!r}")
-
-
-@dataclass
-class EscapeConfig:
-    """Escape from a loop (beyond the paper; off by default).
-
-    The evaluation ends a trial as ``stalled`` when the UAV has flown back and forth without gaining
-    coverage (docs/evaluation.md, "Stopping rules that do not decide the result"); most of the policy's
-    low trials on the test families end so. The planner cannot see coverage, but it sees its own
-    odometry. With ``enabled``, it keeps the horizontal positions of its decision steps; once the path
-    flown since the stretch began reaches ``distance`` m and the UAV ends less than ``move`` m from the
-    stretch's first position at which that much lies behind it, it counts as looping. For this and the
-    next ``steps - 1`` decision steps it flies the best of its usual sample and ``candidates - 1`` plans
-    sampled from fresh noise (the same state and SDF guidance, their own seeded generator): the plan
-    whose waypoints lie farthest from the positions of its last ``memory`` steps
-    (:func:`caveat.inference.planner.novelty_score` with ``radius``; waypoints that the scan's SDF shows
-    within ``guidance.d_min`` of an obstacle, outside its grid or behind one count 0). Then the stretch
-    starts again at the current position. Positions only: no obstacle, occupancy or map memory. Until
-    the first loop, every plan is the one the planner flies without it (docs/evaluation.md, "Escape from
-    a loop").
-
-    Args:
-        enabled: escape from loops (the paper's planner: false).
-        distance: m of path (between decision-step positions) a stretch must reach before it is judged.
-        move: m; a stretch ending nearer its start than this is a loop.
-        steps: decision steps flown by selection once a loop is found (>= 1).
-        candidates: plans compared at each of those steps, the usual sample included (>= 2).
-        memory: decision steps of positions the alternatives are scored against.
-        radius: m, the distance from every remembered position at which a waypoint counts as new.
-        seed: the alternatives' generator (reset with the planner).
-    """
-
-    enabled: bool = False
-    distance: float = 15.0
-    move: float = 2.0
-    steps: int = 8
-    candidates: int = 16
-    memory: int = 400
-    radius: float = 3.0
-    seed: int = 2
-
-    def __post_init__(self) -> None:
-        _check(math.isfinite(self.distance) and math.isfinite(self.move) and self.distance > self.move > 0,
-               f"inference.escape needs distance > move > 0 (m), got {self.distance!r}, {self.move!r}")
-        _check(self.steps >= 1 and self.candidates >= 2 and self.memory >= 1,
-               f"inference.escape needs steps >= 1, candidates >= 2 and memory >= 1, got {self.steps!r}, "
-               f"{self.candidates!r}, {self.memory!r}")
-        _check(math.isfinite(self.radius) and self.radius > 0,
-               f"inference.escape.radius must be positive (m), got {self.radius!r}")
-
-
-@dataclass
 class PlannerConfig:
     """Receding-horizon planner (``caveat.inference``).
 
@@ -746,12 +644,6 @@ class PlannerConfig:
             ``caveat.inference.onnx``, the ``[deploy]`` extra; same plans within 1e-4).
         onnx_dir: the ONNX backend's graphs (``python -m caveat.deploy.export``); None: exported from
             the policy when the planner is made.
-        novelty: plan selection away from the positions already visited (beyond the paper; off).
-        escape: plan selection away from a loop, once the odometry shows one (beyond the paper; off).
-        pace_m: 0 flies the plan as sampled. Above 0, the plan is stretched along its own path (the
-            current position, then its waypoints) so that waypoint k lies at least k x pace_m along
-            it, never past the path's end (:func:`caveat.inference.planner.pace_plan`); with ``flight.v_max
-            x flight.decision_dt`` it flies the policy's path at the expert's top speed.
         history: what the GRU's state h_t summarises. ``window`` (the paper): the last ``model.window``
             observations, from a zero state at every step. ``episode`` (beyond the paper): the same for
             the first ``model.window`` steps, then the state is carried from step to step, so that it
@@ -762,13 +654,10 @@ class PlannerConfig:
             ``trail_stride`` steps, never beside a full window.
     """
 
-
     sampler: str = "ddim"  # ddim | ddpm
     steps: int = 10  # DDIM steps (DDPM always uses all training steps)
     rolling: RollingConfig = field(default_factory=RollingConfig)
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
-    novelty: NoveltyConfig = field(default_factory=NoveltyConfig)
-    escape: EscapeConfig = field(default_factory=EscapeConfig)
     seed: int = 0
     device: str = "cpu"
     # a plan with NaN or inf values (corrupt weights, inputs far outside the training data): "error" raises
@@ -779,7 +668,6 @@ class PlannerConfig:
     quat_tol: float = 1e-3  # the pose quaternion's norm must lie within 1 +- this
     backend: str = "torch"  # torch | onnx
     onnx_dir: str | None = None
-    pace_m: float = 0.0  # m: minimum hop along the plan's path; 0: the plan as sampled
     history: str = "window"  # window (the paper) | episode: the GRU's state carried over the whole episode
     trail_masked: bool = False  # a trail policy flies with its trail masked out at every step (a diagnostic)
 
@@ -795,8 +683,6 @@ class PlannerConfig:
         _check(self.history == "window" or self.backend == "torch",
                "inference.history=episode needs inference.backend=torch (the ONNX GRU graph runs a window from "
                "a zero state)")
-        _check(math.isfinite(self.pace_m) and 0 <= self.pace_m <= 10,
-               f"inference.pace_m must be a hop length in [0, 10] m, got {self.pace_m!r}")
         _check(self.backend == "torch" or self.device == "cpu",
                f"inference.backend=onnx runs on the CPU (onnxruntime), got inference.device={self.device!r}")
 

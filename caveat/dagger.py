@@ -35,7 +35,7 @@ ROUND_SEED = 1000  # round r collects with seed + ROUND_SEED * (r + 1)
 def learner_source(c: DaggerConfig, r: int) -> str:
     """The policy that flies round ``r``: ``policy`` (a shipped name resolved to its folder) or the previous
     round's run."""
-    from caveat.inference.pretrained import policy_folder
+    from caveat.train.sources import policy_folder
 
     if r > 0:
         return str(Path(c.runs_dir) / f"round_{r - 1}")

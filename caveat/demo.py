@@ -31,6 +31,7 @@ import hydra
 import numpy as np
 from omegaconf import OmegaConf
 
+from caveat.cli import quick_help
 from caveat.config import CONFIG_DIR, DemoConfig, compose_entry, register_configs, to_object
 from caveat.errors import user_errors
 
@@ -174,6 +175,7 @@ def run_demo(c: DemoConfig) -> dict:
     return result
 
 
+@quick_help("demo", example="train_preset=cpu layouts=5 starts=4")
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="demo")
 @user_errors
 def main(cfg) -> None:

@@ -11,6 +11,7 @@ raise (:func:`run_all` raises :class:`JobError` naming the job).
 
 from __future__ import annotations
 
+import os
 import traceback
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -67,6 +68,10 @@ class Runner:
         self.kind, self.workers = kind, max(1, int(workers))
         self.pool = None
         if kind == "ray":
+            # a local cluster on this machine only: no usage statistics, its node on 127.0.0.1 (Ray's
+            # loopback switch is read when ray is first imported); a user's own settings are kept
+            os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+            os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
             try:
                 import ray
             except ImportError as e:
@@ -74,7 +79,7 @@ class Runner:
             self.ray = ray
             if not ray.is_initialized():
                 ray.init(num_cpus=self.workers, include_dashboard=False, log_to_driver=False,
-                         configure_logging=False)
+                         configure_logging=False, _node_ip_address="127.0.0.1")
             self._remote = ray.remote(num_cpus=1)(_guarded)
         elif self.workers > 1:
             self.pool = ProcessPoolExecutor(self.workers, mp_context=get_context("spawn"))

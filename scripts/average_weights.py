@@ -10,7 +10,8 @@ weights: ``alpha * A + (1 - alpha) * B`` for two runs, or ``sum_i w_i * run_i / 
 runs, as they are when the runs were fine-tuned from one initialisation with ``init_from``. It
 keeps the last run's configuration, data fingerprint and step count. It evaluates and exports like
 any run; it holds no optimizer state, so ``resume=true`` refuses it with a message. Used for the
-`caveat-small` v2 candidate and the three-seed soup in docs/results.md.
+`caveat-small` v2 candidate (docs/studies/v2-v3-twice-the-data.md) and the three-seed soup
+(docs/studies/v9-soup.md).
 """
 
 from __future__ import annotations

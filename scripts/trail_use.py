@@ -6,7 +6,7 @@ trail masked out (as at an episode's first step), and with trails swapped betwee
 The loss is the training loss (noise-prediction MSE) of the run's EMA weights on its own validation
 episodes (the trainer's split), with the same noise and diffusion timesteps for the three variants,
 so their differences are the trail's alone. A policy that ignores its trail scores the same on all
-three. Used in docs/results.md ("A trail of past positions: v13").
+three. Used in docs/studies/v13-trail.md, v14-trail-scratch.md and v15-v16-trail-dropout.md.
 """
 
 from __future__ import annotations
@@ -17,7 +17,8 @@ import torch
 
 from caveat.data.dataset import SegmentDataset, collate, find_demo_files, list_episodes, split_episodes
 from caveat.errors import CaveatError
-from caveat.train.checkpoint import load_checkpoint, load_policy
+from caveat.train.checkpoint import load_checkpoint
+from caveat.train.sources import load_policy
 
 VARIANTS = ("trail", "masked", "swapped")
 

@@ -15,6 +15,7 @@ if int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")) > 1:
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from hypothesis import HealthCheck, settings  # noqa: E402
 
 import caveat  # noqa: F401, E402  (sets the headless GL default before MuJoCo is imported)
 from caveat.config import SimConfig, sim_config  # noqa: E402
@@ -22,33 +23,102 @@ from caveat.sim.layout import Plan  # noqa: E402
 from caveat.sim.registry import names  # noqa: E402
 from caveat.sim.scene import Box, Scene  # noqa: E402
 
+ROOT = Path(__file__).resolve().parents[1]  # the checkout: tests run from any working directory
 TRAIN_FAMILIES = names("train")  # A_train..D_train
 TEST_FAMILIES = names("test")  # A_test, B_test
 FAMILIES = TRAIN_FAMILIES + TEST_FAMILIES
+
+
+# -- hypothesis: two profiles, chosen by HYPOTHESIS_PROFILE ------------------------------------------
+# ``ci`` (the default, what `make test` and .ci/run use): every example count as written, seeded
+# (derandomize), so a failure reproduces. ``dev`` (`make test-fast`): a quarter of the examples, same seeds.
+PROFILE = os.environ.get("HYPOTHESIS_PROFILE", "ci")
+if PROFILE not in ("ci", "dev"):
+    raise pytest.UsageError(f"HYPOTHESIS_PROFILE must be 'ci' or 'dev', got {PROFILE!r}")
+for _name in ("ci", "dev"):
+    settings.register_profile(_name, derandomize=True, deadline=None, database=None,
+                              suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+settings.load_profile(PROFILE)
+
+
+def examples(n: int) -> int:
+    """``n`` hypothesis examples under the ``ci`` profile, a quarter of them (at least 10) under ``dev``."""
+    return n if PROFILE == "ci" else max(10, n // 4)
+
+
+# Under CI every extra that `make test` installs is present, so a test skipped for a missing import (or
+# for any other reason) is a failure there, not a line in -ra's summary that nobody reads.
+CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+
+def _ci_skip_failure(report, where: str) -> None:
+    reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+    report.outcome = "failed"
+    report.longrepr = f"skipped under CI=true ({where}): {reason}; `make test` installs every extra a test needs"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector):
+    """A module skipped at import (``pytest.importorskip`` at module level) fails under CI."""
+    outcome = yield
+    report = outcome.get_result()
+    if CI and report.skipped:
+        _ci_skip_failure(report, "the whole module")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A skipped test fails under CI (xfail is not a skip: it stays as it is)."""
+    outcome = yield
+    report = outcome.get_result()
+    if CI and report.skipped and not hasattr(report, "wasxfail"):
+        _ci_skip_failure(report, report.when)
+
+
+def pytest_terminal_summary(terminalreporter) -> None:
+    """Every skipped test, by name and reason, whatever the -r flags (an empty list says so)."""
+    skipped = terminalreporter.stats.get("skipped", [])
+    terminalreporter.section("skipped tests")
+    for rep in skipped:
+        reason = rep.longrepr[2] if isinstance(rep.longrepr, tuple) else str(rep.longrepr)
+        terminalreporter.line(f"SKIPPED {rep.nodeid or rep.fspath}: {reason}")
+    terminalreporter.line(f"{len(skipped)} skipped" + (" (CI=true turns any skip into a failure)" if not CI else ""))
 
 
 def pytest_configure(config) -> None:
     """Under pytest-xdist (`make test` runs one worker per core), each worker and every process it
     starts (subprocess.run, spawned pools: they inherit OMP_NUM_THREADS) get an equal share of the
     cores. Intra-op threads of busy processes that oversubscribe the cores spin against each other (a
-    tiny training step ran about 10x slower beside the suite than alone). Tests that open loopback
-    ports (DDS, Rerun's catalog server, Ray, torch.distributed) carry
-    ``@pytest.mark.xdist_group("loopback")``: with ``--dist loadgroup`` they run one at a time, on one
-    worker. The tests that share an expensive module-scoped fixture (an ONNX export, a reference
-    collection) are a group of their own, so that one worker builds the fixture once. xdist joins every
-    group mark of a test and its module into one name, so a ``loopback`` test never also carries a
-    module-wide group mark."""
+    tiny training step ran about 10x slower beside the suite than alone)."""
     if int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")) > 1:
         import torch
 
         torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))  # in case torch came in first
 
 
+# Groups for what really conflicts between two xdist workers (`--dist loadgroup`): a fixed resource that
+# two processes cannot share. Any other test runs in its module's group, so a module-scoped fixture (a
+# tiny training run, an ONNX export, a reference collection) is built once, on one worker.
+CONFLICTS = {
+    "dds": "DDS domain 97 (tests/deploy): two participants on one domain would read each other's topics",
+    "ray": "a local Ray cluster (tests/eval, tests/expert): one at a time keeps the two cores to one cluster",
+    "rerun": "Rerun's catalog server and viewer (tests/viz)",
+}
+
+
 def pytest_collection_modifyitems(config, items) -> None:
-    """Modules with a ``slow`` test are collected first, each module's tests in their order. Under
-    ``--dist loadgroup`` xdist hands out the ``xdist_group`` groups first (largest first), then single
-    tests in collection order, so a long end-to-end test no longer starts last and leaves the other
-    worker idle at the end; modules stay whole, so module-scoped fixtures are not rebuilt."""
+    """Every test without an ``xdist_group`` of :data:`CONFLICTS` joins its module's group; modules
+    with a ``slow`` test are collected first, each module's tests in their order. `make test` passes
+    ``--no-loadscope-reorder``, so xdist hands the groups out in this order (slow modules first) and a
+    long end-to-end module no longer starts last and leaves the other worker idle at the end."""
+    for item in items:
+        marks = [m.kwargs.get("name", m.args[0] if m.args else None) for m in item.iter_markers("xdist_group")]
+        unknown = set(marks) - set(CONFLICTS)
+        if unknown:
+            raise pytest.UsageError(f"{item.nodeid}: xdist_group {sorted(unknown)} is not one of "
+                                    f"tests/conftest.py CONFLICTS {sorted(CONFLICTS)}")
+        if not marks:
+            item.add_marker(pytest.mark.xdist_group(item.path.relative_to(ROOT).as_posix()))
     slow = {item.path for item in items if item.get_closest_marker("slow")}
     items.sort(key=lambda item: item.path not in slow)  # stable: the order within each group stays
 
@@ -77,8 +147,6 @@ def fast_cfg() -> SimConfig:
     """Defaults with a 512-column OS-2 (same code paths, less work)."""
     return sim_config(sensors={"os2": {"columns": 512}})
 
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def run_module(*args: str, cwd) -> str:

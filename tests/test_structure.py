@@ -12,7 +12,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "caveat"
 LAYERS = [
     ["errors"],
     ["utils", "tasks"],
-    ["config"],
+    ["config", "cli"],
     ["parallel", "sweep"],
     ["geometry"],
     ["sim", "envs"],
@@ -147,3 +147,62 @@ def unreachable(tree: ast.AST, where: str) -> list[str]:
 def test_no_unreachable_statements():
     bad = [hit for f in sorted(PACKAGE.rglob("*.py")) for hit in unreachable(ast.parse(f.read_text()), str(f))]
     assert not bad, "statements after return/raise/continue/break:\n" + "\n".join(bad)
+
+
+# -- every third-party import is a declared dependency ---------------------------------------------
+# installed by `make test` outside pyproject.toml (its declared dependencies would pull a CUDA torch)
+UNDECLARED_BY_DESIGN = {"robomimic": "Makefile: pip install --no-deps robomimic==0.3.0 (tests/data only)"}
+
+
+def _requirement_name(req: str) -> str:
+    import re
+
+    return re.split(r"[\s\[<>=!~;]", req, maxsplit=1)[0].lower().replace("_", "-")
+
+
+def declared() -> set[str]:
+    import tomllib
+
+    project = tomllib.loads((PACKAGE.parent / "pyproject.toml").read_text())["project"]
+    reqs = list(project["dependencies"]) + [r for extra in project["optional-dependencies"].values() for r in extra]
+    return {_requirement_name(r) for r in reqs}
+
+
+def third_party_imports(folder: Path) -> dict[str, str]:
+    """Top-level names of the absolute imports in ``folder`` that are neither stdlib nor this checkout's
+    own (caveat, tests, scripts), at module level or inside functions, with one file that imports each."""
+    import sys
+
+    own = {"caveat", "tests", "scripts"}
+    out = {}
+    for f in sorted(folder.rglob("*.py")):
+        for node in ast.walk(ast.parse(f.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module] if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module
+                     else [])
+            for name in names:
+                top = name.split(".")[0]
+                if top not in sys.stdlib_module_names and top not in own:
+                    out.setdefault(top, str(f.relative_to(PACKAGE.parent)))
+    return out
+
+
+def test_every_third_party_import_is_declared_in_pyproject():
+    """caveat/, scripts/, tests/ and the studies' analyses (docs/studies/) import only what pyproject.toml
+    declares (its dependencies or an extra), by the distribution that provides the module
+    (importlib.metadata), not by a guess at names.
+    Mutation caught: safetensors dropped from the dependencies (it came only through diffusers)."""
+    from importlib.metadata import packages_distributions
+
+    provides = packages_distributions()
+    names = declared()
+    missing = {}
+    for folder in ("caveat", "scripts", "tests", "docs/studies"):
+        for top, where in third_party_imports(PACKAGE.parent / folder).items():
+            if top in UNDECLARED_BY_DESIGN:
+                continue
+            dists = {d.lower().replace("_", "-") for d in provides.get(top, [])}
+            if not dists & names:
+                missing[top] = f"{where} (provided by {sorted(dists) or 'nothing installed'})"
+    assert not missing, f"imports not declared in pyproject.toml: {missing}"
+    assert "safetensors" in names and "pytest-timeout" in names

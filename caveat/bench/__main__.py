@@ -4,6 +4,8 @@ hot-path benchmarks with in-run baselines."""
 from __future__ import annotations
 
 import argparse
+import importlib
+import inspect
 import json
 import sys
 
@@ -22,9 +24,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=30, help="timed repetitions per measurement")
     ap.add_argument("--seed", type=int, default=0, help="scene seed")
     args = ap.parse_args(argv)
-    import importlib
-
-    result = importlib.import_module(BENCHES[args.name]).run(repeat=args.repeat, seed=args.seed)
+    run = importlib.import_module(BENCHES[args.name]).run
+    # a bench that times whole episodes takes no repeat count: it gets the arguments its run() names
+    given = {"repeat": args.repeat, "seed": args.seed}
+    result = run(**{k: v for k, v in given.items() if k in inspect.signature(run).parameters})
     if args.json:
         print(json.dumps(result))
     else:

@@ -104,8 +104,8 @@ def _pass(camera: dict, seed: int, timers: _Timers | None = None,
     return steps, seconds, episodes
 
 
-def run(repeat: int = 1, seed: int = 0) -> dict:
-    """``repeat`` is not used: each pass is one timed episode per family (about a minute)."""
+def run(seed: int = 0) -> dict:
+    """One timed episode per family (about a minute a pass; ``--repeat`` does not apply)."""
     timers = _Timers()
     steps, secs, eps = _pass({}, seed, timers)
     steps_f, secs_f, eps_f = _pass(FAST_CAMERA, seed)

@@ -35,8 +35,8 @@ def run(repeat: int = 20, seed: int = 0) -> dict:
     from caveat.deploy.ros2.bridge import SimBridge
     from caveat.geometry.fps import farthest_point_sample
     from caveat.inference.planner import RecedingHorizonPlanner
-    from caveat.inference.pretrained import load_policy
     from caveat.sim.env import CaveatEnv
+    from caveat.train.sources import load_policy
 
     bc = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(SimBridgeConfig), {
         "dds": {"domain_id": 113}, "env": {"family": "complex_topology_test"}, "steps": repeat + 5, "seed": seed}))

@@ -27,7 +27,8 @@ def check_export(policy_source: str, folder: Path, steps: int = 3) -> float:
     corridor flight), same planner seed."""
     from caveat.config import PlannerConfig
     from caveat.inference.planner import RecedingHorizonPlanner
-    from caveat.inference.pretrained import load_policy, reference_observations
+    from caveat.inference.pretrained import reference_observations
+    from caveat.train.sources import load_policy
 
     obs = reference_observations(load_policy(policy_source).checkpoint.get("data", {}), steps=steps)
     plans = []
@@ -41,7 +42,7 @@ def check_export(policy_source: str, folder: Path, steps: int = 3) -> float:
 @user_errors
 def main(argv: list[str] | None = None) -> None:
     from caveat.inference.onnx import export_graphs, write_graphs
-    from caveat.inference.pretrained import load_policy
+    from caveat.train.sources import load_policy
 
     ap = argparse.ArgumentParser(prog="python -m caveat.deploy.export",
                                  description="Export a policy's encoder, GRU and denoiser to ONNX.")

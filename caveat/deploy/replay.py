@@ -22,8 +22,30 @@ from omegaconf import OmegaConf
 from caveat.config import PlannerConfig, Ros2NodeConfig, to_object
 from caveat.errors import ConfigError, user_errors
 
-USAGE = ("usage: python -m caveat.deploy.replay BAG [policy=NAME_OR_PATH] [out=DIR] [seed=S] [period=1.0] "
-         "[topics.points=...] [topics.image=...] [topics.odometry=...]")
+# the KEY=VALUE settings after the bag (the pipeline's override form), each with its type
+SETTINGS = {"policy": str, "out": str, "seed": int, "period": float,
+            **{f"topics.{k}": str for k in ("points", "image", "odometry", "plan", "waypoint")}}
+
+
+def settings(items: list[str]) -> dict:
+    """``KEY=VALUE`` command-line items as {key: value}, each value of its key's type (:data:`SETTINGS`); a
+    :class:`ConfigError` for an item without ``=``, an unknown key or a value of the wrong type."""
+    out = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        if not eq:
+            raise ConfigError(f"{item!r}: expected KEY=VALUE, one of {', '.join(SETTINGS)}")
+        out[key] = value
+    unknown = sorted(set(out) - set(SETTINGS))
+    if unknown:
+        raise ConfigError(f"unknown key(s) {', '.join(unknown)}; known: {', '.join(SETTINGS)}")
+    for key, value in out.items():
+        try:
+            out[key] = SETTINGS[key](value)
+        except ValueError:
+            raise ConfigError(f"{key} takes {'an integer' if SETTINGS[key] is int else 'a number'}, "
+                              f"got {value!r}") from None
+    return out
 
 
 def replay(bag: str | Path, policy: str | None = None, out: str | Path | None = None, seed: int | None = None,
@@ -34,7 +56,7 @@ def replay(bag: str | Path, policy: str | None = None, out: str | Path | None = 
     from caveat.deploy.ros2.node import PlannerNode
     from caveat.inference.onnx import policy_digest
     from caveat.inference.planner import RecedingHorizonPlanner
-    from caveat.inference.pretrained import load_policy
+    from caveat.train.sources import load_policy
 
     bag = Path(bag)
     meta = trial_meta(bag) or {}
@@ -93,31 +115,31 @@ def replay(bag: str | Path, policy: str | None = None, out: str | Path | None = 
 
 @user_errors
 def main(argv: list[str] | None = None) -> None:
+    import argparse
+
+    p = argparse.ArgumentParser(
+        prog="python -m caveat.deploy.replay",
+        description="Run the planner over a ROS 2 bag (docs/deployment.md, \"Bags\"): a bag caveat recorded "
+                    "(record=bag) in lock-step, one decision per recorded step, with the trial's seed, settings and "
+                    "policy; any other bag with a decision every period s of bag time. Writes the inputs and the "
+                    "new plans and waypoints to a new bag.")
+    p.add_argument("bag", help="the rosbag2 folder to replay")
+    p.add_argument("settings", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="policy=NAME_OR_PATH (default: the one the bag records, else caveat-small), out=DIR (default "
+                        "<BAG>_replay), seed=S (default: the recorded one), period=SECONDS (a decision every period s "
+                        "of bag time, for a bag caveat did not record), topics.points|image|odometry|plan|waypoint="
+                        "TOPIC (the node's topics)")
+    a = p.parse_args(argv)
+    if "=" in a.bag:
+        p.error(f"{a.bag!r} is a setting: the bag folder comes first")
+    kv = settings(a.settings)
     from caveat.deploy import require_extra
 
     require_extra("cyclonedds", "rosbags")
-    args = list(sys.argv[1:] if argv is None else argv)
-    if not args or args[0].startswith("-") or "=" in args[0]:
-        raise ConfigError(USAGE)
-    bag, kv = args[0], {}
-    for a in args[1:]:
-        if "=" not in a:
-            raise ConfigError(f"{a!r}: expected key=value; {USAGE}")
-        k, v = a.split("=", 1)
-        kv[k] = v
-    known = {"policy", "out", "seed", "period"} | {f"topics.{k}" for k in ("points", "image", "odometry", "plan",
-                                                                             "waypoint")}
-    unknown = sorted(set(kv) - known)
-    if unknown:
-        raise ConfigError(f"unknown key(s) {', '.join(unknown)}; {USAGE}")
     node: dict = {"topics": {k.split(".", 1)[1]: v for k, v in kv.items() if k.startswith("topics.")}}
-    try:
-        if "period" in kv:
-            node["period"] = float(kv["period"])
-        seed = int(kv["seed"]) if "seed" in kv else None
-    except ValueError as e:
-        raise ConfigError(f"period must be a number and seed an integer ({e})") from e
-    out, plans = replay(bag, kv.get("policy"), kv.get("out"), seed, node)
+    if "period" in kv:
+        node["period"] = kv["period"]
+    out, plans = replay(a.bag, kv.get("policy"), kv.get("out"), kv.get("seed"), node)
     print(f"wrote {out}: {len(plans)} plans")
 
 

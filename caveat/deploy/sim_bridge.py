@@ -7,10 +7,12 @@ import logging
 
 import hydra
 
+from caveat.cli import quick_help
 from caveat.config import CONFIG_DIR, register_configs, to_object
 from caveat.errors import user_errors
 
 
+@quick_help("sim_bridge", example="env=complex_topology_test seed=0 steps=100")
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="sim_bridge")
 @user_errors
 def main(cfg) -> None:

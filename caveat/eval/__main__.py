@@ -1,13 +1,16 @@
-"""``python -m caveat.eval``: see :mod:`caveat.eval` and ``configs/eval.yaml``."""
+"""``python -m caveat.eval``: evaluate planners (the policy, the expert, baselines) on trials from seeded
+starts, coverage against distance, ablations and paired comparisons (:mod:`caveat.eval`)."""
 
 from __future__ import annotations
 
 import hydra
 
+from caveat.cli import quick_help
 from caveat.config import CONFIG_DIR, register_configs, to_object
 from caveat.errors import user_errors
 
 
+@quick_help("eval", example="env=occluded_long_room_test planner=expert trials=4 out_dir=runs/eval/expert")
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="eval")
 @user_errors
 def main(cfg) -> None:

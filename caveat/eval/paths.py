@@ -210,26 +210,30 @@ def main(argv: list[str] | None = None) -> int:
     [--skip STEPS]``: where each comma-separated list of evaluation folders' coverage per metre goes over
     the first M m (default 50) of its trials: the share of revisits, the coverage per metre on new
     ground, on revisits and while still, turning; and for each later list that flies the first list's
-    trials, the paired differences and how much of the gap revisits explain (:func:`compare_groups`)."""
-    import sys
+    trials, the paired differences and how much of the gap revisits explain (:func:`compare_groups`).
+    Without arguments: the help."""
+    import argparse
 
-    args = sys.argv[1:] if argv is None else argv
-    if not args or args[:1] in (["-h"], ["--help"]):
-        print(main.__doc__)
+    p = argparse.ArgumentParser(
+        prog="python -m caveat.eval.paths",
+        description="Where the coverage per metre goes: each comma-separated list of evaluation folders' share of "
+                    "revisits over the first M m of its trials, its coverage per metre on new ground, on "
+                    "revisits and while still, its turning; and for each later list that flies the first "
+                    "list's trials, the paired differences and how much of the gap revisits explain "
+                    "(docs/evaluation.md, \"Path statistics\").")
+    p.add_argument("groups", nargs="*", metavar="DIR[:VARIANT][,...]", help="a list of evaluation folders")
+    p.add_argument("--upto", type=float, default=50.0, metavar="M", help="metres of each trial (default 50)")
+    p.add_argument("--radius", type=float, default=1.0, metavar="M",
+                   help="a revisit: within this many metres, horizontally, of an earlier pose (default 1)")
+    p.add_argument("--skip", type=int, default=33, metavar="STEPS",
+                   help="... held more than this many steps earlier and left since (default 33, the policy's "
+                        "observation window)")
+    a = p.parse_intermixed_args(argv)
+    if not a.groups:
+        p.print_help()
         return 0
-    groups, opts, rest = [], {"--upto": 50.0, "--radius": 1.0, "--skip": 33}, iter(args)
-    for a in rest:
-        if a in opts:
-            value = next(rest, None)
-            try:
-                opts[a] = type(opts[a])(value)
-            except (TypeError, ValueError):
-                raise ConfigError(f"{a} takes a number, got {value!r}") from None
-        else:
-            groups.append(a)
-    r = compare_groups([g.split(",") for g in groups], upto=opts["--upto"], radius=opts["--radius"],
-                       skip=opts["--skip"])
-    print_comparison(groups, r)
+    r = compare_groups([g.split(",") for g in a.groups], upto=a.upto, radius=a.radius, skip=a.skip)
+    print_comparison(a.groups, r)
     return 0
 
 

@@ -68,21 +68,6 @@ class CaveatPlanner:
     def invalid_plans(self) -> int:
         return self.planner.invalid_plans
 
-    @property
-    def novelty_switches(self) -> int | None:
-        """Steps at which plan selection by novelty replaced the usual sample; None when it is off."""
-        return self.planner.novelty_switches if self.cfg.inference.novelty.enabled else None
-
-    @property
-    def escape_triggers(self) -> int | None:
-        """Loops the planner's escape found (inference.escape); None when it is off."""
-        return self.planner.escape_triggers if self.cfg.inference.escape.enabled else None
-
-    @property
-    def escape_switches(self) -> int | None:
-        """Steps at which the escape replaced the usual sample; None when it is off."""
-        return self.planner.escape_switches if self.cfg.inference.escape.enabled else None
-
 
 class _MapPlanner:
     expert_kind = "fuel"

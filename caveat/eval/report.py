@@ -14,7 +14,9 @@ from caveat.config import PlannerConfig
 from caveat.errors import DataNotFoundError, user_errors
 from caveat.eval.metrics import THRESHOLDS, auc, distance_to, finite_or_none, fmt, on_grid
 
-PLANNER_COUNTS = ("novelty_switches", "escape_triggers", "escape_switches")  # recorded where the option is on
+# counters of planner options since removed (novelty selection, loop escape: docs/studies/novelty-selection.md,
+# docs/studies/v17-escape.md), summed where every trial recorded them, so that their folders re-render as written
+PLANNER_COUNTS = ("novelty_switches", "escape_triggers", "escape_switches")
 PER_TRIAL = ("index", "seed", "layout", "start_index", "scene_seed", "start", "collisions", "fallbacks",
              "invalid_plans", *PLANNER_COUNTS, "steps", "reason", "plan_ms_median", "distance", "coverage",
              "reference_m3", "poses")  # poses: x, y, z, yaw per step, to the millimetre (caveat.eval.paths)
@@ -303,12 +305,24 @@ def _flat(d: dict, prefix: str = "") -> dict:
     return out
 
 
+# the defaults of planner options since removed (pacing, novelty selection, loop escape; their studies in
+# docs/studies/ link the commit that had them), so that a summary that recorded them renders as it did
+REMOVED_PLANNER_DEFAULTS = {
+    "pace_m": 0.0,
+    **{f"novelty.{k}": v for k, v in {"enabled": False, "candidates": 8, "memory": 400, "skip_recent": 8,
+                                       "radius": 2.0, "margin": 0.25, "seed": 1, "free_only": False,
+                                       "rolled": False}.items()},
+    **{f"escape.{k}": v for k, v in {"enabled": False, "distance": 15.0, "move": 2.0, "steps": 8,
+                                      "candidates": 16, "memory": 400, "radius": 3.0, "seed": 2}.items()},
+}
+
+
 def planner_changes(summary: dict) -> dict[str, list[str]]:
     """Per variant, the planner settings of its summary (``inference``) that differ from the defaults
     (:class:`caveat.config.PlannerConfig`), as ``key=value`` overrides with dotted keys, so that e.g. a
     run with ``inference.trail_masked=true`` reads differently from one without. Keys a summary lacks
     (older summaries) or the defaults lack are left out."""
-    default = _flat(json.loads(json.dumps(asdict(PlannerConfig()))))
+    default = {**REMOVED_PLANNER_DEFAULTS, **_flat(json.loads(json.dumps(asdict(PlannerConfig()))))}
     out = {}
     for name, cfg in (summary.get("inference") or {}).items():
         if not isinstance(cfg, dict):
@@ -412,48 +426,54 @@ def rerender(out_dir: Path) -> None:
 
 @user_errors
 def main(argv: list[str] | None = None) -> int:
-    """``python -m caveat.eval.report DIR...``: re-render evaluation folders from their summary.json.
-    ``python -m caveat.eval.report --pair DIR_A[:VARIANT] DIR_B[:VARIANT]``: the paired AUC difference
-    A - B over the trials the two share (e.g. two policies under the same protocol); comma-separated
-    lists of folders pool folder k of A with folder k of B (e.g. one folder per environment), and
-    ``DIR1+DIR2+...`` in place of a folder averages each trial's AUC over those folders (e.g. training
-    seeds of one recipe flown on the same trials).
-    ``python -m caveat.eval.report --pool DIR[:VARIANT][,...] [DIR[:VARIANT][,...] ...]``: each list's mean AUC
-    over all its trials, and over several lists (e.g. training seeds of one recipe, flown on the same
-    trials) the mean, standard deviation and range of those means, and how far each two lists' trials
-    agree (mean and largest absolute AUC difference per trial, correlation). Where the coverage per
-    metre goes (revisits, new ground): ``python -m caveat.eval.paths``."""
-    import sys
+    """``python -m caveat.eval.report``: re-render evaluation folders, or compare (``--pair``) and pool
+    (``--pool``) their trials (docs/evaluation.md); ``--help`` for the three forms."""
+    import argparse
 
-    args = sys.argv[1:] if argv is None else argv
-    if args[:1] in (["-h"], ["--help"]):
-        print(main.__doc__)
-        return 0
-    if args[:1] == ["--pool"]:
-        groups = [g.split(",") for g in args[1:]]
+    p = argparse.ArgumentParser(
+        prog="python -m caveat.eval.report", formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Re-render evaluation folders from their summary.json (summary.md and the figures, "
+                    "comparisons\nrecomputed), or compare (--pair) and pool (--pool) their trials, where a "
+                    "folder's variant is\nDIR:VARIANT (default: caveat).",
+        epilog="Where the coverage per metre goes (revisits, new ground): python -m caveat.eval.paths.")
+    p.add_argument("folders", nargs="*", metavar="DIR",
+                   help="evaluation folders to re-render (default: the current folder)")
+    p.add_argument("--pair", nargs=2, metavar=("A", "B"),
+                   help="the paired AUC difference A - B over the trials the two share (e.g. two policies under "
+                        "the same protocol); comma-separated lists of folders pool folder k of A with folder k "
+                        "of B (one folder per environment), and DIR1+DIR2+... in place of a folder averages "
+                        "each trial's AUC over those folders (training seeds of one recipe on the same trials)")
+    p.add_argument("--pool", nargs="+", metavar="DIR[,DIR...]",
+                   help="each comma-separated list's mean AUC over all its trials, and over several lists (e.g. "
+                        "training seeds of one recipe on the same trials) the mean, standard deviation and range "
+                        "of those means, and how far each two lists' trials agree (mean and largest absolute AUC "
+                        "difference per trial, correlation)")
+    a = p.parse_args(argv)
+    if sum(map(bool, (a.folders, a.pair, a.pool))) > 1:
+        p.error("give folders to re-render, --pair A B or --pool LIST..., one of them")
+    if a.pool:
+        groups = [g.split(",") for g in a.pool]
         r = pool_runs(groups)
-        for g, m in zip(args[1:], r["means"], strict=True):
+        for g, m in zip(a.pool, r["means"], strict=True):
             print(f"{g}: mean AUC {m:.1f} over {r['trials']} trials")
         if len(groups) > 1:
             print(f"over the {len(groups)} groups: mean {r['mean']:.1f}, standard deviation {r['std']:.1f}, "
                   f"range {r['min']:.1f}-{r['max']:.1f} ({r['max'] - r['min']:.1f} points)")
-            for a in r["agreement"]:
-                i, j = a["groups"]
-                corr = "-" if a["corr"] is None else f"{a['corr']:+.2f}"
-                print(f"groups {i + 1} and {j + 1}, trial by trial: AUC differs by {a['mean_abs_diff']:.1f} points "
-                      f"on average, by {a['max_abs_diff']:.1f} at most; correlation {corr}")
+            for ag in r["agreement"]:
+                i, j = ag["groups"]
+                corr = "-" if ag["corr"] is None else f"{ag['corr']:+.2f}"
+                print(f"groups {i + 1} and {j + 1}, trial by trial: AUC differs by {ag['mean_abs_diff']:.1f} points "
+                      f"on average, by {ag['max_abs_diff']:.1f} at most; correlation {corr}")
         return 0
-    if args[:1] == ["--pair"]:
-        if len(args) != 3:
-            raise DataNotFoundError("--pair takes two evaluation folders, or two comma-separated lists of them: "
-                                    "--pair DIR_A[:VARIANT][,...] DIR_B[:VARIANT][,...]")
-        r = pair_runs(args[1].split(","), args[2].split(","))
+    if a.pair:
+        A, B = a.pair
+        r = pair_runs(A.split(","), B.split(","))
         lo, hi = r["ci95"]
-        print(f"{args[1]} - {args[2]} over {r['n']} paired trials: {r['mean_diff']:+.1f} AUC points, 95 % CI "
+        print(f"{A} - {B} over {r['n']} paired trials: {r['mean_diff']:+.1f} AUC points, 95 % CI "
               f"[{lo:+.1f}, {hi:+.1f}], paired t p {_p(r['t_p'])}, Wilcoxon p {_p(r['wilcoxon_p'])}, "
               f"won / lost / tied {r['won']} / {r['lost']} / {r['tied']}")
         return 0
-    for d in args or ["."]:
+    for d in a.folders or ["."]:
         if not (Path(d) / "summary.json").is_file():
             raise DataNotFoundError(f"{d} holds no summary.json: not an evaluation folder")
         rerender(Path(d))

@@ -22,9 +22,9 @@ def resolve_checkpoint(c: EvalConfig) -> str:
     """The policy to evaluate: ``checkpoint`` (a run, a checkpoint file, a policy folder or a shipped
     policy's name), else the latest training run's newest intact checkpoint, else the task's shipped
     policy (``caveat-small`` for exploration)."""
-    from caveat.inference.pretrained import policy_folder, shipped
     from caveat.tasks import task
     from caveat.train.checkpoint import CheckpointError, usable
+    from caveat.train.sources import policy_folder, shipped
     from caveat.train.trainer import latest_run
 
     if c.checkpoint:
@@ -82,7 +82,7 @@ def _policy(checkpoint: str | None):
     if checkpoint is None:
         return None
     if checkpoint not in _POLICIES:
-        from caveat.inference.pretrained import load_policy
+        from caveat.train.sources import load_policy
 
         _POLICIES.clear()
         _POLICIES[checkpoint] = load_policy(checkpoint)

@@ -15,7 +15,6 @@ import numpy as np
 
 from caveat.config import EvalConfig
 from caveat.eval.planners import planner_class
-from caveat.eval.report import PLANNER_COUNTS
 from caveat.sim.env import CaveatEnv
 from caveat.tasks import resolve
 from caveat.utils import episode_seed
@@ -114,10 +113,6 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
     extra = hooks.result(reason, trial, env)
     reason = extra.pop("reason", reason)
     lat = np.asarray(planner.latency_ms or [0.0])
-    for key in PLANNER_COUNTS:
-        count = getattr(planner, key, None)
-        if count is not None:
-            extra[key] = int(count)
     return {"index": index, "seed": seed, "layout": index // cfg.starts, "start_index": index % cfg.starts,
             "scene_seed": env.scene.seed, "start": list(env.start),
             "distance": trial["distance"], **{k: v for k, v in trial.items() if k not in ("distance",)},

@@ -30,6 +30,7 @@ import hydra
 import numpy as np
 from omegaconf import OmegaConf
 
+from caveat.cli import quick_help
 from caveat.config import CONFIG_DIR, CollectConfig, compose, register_configs, to_object
 from caveat.data.format import (
     DemoFormatError,
@@ -59,12 +60,17 @@ LATER_KEYS = {("expert", "demo_noise_p"): 0.0, ("expert", "demo_noise_pos"): 0.3
               ("learner", "inference", "onnx_dir"): None,
               ("learner", "inference", "pace_m"): 0.0, ("learner", "inference", "history"): "window",
               ("sensors", "ray_backend"): "caveat"}
+# planner options since removed (docs/studies/novelty-selection.md, v17-escape.md, v2-v3-twice-the-data.md):
+# a file written while they existed, with them off, has the identity of one written without them
+REMOVED_OFF = {("learner", "inference", "novelty"): lambda v: isinstance(v, dict) and not v.get("enabled"),
+               ("learner", "inference", "escape"): lambda v: isinstance(v, dict) and not v.get("enabled")}
 
 
 def canonical(d: dict) -> dict:
     """A collection config (a plain dict) reduced to what determines its episodes: the entry point's
     keys (``IDENTITY_EXCLUDE``), the mesh settings of a procedural family, the learner section of an
-    expert-flown collection and the ``LATER_KEYS`` at their earlier value are dropped; an ``auto`` ray
+    expert-flown collection, the ``LATER_KEYS`` at their earlier value and the ``REMOVED_OFF`` options while
+    off are dropped; an ``auto`` ray
     backend becomes the backend it resolves to."""
     d = {k: v for k, v in d.items() if k not in IDENTITY_EXCLUDE}
     sensors = d.get("sensors")
@@ -81,6 +87,12 @@ def canonical(d: dict) -> dict:
         for p in path:
             node = node.get(p) if isinstance(node.get(p), dict) else {}
         if key in node and node[key] == LATER_KEYS[(*path, key)]:
+            node.pop(key)
+    for *path, key in REMOVED_OFF:
+        node = d
+        for p in path:
+            node = node.get(p) if isinstance(node.get(p), dict) else {}
+        if key in node and REMOVED_OFF[(*path, key)](node[key]):
             node.pop(key)
     return d
 
@@ -331,6 +343,7 @@ def collect(c: CollectConfig) -> list[CollectResult]:
     return [collect_family(c, out)]
 
 
+@quick_help("collect", example="env=four_rooms episodes=4 seed=1 out=data/demos/four_rooms.h5")
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="collect")
 @user_errors
 def main(cfg) -> None:

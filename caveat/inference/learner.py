@@ -13,7 +13,7 @@ import numpy as np
 from caveat.config import CollectConfig
 from caveat.inference.fallback import safe_waypoint
 from caveat.inference.planner import RecedingHorizonPlanner
-from caveat.inference.pretrained import load_policy
+from caveat.train.sources import load_policy
 
 
 class PolicyLearner:

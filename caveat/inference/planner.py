@@ -22,64 +22,12 @@ from collections.abc import Mapping
 import numpy as np
 import torch
 
-from caveat.config import GuidanceConfig, PlannerConfig, RollingConfig
+from caveat.config import PlannerConfig, RollingConfig
 from caveat.errors import ConfigError, ObservationError, PlanError
 from caveat.geometry.trail import trail_at
-from caveat.geometry.transforms import quat_to_yaw, wrap_angle
-from caveat.inference.sdf import LocalSDF, blocked_segments, guide, local_sdf
+from caveat.geometry.transforms import quat_to_yaw
+from caveat.inference.sdf import LocalSDF, guide, local_sdf
 from caveat.models.policy import DiffusionPolicy
-
-
-def pace_plan(plan: np.ndarray, current: np.ndarray, pace: float) -> np.ndarray:
-    """``plan`` (H, 4) ``[x, y, z, yaw]`` moved along its own path so that waypoint k lies at least
-    ``k * pace`` m along it, never past the path's end. The path is the polyline from ``current``
-    (``[x, y, z, yaw]``) through the waypoints; waypoint k moves to arc length ``max(s_k, min(k *
-    pace, s_H))``, where ``s_k`` is its own (so the straight line between two moved waypoints can be
-    shorter than ``pace`` where it cuts a corner). Headings are interpolated along the same arc
-    (unwrapped). A plan whose waypoints already lie that far along is returned unchanged; one that
-    ends within ``pace`` of the current position keeps its end."""
-    plan = np.asarray(plan, float)
-    pts = np.vstack([np.asarray(current, float)[None, :4], plan])
-    pts[:, 3] = np.unwrap(pts[:, 3])
-    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts[:, :3], axis=0), axis=1))]
-    k = np.arange(1, len(plan) + 1)
-    target = np.maximum(s[1:], np.minimum(k * pace, s[-1]))
-    out = np.stack([np.interp(target, s, pts[:, j]) for j in range(4)], axis=1)
-    if s[-1] <= 0:  # the path has no length (a turn on the spot): nothing to stretch
-        out = plan.copy()
-    out[:, 3] = wrap_angle(out[:, 3])
-    return out
-
-
-def novelty_score(plans_xy: np.ndarray, visited_xy: np.ndarray, radius: float,
-                  free: np.ndarray | None = None) -> np.ndarray:
-    """Scores (B,) of plans (B, H, 2): the mean over waypoints of the horizontal distance (m) to the
-    nearest visited position (M, 2), capped at ``radius`` (``radius`` when nothing has been visited);
-    waypoints where ``free`` (B, H) is false count 0."""
-    plans_xy = np.asarray(plans_xy, float)
-    if len(visited_xy) == 0:
-        d = np.full(plans_xy.shape[:2], float(radius))
-    else:
-        d = np.linalg.norm(plans_xy[:, :, None, :] - np.asarray(visited_xy, float)[None, None], axis=-1).min(axis=-1)
-    d = np.minimum(d, radius)
-    return (d if free is None else np.where(free, d, 0.0)).mean(axis=1)
-
-
-def free_waypoints(plans_xy: np.ndarray, sdf: LocalSDF, start: np.ndarray, cfg: GuidanceConfig) -> np.ndarray:
-    """(B, H) whether each waypoint lies inside the SDF's grid, at least ``cfg.d_min`` from the scan's
-    obstacles, and on an unblocked segment from ``start``."""
-    out = np.zeros(np.shape(plans_xy)[:2], bool)
-    for b, p in enumerate(np.asarray(plans_xy, float)):
-        v, _, inside = sdf(p)
-        blocked, _ = blocked_segments(sdf, start, p, cfg)
-        out[b] = inside & (v >= cfg.d_min) & ~blocked
-    return out
-
-
-def own_stream(seed: int, offset: int) -> torch.Generator:
-    """A generator of its own for a planner's alternative samples, seeded from the trial's ``seed`` and an
-    ``offset``, so that the usual samples stay as they were."""
-    return torch.Generator().manual_seed((int(seed) * 7919 + offset) % 2 ** 63)
 
 
 def rolling_init(prev: torch.Tensor, cfg: RollingConfig, generator: torch.Generator) -> torch.Tensor:
@@ -135,20 +83,6 @@ class RecedingHorizonPlanner:
         self.steps = 0
         self.invalid_plans = 0  # non-finite plans replaced by a hover (on_invalid_plan=hover)
         self.last_unguided: np.ndarray | None = None  # with keep_unguided: the last plan sampled without guidance
-        nov = self.cfg.novelty
-        self.visited: deque[np.ndarray] = deque(maxlen=nov.memory)  # novelty: odometry x, y of past steps
-        base = self.cfg.seed if seed is None else int(seed)
-        self.novelty_generator = own_stream(base, nov.seed) if nov.enabled else None
-        self.novelty_triggers = 0  # steps at which alternatives were sampled
-        self.novelty_switches = 0  # steps at which one of them replaced the usual sample
-        esc = self.cfg.escape
-        self.recent: deque[np.ndarray] = deque(maxlen=esc.memory)  # escape: odometry x, y of past steps
-        self.stretch: list[np.ndarray] = []  # escape: positions since the current stretch began
-        self.stretch_m: list[float] = []  # and the path flown to each of them (m)
-        self.escape_left = 0  # decision steps still flown by selection
-        self.escape_generator = own_stream(base, esc.seed) if esc.enabled else None
-        self.escape_triggers = 0  # loops found
-        self.escape_switches = 0  # steps at which an alternative replaced the usual sample
 
     @torch.inference_mode()
     def act(self, obs: dict) -> np.ndarray:
@@ -162,156 +96,51 @@ class RecedingHorizonPlanner:
         img = torch.as_tensor(np.array(obs["image"]), device=self.device)[None]  # a copy: env images are read-only
         pose = torch.as_tensor(np.asarray(obs["pose"], np.float32), device=self.device)[None]
         h = self._state(pts, img, pose)
-        rolled = None  # the previous plan, seen from the current pose (normalized model units)
+        init = None  # Eq. 2: the previous plan, seen from the current pose (normalized model units), rolled
         if c.rolling.enabled and self.prev is not None:
-            rolled = pol.normalizer.normalize(pol.plan_to_model(self.prev, pose))
-        init = None if rolled is None else rolling_init(rolled, c.rolling, self.generator)
-        sdf = None  # the scan's SDF, built once for guidance and for novelty's free_only
-        if c.guidance.enabled or (c.novelty.enabled and c.novelty.free_only) or c.escape.enabled:
+            init = rolling_init(pol.normalizer.normalize(pol.plan_to_model(self.prev, pose)), c.rolling,
+                                self.generator)
+        callback = None  # Eq. 3: the scan's SDF corrects the final denoising steps
+        if c.guidance.enabled:
             sdf = local_sdf(np.asarray(obs["points"], float), np.asarray(obs["pose"], float), self.mount,
                             c.guidance)
-        callback = self._guidance(obs, sdf) if c.guidance.enabled else None
+            callback = self._guidance(obs, sdf)
         state = self.generator.get_state() if self.keep_unguided and callback is not None else None
         plan = pol.sample_from_state(h, init=None if init is None else init.clone(), guidance=callback,
                                      sampler=c.sampler, steps=c.steps, generator=self.generator, pose=pose)
         spent = 0.0  # the unguided twin is for viewers: not part of the planner's latency
-        if state is not None:  # the same sample without the SDF's corrections
-            t1 = time.perf_counter()
-            again = torch.Generator().manual_seed(0)
-            again.set_state(state)
-            twin = pol.sample_from_state(h, init=init, guidance=None, sampler=c.sampler, steps=c.steps,
-                                         generator=again, pose=pose)[0].cpu().numpy()
-            spent = time.perf_counter() - t1
-        current = np.r_[np.asarray(obs["pose"], float)[:3], quat_to_yaw(np.asarray(obs["pose"], float)[3:7])]
-        if c.escape.enabled:
-            self.recent.append(current[:2].copy())
-            if self._looping(current[:2]):
-                self.escape_triggers += 1
-                self.escape_left = c.escape.steps
-        if self.escape_left > 0:
-            self.escape_left -= 1
-            if bool(torch.isfinite(plan).all()):
-                chosen = self._select_away(plan, h, pose, callback, obs, sdf)
-                if chosen is not plan:
-                    plan, state = chosen, None
-            if c.novelty.enabled:
-                self.visited.append(current[:2].copy())
-        elif c.novelty.enabled:
-            if bool(torch.isfinite(plan).all()):
-                chosen = self._select_novel(plan, h, pose, callback, obs, sdf, rolled)
-                if chosen is not plan:
-                    plan, state = chosen, None  # the unguided twin belongs to the usual sample
-            self.visited.append(current[:2].copy())  # every decision step, a hover's too
+        self.last_unguided = None
         if not bool(torch.isfinite(plan).all()):
-            plan = self._invalid_plan(plan, obs)
-            state = None  # a hover replaced the plan: no twin to compare with
-        elif c.pace_m > 0:  # the path the UAV will fly: the next rolling initialisation shifts this one
-            paced = pace_plan(plan[0].cpu().numpy(), current, c.pace_m)
-            plan = torch.as_tensor(paced[None], dtype=plan.dtype, device=plan.device)
-        self.last_unguided = None if state is None else (pace_plan(twin, current, c.pace_m) if c.pace_m > 0
-                                                         else twin)
+            self._invalid_plan(plan)
+            plan = None  # this step hovers (on_invalid_plan=hover)
+        elif state is not None:
+            t1 = time.perf_counter()
+            self.last_unguided = self._unguided_twin(h, init, pose, state)
+            spent = time.perf_counter() - t1
         self.prev = plan  # odometry frame; None after an invalid plan
         self.steps += 1
         self.latency_ms.append(1e3 * (time.perf_counter() - t0 - spent))
         return (plan if plan is not None else self._hover(obs))[0].cpu().numpy()
 
-    def _select_novel(self, plan: torch.Tensor, h: torch.Tensor, pose: torch.Tensor, callback, obs: dict,
-                      sdf: LocalSDF | None, rolled: torch.Tensor | None) -> torch.Tensor:
-        """``plan`` (1, H, 4), or the alternative that leads farther from the visited positions
-        (:class:`~caveat.config.NoveltyConfig`). Plans are scored as sampled (before ``pace_m``);
-        ``rolled`` is the normalized previous plan the usual sample was rolled from (None: none)."""
-        nov, c = self.cfg.novelty, self.cfg
-        old = list(self.visited)[:len(self.visited) - nov.skip_recent]
-        if not old:
-            return plan
-        old = np.asarray(old)
-        start = np.asarray(obs["pose"], float)[:2]
-
-        def score(xy: np.ndarray) -> np.ndarray:
-            free = free_waypoints(xy, sdf, start, c.guidance) if nov.free_only else None
-            return novelty_score(xy, old, nov.radius, free)
-
-        first = float(score(plan[:, :, :2].cpu().numpy())[0])
-        if first >= nov.radius - nov.margin:
-            return plan
-        self.novelty_triggers += 1
-        found = self._alternatives(h, pose, callback, nov.candidates - 1, self.novelty_generator, score,
-                                   rolled if nov.rolled else None)
-        if found is None:
-            return plan
-        alts, scores = found
-        best = int(np.argmax(scores))
-        if scores[best] < first + nov.margin:
-            return plan
-        self.novelty_switches += 1
-        return alts[best:best + 1]
-
-    def _looping(self, xy: np.ndarray) -> bool:
-        """Adds ``xy`` to the current stretch; true (and the stretch restarts at ``xy``) when the stretch
-        holds at least ``escape.distance`` m of path and ends within ``escape.move`` m of the latest of
-        its positions with that much path behind it (:class:`~caveat.config.EscapeConfig`)."""
-        esc = self.cfg.escape
-        last = self.stretch_m[-1] + float(np.linalg.norm(xy - self.stretch[-1])) if self.stretch else 0.0
-        self.stretch.append(np.asarray(xy, float).copy())
-        self.stretch_m.append(last)
-        behind = np.flatnonzero(last - np.asarray(self.stretch_m) >= esc.distance)
-        if len(behind) == 0:
-            return False
-        a = int(behind[-1])
-        del self.stretch[:a], self.stretch_m[:a]  # older positions can never be the latest with enough path behind
-        if float(np.linalg.norm(xy - self.stretch[0])) >= esc.move:
-            return False
-        self.stretch, self.stretch_m = [self.stretch[-1]], [0.0]
-        return True
-
-    def _select_away(self, plan: torch.Tensor, h: torch.Tensor, pose: torch.Tensor, callback, obs: dict,
-                     sdf: LocalSDF) -> torch.Tensor:
-        """``plan`` (1, H, 4), or the fresh-noise alternative whose free waypoints lie farthest from the
-        remembered positions, if it scores higher (:class:`~caveat.config.EscapeConfig`)."""
-        esc, c = self.cfg.escape, self.cfg
-        start, old = np.asarray(obs["pose"], float)[:2], np.asarray(self.recent)
-
-        def score(xy: np.ndarray) -> np.ndarray:
-            return novelty_score(xy, old, esc.radius, free_waypoints(xy, sdf, start, c.guidance))
-
-        found = self._alternatives(h, pose, callback, esc.candidates - 1, self.escape_generator, score)
-        if found is None:
-            return plan
-        alts, scores = found
-        best = int(np.argmax(scores))
-        if scores[best] <= float(score(plan[:, :, :2].cpu().numpy())[0]):
-            return plan
-        self.escape_switches += 1
-        return alts[best:best + 1]
-
-    def _alternatives(self, h: torch.Tensor, pose: torch.Tensor, callback, k: int, generator: torch.Generator,
-                      score, prev: torch.Tensor | None = None) -> tuple[torch.Tensor, np.ndarray] | None:
-        """``k`` alternative plans (k, H, 4) for state ``h`` from ``generator``: from fresh noise, or each
-        rolled from ``prev`` (the normalized previous plan) with its own noise; with ``score`` (x, y (B, H,
-        2) -> (B,)) of each, -inf for a non-finite plan. None when no alternative is finite."""
+    def _unguided_twin(self, h: torch.Tensor, init: torch.Tensor | None, pose: torch.Tensor,
+                       state: torch.Tensor) -> np.ndarray:
+        """The plan (H, 4) this step's sample would have been without the SDF's corrections: the same
+        state, initialisation and noise (the generator's ``state`` before sampling), for viewers
+        (``keep_unguided``; caveat/viz/recording.py draws it where guidance moved the plan)."""
         c = self.cfg
+        again = torch.Generator().manual_seed(0)
+        again.set_state(state)
+        return self.policy.sample_from_state(h, init=init, guidance=None, sampler=c.sampler, steps=c.steps,
+                                             generator=again, pose=pose)[0].cpu().numpy()
 
-        def sample(n: int) -> torch.Tensor:
-            init = None if prev is None else rolling_init(prev.expand(n, -1, -1), c.rolling, generator)
-            return self.policy.sample_from_state(h.expand(n, -1), init=init, guidance=callback, sampler=c.sampler,
-                                                 steps=c.steps, generator=generator, pose=pose.expand(n, -1))
-
-        # the ONNX graphs plan one state at a time
-        alts = torch.cat([sample(1) for _ in range(k)]) if c.backend == "onnx" else sample(k)
-        finite = torch.isfinite(alts).flatten(1).all(dim=1).cpu().numpy()
-        if not finite.any():
-            return None
-        xy = np.where(finite[:, None, None], alts[:, :, :2].cpu().numpy(), 0.0)
-        return alts, np.where(finite, score(xy), -np.inf)
-
-    def _invalid_plan(self, plan: torch.Tensor, obs: dict) -> None:
+    def _invalid_plan(self, plan: torch.Tensor) -> None:
+        """Count a non-finite plan (the step then hovers), or raise under ``on_invalid_plan=error``."""
         n = int((~torch.isfinite(plan)).sum())
         msg = (f"the policy produced a non-finite plan ({n} of {plan.numel()} values NaN/inf) at step {self.steps}: "
                "its weights are corrupt, or the observation lies far outside its training data")
         if self.cfg.on_invalid_plan == "error":
             raise PlanError(msg + " (inference.on_invalid_plan=hover holds the pose instead)")
         self.invalid_plans += 1
-        return None
 
     def _hover(self, obs: dict) -> torch.Tensor:
         """A plan that holds the current pose: H copies of [x, y, z, yaw]."""

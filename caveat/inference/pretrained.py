@@ -8,9 +8,9 @@ A policy folder holds everything needed to plan, and nothing executable::
         reference.npz       a fixed observation sequence and the plans the planner gave for it
         README.md           the model card: data, commands, training cost, evaluation figures
 
-``load_policy("caveat-small")`` loads a shipped policy by name, ``load_policy(PATH)`` a policy folder, a
-checkpoint file or a training run. Export a checkpoint with
-``python -m caveat.inference.pretrained RUN_OR_CHECKPOINT OUT_DIR``.
+``caveat.load_policy("caveat-small")`` loads a shipped policy by name, ``caveat.load_policy(PATH)`` a
+policy folder, a checkpoint file or a training run (:mod:`caveat.train.sources` resolves them). Export a
+checkpoint with ``python -m caveat.inference.pretrained RUN_OR_CHECKPOINT OUT_DIR``.
 """
 
 from __future__ import annotations
@@ -21,56 +21,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
-from caveat.errors import CheckpointError, user_errors
+from caveat.errors import user_errors
 from caveat.train.checkpoint import POLICY_FORMAT as FORMAT
 from caveat.train.checkpoint import POLICY_META as META
 from caveat.train.checkpoint import POLICY_WEIGHTS as WEIGHTS
+from caveat.train.sources import load_policy
 
-POLICY_DIR = Path(__file__).resolve().parents[2] / "assets" / "policies"
 REFERENCE = "reference.npz"
-
-
-def shipped() -> list[str]:
-    """Names of the policies shipped in ``assets/policies``."""
-    return sorted(p.name for p in POLICY_DIR.glob("*") if (p / WEIGHTS).is_file()) if POLICY_DIR.is_dir() else []
-
-
-def policy_folder(name_or_path: str | Path) -> Path | None:
-    """The policy folder ``name_or_path`` names (a shipped name or a folder with ``model.safetensors``), or
-    None when it names something else (a checkpoint or a run)."""
-    p = Path(name_or_path)
-    if (p / WEIGHTS).is_file():
-        return p
-    if "/" not in str(name_or_path) and (POLICY_DIR / str(name_or_path) / WEIGHTS).is_file():
-        return POLICY_DIR / str(name_or_path)
-    return None
-
-
-def load_folder(folder: Path, device: str | torch.device = "cpu"):
-    """The policy of a policy folder, in eval mode (weights read with safetensors: no pickle)."""
-    from caveat.train.checkpoint import build_policy, read_policy_folder
-
-    meta, state = read_policy_folder(folder)
-    info = {"path": str(folder), "step": meta.get("step"), "weights": meta.get("weights", "ema"),
-            "data": meta.get("data", {})}
-    return build_policy(meta["model"], state, str(folder / WEIGHTS), info, device)
-
-
-def load_policy(name_or_path: str | Path, ema: bool = True, device: str | torch.device = "cpu"):
-    """A shipped policy by name (``caveat-small``), a policy folder, a checkpoint file or a training run."""
-    folder = policy_folder(name_or_path)
-    if folder is not None:
-        return load_folder(folder, device)
-    p = Path(name_or_path)
-    if not p.exists():
-        names = ", ".join(shipped()) or "none"
-        raise CheckpointError(f"no policy {str(name_or_path)!r}: not a shipped policy (shipped: {names}), nor a "
-                              "policy folder, checkpoint or run")
-    from caveat.train.checkpoint import load_policy as load_checkpoint_policy
-
-    return load_checkpoint_policy(p, ema=ema, device=device)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -125,7 +83,7 @@ def export_policy(source: str | Path, out: str | Path, card: str | None = None,
     meta = {"format": FORMAT, "model": ckpt["config"]["model"], "weights": key, "step": int(ckpt["step"]),
             "data": data, "train": ckpt["config"].get("train", {}), **(extra or {})}
     (out / META).write_text(json.dumps(meta, indent=1, sort_keys=True, default=str) + "\n")
-    policy = load_folder(out)
+    policy = load_policy(out)
     obs = reference_observations(data)
     np.savez_compressed(out / REFERENCE, plans=reference_plans(policy, obs),
                         **{f"{k}_{t}": o[k] for t, o in enumerate(obs) for k in o})

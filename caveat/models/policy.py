@@ -113,6 +113,13 @@ def to_odometry(local: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
 
 
 class DiffusionPolicy(nn.Module):
+    """The paper's policy (Sec. II-A): per-step encoders of the OS-2 points, the camera image and the
+    pose, a GRU over the last ``cfg.window`` steps' features whose state h_t conditions (FiLM) a 1-D
+    U-Net that denoises an 8-waypoint plan (DDPM training, DDPM or DDIM sampling), with an action
+    normaliser fitted on the training plans. ``loss(batch)`` trains it, ``sample(...)`` plans from raw
+    observation windows, ``encode`` / ``state`` / ``sample_from_state`` are the pieces the
+    receding-horizon planner caches (caveat/inference/planner.py)."""
+
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__()
         self.cfg = cfg
@@ -291,7 +298,7 @@ class DiffusionPolicy(nn.Module):
     @torch.inference_mode()
     def sample(self, obs_window: dict, init: torch.Tensor | None = None, guidance: Guidance | None = None,
                sampler: str = "ddim", steps: int = 10, generator: torch.Generator | None = None) -> torch.Tensor:
-        """Plans (B, H, 4) for observation windows: ``points`` (B, W, N, 3), ``image`` (B, W, H, W),
+        """Plans (B, H, 4) for observation windows: ``points`` (B, W, N, 3), ``image`` (B, W, height, width),
         ``pose`` (B, W, 7), optional ``obs_valid`` (B, W); ``trail`` (B, M, 4) and ``trail_valid`` (B, M)
         for a policy with a trail."""
         z = self.encode(obs_window["points"], obs_window["image"], obs_window["pose"], obs_window.get("obs_valid"))

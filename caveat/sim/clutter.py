@@ -250,7 +250,7 @@ class ClutterPlacer:
             cyls.append(Cylinder((xy[0], xy[1], 0.5 * h), rad, 0.5 * h, "z", "pipe", "metal"))
         return Item("vpipe", [], cyls, r)
 
-    def _linear(self, kind: str, z0: float, z1: float, depth: float, gap: float) -> tuple[Face, Rect] | None:
+    def _linear(self, z0: float, z1: float, depth: float, gap: float) -> tuple[Face, Rect] | None:
         f = self._face()
         if f is None or f.b - f.a < 1.0:
             return None
@@ -262,7 +262,7 @@ class ClutterPlacer:
         rad, gap, n = rng.uniform(0.04, 0.12), rng.uniform(0.03, 0.1), int(rng.integers(1, 4))
         pitch = 2 * rad + rng.uniform(0.03, 0.1)
         z0 = rng.uniform(0.25, self.height - 0.2 - n * pitch)
-        got = self._linear("hpipe", z0, z0 + n * pitch, 2 * rad, gap)
+        got = self._linear(z0, z0 + n * pitch, 2 * rad, gap)
         if got is None:
             return None
         f, r = got
@@ -277,13 +277,13 @@ class ClutterPlacer:
     def _duct(self) -> Item | None:
         rng = self.rng
         hgt, depth = rng.uniform(0.25, 0.45), rng.uniform(0.3, 0.7)
-        got = self._linear("duct", self.height - hgt, self.height, depth, 0.0)
+        got = self._linear(self.height - hgt, self.height, depth, 0.0)
         return None if got is None else Item("duct", [_rect_box(got[1], "duct", "duct")], [], got[1])
 
     def _tray(self) -> Item | None:
         rng = self.rng
         z0 = rng.uniform(2.1, self.height - 0.2)
-        got = self._linear("tray", z0, z0 + 0.06, rng.uniform(0.2, 0.4), 0.05)
+        got = self._linear(z0, z0 + 0.06, rng.uniform(0.2, 0.4), 0.05)
         return None if got is None else Item("tray", [_rect_box(got[1], "tray", "metal")], [], got[1])
 
 

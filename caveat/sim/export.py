@@ -10,6 +10,7 @@ from pathlib import Path
 
 import hydra
 
+from caveat.cli import quick_help
 from caveat.errors import user_errors
 from caveat.sim.tools import CONFIG_DIR, load_tool_config, register_configs, tool_scene
 
@@ -24,6 +25,7 @@ def export_scene(c, out: str, sections: int = 64) -> Path:
     return path
 
 
+@quick_help("scene", example="env=four_rooms seed=3 out=scene.stl")
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="scene")
 @user_errors
 def main(cfg) -> None:

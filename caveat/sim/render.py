@@ -9,6 +9,7 @@ from __future__ import annotations
 import hydra
 import numpy as np
 
+from caveat.cli import quick_help
 from caveat.errors import user_errors
 from caveat.sim.tools import CONFIG_DIR, load_tool_config, register_configs, tool_scene
 
@@ -29,6 +30,7 @@ def render_scene(c, out: str) -> dict:
     return summary
 
 
+@quick_help("scene", example="env=four_rooms seed=3 out=scene.png")
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="scene")
 @user_errors
 def main(cfg) -> None:

@@ -7,7 +7,6 @@ PNGs for inspection.
 
 from __future__ import annotations
 
-import sys
 from functools import cache
 from pathlib import Path
 
@@ -145,9 +144,14 @@ def _seed(name: str) -> int:
 
 
 def main(argv: list[str] | None = None) -> None:
+    import argparse
+
     from PIL import Image
 
-    out = Path((argv or sys.argv[1:] or ["assets/textures"])[0])
+    p = argparse.ArgumentParser(prog="python -m caveat.sim.textures",
+                                description="Write every material's procedural texture as a PNG, for inspection.")
+    p.add_argument("out", nargs="?", default="assets/textures", help="the folder to write (default assets/textures)")
+    out = Path(p.parse_args(argv).out)
     out.mkdir(parents=True, exist_ok=True)
     for name in MATERIALS:
         Image.fromarray(texture(name)).save(out / f"{name}.png")

@@ -14,6 +14,7 @@ from pathlib import Path
 import hydra
 import numpy as np
 
+from caveat.cli import quick_help
 from caveat.errors import user_errors
 from caveat.sim.tools import CONFIG_DIR, load_tool_config, register_configs
 
@@ -54,6 +55,7 @@ def watch(c) -> Path | None:
     return out
 
 
+@quick_help("scene", example="env=four_rooms seed=3 steps=60 out=frames/")
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="scene")
 @user_errors
 def main(cfg) -> None:

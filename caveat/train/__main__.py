@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import hydra
 
+from caveat.cli import quick_help
 from caveat.config import CONFIG_DIR, register_configs, to_object
 from caveat.errors import user_errors
 
 
+@quick_help("train", example="model=small train=quick 'data=[data/demos/small]'")
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="train")
 @user_errors
 def main(cfg) -> None:

@@ -15,7 +15,8 @@ import torch
 from caveat.errors import CheckpointError
 
 FORMAT_VERSION = 1
-# a policy folder (caveat.inference.pretrained): safetensors weights and a JSON description
+# a policy folder (written by caveat.inference.pretrained, read by caveat.train.sources): safetensors
+# weights and a JSON description
 POLICY_FORMAT = "caveat-policy/1"
 POLICY_WEIGHTS, POLICY_META = "model.safetensors", "policy.json"
 
@@ -130,15 +131,6 @@ def check_shapes(expected: dict[str, list[int]], state: dict[str, torch.Tensor],
         raise CheckpointError(f"{what} does not match the model: {detail}")
 
 
-def load_policy(path: str | Path, ema: bool = True, device: str | torch.device = "cpu"):
-    """Rebuild the policy a checkpoint was trained as, from the checkpoint alone (config, normalizer,
-    weights; the EMA weights when present and ``ema``). Returns it in eval mode."""
-    ckpt = load_checkpoint(path, map_location="cpu")
-    key = "ema" if ema and ckpt.get("ema") is not None else "model"
-    info = {"path": ckpt["path"], "step": ckpt["step"], "weights": key, "data": ckpt.get("data", {})}
-    return build_policy(ckpt["config"]["model"], ckpt[key], f"{ckpt['path']} [{key}]", info, device)
-
-
 def build_policy(model_cfg: dict[str, Any], state: dict[str, torch.Tensor], where: str, info: dict[str, Any],
                  device: str | torch.device = "cpu"):
     """The :class:`DiffusionPolicy` of ``model_cfg`` with the weights ``state`` (checked against its
@@ -186,15 +178,3 @@ def read_policy_folder(folder: str | Path) -> tuple[dict[str, Any], dict[str, to
     if bad:
         raise CheckpointError(f"{folder / POLICY_WEIGHTS}: non-finite values in {bad[:4]}: the weights are corrupt")
     return meta, state
-
-
-def initial_weights(source: str | Path) -> tuple[dict[str, Any], dict[str, torch.Tensor], str]:
-    """``(model config, weights, where)`` to start a run from (``init_from``): a policy folder's weights, or
-    a checkpoint's / run's EMA weights (its model weights when it has no EMA)."""
-    p = Path(source)
-    if (p / POLICY_WEIGHTS).is_file():
-        meta, state = read_policy_folder(p)
-        return meta["model"], state, str(p)
-    ckpt = load_checkpoint(p)
-    key = "ema" if ckpt.get("ema") is not None else "model"
-    return ckpt["config"]["model"], ckpt[key], f"{ckpt['path']} [{key}]"

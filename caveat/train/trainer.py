@@ -44,12 +44,18 @@ from caveat.train.checkpoint import (
     CheckpointError,
     check_shapes,
     checkpoint_dir,
-    initial_weights,
     load_checkpoint,
     save_checkpoint,
     state_shapes,
 )
+from caveat.train.sources import initial_weights
 from caveat.utils import native_bf16, progress, resolve_device, resolve_precision, reuse_freed_memory, step_seed
+
+# the salts that give each random stream of a training step its own seed (step_seed(seed, step, rank, salt)),
+# and validation's fixed stream (one per run, never a step number); changing one changes every run's draws
+AUGMENT_STREAM = 0xA06  # camera augmentations (train.augment)
+TRAIL_DROPOUT_STREAM = 0x7A1  # which windows lose their trail (train.trail_dropout)
+VALIDATION_STREAM = 10**9  # the validation windows' diffusion noise and timesteps
 
 # config keys that may change between a run and its resumption
 # precision is compared as resolved (``auto`` is bf16 on one machine and fp32 on another), see _setup_run
@@ -244,6 +250,12 @@ def _truncate_metrics(path: Path, step: int) -> None:
 
 
 class Trainer:
+    """One training run of the diffusion policy (docs/policy.md, "Training"): the demo files split by
+    episode into training and validation windows, the policy, AdamW with a cosine schedule, the EMA,
+    and the run directory with its checkpoints, metrics and TensorBoard log. ``run()`` trains from step
+    ``start`` (0, or the resumed checkpoint's) to ``total``; resumption is bit-exact. Under
+    ``torch.distributed`` each process trains its share of every step (DDP)."""
+
     def __init__(self, c: TrainRunConfig) -> None:
         self.c = c
         self.rank, self.world = _dist()
@@ -269,21 +281,21 @@ class Trainer:
         torch.manual_seed(t.seed)
         self.policy = DiffusionPolicy(m).to(self.device)
         self.per_step = max(1, t.batch // t.segment_windows)  # segments per step
-        windows_per_epoch = self.train_ds.num_windows
-        self.total = t.max_steps if t.max_steps is not None else math.ceil(
-            t.epochs * windows_per_epoch / (self.per_step * t.segment_windows))
-        if t.max_steps is not None:
-            self.total = min(self.total, math.ceil(t.epochs * windows_per_epoch / (self.per_step * t.segment_windows)))
+        # train.epochs passes over the windows, or train.max_steps if that comes first
+        epoch_steps = math.ceil(t.epochs * self.train_ds.num_windows / (self.per_step * t.segment_windows))
+        self.total = epoch_steps if t.max_steps is None else min(t.max_steps, epoch_steps)
         self.opt = make_optimizer(parameter_groups(self.policy, t), t, self.device)
         self.sched = cosine_with_warmup(self.opt, t.warmup_steps, self.total)
-        self.ema = make_ema(self.policy, t) if t.ema else None
+        self.ema = None  # made by _setup_run: it copies the weights, so it follows the resume or the normaliser fit
         self.start = 0
-        self.run_dir = self._setup_run(train_eps, val_eps)
+        self.run_dir = self._setup_run()
         model = LossModule(self.policy)
         self.model = nn.parallel.DistributedDataParallel(model) if self.world > 1 else model
 
     # -- run directory, resume ---------------------------------------------------------------------
-    def _setup_run(self, train_eps, val_eps) -> Path:
+    def _setup_run(self) -> Path:
+        """The run directory: the resumed run's (weights, optimizer, scheduler, EMA and RNG restored) or a
+        new one (weights from ``init_from`` or a fitted normaliser, then the EMA copies them)."""
         c = self.c
         if c.resume:
             run = Path(c.run_dir) if c.run_dir else latest_run(c.runs_dir)
@@ -303,7 +315,8 @@ class Trainer:
             self.policy.load_state_dict(ckpt["model"])
             self.opt.load_state_dict(ckpt["optimizer"])
             self.sched.load_state_dict(ckpt["scheduler"])
-            if self.ema is not None:
+            if c.train.ema:
+                self.ema = make_ema(self.policy, c.train)
                 self.ema.load_state_dict({**{f"module.{k}": v for k, v in ckpt["ema"].items()},
                                           "n_averaged": ckpt["ema_n_averaged"]})
             torch.set_rng_state(ckpt["rng"]["torch"])
@@ -315,7 +328,7 @@ class Trainer:
             self._init_weights(c.init_from)
         else:
             self.policy.fit_normalizer(*(torch.from_numpy(a) for a in self.train_ds.all_plans()))
-        if self.ema is not None:
+        if c.train.ema:  # after the weights are final: the EMA starts as their copy
             self.ema = make_ema(self.policy, c.train)
         run = Path(c.run_dir) if c.run_dir else _new_run_dir(c)
         held = sorted(checkpoint_dir(run).glob("step_*.pt"))
@@ -361,10 +374,10 @@ class Trainer:
     def train_step(self, batch: dict, step: int) -> float:
         gen = torch.Generator(device="cpu").manual_seed(step_seed(self.c.train.seed, step, self.rank))
         if self.c.train.augment.enabled:  # on the fly, seeded by (augment seed, step, rank): resumable
-            aug = torch.Generator().manual_seed(step_seed(self.c.train.augment.seed, step, self.rank, 0xA06))
+            aug = torch.Generator().manual_seed(step_seed(self.c.train.augment.seed, step, self.rank, AUGMENT_STREAM))
             batch = {**batch, "image": augment(batch["image"], self.c.train.augment, aug)}
         if self.c.train.trail_dropout:  # seeded by (seed, step, rank): resumable
-            drop = torch.Generator().manual_seed(step_seed(self.c.train.seed, step, self.rank, 0x7A1))
+            drop = torch.Generator().manual_seed(step_seed(self.c.train.seed, step, self.rank, TRAIL_DROPOUT_STREAM))
             batch = drop_trails(batch, self.c.train.trail_dropout, drop)
         self.policy.train()
         with torch.autocast(self.device.type, dtype=self.autocast_dtype or torch.float32,
@@ -385,11 +398,11 @@ class Trainer:
 
     # -- validation --------------------------------------------------------------------------------
     @torch.no_grad()
-    def validate(self, step: int) -> dict:
+    def validate(self) -> dict:
         ds = self.val_ds or self.train_ds
         net = self.ema.module if self.ema is not None else self.policy
         net.eval()
-        gen = torch.Generator().manual_seed(step_seed(self.c.train.seed, 10**9))
+        gen = torch.Generator().manual_seed(step_seed(self.c.train.seed, VALIDATION_STREAM))
         n_seg = max(1, min(len(ds), math.ceil(self.c.train.val_windows / ds.k)))
         losses, errors, finals, firsts, hovers, plans = [], [], [], [], [], []
         for i in range(0, n_seg, 8):
@@ -467,8 +480,8 @@ class Trainer:
                   f"steps {self.start} -> {self.total}" + (f"; {self.world} processes" if self.world > 1 else ""))
             if self.precision == "bf16" and not native_bf16(self.device):
                 print(f"note: train.precision=bf16 on a {self.device.type} without native bfloat16 (AMX or AVX512-BF16 "
-                      "on a CPU): autocast is emulated and slower than float32 (0.57x on a 2-core Cascade Lake Xeon, "
-                      "docs/benchmarks.md); train.precision=auto trains in float32 here", file=sys.stderr)
+                      "on a CPU): autocast is emulated and slower than float32 (docs/benchmarks.md); "
+                      "train.precision=auto trains in float32 here", file=sys.stderr)
         sampler = StepBatches(len(self.train_ds), self.per_step, t.seed, self.start, self.total, self.rank, self.world)
         loader = DataLoader(self.train_ds, batch_sampler=sampler, num_workers=t.workers, collate_fn=collate,
                             persistent_workers=False)
@@ -493,7 +506,7 @@ class Trainer:
                 self._log(writer, metrics, row)
                 bar.set_postfix(loss=f"{loss:.4f}")
             if main and (done % t.val_every == 0 or done == self.total):
-                v = self.validate(done)
+                v = self.validate()
                 writer.add_figure("val/plans", self._figure(v.pop("plans")), done)
                 self._log(writer, metrics, {"step": done, **v})
             if main and (done % t.ckpt_every == 0 or done == self.total):

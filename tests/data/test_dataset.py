@@ -28,15 +28,24 @@ def test_windows_padding_and_episode_boundaries(tmp_path):
 
 
 def test_split_is_by_trajectory_and_seeded(tmp_path):
+    """Whole trajectories go to one side: train and validation partition the episodes, round(f n) of
+    them (at least one) in validation, each list in the episodes' order; the same seed gives the same
+    split, other seeds others; no validation at f = 0 or with a single episode."""
     a = write_synthetic(tmp_path / "a.h5", lengths=(12,) * 30, seed=0)
     b = write_synthetic(tmp_path / "b.h5", lengths=(12,) * 20, seed=100)
     eps = list_episodes(find_demo_files([str(tmp_path)]))
-    assert len(eps) == 50
-    train, val = split_episodes(eps, 0.02, 42)
-    assert len(val) == 1 and len(train) == 49 and not set(train) & set(val)
-    assert split_episodes(eps, 0.02, 42) == (train, val)
-    assert split_episodes(eps, 0.02, 7)[1] != val or len(eps) == 1
+    assert len(eps) == 50 and len(set(eps)) == 50
     assert {e.file for e in eps} == {str(a), str(b)}
+    for fraction, n_val in ((0.02, 1), (0.3, 15), (0.001, 1)):
+        train, val = split_episodes(eps, fraction, 42)
+        assert len(val) == n_val and len(train) == 50 - n_val
+        assert not set(train) & set(val) and set(train) | set(val) == set(eps)  # a partition of the episodes
+        assert train == [e for e in eps if e in train] and val == [e for e in eps if e in val]  # in order
+        assert split_episodes(eps, fraction, 42) == (train, val)  # seeded
+    vals = {tuple(split_episodes(eps, 0.3, seed)[1]) for seed in range(4)}
+    assert len(vals) == 4  # another seed, another split
+    assert split_episodes(eps, 0.0, 42) == (eps, [])
+    assert split_episodes(eps[:1], 0.5, 42) == (eps[:1], [])  # one episode: nothing to validate on
 
 
 def test_missing_or_wrong_files_are_clear_errors(tmp_path):

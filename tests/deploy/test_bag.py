@@ -50,5 +50,8 @@ def test_a_recorded_trial_replays_to_the_same_plans(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:  # a user error: one line, exit status 2
         main([str(bag), "polcy=x"])
     assert e.value.code == 2 and "unknown key(s) polcy" in capsys.readouterr().err
+    main([str(bag), f"out={tmp_path / 'cli'}"])  # the command line of docs/deployment.md, "Bags"
+    assert capsys.readouterr().out == f"wrote {tmp_path / 'cli'}: 6 plans\n"
+    np.testing.assert_allclose(recorded_plans(tmp_path / "cli"), plans, atol=1e-5)
     with pytest.raises(ConfigError, match="no decision"):
         replay(bag, out=tmp_path / "none", node={"topics": {"points": "/nothing"}})

@@ -13,7 +13,7 @@ import pytest
 pytest.importorskip("cyclonedds")
 rosbags = pytest.importorskip("rosbags.typesys")
 
-pytestmark = pytest.mark.xdist_group("loopback")  # opens loopback ports: one at a time (conftest)
+pytestmark = pytest.mark.xdist_group("dds")  # DDS domain 97 on loopback: one module at a time (conftest CONFLICTS)
 
 from omegaconf import OmegaConf  # noqa: E402
 

@@ -13,7 +13,7 @@ from caveat.eval.exploration import run_trial
 from caveat.eval.metrics import auc, distance_to, on_grid
 from caveat.eval.run import variants
 from caveat.expert.collect import regenerate
-from tests.conftest import run_module
+from tests.conftest import ROOT, examples, run_module
 from tests.train.fixtures import tiny_model_args
 
 SMALL = {"sensors": {"os2": {"columns": 256}}, "env": {"family": "two_rooms", "max_steps": 30}}
@@ -150,7 +150,7 @@ def test_collect_train_eval_end_to_end(tmp_path):
     assert "Every job: env=two_rooms planner=caveat" in (tmp_path / "sw_eval" / "sweep_summary.md").read_text()
 
 
-@pytest.mark.xdist_group("loopback")
+@pytest.mark.xdist_group("ray")
 @pytest.mark.slow
 def test_ray_runner_gives_the_local_runners_trials(tmp_path):
     from caveat.eval.run import evaluate
@@ -270,7 +270,7 @@ def test_the_stall_rule_never_fires_while_coverage_grows_within_its_window():
 
     c = config(EvalConfig)
 
-    @settings(max_examples=300, derandomize=True, deadline=None, database=None)
+    @settings(max_examples=examples(300))  # the profile (tests/conftest.py) is seeded, no deadline
     @given(st.lists(st.tuples(st.floats(0, 0.6), st.floats(0, 1.0), st.floats(-0.5, 0.5)), min_size=1, max_size=250))
     def check(steps):
         dist, cov, pos = [0.0], [0.0], [[0.0, 0.0, 1.2]]
@@ -331,7 +331,7 @@ def test_every_planner_flies_a_mesh_with_the_same_outputs(tmp_path):
     run = train(tiny_run([str(demo)], str(tmp_path / "runs")))
     planners = ("caveat", "expert", "nearest_frontier", "random_walk")
     c = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(EvalConfig), {
-        "env": {"family": "mesh", "mesh": {"path": "assets/meshes/office.obj"}},
+        "env": {"family": "mesh", "mesh": {"path": str(ROOT / "assets/meshes/office.obj")}},
         "sensors": {"os2": {"columns": 256, "num_points": 64}, "camera": {"width": 32, "height": 24}},
         "starts": 2, "max_steps": 4, "trial_plots": 1, "progress": False, "workers": 1, "checkpoint": str(run),
         "out_dir": str(tmp_path / "ev"),
@@ -435,4 +435,6 @@ def test_pooling_evaluation_folders_gives_each_groups_mean_and_their_spread(tmp_
         report.pool_runs([[str(tmp_path / "s0_a"), ""]])
     with pytest.raises(DataNotFoundError, match="no evaluation folder to pool"):
         report.pool_runs([])
-    assert report.main(["--help"]) == 0 and "--pool" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as e:
+        report.main(["--help"])
+    assert e.value.code == 0 and "--pool" in capsys.readouterr().out

@@ -150,9 +150,9 @@ def test_evaluation_folders_store_poses_and_compare_paths_paired(tmp_path, capsy
     assert main([A, B, "--skip", "5"]) == 0
     printed = capsys.readouterr().out
     assert "paired over 3 trials" in printed and "revisits" in printed
-    with pytest.raises(SystemExit):  # a user error: its message, no traceback
+    with pytest.raises(SystemExit):  # a bad argument: argparse's message, no traceback
         main([A, "--upto", "far"])
-    assert "error: --upto takes a number, got 'far'" in capsys.readouterr().err
+    assert "error: argument --upto: invalid float value: 'far'" in capsys.readouterr().err
     for bad in (["--skip", "-1"], ["--radius", "0"], ["--upto", "-5"]):
         with pytest.raises(SystemExit):
             main([A, *bad])

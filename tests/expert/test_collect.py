@@ -25,11 +25,6 @@ def tiny(**kw) -> CollectConfig:
     return OmegaConf.to_object(OmegaConf.merge(base, {"env": {"family": "two_rooms"}}, dot))
 
 
-# the tests that read the module's reference collection run on one worker, which collects it once
-# (conftest); test_runner_equivalence is in the loopback group instead (xdist joins a test's group marks)
-REF = pytest.mark.xdist_group("collect")
-
-
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     out = tmp_path_factory.mktemp("ref") / "two_rooms.h5"
@@ -37,7 +32,6 @@ def reference(tmp_path_factory):
     return out
 
 
-@REF
 def test_layout_and_attributes(reference):
     attrs = check_file(reference)
     assert attrs["env_family"] == "two_rooms" and "expert" in attrs["config"]
@@ -57,7 +51,6 @@ def test_layout_and_attributes(reference):
         assert f["data/demo_0/obs/image"].chunks == (1, 40, 64)
 
 
-@REF
 def test_any_episode_can_be_regenerated_alone(reference):
     ep = C.regenerate(tiny(episodes=3, seed=5), 2)
     stored = read_episodes(reference)[2]
@@ -66,18 +59,20 @@ def test_any_episode_can_be_regenerated_alone(reference):
     assert ep.attrs["scene_seed"] == stored.attrs["scene_seed"]
 
 
-@pytest.mark.xdist_group("loopback")
-def test_runner_equivalence(reference, tmp_path):
+def test_a_process_pool_gives_the_serial_file(reference, tmp_path):
     two = tmp_path / "pool.h5"
     C.collect(tiny(episodes=3, seed=5, out=str(two), workers=2))
     assert two.read_bytes() == reference.read_bytes()
-    pytest.importorskip("ray")
+
+
+@pytest.mark.xdist_group("ray")
+def test_ray_gives_the_serial_file(reference, tmp_path):
+    pytest.importorskip("ray")  # [ray]: make test installs it (a skip fails under CI)
     ray_out = tmp_path / "ray.h5"
     C.collect(tiny(episodes=3, seed=5, out=str(ray_out), workers=2, runner="ray"))
     assert ray_out.read_bytes() == reference.read_bytes()
 
 
-@REF
 def test_resume_after_kill_9_gives_the_uninterrupted_file(reference, tmp_path):
     out = tmp_path / "killed.h5"
     cmd = [sys.executable, "-m", "caveat.expert.collect", *TINY, "episodes=3", "seed=5", f"out={out}"]
@@ -96,7 +91,6 @@ def test_resume_after_kill_9_gives_the_uninterrupted_file(reference, tmp_path):
     assert not parts.exists()
 
 
-@REF
 def test_extending_a_file_keeps_its_episodes(reference, tmp_path):
     out = tmp_path / "grow.h5"
     C.collect(tiny(episodes=2, seed=5, out=str(out)))
@@ -104,7 +98,6 @@ def test_extending_a_file_keeps_its_episodes(reference, tmp_path):
     assert r.collected == 1 and out.read_bytes() == reference.read_bytes()
 
 
-@REF
 def test_foreign_corrupt_or_mismatched_out_is_never_overwritten(reference, tmp_path):
     junk = tmp_path / "junk.h5"
     junk.write_bytes(b"precious data")
@@ -143,7 +136,6 @@ def test_failing_worker_is_reported_with_its_seed_and_retried_or_skipped(tmp_pat
         C.collect(tiny(episodes=2, seed=5, out=str(tmp_path / "fail.h5"), on_error="raise"))
 
 
-@REF
 def test_stats_cli_prints_table_one(reference):
     out = subprocess.run([sys.executable, "-m", "caveat.data.stats", str(reference)], capture_output=True,
                          text=True, timeout=60)

@@ -47,6 +47,9 @@ def test_ortools_cost_matrix_gives_the_tours_of_a_python_callback():
         if k % 3 == 0:
             cost[rng.integers(n), rng.integers(n)] = np.inf
         cost[:, 0] = 0.0  # as solve_open_atsp hands it over: the return to the start is free
-        order = _ortools(cost, 2.0, arc_costs="matrix")
-        assert order == _ortools(cost, 2.0, arc_costs="callback") == solve_open_atsp(cost, exact_max=8)
+        # greedy descent stops at its local optimum long before 60 s: the limit never decides the tour, so
+        # a loaded machine cannot cut one variant's search short (2 s, the default, could under the suite)
+        order = _ortools(cost, 60.0, arc_costs="matrix")
+        assert order == _ortools(cost, 60.0, arc_costs="callback") == solve_open_atsp(cost, exact_max=8,
+                                                                                         time_limit=60.0)
         assert sorted(order) == list(range(1, n))

@@ -4,19 +4,74 @@ from caveat.geometry.frontier import _N6, _N26, grow_clusters, update_frontier_f
 from caveat.geometry.search import distance_field, line_of_sight, shortest_path
 
 
+def _graph_distance(blocked: np.ndarray, start) -> np.ndarray:
+    """Shortest 26-connected distances (voxels) from ``start`` computed independently of
+    caveat.geometry.search: the graph of free cells, an edge to each neighbour whose move leaves every
+    cell of its bounding box free (no corner cutting), weighted by its length; scipy's Dijkstra."""
+    from itertools import product
+
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    shape = blocked.shape
+    ids = np.arange(blocked.size).reshape(shape)
+    rows, cols, weights = [], [], []
+    for off in product((-1, 0, 1), repeat=3):
+        if off == (0, 0, 0):
+            continue
+        ok = ~blocked  # the move from free cell c to c + off: every cell c + b, b in the box of off, free
+        for box in product(*[range(min(0, o), max(0, o) + 1) for o in off]):
+            if box == (0, 0, 0):
+                continue
+            free = np.zeros(shape, bool)
+            src = tuple(slice(max(0, -b), n - max(0, b)) for b, n in zip(box, shape, strict=True))
+            dst = tuple(slice(max(0, b), n - max(0, -b)) for b, n in zip(box, shape, strict=True))
+            free[src] = ~blocked[dst]
+            ok &= free
+        c = np.flatnonzero(ok.ravel())
+        rows.append(c)
+        cols.append(c + int(np.dot(off, [shape[1] * shape[2], shape[2], 1])))  # ok: c + off is in the grid
+        weights.append(np.full(len(c), np.linalg.norm(off)))
+    g = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))),
+                   shape=(blocked.size, blocked.size)).tocsr()
+    return dijkstra(g, indices=int(ids[tuple(start)])).reshape(shape)
+
+
+def _check_path(blocked, path, start, goal):
+    """Cells from start to goal, free, each step to a neighbour without cutting a blocked corner."""
+    assert tuple(path[0]) == tuple(start) and tuple(path[-1]) == tuple(goal)
+    assert not blocked[tuple(path.T)].any()
+    steps = np.diff(path, axis=0)
+    assert (np.abs(steps).max(axis=1) == 1).all()
+    for cell, step in zip(path[:-1], steps, strict=True):
+        for box in np.ndindex(*(abs(int(s)) + 1 for s in step)):
+            assert not blocked[tuple(cell + np.sign(step) * box)]
+
+
 def test_astar_is_optimal_and_avoids_obstacles():
+    """Two fixed grids, so that both cases are checked for certain: one where the goal is reachable (A*'s
+    path is free, never cuts a corner, and is as long as the Dijkstra field's and an independent scipy
+    shortest path's distance), one where a wall seals it off (no path, an infinite distance).
+
+    Mutation caught: an inadmissible heuristic in ``astar`` (the octile distance times 3: a longer path)."""
     rng = np.random.default_rng(0)
     blocked = rng.random((30, 30, 4)) < 0.25
-    blocked[0, 0, 0] = blocked[29, 29, 3] = False
-    d = distance_field(blocked, (0, 0, 0))
-    path = shortest_path(blocked, (0, 0, 0), (29, 29, 3))
-    if np.isfinite(d[29, 29, 3]):
-        steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
-        assert abs(steps.sum() - d[29, 29, 3]) < 1e-9  # A* length equals the Dijkstra distance
-        assert not blocked[tuple(path.T)].any()
-        assert (np.abs(np.diff(path, axis=0)).max(axis=1) == 1).all()
-    else:
-        assert len(path) == 0
+    start, goal = (0, 0, 0), (29, 29, 3)
+    blocked[start] = blocked[goal] = False
+    d = distance_field(blocked, start)
+    reference = _graph_distance(blocked, start)
+    assert np.isfinite(d[goal])  # this grid's goal is reachable
+    np.testing.assert_allclose(d, reference, atol=1e-9)  # the whole Dijkstra field, inf where unreachable
+    path = shortest_path(blocked, start, goal)
+    _check_path(blocked, path, start, goal)
+    length = np.linalg.norm(np.diff(path, axis=0), axis=1).sum()
+    assert abs(length - reference[goal]) < 1e-9  # A* length equals the shortest distance
+    assert length > np.sqrt(29**2 + 29**2 + 3**2) + 1.0  # the obstacles made it detour: a real search
+
+    walled = blocked.copy()
+    walled[15] = True  # a wall across the whole grid at x = 15
+    assert np.isinf(distance_field(walled, start)[goal]) and np.isinf(_graph_distance(walled, start)[goal])
+    assert len(shortest_path(walled, start, goal)) == 0
 
 
 def test_no_corner_cutting_and_planar_fields():

@@ -2,11 +2,11 @@ import numpy as np
 import pytest
 import torch
 
-from caveat.config import EscapeConfig, GuidanceConfig, NoveltyConfig, PlannerConfig, RollingConfig, sim_config
+from caveat.config import GuidanceConfig, PlannerConfig, RollingConfig, sim_config
 from caveat.errors import ConfigError
 from caveat.eval.planners import _current_odom, would_collide
 from caveat.inference.fallback import fallback_waypoint
-from caveat.inference.planner import RecedingHorizonPlanner, free_waypoints, novelty_score, pace_plan, rolling_init
+from caveat.inference.planner import RecedingHorizonPlanner, rolling_init
 from caveat.inference.sdf import LocalSDF, blocked_segments, guide, local_sdf
 from caveat.models.policy import DiffusionPolicy
 from caveat.sim.env import CaveatEnv
@@ -184,9 +184,14 @@ def test_fallback_with_the_simulators_exact_collision_test():
 
 
 def test_planner_caches_features_and_rolls_its_plans():
-    torch.manual_seed(0)
-    policy = DiffusionPolicy(tiny_model()).eval()
-    planner = RecedingHorizonPlanner(policy, PlannerConfig(guidance=GuidanceConfig(enabled=True)))
+    """Three steps of a planner: the feature cache fills, and each plan after the first starts its
+    denoising from the previous plan, rolled (Eq. 2): the initialisation handed to the sampler holds the
+    previous plan, seen from the new pose and normalized, shifted by one for its first n_fixed = 3
+    waypoints, exactly. The same planner with ``rolling.enabled=false`` starts every plan from fresh
+    noise: the same first plan, a different second one.
+
+    Mutation caught: ``act()`` ignoring the previous plan (rolling switched off inside it: no
+    initialisation reaches the sampler)."""
     rng = np.random.default_rng(0)
 
     def obs(k):
@@ -194,33 +199,39 @@ def test_planner_caches_features_and_rolls_its_plans():
                 "image": rng.integers(0, 255, (24, 32), dtype=np.uint8),
                 "pose": np.array([0.1 * k, 0, 1.2, 1, 0, 0, 0], np.float32)}
 
-    plans = [planner.act(obs(k)) for k in range(3)]
+    observations = [obs(k) for k in range(3)]
+
+    def run(rolling: bool):
+        torch.manual_seed(0)  # the same weights for both planners
+        policy = DiffusionPolicy(tiny_model()).eval()
+        planner = RecedingHorizonPlanner(policy, PlannerConfig(guidance=GuidanceConfig(enabled=True),
+                                                               rolling=RollingConfig(enabled=rolling)))
+        inits, real = [], planner.policy.sample_from_state
+
+        def spy(h, init=None, **kw):  # what act() hands the sampler as its starting sample
+            inits.append(None if init is None else init.clone())
+            return real(h, init=init, **kw)
+
+        planner.policy.sample_from_state = spy
+        return planner, [planner.act(o) for o in observations], inits
+
+    planner, plans, inits = run(rolling=True)
     assert all(p.shape == (8, 4) and np.isfinite(p).all() for p in plans)
     assert planner.steps == 3 and len(planner.latency_ms) == 3
     assert (planner.cache[0, :-3] == 0).all() and (planner.cache[0, -3:] != 0).any(dim=-1).all()
+    n_fixed = planner.cfg.rolling.n_fixed
+    assert inits[0] is None and all(i is not None and i.shape == (1, 8, 4) for i in inits[1:])
+    pol = planner.policy
+    for k in (1, 2):
+        pose = torch.as_tensor(observations[k]["pose"])[None]
+        rolled = pol.normalizer.normalize(pol.plan_to_model(torch.as_tensor(plans[k - 1])[None], pose))
+        torch.testing.assert_close(inits[k][:, :n_fixed], rolled[:, 1:1 + n_fixed].to(inits[k].dtype))
+    _, fresh, fresh_inits = run(rolling=False)
+    assert all(i is None for i in fresh_inits)
+    np.testing.assert_allclose(fresh[0], plans[0], atol=1e-6)  # no previous plan yet: the same sample
+    assert not np.allclose(fresh[1], plans[1], atol=1e-3)  # rolled from the first plan, or not: differ
     planner.reset(seed=5)
     assert planner.prev is None and (planner.cache == 0).all()
-
-
-def test_pace_stretches_short_hops_along_the_plans_own_path():
-    cur = np.array([0.0, 0.0, 1.0, 0.0])
-    # an L-shaped plan of 0.2 m hops: 4 along x, then 4 along y, the heading turning 0.1 rad per hop
-    xy = [(0.2 * k, 0.0) for k in range(1, 5)] + [(0.8, 0.2 * k) for k in range(1, 5)]
-    plan = np.array([[x, y, 1.0, 0.1 * k] for k, (x, y) in enumerate(xy, 1)])
-    paced = pace_plan(plan, cur, 0.5)
-    # 0.5, 1.0 and 1.5 m along the path, round the corner; headings from the same arc positions
-    np.testing.assert_allclose(paced[:3], [[0.5, 0, 1, 0.25], [0.8, 0.2, 1, 0.5], [0.8, 0.7, 1, 0.75]], atol=1e-9)
-    np.testing.assert_allclose(paced[3:], np.tile(plan[-1], (5, 1)), atol=1e-9)  # never past the plan's end
-    on_path = (np.isclose(paced[:, 1], 0) & (paced[:, 0] <= 0.8 + 1e-9)) | np.isclose(paced[:, 0], 0.8)
-    assert on_path.all()
-    assert np.allclose(pace_plan(plan, cur, 0.2), plan) and np.allclose(pace_plan(plan, cur, 0.0), plan)
-    spin = np.tile([0.0, 0.0, 1.0, 0.3], (8, 1))  # a turn on the spot has no path to stretch along
-    assert np.allclose(pace_plan(spin, cur, 0.5), spin)
-    wrapped = pace_plan(np.c_[plan[:, :3], np.full(8, 3.1)], np.array([0, 0, 1.0, -3.1]), 0.5)
-    assert (np.abs(wrapped[:, 3]) > 3.0).all()  # headings interpolated across +-pi the short way
-    for bad in (float("nan"), -0.1, 50.0):
-        with pytest.raises(ConfigError, match="inference.pace_m"):
-            PlannerConfig(pace_m=bad)
 
 
 def test_guidance_in_the_local_frame_moves_waypoints_as_in_the_odometry_frame(wall_sdf):
@@ -236,159 +247,11 @@ def test_guidance_in_the_local_frame_moves_waypoints_as_in_the_odometry_frame(wa
     assert not np.allclose(odom_out, plan)  # the case moves waypoints at all
 
 
-def test_novelty_score_is_the_capped_mean_distance_to_the_nearest_visited_position():
-    rng = np.random.default_rng(3)
-    plans, visited = rng.uniform(-4, 4, (5, 8, 2)), rng.uniform(-4, 4, (30, 2))
-    ref = [np.mean([min(min(np.hypot(*(w - v)) for v in visited), 1.5) for w in plan]) for plan in plans]
-    np.testing.assert_allclose(novelty_score(plans, visited, 1.5), ref, rtol=1e-12)
-    assert novelty_score(plans, visited[:0], 1.5).tolist() == [1.5] * 5  # nothing visited: all novel
-    line = np.stack([np.linspace(0.5, 4, 8), np.zeros(8)], 1)[None]
-    assert novelty_score(line, np.array([[0.0, 0.0]]), 10.0)[0] == pytest.approx(np.linspace(0.5, 4, 8).mean())
-
-
-def test_free_waypoints_exclude_those_near_behind_or_beyond_the_scan(wall_sdf):
-    g = GuidanceConfig()  # d_min 0.5 m; the wall's face is at x = 2.0
-    plans = np.array([[[1.0, 0.0], [1.4, 1.0], [1.7, 0.0], [3.2, 0.0], [0.0, 6.5], [-1.0, -2.0]]])
-    free = free_waypoints(plans, wall_sdf, np.zeros(2), g)
-    # free; free (0.6 m from the face); 0.3 m from it; behind the wall; outside the grid; free
-    assert free.tolist() == [[True, True, False, False, False, True]]
-    visited = np.array([[10.0, 10.0]])  # far from everything: each waypoint scores the cap
-    assert novelty_score(plans, visited, 2.0, free)[0] == pytest.approx(2.0 * 3 / 6)
-
-
 def _walk(k):
     """Observations of a UAV flying along +x at 0.5 m per step (the same scan and image)."""
     rng = np.random.default_rng(0)
     pts, img = rng.normal(0, 2, (64, 3)).astype(np.float32) + [3, 0, 0], rng.integers(0, 255, (24, 32), np.uint8)
     return {"points": pts, "image": img, "pose": np.array([0.5 * k, 0, 1.2, 1, 0, 0, 0], np.float32)}
-
-
-def test_novelty_off_or_never_triggered_flies_the_usual_plans():
-    torch.manual_seed(0)
-    policy = DiffusionPolicy(tiny_model()).eval()
-    base = RecedingHorizonPlanner(policy, PlannerConfig())
-    # a radius this small makes every plan novel enough: alternatives are never sampled
-    quiet = RecedingHorizonPlanner(policy, PlannerConfig(novelty=NoveltyConfig(enabled=True, radius=1e-6, margin=0,
-                                                                               skip_recent=1)))
-    for k in range(6):
-        np.testing.assert_array_equal(base.act(_walk(k)), quiet.act(_walk(k)))
-    assert quiet.novelty_triggers == quiet.novelty_switches == 0 and len(quiet.visited) == 6
-    assert len(base.visited) == 0  # off: nothing is remembered
-
-
-def test_novelty_triggered_without_a_switch_flies_the_usual_plans(monkeypatch):
-    """The alternatives draw from their own generator: sampling them and keeping the usual plan leaves
-    every later usual plan as the paper's planner samples it."""
-    import caveat.inference.planner as planner_module
-
-    torch.manual_seed(0)
-    policy = DiffusionPolicy(tiny_model()).eval()
-    base = RecedingHorizonPlanner(policy, PlannerConfig())
-    busy = RecedingHorizonPlanner(policy, PlannerConfig(novelty=NoveltyConfig(enabled=True, skip_recent=1,
-                                                                              candidates=3)))
-    monkeypatch.setattr(planner_module, "novelty_score", lambda xy, *a, **k: np.zeros(len(xy)))  # never better
-    for k in range(6):
-        np.testing.assert_array_equal(base.act(_walk(k)), busy.act(_walk(k)))
-    assert busy.novelty_triggers == 4 and busy.novelty_switches == 0  # from step 2 on
-
-
-def test_novelty_replaces_a_plan_leading_back_and_rolls_from_the_chosen_one(monkeypatch):
-    torch.manual_seed(0)
-    policy = DiffusionPolicy(tiny_model()).eval()
-    cfg = PlannerConfig(novelty=NoveltyConfig(enabled=True, candidates=3, skip_recent=2, radius=2.0, margin=0.25))
-    planner = RecedingHorizonPlanner(policy, cfg)
-    calls = []
-
-    def fake(h, init=None, guidance=None, sampler="ddim", steps=10, generator=None, pose=None):
-        # the usual sample turns back along -x over the visited track; the alternatives go sideways
-        # (+y, 1 m) and onward (+x, 3 m), the latter farthest from every visited position
-        calls.append(h.shape[0])
-        x0 = float(pose[0, 0])
-        t = torch.linspace(0.3, 2.4, 8)
-        if h.shape[0] == 1:
-            return torch.stack([x0 - t, torch.zeros(8), torch.full((8,), 1.2), torch.zeros(8)], -1)[None]
-        side = torch.stack([torch.full((8,), x0), t / 2.4, torch.full((8,), 1.2), torch.zeros(8)], -1)
-        onward = torch.stack([x0 + 1.25 * t, torch.zeros(8), torch.full((8,), 1.2), torch.zeros(8)], -1)
-        return torch.stack([side, onward])
-
-    monkeypatch.setattr(planner.policy, "sample_from_state", fake)
-    plans = [planner.act(_walk(k)) for k in range(5)]
-    # steps 0-2: no position older than skip_recent yet, so the usual (backward) plan is flown
-    assert all(p[-1, 0] < 0.5 * k for k, p in enumerate(plans[:3])) and calls[:3] == [1, 1, 1]
-    assert calls[3:] == [1, 2, 1, 2]  # then alternatives (candidates - 1 = 2) are sampled at every step
-    assert planner.novelty_triggers == planner.novelty_switches == 2
-    assert plans[3][-1, 0] == pytest.approx(1.5 + 3.0) and plans[4][-1, 0] == pytest.approx(2.0 + 3.0)
-    np.testing.assert_array_equal(planner.prev[0].numpy(), plans[4])  # the next rolling init starts from it
-    planner.reset(seed=4)
-    assert len(planner.visited) == 0 and planner.novelty_switches == planner.novelty_triggers == 0
-    state = planner.novelty_generator.get_state()
-    planner.reset(seed=4)
-    assert torch.equal(planner.novelty_generator.get_state(), state)  # reseeded with the trial's seed
-    planner.reset(seed=2 ** 64 - 1)  # any seed torch accepts
-
-
-def test_free_only_prefers_a_free_alternative_to_one_through_a_wall(monkeypatch):
-    """A wall 2 m ahead (sensor frame) and a usual plan that turns back over the visited track: the
-    alternative straight through the wall leads farthest from the track, the sideways one is free."""
-    wall = np.concatenate([wall_points(2.0, 2.6), np.zeros((len(wall_points(2.0, 2.6)), 1))], 1).astype(np.float32)
-    img = np.random.default_rng(0).integers(0, 255, (24, 32), np.uint8)
-
-    def obs(k):
-        return {"points": wall, "image": img, "pose": np.array([0.5 * k, 0, 1.2, 1, 0, 0, 0], np.float32)}
-
-    def fake(h, init=None, guidance=None, sampler="ddim", steps=10, generator=None, pose=None):
-        x0, t = float(pose[0, 0]), torch.linspace(0.3, 2.4, 8)
-        z, zero = torch.full((8,), 1.2), torch.zeros(8)
-        if h.shape[0] == 1:
-            return torch.stack([x0 - t, zero, z, zero], -1)[None]
-        through = torch.stack([x0 + 1.25 * t, zero, z, zero], -1)
-        sideways = torch.stack([torch.full((8,), x0), -t, z, zero], -1)
-        return torch.stack([through, sideways])
-
-    torch.manual_seed(0)
-    chosen = {}
-    for free_only in (False, True):
-        nov = NoveltyConfig(enabled=True, candidates=3, skip_recent=1, free_only=free_only)
-        planner = RecedingHorizonPlanner(DiffusionPolicy(tiny_model()).eval(),
-                                         PlannerConfig(guidance=GuidanceConfig(enabled=False), novelty=nov))
-        monkeypatch.setattr(planner.policy, "sample_from_state", fake)
-        plans = [planner.act(obs(k)) for k in range(4)]
-        chosen[free_only] = plans[-1]
-    assert chosen[False][-1, 0] == pytest.approx(1.5 + 3.0)  # through the wall
-    assert chosen[True][-1, 1] == pytest.approx(-2.4) and chosen[True][-1, 0] == pytest.approx(1.5)  # sideways
-
-
-def test_rolled_alternatives_keep_the_previous_plans_first_waypoints(monkeypatch):
-    torch.manual_seed(0)
-    policy = DiffusionPolicy(tiny_model()).eval()
-    cfg = PlannerConfig(guidance=GuidanceConfig(enabled=False),
-                        novelty=NoveltyConfig(enabled=True, candidates=4, skip_recent=1, radius=50.0, margin=0.0,
-                                              rolled=True))
-    planner = RecedingHorizonPlanner(policy, cfg)
-    inits = []
-    real = planner.policy.sample_from_state
-
-    def spy(h, init=None, **kw):
-        inits.append(None if init is None else init.clone())
-        return real(h, init=init, **kw)
-
-    monkeypatch.setattr(planner.policy, "sample_from_state", spy)
-    for k in range(3):
-        planner.act(_walk(k))
-    assert planner.novelty_triggers >= 1
-    usual, alts = inits[-2], inits[-1]  # the last step: the usual sample, then its 3 alternatives
-    assert alts.shape[0] == 3
-    n = cfg.rolling.n_fixed  # every alternative keeps the rolled plan's first waypoints, then differs
-    assert n >= 1
-    torch.testing.assert_close(alts[:, :n], usual.expand(3, -1, -1)[:, :n])
-    assert (alts[:, n:] - usual[:, n:]).abs().amax() > 1e-3
-
-
-def test_novelty_settings_are_checked():
-    for bad in ({"candidates": 1}, {"memory": 4, "skip_recent": 4}, {"radius": 0.0}, {"margin": 2.0},
-                {"radius": float("nan")}):
-        with pytest.raises(ConfigError, match="inference.novelty"):
-            NoveltyConfig(**bad)
 
 
 def _loop_reference(xy, distance, move):
@@ -402,74 +265,6 @@ def _loop_reference(xy, distance, move):
             found.append(t)
             s = t
     return found
-
-
-def test_escape_finds_the_loops_of_an_independent_reference():
-    rng = np.random.default_rng(5)
-    # a wandering track with loops: a random walk whose steps turn sharply and often reverse
-    heading = np.cumsum(rng.normal(0, 1.4, 600))
-    xy = np.cumsum(np.stack([np.cos(heading), np.sin(heading)], 1) * rng.uniform(0.1, 0.6, (600, 1)), axis=0)
-    planner = RecedingHorizonPlanner(DiffusionPolicy(tiny_model()).eval(),
-                                     PlannerConfig(escape=EscapeConfig(enabled=True, distance=6.0, move=1.5)))
-    found = [t for t in range(len(xy)) if planner._looping(xy[t])]
-    ref = _loop_reference(xy, 6.0, 1.5)
-    assert found == ref and len(ref) >= 5  # the case has loops at all
-
-
-def test_escape_off_or_never_looping_flies_the_usual_plans():
-    torch.manual_seed(0)
-    policy = DiffusionPolicy(tiny_model()).eval()
-    base = RecedingHorizonPlanner(policy, PlannerConfig())
-    onward = RecedingHorizonPlanner(policy, PlannerConfig(escape=EscapeConfig(enabled=True, distance=2.0, move=1.0)))
-    for k in range(10):  # 0.5 m per step straight ahead: every 2 m stretch ends 2 m from its start
-        np.testing.assert_array_equal(base.act(_walk(k)), onward.act(_walk(k)))
-    assert onward.escape_triggers == onward.escape_switches == 0 and len(onward.recent) == 10
-    assert len(base.recent) == 0  # off: nothing is remembered
-
-
-def test_escape_flies_away_from_a_loop_for_its_steps_then_judges_a_new_stretch(monkeypatch):
-    torch.manual_seed(0)
-    cfg = PlannerConfig(guidance=GuidanceConfig(enabled=False),
-                        escape=EscapeConfig(enabled=True, distance=4.0, move=2.0, steps=2, candidates=3))
-    planner = RecedingHorizonPlanner(DiffusionPolicy(tiny_model()).eval(), cfg)
-    img = np.random.default_rng(0).integers(0, 255, (24, 32), np.uint8)
-    pts = np.random.default_rng(1).normal(0, 2, (64, 3)).astype(np.float32) + [3, 0, 0]
-    calls = []
-
-    def fake(h, init=None, guidance=None, sampler="ddim", steps=10, generator=None, pose=None):
-        # the usual sample shuttles back along x (the loop); the alternatives: one along the loop,
-        # one out to +y, farthest from every remembered position
-        calls.append((h.shape[0], init is None))
-        x0, t = float(pose[0, 0]), torch.linspace(0.3, 2.4, 8)
-        z, zero = torch.full((8,), 1.2), torch.zeros(8)
-        usual = torch.stack([x0 - t / 2.4, zero, z, zero], -1)
-        if h.shape[0] == 1:
-            return usual[None]
-        out = torch.stack([x0 + t, 1.25 * t, z, zero], -1)
-        return torch.stack([usual, out])
-
-    monkeypatch.setattr(planner.policy, "sample_from_state", fake)
-    xs = [0.0, 1.0] * 6  # back and forth, 1 m per step
-    plans = [planner.act({"points": pts, "image": img, "pose": np.array([x, 0, 1.2, 1, 0, 0, 0], np.float32)})
-             for x in xs]
-    # 4 m of path at step 4 ending where it began: a loop; again 4 steps after the restart (step 8)
-    assert planner.escape_triggers == 2 and planner.escape_switches == 4
-    escaping = [4, 5, 8, 9]
-    assert [k for k, p in enumerate(plans) if p[-1, 1] > 1.0] == escaping  # the +y plan, at those steps only
-    assert [n for n, _ in calls] == [1] * 4 + [1, 2] * 2 + [1] * 2 + [1, 2] * 2 + [1] * 2
-    assert all(fresh for n, fresh in calls if n == 2)  # alternatives start from fresh noise
-    planner.reset(seed=3)
-    assert planner.escape_triggers == 0 and len(planner.recent) == 0 and planner.stretch == []
-    state = planner.escape_generator.get_state()
-    planner.reset(seed=3)
-    assert torch.equal(planner.escape_generator.get_state(), state)
-
-
-def test_escape_settings_are_checked():
-    for bad in ({"distance": 2.0, "move": 2.0}, {"move": 0.0}, {"steps": 0}, {"candidates": 1}, {"memory": 0},
-                {"radius": 0.0}, {"distance": float("inf")}):
-        with pytest.raises(ConfigError, match="inference.escape"):
-            EscapeConfig(**bad)
 
 
 def test_episode_history_flies_the_window_until_it_is_full_then_carries_the_grus_state():

@@ -7,14 +7,13 @@ import pytest
 import torch
 
 pytest.importorskip("onnxruntime")
-pytestmark = pytest.mark.xdist_group("onnx")  # one worker builds the module's export, once (conftest)
 
-from caveat.config import GuidanceConfig, NoveltyConfig, PlannerConfig, RollingConfig  # noqa: E402
+from caveat.config import GuidanceConfig, PlannerConfig, RollingConfig  # noqa: E402
 from caveat.data.format import read_episodes  # noqa: E402
 from caveat.errors import CheckpointError, ConfigError  # noqa: E402
 from caveat.inference.onnx import GRAPHS, MANIFEST, export_graphs, onnx_policy, write_graphs  # noqa: E402
 from caveat.inference.planner import RecedingHorizonPlanner  # noqa: E402
-from caveat.inference.pretrained import load_policy  # noqa: E402
+from caveat.train.sources import load_policy  # noqa: E402
 from tests.train.fixtures import tiny_run, write_synthetic  # noqa: E402
 
 
@@ -50,23 +49,6 @@ def test_onnx_plans_equal_torch_plans(exported):
         b = RecedingHorizonPlanner(load_policy(run), PlannerConfig(**cfg, backend="onnx", onnx_dir=str(folder)))
         obs = observations(ep, 2)
         np.testing.assert_allclose([b.act(o) for o in obs], [a.act(o) for o in obs], atol=1e-4, rtol=0)
-
-
-def test_novelty_selection_on_onnx_equals_torch(exported):
-    """The ONNX graphs plan one state at a time, so the alternatives are sampled one by one there. With
-    DDIM (noise drawn once, at the start) and 8-waypoint plans that is the same noise in the same order
-    as torch's batch, so the same choices; DDPM draws noise at every step, and the two backends' draws
-    then differ."""
-    run, folder, ep = exported
-    nov = NoveltyConfig(enabled=True, candidates=3, skip_recent=1, radius=50.0, margin=0.0)  # triggers from step 2
-    plans, switches = {}, {}
-    for backend in ("torch", "onnx"):
-        planner = RecedingHorizonPlanner(load_policy(run), PlannerConfig(backend=backend, onnx_dir=str(folder),
-                                                                         novelty=nov))
-        plans[backend] = np.stack([planner.act(o) for o in observations(ep, 5)])
-        switches[backend] = planner.novelty_switches
-    assert switches["torch"] == switches["onnx"] >= 1
-    np.testing.assert_allclose(plans["onnx"], plans["torch"], atol=1e-4, rtol=0)
 
 
 def test_a_trail_policy_exports_a_fourth_graph(exported, tmp_path):

@@ -10,17 +10,8 @@ import pytest
 import torch
 
 from caveat.errors import CheckpointError
-from caveat.inference.pretrained import (
-    META,
-    POLICY_DIR,
-    WEIGHTS,
-    export_policy,
-    load_policy,
-    load_reference,
-    policy_folder,
-    reference_plans,
-    shipped,
-)
+from caveat.inference.pretrained import META, WEIGHTS, export_policy, load_reference, reference_plans
+from caveat.train.sources import POLICY_DIR, load_policy, policy_folder, shipped
 from tests.train.fixtures import tiny_run, write_synthetic
 
 
@@ -45,6 +36,33 @@ def test_export_round_trip_gives_the_checkpoints_plans(tiny_export):
     np.testing.assert_allclose(reference_plans(from_ckpt, obs), plans, atol=1e-5)
     # the plans depend on the observations (not a constant output)
     assert np.abs(plans[0] - plans[2]).max() > 1e-3
+
+
+def test_one_load_policy_takes_a_name_a_folder_a_run_its_checkpoints_a_runs_dir_and_a_file(tiny_export):
+    """caveat.load_policy (= caveat.train.load_policy, caveat/train/sources.py) resolves every source kind
+    to the same weights; the shipped name loads the shipped folder. Mutation caught: a second loader that
+    does not know shipped names (as caveat.train.load_policy did) fails the name case."""
+    import caveat
+    import caveat.train
+    from caveat.train.checkpoint import checkpoint_dir, resolve
+    from caveat.train.sources import locate
+
+    assert caveat.load_policy is caveat.train.load_policy is load_policy
+    run, folder = tiny_export
+    file = resolve(run)
+    assert file.name.startswith("step_") and file.suffix == ".pt"
+    sources = {"run": run, "checkpoints folder": checkpoint_dir(run), "runs dir": run.parent, "file": file}
+    assert {k: locate(v).kind for k, v in sources.items()} == dict.fromkeys(sources, "checkpoint")
+    reference = load_policy(folder).state_dict()
+    for kind, source in sources.items():
+        got = caveat.load_policy(source)
+        assert got.checkpoint["path"] == str(file), kind
+        assert all(torch.equal(reference[k], v) for k, v in got.state_dict().items()), kind
+    by_name = caveat.load_policy("caveat-small")
+    assert locate("caveat-small") == type(locate(folder))("folder", POLICY_DIR / "caveat-small")
+    assert by_name.checkpoint["path"] == str(POLICY_DIR / "caveat-small")
+    with pytest.raises(CheckpointError, match=r"no policy 'caveat-large'.*shipped: .*caveat-small"):
+        caveat.load_policy("caveat-large")
 
 
 def test_damaged_or_foreign_policy_folders_are_refused_by_name(tiny_export, tmp_path):

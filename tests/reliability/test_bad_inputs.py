@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import event, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from omegaconf import OmegaConf
@@ -27,17 +27,16 @@ from caveat.errors import ActionError, CheckpointError, ConfigError, DemoFormatE
 from caveat.inference.planner import RecedingHorizonPlanner
 from caveat.models.policy import DiffusionPolicy
 from caveat.sim.env import CaveatEnv
-from caveat.train.checkpoint import load_policy
+from caveat.train.sources import load_policy
 from caveat.train.trainer import train
+from tests.conftest import examples
 from tests.train.fixtures import tiny_model, tiny_run, write_synthetic
 
-SUITE = settings(derandomize=True, deadline=None, database=None,
-                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
-
-def suite(examples: int) -> settings:
-    """The suite's settings with ``examples`` cases (the counts docs/reliability.md reports)."""
-    return settings(SUITE, max_examples=examples)
+def suite(n: int) -> settings:
+    """``n`` cases under the ``ci`` profile (the counts docs/reliability.md reports), a quarter under
+    ``dev``; seeded, no deadline (tests/conftest.py registers both profiles)."""
+    return settings(max_examples=examples(n))
 SCHEMAS = (SimConfig, CollectConfig, TrainRunConfig, EvalConfig, DemoConfig)
 
 
@@ -67,17 +66,44 @@ def nested(key: str, value) -> dict:
     return value
 
 
+def value_at(cfg, key: str):
+    """The value at dotted ``key`` of a composed config (dataclasses, with dict-valued fields)."""
+    for part in key.split("."):
+        cfg = cfg[part] if isinstance(cfg, dict) else getattr(cfg, part)
+    return cfg
+
+
+# optional keys whose None the schema resolves to a default (its __post_init__, documented beside the field)
+NONE_RESOLVES = {"data", "runs_dir", "env.scene_seed"}
+
+
+def as_composed(value, got):
+    """``value`` after omegaconf's documented conversions to the field's type, as ``got`` shows it: a
+    number or bool given to a str field is its str(), an int given to a bool field its truth value."""
+    if isinstance(got, str) and not isinstance(value, str):
+        return str(value)
+    if isinstance(got, bool) and isinstance(value, int) and not isinstance(value, bool):
+        return bool(value)
+    return value
+
+
 @suite(400)
 @given(field=st.sampled_from(FIELDS), value=VALUES)
 def test_config_values_are_accepted_or_refused_naming_the_key(field, value):
     schema, key = field
     try:
-        compose(schema, nested(key, value))
+        cfg = compose(schema, nested(key, value))
     except ConfigError as e:
         event("refused")
         assert key.split(".")[-1] in str(e), (key, value, str(e))
         return
     event("accepted")
+    # an accepted value is the one the config holds (not dropped, defaulted or altered on the way)
+    got, want = value_at(cfg, key), as_composed(value, value_at(cfg, key))
+    if value is None and key in NONE_RESOLVES:  # None asks for the default: one is filled in
+        assert got is not None, (key, got)
+        return
+    assert got == want or (want != want and got != got), (key, value, got)  # NaN is NaN
 
 
 def test_composed_configs_never_share_state():
@@ -243,6 +269,7 @@ OBS_FAULTS = {
     "missing pose": lambda o, v: {k: x for k, x in o.items() if k != "pose"},
     "not a dict": lambda o, v: list(o.values()),
 }
+ACCEPTED_OBS_FAULTS = ("points int16",)  # integer coordinates are numbers: cast, not refused
 
 
 def _set(obs: dict, key: str, value) -> dict:
@@ -278,7 +305,9 @@ def test_planner_observations_give_a_finite_plan_or_a_named_error(planner, case)
     try:
         plan = planner.act(obs)
     except ObservationError as e:
-        event("refused" if faults else "refused a valid observation")
+        event("refused")
+        # a valid observation (or one only cast to integers) must be accepted, not refused
+        assert any(f not in ACCEPTED_OBS_FAULTS for f in faults), (faults, str(e))
         named = [k for k in ("points", "image", "pose") if f"'{k}'" in str(e)]
         assert named or "not a dict" in faults, (faults, str(e))  # the message names the field
         assert not faults or any(f.split()[-1] in ("dict",) or f.split()[0] in named or f.startswith("missing")
@@ -286,7 +315,40 @@ def test_planner_observations_give_a_finite_plan_or_a_named_error(planner, case)
         return
     event("accepted")
     assert plan.shape == (8, 4) and np.isfinite(plan).all()
-    assert all(f in ("points int16",) for f in faults), faults  # every other fault must be refused
+    assert all(f in ACCEPTED_OBS_FAULTS for f in faults), faults  # every other fault must be refused
+
+
+def fixed_observation() -> dict:
+    """A valid observation: a seeded scan, the 24 x 32 image the planner's policy was trained on, a
+    position and a unit quaternion (yaw 0.6 rad)."""
+    rng = np.random.default_rng(0)
+    return {"points": rng.uniform(-20, 20, (40, 3)).astype(np.float32),
+            "image": rng.integers(0, 256, (24, 32), dtype=np.uint8),
+            "pose": np.r_[3.0, -2.0, 1.2, np.cos(0.3), 0.0, 0.0, np.sin(0.3)]}
+
+
+def test_planner_accepts_a_valid_observation_and_refuses_each_fault_naming_its_field(planner):
+    """Both outcomes, deterministically: a fixed valid observation gives a finite plan; each fault of
+    :data:`OBS_FAULTS` applied alone to it is refused naming its field (``'points'``, ``'image'``,
+    ``'pose'``; a list: "dict"), except those documented as accepted (:data:`ACCEPTED_OBS_FAULTS`).
+
+    Mutation caught: the planner refusing every observation (``_check`` raising first: the valid one is
+    refused here and in the property test above)."""
+    obs = fixed_observation()
+    plan = planner.act(obs)
+    assert plan.shape == (8, 4) and np.isfinite(plan).all()
+    for fault, apply in OBS_FAULTS.items():
+        bad = apply(obs, 0.5)
+        if fault in ACCEPTED_OBS_FAULTS:
+            plan = planner.act(bad)
+            assert plan.shape == (8, 4) and np.isfinite(plan).all(), fault
+            continue
+        with pytest.raises(ObservationError) as e:
+            planner.act(bad)
+        field = "dict" if fault == "not a dict" else fault.split()[-1] if fault.startswith("missing") else \
+            f"'{fault.split()[0]}'"
+        assert field in str(e.value), (fault, str(e.value))
+    assert np.isfinite(planner.act(obs)).all()  # the refusals left the planner usable
 
 
 # -- the environment's actions ----------------------------------------------------------------------
@@ -310,6 +372,7 @@ ACTION_FAULTS = {
     "strings": lambda a, v: [str(x) for x in a][:3] + ["up"],
     "None": lambda a, v: None,
 }
+ACCEPTED_ACTION_FAULTS = ("far away (1e12 m)", "2-D")  # clamped to the flight box; a (1, 4) array is one waypoint
 
 
 @st.composite
@@ -330,10 +393,32 @@ def test_env_actions_step_finitely_or_are_refused(env, case):
         obs, reward, _, _, info = env.step(action)
     except ActionError as e:
         event("refused")
-        assert "action" in str(e) and faults and faults[0] not in ("far away (1e12 m)", "2-D"), (faults, str(e))
+        assert "action" in str(e) and faults and faults[0] not in ACCEPTED_ACTION_FAULTS, (faults, str(e))
         return
     event("accepted")
-    assert not faults or faults[0] in ("far away (1e12 m)", "2-D"), faults  # a (1, 4) array is one waypoint
+    assert not faults or faults[0] in ACCEPTED_ACTION_FAULTS, faults
     assert np.isfinite(reward) and 0 <= info["coverage"] <= 100 and np.isfinite(info["distance"])
     assert all(np.isfinite(np.asarray(obs[k], float)).all() for k in ("points", "pose"))
     assert abs(np.linalg.norm(obs["pose"][3:]) - 1) < 1e-5
+
+
+def test_env_accepts_a_valid_action_and_refuses_each_fault(env):
+    """Both outcomes, deterministically: a fixed waypoint steps to a finite observation; each fault of
+    :data:`ACTION_FAULTS` applied alone to it is refused with an :class:`ActionError` naming the action,
+    except those documented as accepted (:data:`ACCEPTED_ACTION_FAULTS`), which step finitely."""
+    action = np.array([0.3, 0.2, 1.2, 0.1])
+
+    def steps_finitely(a) -> None:
+        obs, reward, _, _, info = env.step(a)
+        assert np.isfinite(reward) and 0 <= info["coverage"] <= 100
+        assert all(np.isfinite(np.asarray(obs[k], float)).all() for k in ("points", "pose"))
+
+    steps_finitely(action)
+    for fault, apply in ACTION_FAULTS.items():
+        bad = apply(action.copy(), 0.5)
+        if fault in ACCEPTED_ACTION_FAULTS:
+            steps_finitely(bad)
+            continue
+        with pytest.raises(ActionError, match="action"):
+            env.step(bad)
+    steps_finitely(action)  # the refusals left the environment usable

@@ -27,7 +27,8 @@ from caveat.inference.planner import RecedingHorizonPlanner
 from caveat.inference.sdf import blocked_segments, guide, local_sdf
 from caveat.models.policy import DiffusionPolicy
 from caveat.sim.env import CaveatEnv
-from caveat.train.checkpoint import load_checkpoint, load_policy
+from caveat.train.checkpoint import load_checkpoint
+from caveat.train.sources import load_policy
 from caveat.train.trainer import latest_run, train
 from caveat.utils import exclusive_lock
 from tests.conftest import ROOT

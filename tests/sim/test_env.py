@@ -1,4 +1,5 @@
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -7,6 +8,8 @@ from gymnasium.utils.env_checker import check_env
 from caveat.config import sim_config
 from caveat.sim.env import CaveatEnv
 from tests.conftest import FAMILIES
+
+ROOT = Path(__file__).resolve().parents[2]  # the repository: asset paths do not depend on the cwd
 
 
 def test_check_env_passes(fast_cfg):
@@ -44,9 +47,12 @@ def test_odometry_frame_and_action_semantics(fast_cfg):
     np.testing.assert_allclose(obs["pose"], [0, 0, z0 - env.scene.floor_z, 1, 0, 0, 0], atol=1e-6)
     obs, _, _, _, info = env.step(np.array([0.3, 0.0, z0 - env.scene.floor_z, 0.0]))
     moved = info["pose_world"][:2] - np.array([x0, y0])
-    if not info["collision"]:
-        assert np.dot(moved, [np.cos(yaw0), np.sin(yaw0)]) > 0.1  # along the initial heading
-    assert obs["pose"][0] > 0.1 and abs(obs["pose"][1]) < 1e-6
+    assert not info["collision"] and info["collisions"] == 0  # seed 3's start has 0.3 m free ahead
+    heading = np.array([np.cos(yaw0), np.sin(yaw0)])
+    assert np.dot(moved, heading) == pytest.approx(0.3, abs=0.01)  # the odometry x axis: the initial heading
+    assert abs(heading[0] * moved[1] - heading[1] * moved[0]) < 1e-6  # and nothing sideways
+    np.testing.assert_allclose(obs["pose"][:3], [0.3, 0.0, z0 - env.scene.floor_z], atol=0.01)
+    assert abs(obs["pose"][1]) < 1e-6
     with pytest.raises(ValueError, match="NaN"):
         env.step(np.array([np.nan, 0, 1, 0]))
     with pytest.raises(ValueError, match="4-D"):
@@ -69,7 +75,7 @@ def test_truncation_after_max_steps(fast_cfg):
 def test_every_family_steps_without_nan(family, fast_cfg):
     env_cfg = {"family": family}
     if family == "mesh":
-        env_cfg["mesh"] = {"path": "assets/meshes/l_building.obj", "up_axis": "y"}
+        env_cfg["mesh"] = {"path": str(ROOT / "assets" / "meshes" / "l_building.obj"), "up_axis": "y"}
     cfg = sim_config(sensors={"os2": {"columns": 512}}, env=env_cfg)
     env = CaveatEnv(cfg)
     obs, info = env.reset(seed=1)

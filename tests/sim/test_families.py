@@ -7,7 +7,7 @@ from caveat.errors import ConfigError
 from caveat.sim.families import CHECK_RADIUS, START_MARGIN, check_space
 from caveat.sim.registry import FAMILIES, family_params, make_scene, names
 from tests.conftest import FAMILIES as ALL
-from tests.conftest import TEST_FAMILIES, TRAIN_FAMILIES
+from tests.conftest import ROOT, TEST_FAMILIES, TRAIN_FAMILIES
 
 
 def assert_valid(scene):
@@ -89,7 +89,7 @@ def test_registry_is_filled_at_import_and_knows_each_role():
     assert TRAIN_FAMILIES == ["two_rooms", "four_rooms", "complex_topology", "occluded_long_room"]
     assert TEST_FAMILIES == ["complex_topology_test", "occluded_long_room_test"]
     assert names("servoing") == ["servoing", "servoing_test"] and names("mesh") == ["mesh"]
-    scene = make_scene("mesh", 0, {"path": "assets/meshes/l_building.obj", "up_axis": "y"})
+    scene = make_scene("mesh", 0, {"path": str(ROOT / "assets/meshes/l_building.obj"), "up_axis": "y"})
     assert scene.family == "mesh" and len(scene.meshes) == 1
 
 

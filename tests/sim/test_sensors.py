@@ -36,14 +36,23 @@ def test_os2_noise_dropout_and_range_limits(room):
 
 
 def test_fps_points_are_a_subset_of_the_scan(room):
+    """1024 distinct returns of the scan, on the room's surfaces, spread as farthest-point sampling
+    spreads them: no return lies farther from its nearest sample than the closest two samples lie apart
+    (each greedy pick was the farthest remaining return, so its distance bounds every later one)."""
+    from scipy.spatial import cKDTree
+
     w = World(room, sim_config(), render=False)
     scan = w.scan_os2()
     pts = w.os2.sample(scan)
     assert pts.shape == (1024, 3) and pts.dtype == np.float32
     hits = scan.points[scan.hit].astype(np.float32)
-    d = np.linalg.norm(hits[None, :200] - pts[:, None, :], axis=2)  # spot check on a slice
-    assert d.shape[0] == 1024
     assert np.isin(pts.view("V12"), hits.view("V12")).all()
+    assert len(np.unique(pts, axis=0)) == 1024  # far more returns than samples: none repeated
+    world_pts = pts.astype(float) @ rot_z(w.state.yaw).T + w.os2.origin(w.state.pos, w.state.yaw)
+    assert np.abs(room.clearance(world_pts, cap=1.0)).max() < 1e-5  # on the walls (float32 coordinates)
+    separation = cKDTree(pts).query(pts, k=2)[0][:, 1].min()
+    covering = cKDTree(pts).query(hits)[0].max()
+    assert 0.05 < covering <= separation + 1e-6, (covering, separation)
 
 
 def test_forward_lidar_fov_and_range():

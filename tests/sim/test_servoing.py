@@ -76,7 +76,12 @@ def test_servoing_scene_is_seeded_and_keeps_clutter_off_the_approach():
 
 
 def test_tag_is_visible_and_detected_at_its_projected_pixel():
+    """Seeds 0-2 all face the tag within 45 deg (21 deg at most) and seeds 0 and 2 are within 4 m: the
+    detection and cell-reading branches run for certain, and are counted.
+
+    Mutation caught: ``detect()`` returning ``[]`` (the faced seeds' ``assert dets`` fails)."""
     env = CaveatEnv(sim_config(**SERVO))
+    faced = read = 0  # seeds that took the detection branch, and the cell-reading branch
     for seed in range(3):
         obs, info = env.reset(seed=seed)
         view = info["target"]
@@ -85,7 +90,8 @@ def test_tag_is_visible_and_detected_at_its_projected_pixel():
         assert cfg.start_distance[0] - 0.2 < view.distance < cfg.start_distance[1] + 0.5
         dets = detect(obs["image"])
         if view.facing < math.radians(45):  # very oblique far views are too small to decode at 160 x 100
-            assert dets, f"seed {seed}: tag not detected ({view})"
+            faced += 1
+            assert len(dets) == 1, f"seed {seed}: tag not detected ({view})"
         for d in dets:
             assert abs(d.center[0] - view.pixel[0]) < 1.5 and abs(d.center[1] - view.pixel[1]) < 1.5
             assert d.rotation == 0 and d.score >= 0.9
@@ -93,8 +99,10 @@ def test_tag_is_visible_and_detected_at_its_projected_pixel():
         m = env.scene.markers[0]
         uv, _ = project(m.corners(inset_cells=1), env.world.state.pos, env.world.state.yaw, env.cfg.sensors.camera)
         if view.distance < 4.0 and view.facing < math.radians(45):
+            read += 1
             match = (read_cells(obs["image"], uv) == tag_cells(0)[1:-1, 1:-1]).mean()
             assert match >= 0.9, (seed, match)
+    assert (faced, read) == (3, 2)  # the checks above ran: every seed detected, seeds 0 and 2 read
     # turned away: out of view, nothing detected
     s = env.world.state
     env.world.set_state(type(s)(s.pos, s.yaw + math.pi))

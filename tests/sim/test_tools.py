@@ -75,7 +75,7 @@ def test_demo_runs_the_whole_pipeline_and_reports(tmp_path, capsys):
     assert all(v["collisions"] == 0 for v in variants.values())
     assert result["summary"]["checkpoint"].startswith(result["run"])
     # the pretrained stage flew the shipped policy, with its own sensors, on the same trials
-    from caveat.inference.pretrained import policy_folder
+    from caveat.train.sources import policy_folder
 
     shipped = result["pretrained_summary"]
     assert shipped["checkpoint"] == str(policy_folder("caveat-small"))

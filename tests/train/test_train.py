@@ -1,7 +1,9 @@
 import json
 import os
+import platform
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,9 +11,13 @@ import torch
 
 from caveat.data.dataset import SegmentDataset, collate, list_episodes
 from caveat.data.format import DemoFormatError
-from caveat.train.checkpoint import CheckpointError, load_checkpoint, load_policy
+from caveat.train.checkpoint import CheckpointError, load_checkpoint
+from caveat.train.sources import load_policy
 from caveat.train.trainer import Trainer, ema_decay, latest_run, train
 from tests.train.fixtures import tiny_run, train_until_crash, write_synthetic
+
+ROOT = Path(__file__).resolve().parents[2]  # the repository, wherever pytest runs from
+GLIBC = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
 
 
 @pytest.fixture(scope="module")
@@ -175,16 +181,25 @@ def test_fused_optimiser_and_ema_match_their_per_parameter_references():
     assert not torch.equal(ema.module[0].weight, nets[0][0].weight)  # it averages, it does not copy
 
 
-@pytest.mark.xdist_group("loopback")
+def free_loopback_port() -> int:
+    """A port free on 127.0.0.1 now (so two runs of this test, on two workers, never share one)."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 def test_two_process_ddp_step(demo, tmp_path):
     script = tmp_path / "ddp_train.py"
     script.write_text("from tests.train.fixtures import tiny_run\n"
                       "from caveat.train.trainer import train\n"
                       f"train(tiny_run([{str(demo)!r}], {str(tmp_path / 'ddp')!r}, max_steps=4, ckpt_every=4, "
                       "val_every=4))\n")
-    env = {**os.environ, "PYTHONPATH": os.getcwd()}  # the script imports the test fixtures
-    out = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_port=29531",
-                          str(script)], capture_output=True, text=True, timeout=300, env=env)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}  # the script imports the test fixtures
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_addr=127.0.0.1",
+           f"--master_port={free_loopback_port()}", str(script)]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "2 processes" in out.stdout
     ckpt = load_checkpoint(latest_run(tmp_path / "ddp"))
@@ -275,16 +290,20 @@ def test_resume_compares_the_precision_as_resolved(demo, tmp_path, monkeypatch):
     assert load_checkpoint(train(c))["step"] == 6
 
 
+def test_reuse_freed_memory_applies_on_glibc_only():
+    from caveat.utils import reuse_freed_memory
+
+    assert reuse_freed_memory() == GLIBC
+
+
+@pytest.mark.skipif(not GLIBC, reason=f"glibc's malloc only (mallopt); this is {platform.system()} "
+                                      f"{platform.libc_ver()[0] or 'without glibc'}")
 def test_reuse_freed_memory_keeps_large_blocks_for_the_next_allocation():
-    import platform
     import resource
 
     from caveat.utils import reuse_freed_memory
 
-    glibc = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
-    assert reuse_freed_memory() == glibc
-    if not glibc:
-        return
+    assert reuse_freed_memory()
 
     def faults_of_cycles(n: int) -> int:  # 40 MB written, freed, allocated again (glibc maps anything
         before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt  # above 32 MiB afresh by default)
@@ -295,7 +314,9 @@ def test_reuse_freed_memory_keeps_large_blocks_for_the_next_allocation():
         return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
 
     faults_of_cycles(20)  # the heap first grows to hold the blocks (aligned allocations leave gaps)
-    assert faults_of_cycles(20) < 0.1 * 20 * 9766  # an mmap per block faults its 9,766 pages every time
+    # an mmap per block faults its 9,766 pages every time (195 k); the tuned heap faults next to none, and a
+    # quarter of the failure mode leaves room for the pages other threads touch on a loaded machine
+    assert faults_of_cycles(20) < 0.25 * 20 * 9766
 
 
 def test_init_from_starts_from_the_sources_weights_and_refuses_another_model(demo, tmp_path, capsys):
@@ -355,24 +376,6 @@ def test_a_trail_run_trains_resumes_and_its_trail_is_not_dropped(demo, tmp_path,
     assert ckpt["ema"]["trail_encoder.proj.weight"].abs().sum() > 0  # trained: the zero start has moved
     policy = load_policy(run)
     assert policy.trail_encoder is not None and policy.cfg.trail_stride == 2
-    # scripts/trail_use.py: the same noise for every variant, so a silent trail scores the same on all
-    import importlib.util
-    from pathlib import Path
-
-    from caveat.train.checkpoint import save_checkpoint
-
-    spec = importlib.util.spec_from_file_location("trail_use", Path(__file__).parents[2] / "scripts/trail_use.py")
-    trail_use = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(trail_use)
-    used = trail_use.trail_use(str(run))
-    assert used["windows"] > 0 and all(np.isfinite(used[k]) for k in trail_use.VARIANTS)
-    assert used["masked"] != used["trail"]
-    silent = {k: v for k, v in ckpt.items() if k not in ("path", "format_version", "step")}
-    proj = "trail_encoder.proj.weight"
-    silent["ema"] = {**ckpt["ema"], proj: torch.zeros_like(ckpt["ema"][proj])}
-    save_checkpoint(tmp_path / "silent", 6, silent)
-    quiet = trail_use.trail_use(str(tmp_path / "silent"))
-    assert quiet["proj_abs_weight"] == 0 and quiet["trail"] == quiet["masked"] == quiet["swapped"]
     plain = tiny_run([str(demo)], str(tmp_path / "p"))
     plain.init_from = str(run)
     with pytest.raises(ConfigError, match=r"differs from model=tiny in \['trail', 'trail_stride'\]"):

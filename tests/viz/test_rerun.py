@@ -14,7 +14,7 @@ from tests.conftest import ROOT
 pytest.importorskip("rerun")
 pytest.importorskip("datafusion")  # rerun-sdk[catalog]: the dataframe API
 
-pytestmark = pytest.mark.xdist_group("loopback")  # opens loopback ports: one at a time (conftest)
+pytestmark = pytest.mark.xdist_group("rerun")  # Rerun's catalog server on loopback (conftest CONFLICTS)
 
 SMALL = {"sensors": {"os2": {"columns": 256}}}
 

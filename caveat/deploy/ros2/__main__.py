@@ -8,6 +8,7 @@ import logging
 
 import hydra
 
+from caveat.cli import quick_help
 from caveat.config import CONFIG_DIR, register_configs, to_object
 from caveat.errors import user_errors
 
@@ -15,13 +16,14 @@ from caveat.errors import user_errors
 def make_node(c):
     from caveat.deploy.ros2.node import PlannerNode
     from caveat.inference.planner import RecedingHorizonPlanner
-    from caveat.inference.pretrained import load_policy
+    from caveat.train.sources import load_policy
 
     planner = RecedingHorizonPlanner(load_policy(c.policy), c.inference, tuple(c.mount))
     planner.reset(c.seed)
     return PlannerNode(c, planner)
 
 
+@quick_help("ros2", example="policy=caveat-small dds.domain_id=0 trigger=odometry")
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="ros2")
 @user_errors
 def main(cfg) -> None:

@@ -1,4 +1,4 @@
-"""scripts/candidates.py: issue 12's candidates on one yardstick (docs/results.md, "Issue 12 at a glance")."""
+"""docs/studies/candidates/candidates.py: issue 12's candidates on one yardstick (docs/studies/candidates.md)."""
 
 import importlib.util
 import json
@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-SPEC = importlib.util.spec_from_file_location("candidates", Path(__file__).parents[2] / "scripts/candidates.py")
+ROOT = Path(__file__).resolve().parents[2]  # the repository, wherever pytest runs from
+SPEC = importlib.util.spec_from_file_location("candidates", ROOT / "docs/studies/candidates/candidates.py")
 candidates = importlib.util.module_from_spec(SPEC)
 SPEC.loader.exec_module(candidates)
 

@@ -1,4 +1,5 @@
-"""scripts/average_weights.py: the model soups of docs/results.md (v1 + v2, and the three seeds of v7)."""
+"""scripts/average_weights.py: the model soups of docs/studies/v2-v3-twice-the-data.md (v1 + v2) and
+docs/studies/v9-soup.md (the three seeds of v7)."""
 
 import importlib.util
 from pathlib import Path
@@ -8,8 +9,8 @@ import torch
 
 from caveat.train.checkpoint import load_checkpoint, save_checkpoint
 
-SPEC = importlib.util.spec_from_file_location("average_weights",
-                                              Path(__file__).parents[2] / "scripts/average_weights.py")
+ROOT = Path(__file__).resolve().parents[2]  # the repository, wherever pytest runs from
+SPEC = importlib.util.spec_from_file_location("average_weights", ROOT / "scripts/average_weights.py")
 average_weights = importlib.util.module_from_spec(SPEC)
 SPEC.loader.exec_module(average_weights)
 

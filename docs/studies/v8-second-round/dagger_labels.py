@@ -1,5 +1,5 @@
-"""How the labels of demo files compare: ``python scripts/dagger_labels.py DIR [DIR ...]`` (docs/results.md,
-"A second DAgger round"). One line per folder of ``*.h5`` demo files.
+"""How the labels of demo files compare: ``python docs/studies/v8-second-round/dagger_labels.py DIR [DIR ...]``
+(docs/studies/v8-second-round.md). One line per folder of ``*.h5`` demo files.
 
 The labels are training's (:meth:`caveat.data.dataset.SegmentDataset.all_plans`): a step's stored 8-waypoint
 plan (``plans``: a DAgger round's whole-plan labels, every step) or, in an expert's demonstrations, its next

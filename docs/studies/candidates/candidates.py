@@ -1,7 +1,7 @@
 """Every candidate policy of issue 12 on one yardstick: A_test's and B_test's layouts 0-4 (20 trials
-each), the one set that every candidate flew (docs/results.md, "Issue 12 at a glance").
+each), the one set that every candidate flew (docs/studies/candidates.md).
 
-``python scripts/candidates.py OUT.png --against LABEL --expert B_DIR@expert A_DIR@expert
+``python docs/studies/candidates/candidates.py OUT.png --against LABEL --expert B_DIR@expert A_DIR@expert
 NAME=WHAT:B_DIR[@VARIANT]:A_DIR[@VARIANT] ...``
 
 For each candidate it prints one markdown row: its mean AUC on each family; its paired difference to
@@ -26,7 +26,7 @@ TARGET_B, TARGET_A = -15.0, -5.0  # AUC points from the expert (issue 12)
 
 
 def spec(folder: str) -> str:
-    """``DIR@VARIANT`` (this script's form, as scripts/data_curve.py) -> ``DIR:VARIANT`` (pair_runs')."""
+    """``DIR@VARIANT`` (this script's form, as v1-larger-budget/data_curve.py's) -> ``DIR:VARIANT`` (pair_runs')."""
     d, _, v = folder.partition("@")
     return f"{d}:{v}" if v else d
 

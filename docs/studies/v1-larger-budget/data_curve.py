@@ -1,6 +1,6 @@
 """AUC against recorded demonstration steps, per test family, from protocol-v2 evaluation folders:
-``python scripts/data_curve.py OUT.png LABEL:STEPS:B_DIR[@VARIANT]:A_DIR[@VARIANT] ...`` (docs/results.md);
-a LABEL starting with ``<`` is written on its point's left.
+``python docs/studies/v1-larger-budget/data_curve.py OUT.png LABEL:STEPS:B_DIR[@VARIANT]:A_DIR[@VARIANT] ...``
+(docs/studies/v1-larger-budget.md); a LABEL starting with ``<`` is written on its point's left.
 
 Each point is the mean AUC of the CAVEAT variant over its 20 trials with a 95 % bootstrap interval
 (10,000 resamples, seed 0); ``-`` for a family not evaluated. The expert's and the random walk's means
