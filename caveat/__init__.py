@@ -4,7 +4,7 @@ The package follows the data flow of ``docs/architecture.md``:
 ``sim`` -> ``expert`` -> ``data`` -> ``train`` -> ``models`` -> ``inference`` -> ``eval``,
 with ``geometry`` holding the spatial kernels shared by ``sim``, ``expert`` and ``inference``.
 Importing ``caveat`` creates no GL context and downloads nothing. It registers two gymnasium
-environment ids, ``caveat/Explore-v0`` and ``caveat/Servo-v0`` (``caveat.envs``: ids only, nothing
+environment ids, ``caveat/Explore-v0`` and ``caveat/Servo-v0`` (``caveat.sim.gym``: ids only, nothing
 is built until ``gymnasium.make``). Its one environment default: without a display, ``MUJOCO_GL``
 is set to ``egl`` when unset, so that MuJoCo (imported later) renders headless with software GL.
 It must precede ``import mujoco``; code that imports MuJoCo first should set ``MUJOCO_GL=egl``
@@ -34,7 +34,7 @@ def __getattr__(name: str):
 
 def _register_gym_ids() -> None:
     try:
-        from caveat.envs import register
+        from caveat.sim.gym import register
     except ImportError:  # pragma: no cover - gymnasium is a dependency; a broken install still imports caveat
         return
     register()

@@ -31,8 +31,8 @@ import hydra
 import numpy as np
 from omegaconf import OmegaConf
 
-from caveat.cli import quick_help
 from caveat.config import CONFIG_DIR, DemoConfig, compose_entry, register_configs, to_object
+from caveat.config.help import quick_help
 from caveat.errors import user_errors
 
 
@@ -60,7 +60,7 @@ def explore(c: DemoConfig, out: Path) -> tuple[list[dict], dict]:
     """Both explorers on the scene of ``c.env`` / ``c.seed``; pictures into ``out``."""
     from PIL import Image
 
-    from caveat.expert.planner import make_expert
+    from caveat.expert.explorers import make_expert
     from caveat.expert.rollout import run_expert
     from caveat.sim.env import CaveatEnv
     from caveat.sim.topdown import save_figure, scene_figure

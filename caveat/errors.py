@@ -77,3 +77,10 @@ def user_errors(main: Callable[..., Any]) -> Callable[..., Any]:
             sys.exit(2)
 
     return wrapped
+
+
+def require(condition: bool, message: str) -> None:
+    """Raise :class:`ConfigError` with ``message`` unless ``condition``: the schemas' checks
+    (``__post_init__``) read as the rule they state."""
+    if not condition:
+        raise ConfigError(message)

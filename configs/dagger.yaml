@@ -1,6 +1,6 @@
 # python -m caveat.dagger [policy=caveat-small] [rounds=2] [betas=[0.5,0.25]] [dataset=small]
 #     [base_data=[data/demos/small]] [workers=2] [runner=ray] [train_preset=cpu] ['train_args=[...]']
-# DAgger rounds (caveat/dagger.py, docs/policy.md): the policy flies fresh layouts of the dataset's
+# DAgger rounds (caveat/dagger/rounds.py, docs/policy.md): the policy flies fresh layouts of the dataset's
 # families, the FUEL-style expert labels every state, the policy is fine-tuned on the aggregate.
 defaults:
   - dagger_schema

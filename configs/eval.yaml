@@ -16,10 +16,10 @@ defaults:
 hydra:
   run:
     dir: .
-  sweep:  # -m: one folder per job (caveat/sweep.py), and a summary table of the sweep
+  sweep:  # -m: one folder per job (caveat/common/sweep.py), and a summary table of the sweep
     dir: multirun/${now:%Y%m%d-%H%M%S}
     subdir: ${hydra.job.num}
   callbacks:
     sweep_summary:
-      _target_: caveat.sweep.SweepSummary
+      _target_: caveat.common.sweep.SweepSummary
   output_subdir: null

@@ -1,5 +1,5 @@
 """One command-line convention (docs/architecture.md, "Command lines"): every Hydra entry point answers
-``--help`` from configs/ without starting Hydra (caveat.cli.quick_help), naming its config; the tools
+``--help`` from configs/ without starting Hydra (caveat.config.help.quick_help), naming its config; the tools
 that take files parse their arguments with argparse, exit 0 on ``--help`` and 2 with one error line on
 a bad argument, and print what they printed before the change (tests/fixtures/cli_outputs.json, written
 by the hand-parsing code on the inputs of :func:`folders`)."""
@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from caveat import cli
+from caveat.config import help as cli
 from caveat.deploy import replay
 from caveat.errors import ConfigError
 from caveat.eval import paths, report
@@ -24,10 +24,6 @@ from caveat.sim import textures
 
 ROOT = Path(__file__).resolve().parents[1]
 BEFORE = json.loads((ROOT / "tests" / "fixtures" / "cli_outputs.json").read_text())
-# caveat/dagger.py is being moved by another change; its entry point gets @quick_help("dagger", ...) there
-PENDING = {"caveat.dagger"}
-
-
 def hydra_entry_points() -> dict[str, tuple[str, Path]]:
     """Every module under caveat/ with a ``@hydra.main``: its ``python -m`` name -> its config name, its file."""
     out = {}
@@ -52,12 +48,10 @@ def test_the_entry_points_are_found_and_use_the_quick_help():
     assert {"caveat.eval", "caveat.train", "caveat.expert.collect", "caveat.demo", "caveat.sim.render",
             "caveat.deploy.ros2", "caveat.deploy.sim_bridge"} <= set(ENTRY_POINTS)
     missing = {m for m, (_, f) in ENTRY_POINTS.items() if "@quick_help(" not in f.read_text()}
-    assert missing == PENDING & set(ENTRY_POINTS), f"Hydra entry points without @quick_help: {sorted(missing)}"
+    assert not missing, f"Hydra entry points without @quick_help: {sorted(missing)}"
 
 
-@pytest.mark.parametrize("module", [
-    pytest.param(m, marks=pytest.mark.xfail(strict=True, reason="Hydra's own --help until @quick_help is added"))
-    if m in PENDING else m for m in ENTRY_POINTS])
+@pytest.mark.parametrize("module", sorted(ENTRY_POINTS))
 def test_every_hydra_entry_point_answers_help_naming_its_config(module):
     out = run("-m", module, "--help")
     assert out.returncode == 0, out.stderr[-2000:]

@@ -1,11 +1,11 @@
-"""The one runner (caveat/parallel.py) that collection, evaluation and the quality run share."""
+"""The one runner (caveat/common/parallel.py) that collection, evaluation and the quality run share."""
 
 import os
 
 import pytest
 
+from caveat.common.parallel import Failure, JobError, Runner, run_all
 from caveat.errors import ConfigError
-from caveat.parallel import Failure, JobError, Runner, run_all
 
 
 def square(x: int) -> int:

@@ -11,11 +11,10 @@ PACKAGE = Path(__file__).resolve().parents[1] / "caveat"
 # docs/architecture.md, "Layers": a module may import from its own layer and the layers before it
 LAYERS = [
     ["errors"],
-    ["utils", "tasks"],
-    ["config", "cli"],
-    ["parallel", "sweep"],
+    ["common"],
+    ["config"],
     ["geometry"],
-    ["sim", "envs"],
+    ["sim"],
     ["data"],
     ["expert"],
     ["models"],
@@ -60,7 +59,11 @@ def graph() -> dict[str, set[str]]:
 
 
 def layer(module: str) -> str:
+    """A module's layer: its package's; each package's ``configuration`` module (its schemas, beside its
+    code) sits in the config layer, which composes them."""
     parts = module.split(".")
+    if parts[-1] == "configuration":
+        return "config"
     return parts[1] if len(parts) > 1 else "errors"  # the package's __init__ sits at the bottom
 
 
@@ -72,6 +75,29 @@ def test_imports_respect_the_layer_order():
     bad = [f"{a} -> {b}" for a, bs in graph().items() for b in bs
            if layer(b) != "errors" and RANK[layer(b)] > RANK[layer(a)] and a != "caveat"]
     assert not bad, "imports against the layer order of docs/architecture.md:\n" + "\n".join(sorted(bad))
+
+
+def test_schemas_beside_their_code_import_only_schemas():
+    """Every ``caveat/<package>/configuration.py`` imports nothing of caveat but errors, common and other
+    schemas, and nothing heavy (so composing a config never imports torch, MuJoCo or numba)."""
+    mods = modules()
+    schema_mods = [m for m in mods if m.endswith(".configuration")]
+    assert {"caveat.sim.configuration", "caveat.inference.configuration", "caveat.models.configuration"} <= set(
+        schema_mods)
+    for m in schema_mods:
+        bad = {d for d in imports(mods[m], mods)
+               if not (d.endswith(".configuration") or layer(d) in ("errors", "common"))}
+        assert not bad, f"{m} imports {sorted(bad)}"
+        heavy = {"torch", "mujoco", "numba", "numpy"} & set(third_party_imports_of(mods[m]))
+        assert not heavy, f"{m} imports {sorted(heavy)}"
+
+
+def third_party_imports_of(path: Path) -> list[str]:
+    """Top-level names of every absolute import in ``path``."""
+    tree = ast.parse(path.read_text())
+    return ([a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+            + [n.module.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module
+               and n.level == 0])
 
 
 def cycles(g: dict[str, set[str]]) -> list[list[str]]:
@@ -122,8 +148,8 @@ def test_the_checks_catch_what_they_look_for(tmp_path):
 
 
 def test_task_table_targets_resolve_to_the_layers_that_may_hold_them():
-    from caveat.eval.tasks import EvalTask
-    from caveat.tasks import TASKS, resolve
+    from caveat.common.tasks import TASKS, resolve
+    from caveat.eval.evaluations import EvalTask
 
     for t in TASKS.values():
         assert isinstance(resolve(t.evaluation), EvalTask) and layer(t.evaluation.split(":")[0]) == "eval"

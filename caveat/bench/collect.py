@@ -59,7 +59,7 @@ def _pass(camera: dict, seed: int, timers: _Timers | None = None,
     decision steps (None: the family's own cap); (steps, seconds, the timed episodes)."""
     from caveat.config import CollectConfig, to_object
     from caveat.expert.collect import episode_seed, record_episode
-    from caveat.expert.planner import make_expert
+    from caveat.expert.explorers import make_expert
     from caveat.sim.env import CaveatEnv
 
     steps, seconds, episodes = 0, 0.0, []

@@ -29,12 +29,13 @@ def _ms(fn, repeat):
 def run(repeat: int = 20, seed: int = 0) -> dict:
     from omegaconf import OmegaConf
 
-    from caveat.config import PlannerConfig, Ros2NodeConfig, SimBridgeConfig
+    from caveat.config import Ros2NodeConfig, SimBridgeConfig
     from caveat.deploy.ros2 import msgs as M
     from caveat.deploy.ros2.__main__ import make_node
     from caveat.deploy.ros2.bridge import SimBridge
     from caveat.geometry.fps import farthest_point_sample
-    from caveat.inference.planner import RecedingHorizonPlanner
+    from caveat.inference.configuration import PlannerConfig
+    from caveat.inference.receding_horizon import RecedingHorizonPlanner
     from caveat.sim.env import CaveatEnv
     from caveat.train.sources import load_policy
 

@@ -65,8 +65,9 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import dijkstra
 
-    from caveat.config import ExpertConfig, sim_config
-    from caveat.expert.planner import make_expert
+    from caveat.config import sim_config
+    from caveat.expert.configuration import ExpertConfig
+    from caveat.expert.explorers import make_expert
     from caveat.expert.rollout import run_expert
     from caveat.geometry.search import _COST, _OFFS, shortest_path
     from caveat.sim.env import CaveatEnv

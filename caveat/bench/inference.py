@@ -17,8 +17,8 @@ import torch
 from omegaconf import OmegaConf
 
 from caveat.bench import median_seconds
-from caveat.config import ModelConfig
-from caveat.inference.planner import RecedingHorizonPlanner
+from caveat.inference.receding_horizon import RecedingHorizonPlanner
+from caveat.models.configuration import ModelConfig
 from caveat.models.policy import DiffusionPolicy
 
 PAPER = dict(name="paper", point_hidden=[64, 128, 256], point_dim=512, image_channels=[32, 64, 128], image_dim=512,
@@ -89,7 +89,8 @@ def planner_step(repeat: int, seed: int) -> dict:
     """Full planner steps on a recorded stream of observations (the first 33 fill the window)."""
     import numpy as np
 
-    from caveat.config import PlannerConfig, sim_config
+    from caveat.config import sim_config
+    from caveat.inference.configuration import PlannerConfig
     from caveat.inference.sdf import local_sdf
     from caveat.sim.env import CaveatEnv
 

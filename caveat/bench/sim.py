@@ -40,7 +40,7 @@ def _mesh_case(cfg, repeat: int) -> dict:
     import mujoco
     import trimesh
 
-    from caveat.config import MeshEnvConfig
+    from caveat.sim.configuration import MeshEnvConfig
     from caveat.sim.mesh_scene import load_mesh_scene
     from caveat.sim.world import World
 

@@ -26,11 +26,11 @@ from types import SimpleNamespace
 import torch
 from omegaconf import OmegaConf
 
-from caveat.config import ModelConfig
+from caveat.common.runtime import native_bf16, reuse_freed_memory
 from caveat.data.dataset import naive_windows
+from caveat.models.configuration import ModelConfig
 from caveat.models.policy import DiffusionPolicy
 from caveat.train.trainer import make_optimizer
-from caveat.utils import native_bf16, reuse_freed_memory
 
 _OPT = SimpleNamespace(lr=1e-4, betas=(0.9, 0.999), eps=1e-8, weight_decay=1e-6)
 

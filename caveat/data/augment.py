@@ -20,7 +20,7 @@ import sys
 import torch
 import torch.nn.functional as F
 
-from caveat.config import AUG_OPS, AugmentConfig, AugOp
+from caveat.train.configuration import AUG_OPS, AugmentConfig, AugOp
 
 ORDER = AUG_OPS
 

@@ -56,7 +56,7 @@ from caveat.errors import DataNotFoundError, DemoFormatError
 
 FORMAT_VERSION = 2
 READABLE_VERSIONS = (1, 2)  # 1: before rewards, dones, env_args and mask
-# robomimic's EnvType.GYM_TYPE: env_args name a gymnasium id (caveat.envs) and its keyword arguments
+# robomimic's EnvType.GYM_TYPE: env_args name a gymnasium id (caveat.sim.gym) and its keyword arguments
 ROBOMIMIC_GYM_TYPE = 2
 CREATED_BY = "caveat"
 OBS_KEYS = ("points", "image", "pose")
@@ -134,7 +134,7 @@ def split_indices(n: int, val_fraction: float = 0.02, seed: int = 42) -> tuple[l
 
 def env_args(env_name: str, family: str, **kwargs: Any) -> str:
     """``/data.attrs["env_args"]``: the JSON robomimic reads to re-create the environment
-    (``gymnasium.make(env_name, family=..., **kwargs)``, see caveat.envs)."""
+    (``gymnasium.make(env_name, family=..., **kwargs)``, see caveat.sim.gym)."""
     import json
 
     return json.dumps({"env_name": env_name, "type": ROBOMIMIC_GYM_TYPE,

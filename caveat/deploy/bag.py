@@ -23,7 +23,7 @@ import numpy as np
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from caveat.config import Ros2TopicsConfig
+from caveat.deploy.configuration import Ros2TopicsConfig
 from caveat.deploy.ros2 import msgs as M
 from caveat.errors import ConfigError, DataNotFoundError
 

@@ -25,9 +25,9 @@ def check_export(policy_source: str, folder: Path, steps: int = 3) -> float:
     """The largest difference (m, rad) between the torch and the ONNX planner's plans on ``steps``
     seeded reference observations of the policy's training shapes (``reference_observations``: a
     corridor flight), same planner seed."""
-    from caveat.config import PlannerConfig
-    from caveat.inference.planner import RecedingHorizonPlanner
+    from caveat.inference.configuration import PlannerConfig
     from caveat.inference.pretrained import reference_observations
+    from caveat.inference.receding_horizon import RecedingHorizonPlanner
     from caveat.train.sources import load_policy
 
     obs = reference_observations(load_policy(policy_source).checkpoint.get("data", {}), steps=steps)

@@ -19,8 +19,9 @@ from pathlib import Path
 import numpy as np
 from omegaconf import OmegaConf
 
-from caveat.config import PlannerConfig, Ros2NodeConfig, to_object
+from caveat.config import Ros2NodeConfig, to_object
 from caveat.errors import ConfigError, user_errors
+from caveat.inference.configuration import PlannerConfig
 
 # the KEY=VALUE settings after the bag (the pipeline's override form), each with its type
 SETTINGS = {"policy": str, "out": str, "seed": int, "period": float,
@@ -55,7 +56,7 @@ def replay(bag: str | Path, policy: str | None = None, out: str | Path | None = 
     from caveat.deploy.ros2 import msgs as M
     from caveat.deploy.ros2.node import PlannerNode
     from caveat.inference.onnx import policy_digest
-    from caveat.inference.planner import RecedingHorizonPlanner
+    from caveat.inference.receding_horizon import RecedingHorizonPlanner
     from caveat.train.sources import load_policy
 
     bag = Path(bag)

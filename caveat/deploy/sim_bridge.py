@@ -7,8 +7,8 @@ import logging
 
 import hydra
 
-from caveat.cli import quick_help
 from caveat.config import CONFIG_DIR, register_configs, to_object
+from caveat.config.help import quick_help
 from caveat.errors import user_errors
 
 

@@ -24,10 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from caveat.config import FlightConfig
 from caveat.errors import ConfigError, user_errors
 from caveat.geometry.minsnap import min_snap
 from caveat.geometry.transforms import quat_to_yaw
+from caveat.sim.configuration import FlightConfig
 from caveat.sim.flight import FlightState, interpolate
 
 

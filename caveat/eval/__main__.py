@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import hydra
 
-from caveat.cli import quick_help
 from caveat.config import CONFIG_DIR, register_configs, to_object
+from caveat.config.help import quick_help
 from caveat.errors import user_errors
 
 
@@ -14,9 +14,9 @@ from caveat.errors import user_errors
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="eval")
 @user_errors
 def main(cfg) -> None:
+    from caveat.common.sweep import eval_rows, job_dir, record_job, sweep_job
+    from caveat.eval.evaluations import load
     from caveat.eval.run import evaluate
-    from caveat.eval.tasks import load
-    from caveat.sweep import eval_rows, job_dir, record_job, sweep_job
 
     with sweep_job("eval"):
         c = to_object(cfg)

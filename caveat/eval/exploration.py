@@ -18,7 +18,7 @@ import numpy as np
 
 from caveat.config import EvalConfig
 from caveat.eval import report
-from caveat.eval.tasks import EvalTask
+from caveat.eval.evaluations import EvalTask
 from caveat.eval.trial import TrialHooks, fly
 
 

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from caveat.config import PlannerConfig
 from caveat.errors import DataNotFoundError, user_errors
 from caveat.eval.metrics import THRESHOLDS, auc, distance_to, finite_or_none, fmt, on_grid
+from caveat.inference.configuration import PlannerConfig
 
 # counters of planner options since removed (novelty selection, loop escape: docs/studies/novelty-selection.md,
 # docs/studies/v17-escape.md), summed where every trial recorded them, so that their folders re-render as written
@@ -414,7 +414,7 @@ def write(out_dir: Path, summary: dict, title: str) -> None:
 def rerender(out_dir: Path) -> None:
     """Rewrite ``summary.md`` and the figures of an evaluation from its ``summary.json`` (what the task
     derives from the trials, e.g. comparisons, recomputed), e.g. after changing the report."""
-    from caveat.eval.tasks import load
+    from caveat.eval.evaluations import load
 
     summary = json.loads((Path(out_dir) / "summary.json").read_text())
     if not summary.get("title"):

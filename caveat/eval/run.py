@@ -9,11 +9,11 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from caveat.common.parallel import run_all
 from caveat.config import EvalConfig, compose, to_object
 from caveat.errors import ConfigError
-from caveat.eval.planners import planner_class
-from caveat.eval.tasks import load
-from caveat.parallel import run_all
+from caveat.eval.adapters import planner_class
+from caveat.eval.evaluations import load
 
 _POLICIES: dict = {}
 
@@ -22,7 +22,7 @@ def resolve_checkpoint(c: EvalConfig) -> str:
     """The policy to evaluate: ``checkpoint`` (a run, a checkpoint file, a policy folder or a shipped
     policy's name), else the latest training run's newest intact checkpoint, else the task's shipped
     policy (``caveat-small`` for exploration)."""
-    from caveat.tasks import task
+    from caveat.common.tasks import task
     from caveat.train.checkpoint import CheckpointError, usable
     from caveat.train.sources import policy_folder, shipped
     from caveat.train.trainer import latest_run
@@ -112,8 +112,8 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
     label = c.ablation.name or c.planner
     out = Path(c.out_dir or Path(c.runs_dir) / "eval" / f"{datetime.now():%Y%m%d-%H%M%S}_{c.env.family}_{label}")
     if c.record != "none":  # each variant's trials in a folder of their own, naming the policy they flew
+        from caveat.common.tasks import resolve
         from caveat.eval.trial import RECORDERS
-        from caveat.tasks import resolve
 
         extra = {"bag": "deploy", "rerun": "viz"}[c.record]
         try:

@@ -13,11 +13,11 @@ import time
 
 import numpy as np
 
+from caveat.common.runtime import episode_seed
+from caveat.common.tasks import resolve
 from caveat.config import EvalConfig
-from caveat.eval.planners import planner_class
+from caveat.eval.adapters import planner_class
 from caveat.sim.env import CaveatEnv
-from caveat.tasks import resolve
-from caveat.utils import episode_seed
 
 
 class TrialHooks:

@@ -1,5 +1,12 @@
 """Map-based exploration experts (FUEL-style and nearest-frontier) and demonstration collection."""
 
-from caveat.expert.planner import EXPERTS, FrontierExpert, NearestFrontierExpert, make_expert
+from caveat.common.exports import lazy_exports
 
-__all__ = ["EXPERTS", "FrontierExpert", "NearestFrontierExpert", "make_expert"]
+EXPORTS = {
+    "EXPERTS": "explorers",
+    "FrontierExpert": "explorers",
+    "NearestFrontierExpert": "explorers",
+    "make_expert": "explorers",
+}
+__all__ = sorted(EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, EXPORTS)

@@ -30,8 +30,11 @@ import hydra
 import numpy as np
 from omegaconf import OmegaConf
 
-from caveat.cli import quick_help
+from caveat.common.parallel import Failure, Runner
+from caveat.common.runtime import episode_seed, exclusive_lock, progress
+from caveat.common.tasks import resolve, task
 from caveat.config import CONFIG_DIR, CollectConfig, compose, register_configs, to_object
+from caveat.config.help import quick_help
 from caveat.data.format import (
     DemoFormatError,
     Episode,
@@ -44,9 +47,6 @@ from caveat.data.format import (
     write_part,
 )
 from caveat.errors import CaveatError, ConfigError, user_errors
-from caveat.parallel import Failure, Runner
-from caveat.tasks import resolve, task
-from caveat.utils import episode_seed, exclusive_lock, progress
 
 IDENTITY_EXCLUDE = ("workers", "runner", "out", "progress", "episodes", "on_error", "retries", "dataset")
 
@@ -129,7 +129,7 @@ _CACHE: dict[str, tuple] = {}
 
 def _env_and_expert(cfg_yaml: str):
     if cfg_yaml not in _CACHE:
-        from caveat.expert.planner import make_expert
+        from caveat.expert.explorers import make_expert
         from caveat.sim.env import CaveatEnv
 
         c = compose(CollectConfig, OmegaConf.create(cfg_yaml))
@@ -138,7 +138,7 @@ def _env_and_expert(cfg_yaml: str):
     return _CACHE[cfg_yaml]
 
 
-LEARNER = "caveat.inference.learner:PolicyLearner"  # DAgger's learner, named by target (a higher layer)
+LEARNER = "caveat.dagger.learner:PolicyLearner"  # DAgger's learner, named by target (a higher layer)
 
 
 def learner_of(c: CollectConfig):
@@ -305,9 +305,9 @@ def _collect_locked(c: CollectConfig, out: Path, parts: Path) -> CollectResult:
 
 
 def robomimic_env_args(c: CollectConfig) -> str:
-    """The file's ``env_args``: the gymnasium id of the collection's task (caveat.envs) and the keyword
+    """The file's ``env_args``: the gymnasium id of the collection's task (caveat.sim.gym) and the keyword
     arguments that re-create its environment (family, max_steps and the simulator sections)."""
-    from caveat.envs import IDS
+    from caveat.sim.gym import IDS
 
     env_id = next(k for k, (t, _) in IDS.items() if t == c.task)
     d = OmegaConf.to_container(OmegaConf.structured(c), resolve=True)
@@ -325,7 +325,7 @@ def _total(path: Path) -> int:
 
 def collect(c: CollectConfig) -> list[CollectResult]:
     """Collect one family (``env``) or every family of ``dataset``; returns one result per file."""
-    from caveat.expert.planner import EXPERTS
+    from caveat.expert.explorers import EXPERTS
 
     if c.expert.kind not in EXPERTS:  # fail before any worker starts
         raise ConfigError(f"expert.kind must be one of {sorted(EXPERTS)}, got {c.expert.kind!r}")

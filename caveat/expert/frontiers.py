@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from caveat.config import ExpertConfig, ForwardLidarConfig
+from caveat.expert.configuration import ExpertConfig
 from caveat.expert.map import ExplorationMap
 from caveat.geometry.frontier import (
     _N4,
@@ -28,6 +28,7 @@ from caveat.geometry.frontier import (
     update_frontier_flags,
     viewpoint_coverage,
 )
+from caveat.sim.configuration import ForwardLidarConfig
 
 
 @dataclass

@@ -18,7 +18,7 @@ import math
 import numpy as np
 from scipy import ndimage
 
-from caveat.config import ExpertConfig
+from caveat.expert.configuration import ExpertConfig
 from caveat.geometry.occupancy import FREE, OCCUPIED, UNKNOWN, integrate_scan
 from caveat.geometry.voxel import VoxelGrid
 

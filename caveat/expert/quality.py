@@ -19,17 +19,18 @@ from pathlib import Path
 
 import numpy as np
 
+from caveat.common.parallel import run_all
 from caveat.config import RUNNERS
 from caveat.errors import user_errors
-from caveat.parallel import run_all
 from caveat.sim.registry import names
 
 FAMILIES = names("train", "test")  # the exploration families, training and test
 
 
 def run_case(family: str, seed: int, max_steps: int) -> dict:
-    from caveat.config import ExpertConfig, sim_config
-    from caveat.expert.planner import make_expert
+    from caveat.config import sim_config
+    from caveat.expert.configuration import ExpertConfig
+    from caveat.expert.explorers import make_expert
     from caveat.expert.rollout import run_expert
     from caveat.sim.env import CaveatEnv
 

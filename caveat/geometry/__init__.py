@@ -5,20 +5,18 @@ Hot loops are numba kernels (``cache=True``), with a plain reference implementat
 each one for tests.
 """
 
-from caveat.geometry.bvh import TriangleBVH
-from caveat.geometry.distance import PrimitiveSet
-from caveat.geometry.fps import farthest_point_sample, farthest_point_sample_naive
-from caveat.geometry.transforms import quat_to_yaw, rot_z, wrap_angle, yaw_to_quat
-from caveat.geometry.voxel import VoxelGrid
+from caveat.common.exports import lazy_exports
 
-__all__ = [
-    "PrimitiveSet",
-    "TriangleBVH",
-    "VoxelGrid",
-    "farthest_point_sample",
-    "farthest_point_sample_naive",
-    "quat_to_yaw",
-    "rot_z",
-    "wrap_angle",
-    "yaw_to_quat",
-]
+EXPORTS = {
+    "TriangleBVH": "bvh",
+    "PrimitiveSet": "distance",
+    "farthest_point_sample": "fps",
+    "farthest_point_sample_naive": "fps",
+    "quat_to_yaw": "transforms",
+    "rot_z": "transforms",
+    "wrap_angle": "transforms",
+    "yaw_to_quat": "transforms",
+    "VoxelGrid": "voxel",
+}
+__all__ = sorted(EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, EXPORTS)

@@ -7,7 +7,7 @@ policy also reads the positions it held at steps ``t - s, t - 2 s, ..., t - M s`
 current position and rotated into its current heading. It holds no geometry: odometry only, no map.
 
 This one function builds the trail in training (:class:`caveat.data.dataset.SegmentDataset`, from
-the recorded poses) and in flight (:class:`caveat.inference.planner.RecedingHorizonPlanner`, from the
+the recorded poses) and in flight (:class:`caveat.inference.receding_horizon.RecedingHorizonPlanner`, from the
 poses seen so far), so both read the same numbers.
 """
 

@@ -1,8 +1,15 @@
 """Receding-horizon inference: history, rolling initialisation, local SDF guidance, fallback."""
 
-from caveat.inference.fallback import fallback_waypoint
-from caveat.inference.planner import RecedingHorizonPlanner, rolling_init
-from caveat.inference.sdf import LocalSDF, blocked_segments, guide, local_sdf
+from caveat.common.exports import lazy_exports
 
-__all__ = ["LocalSDF", "RecedingHorizonPlanner", "blocked_segments", "fallback_waypoint", "guide", "local_sdf",
-           "rolling_init"]
+EXPORTS = {
+    "fallback_waypoint": "fallback",
+    "RecedingHorizonPlanner": "receding_horizon",
+    "rolling_init": "receding_horizon",
+    "LocalSDF": "sdf",
+    "blocked_segments": "sdf",
+    "guide": "sdf",
+    "local_sdf": "sdf",
+}
+__all__ = sorted(EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, EXPORTS)

@@ -54,7 +54,7 @@ def reference_observations(data: dict, steps: int = 3, seed: int = 0) -> list[di
 
 def reference_plans(policy, obs: list[dict], seed: int = 0) -> np.ndarray:
     """The default receding-horizon planner's plans (steps, H, 4) for ``obs``, from a seeded reset."""
-    from caveat.inference.planner import RecedingHorizonPlanner
+    from caveat.inference.receding_horizon import RecedingHorizonPlanner
 
     planner = RecedingHorizonPlanner(policy)
     planner.reset(seed=seed)

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from caveat.config import GuidanceConfig
 from caveat.geometry.transforms import quat_to_yaw, rot_z
+from caveat.inference.configuration import GuidanceConfig
 
 
 @dataclass

@@ -1,5 +1,11 @@
 """Policy models (torch): encoders, GRU state, FiLM U-Net, diffusion. Knows nothing of MuJoCo."""
 
-from caveat.models.policy import ActionNormalizer, DiffusionPolicy, parameter_counts
+from caveat.common.exports import lazy_exports
 
-__all__ = ["ActionNormalizer", "DiffusionPolicy", "parameter_counts"]
+EXPORTS = {
+    "ActionNormalizer": "policy",
+    "DiffusionPolicy": "policy",
+    "parameter_counts": "policy",
+}
+__all__ = sorted(EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, EXPORTS)

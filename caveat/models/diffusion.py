@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import torch
 
-from caveat.config import BETA_SCHEDULES
+from caveat.models.configuration import BETA_SCHEDULES
 
 
 def make_betas(schedule: str, steps: int, beta_start: float = 1e-4, beta_end: float = 0.02) -> torch.Tensor:

@@ -32,8 +32,8 @@ from collections.abc import Callable
 import torch
 from torch import nn
 
-from caveat.config import ModelConfig
 from caveat.geometry.trail import TRAIL_FEATURES
+from caveat.models.configuration import ModelConfig
 from caveat.models.diffusion import DDIM, DDPM
 from caveat.models.encoders import ObservationEncoder, TrailEncoder
 from caveat.models.unet import ConditionalUnet1D
@@ -118,7 +118,7 @@ class DiffusionPolicy(nn.Module):
     U-Net that denoises an 8-waypoint plan (DDPM training, DDPM or DDIM sampling), with an action
     normaliser fitted on the training plans. ``loss(batch)`` trains it, ``sample(...)`` plans from raw
     observation windows, ``encode`` / ``state`` / ``sample_from_state`` are the pieces the
-    receding-horizon planner caches (caveat/inference/planner.py)."""
+    receding-horizon planner caches (caveat/inference/receding_horizon.py)."""
 
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__()

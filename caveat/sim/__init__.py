@@ -3,7 +3,16 @@
 Headless rendering: see :mod:`caveat` (``MUJOCO_GL`` defaults to ``egl`` without a display).
 """
 
-from caveat.sim.registry import FAMILIES, load_scene, make_scene
-from caveat.sim.scene import Box, Cylinder, MeshGeom, Scene
+from caveat.common.exports import lazy_exports
 
-__all__ = ["FAMILIES", "Box", "Cylinder", "MeshGeom", "Scene", "load_scene", "make_scene"]
+EXPORTS = {
+    "FAMILIES": "registry",
+    "load_scene": "registry",
+    "make_scene": "registry",
+    "Box": "scene",
+    "Cylinder": "scene",
+    "MeshGeom": "scene",
+    "Scene": "scene",
+}
+__all__ = sorted(EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, EXPORTS)

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from caveat.config import CameraConfig
 from caveat.geometry.transforms import mat_to_quat
+from caveat.sim.configuration import CameraConfig
 from caveat.sim.marker import tag_image
 from caveat.sim.scene import Scene
 from caveat.sim.textures import MATERIALS, SIZE, texture

@@ -12,7 +12,7 @@ layer for one decision period. Reward: coverage gained this step, in percentage 
 ``info`` carries ``coverage`` (%), ``distance`` (m, cumulative), ``collision`` (this step),
 ``collisions`` (count), ``forward_scan`` (:class:`ForwardScan`, world frame, for the expert), the
 world pose and, in scenes with a tag, ``target`` (:class:`~caveat.sim.marker.MarkerView`). A task may
-draw its own starts (``start`` in the task table, ``caveat/tasks.py``: ``task=servoing`` draws them
+draw its own starts (``start`` in the task table, ``caveat/common/tasks.py``: ``task=servoing`` draws them
 in front of the tag, with it in view). ``terminated`` on collision only if
 ``env.terminate_on_collision``; ``truncated`` after ``env.max_steps`` steps.
 """
@@ -25,6 +25,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from caveat.common.tasks import resolve, task
 from caveat.config import SimConfig
 from caveat.errors import ActionError, ConfigError
 from caveat.geometry.transforms import rot_z, wrap_angle, yaw_to_quat
@@ -33,7 +34,6 @@ from caveat.sim.flight import FlightState
 from caveat.sim.registry import load_scene
 from caveat.sim.scene import Scene
 from caveat.sim.world import World
-from caveat.tasks import resolve, task
 
 
 class OdometryFrame:

@@ -7,9 +7,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from caveat.common.runtime import progress as progress_bar
 from caveat.sim.env import CaveatEnv
 from caveat.sim.scripted import tour
-from caveat.utils import progress as progress_bar
 
 
 @dataclass

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import hydra
 
-from caveat.cli import quick_help
+from caveat.config.help import quick_help
 from caveat.errors import user_errors
 from caveat.sim.tools import CONFIG_DIR, load_tool_config, register_configs, tool_scene
 

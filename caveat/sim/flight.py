@@ -22,10 +22,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from caveat.config import FlightConfig
 from caveat.geometry.distance import PrimitiveSet
 from caveat.geometry.minsnap import min_snap
 from caveat.geometry.transforms import wrap_angle
+from caveat.sim.configuration import FlightConfig
 
 
 @dataclass

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from caveat.config import CameraConfig
 from caveat.geometry.transforms import rot_z, wrap_angle
+from caveat.sim.configuration import CameraConfig
 
 CELLS = 10  # quiet zone + black border + 6 x 6 bits + black border + quiet zone
 CELL_PX = 24  # pixels per cell of the texture image

@@ -21,10 +21,10 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from caveat.config import MeshEnvConfig
 from caveat.errors import ConfigError, DataNotFoundError
 from caveat.geometry.bvh import degenerate
 from caveat.geometry.raycast import RayCaster
+from caveat.sim.configuration import MeshEnvConfig
 from caveat.sim.freespace import FreeSpace
 from caveat.sim.scene import MeshGeom, Scene
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import hydra
 import numpy as np
 
-from caveat.cli import quick_help
+from caveat.config.help import quick_help
 from caveat.errors import user_errors
 from caveat.sim.tools import CONFIG_DIR, load_tool_config, register_configs, tool_scene
 

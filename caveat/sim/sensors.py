@@ -16,10 +16,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from caveat.config import CameraConfig, ForwardLidarConfig, Os2Config
 from caveat.geometry.fps import farthest_point_sample
 from caveat.geometry.raycast import RayCaster
 from caveat.geometry.transforms import rot_z
+from caveat.sim.configuration import CameraConfig, ForwardLidarConfig, Os2Config
 
 
 @dataclass

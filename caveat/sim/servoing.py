@@ -17,10 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from caveat.config import CameraConfig, ServoingConfig
 from caveat.errors import ConfigError
 from caveat.geometry.raycast import RayCaster
 from caveat.sim.clutter import Rect
+from caveat.sim.configuration import CameraConfig, ServoingConfig
 from caveat.sim.families import CommonParams, draw, draw_int, family_rng, furnish
 from caveat.sim.layout import Plan
 from caveat.sim.marker import Marker, marker_view

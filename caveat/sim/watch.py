@@ -14,7 +14,7 @@ from pathlib import Path
 import hydra
 import numpy as np
 
-from caveat.cli import quick_help
+from caveat.config.help import quick_help
 from caveat.errors import user_errors
 from caveat.sim.tools import CONFIG_DIR, load_tool_config, register_configs
 

@@ -1,6 +1,11 @@
 """Training of the diffusion policy: ``python -m caveat.train`` (see :mod:`caveat.train.trainer`)."""
 
-from caveat.train.checkpoint import CheckpointError, load_checkpoint
-from caveat.train.sources import load_policy
+from caveat.common.exports import lazy_exports
 
-__all__ = ["CheckpointError", "load_checkpoint", "load_policy"]
+EXPORTS = {
+    "CheckpointError": "checkpoint",
+    "load_checkpoint": "checkpoint",
+    "load_policy": "sources",
+}
+__all__ = sorted(EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, EXPORTS)

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import hydra
 
-from caveat.cli import quick_help
 from caveat.config import CONFIG_DIR, register_configs, to_object
+from caveat.config.help import quick_help
 from caveat.errors import user_errors
 
 
@@ -18,7 +18,7 @@ from caveat.errors import user_errors
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="train")
 @user_errors
 def main(cfg) -> None:
-    from caveat.sweep import job_dir, record_job, sweep_job, train_rows
+    from caveat.common.sweep import job_dir, record_job, sweep_job, train_rows
     from caveat.train.trainer import train
 
     with sweep_job("train"):

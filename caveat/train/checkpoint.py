@@ -138,7 +138,7 @@ def build_policy(model_cfg: dict[str, Any], state: dict[str, torch.Tensor], wher
     ``checkpoint`` record (path, step, weights, data)."""
     from omegaconf import OmegaConf
 
-    from caveat.config import ModelConfig
+    from caveat.models.configuration import ModelConfig
     from caveat.models.policy import DiffusionPolicy
 
     try:

@@ -25,7 +25,15 @@ from torch import nn
 from torch.optim.swa_utils import AveragedModel
 from torch.utils.data import DataLoader, Sampler
 
-from caveat.config import ModelConfig, TrainConfig, TrainRunConfig
+from caveat.common.runtime import (
+    native_bf16,
+    progress,
+    resolve_device,
+    resolve_precision,
+    reuse_freed_memory,
+    step_seed,
+)
+from caveat.config import TrainRunConfig
 from caveat.data.augment import augment
 from caveat.data.dataset import (
     SegmentDataset,
@@ -39,6 +47,7 @@ from caveat.data.dataset import (
 )
 from caveat.data.format import DemoFormatError
 from caveat.errors import CaveatError, ConfigError, TrainingDivergedError
+from caveat.models.configuration import ModelConfig
 from caveat.models.policy import DiffusionPolicy, parameter_counts
 from caveat.train.checkpoint import (
     CheckpointError,
@@ -48,8 +57,8 @@ from caveat.train.checkpoint import (
     save_checkpoint,
     state_shapes,
 )
+from caveat.train.configuration import TrainConfig
 from caveat.train.sources import initial_weights
-from caveat.utils import native_bf16, progress, resolve_device, resolve_precision, reuse_freed_memory, step_seed
 
 # the salts that give each random stream of a training step its own seed (step_seed(seed, step, rank, salt)),
 # and validation's fixed stream (one per run, never a step number); changing one changes every run's draws

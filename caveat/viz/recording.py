@@ -207,8 +207,8 @@ def record_demo(path: str | Path, episode: int, out: str | Path | None = None) -
     regenerated from the file's family and the episode's scene seed."""
     from omegaconf import OmegaConf
 
-    from caveat.config import GuidanceConfig
     from caveat.data.format import check_file, demo_names, read_episode
+    from caveat.inference.configuration import GuidanceConfig
     from caveat.inference.sdf import local_sdf
     from caveat.sim.env import OdometryFrame
     from caveat.sim.registry import make_scene

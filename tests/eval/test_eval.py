@@ -124,7 +124,7 @@ def test_collect_train_eval_end_to_end(tmp_path):
     assert (ev / "coverage_vs_distance.png").stat().st_size > 10_000
     assert len(list((ev / "trajectories").glob("*.png"))) == 3
 
-    # Hydra multirun: a training sweep, then an evaluation sweep over its runs (caveat/sweep.py)
+    # Hydra multirun: a training sweep, then an evaluation sweep over its runs (caveat/common/sweep.py)
     stdout = run_module("-m", "caveat.train", "-m", "train=quick", "train.max_steps=3,6", "progress=false",
                         "hydra.sweep.dir=sw_train", *tiny_model_args(), cwd=tmp_path)
     rows = json.loads((tmp_path / "sw_train" / "sweep_summary.json").read_text())
@@ -352,7 +352,7 @@ def test_every_planner_flies_a_mesh_with_the_same_outputs(tmp_path):
 
 
 def test_a_single_trial_runs_in_this_process_and_flies_as_in_a_worker(tmp_path):
-    """With one trial and workers=2 the evaluation spawns no pool (caveat/parallel.py). The trial runs
+    """With one trial and workers=2 the evaluation spawns no pool (caveat/common/parallel.py). The trial runs
     here with a worker's single torch thread, and flies exactly as trial 0 of a two-trial evaluation,
     which the pool's workers fly; the process keeps its own thread count."""
     import torch

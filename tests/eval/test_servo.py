@@ -11,7 +11,7 @@ from omegaconf import OmegaConf
 
 from caveat.config import CONFIG_DIR, AugmentConfig, EvalConfig, register_configs, to_object
 from caveat.data.augment import fixed
-from caveat.eval import servo
+from caveat.eval import servoing
 from caveat.eval.run import evaluate, variants
 from tests.conftest import run_module
 from tests.train.fixtures import tiny_model_args
@@ -55,7 +55,7 @@ def test_degradation_sweep_variants():
     assert len(vs) == 9 and vs["expert"].planner == "expert"
     assert vs["plain_clean"].policy == "plain" and vs["plain_clean"].degrade == {}
     assert vs["augmented_blur"].degrade == {"gaussian_blur": 2.5} and vs["augmented_blur"].policy == "augmented"
-    assert servo.level_name(vs["plain_noise"].degrade) == "noise 0.1"
+    assert servoing.level_name(vs["plain_noise"].degrade) == "noise 0.1"
     pol = variants(_compose("eval", ["task=servoing", "ablation=policies"]))
     assert {n: (v.planner, v.policy, v.degrade) for n, v in pol.items()} == {
         "expert": ("expert", "", {}), "plain": ("caveat", "plain", {}), "augmented": ("caveat", "augmented", {})}
@@ -69,22 +69,22 @@ def test_degrade_applies_exact_strengths_and_is_identity_without_levels():
     rng = np.random.default_rng(0)
     img = (rng.random((100, 160)) * 255).astype(np.uint8)
     g = torch.Generator().manual_seed(0)
-    assert servo.degrade(img, {}, g) is img
-    assert servo.degrade(img, {"noise": 0.0}, g) is img
-    blurred = servo.degrade(img, {"gaussian_blur": 2.5}, g)
+    assert servoing.degrade(img, {}, g) is img
+    assert servoing.degrade(img, {"noise": 0.0}, g) is img
+    blurred = servoing.degrade(img, {"gaussian_blur": 2.5}, g)
     np.testing.assert_allclose(blurred, fixed(torch.from_numpy(img), "gaussian_blur", 2.5).round().numpy(), atol=1)
     assert blurred.std() < 0.5 * img.std()
-    n1 = servo.degrade(img, {"noise": 0.1}, torch.Generator().manual_seed(3))
-    n2 = servo.degrade(img, {"noise": 0.1}, torch.Generator().manual_seed(3))
+    n1 = servoing.degrade(img, {"noise": 0.1}, torch.Generator().manual_seed(3))
+    n2 = servoing.degrade(img, {"noise": 0.1}, torch.Generator().manual_seed(3))
     assert np.array_equal(n1, n2)  # seeded
     d = n1.astype(float) - img
     assert 0.08 * 255 < d[(img > 60) & (img < 195)].std() < 0.12 * 255  # std 0.1 of full range (unclipped pixels)
 
 
 def test_wilson_interval():
-    lo, hi = servo.wilson(8, 10)
+    lo, hi = servoing.wilson(8, 10)
     assert lo == pytest.approx(0.490, abs=1e-3) and hi == pytest.approx(0.943, abs=1e-3)
-    assert servo.wilson(0, 5)[0] == 0.0 and servo.wilson(5, 5)[1] == 1.0
+    assert servoing.wilson(0, 5)[0] == 0.0 and servoing.wilson(5, 5)[1] == 1.0
 
 
 def test_expert_servoing_evaluation_succeeds_and_reports(tmp_path):
@@ -134,8 +134,8 @@ def test_servoing_collect_train_eval_end_to_end(tmp_path):
 def test_mcnemar_exact_p_values():
     a = [True] * 6 + [False] * 4
     b = [False] * 6 + [False] * 4
-    m = servo.mcnemar(a, b)
+    m = servoing.mcnemar(a, b)
     assert (m["a_only"], m["b_only"]) == (6, 0) and m["p"] == pytest.approx(2 / 64)
-    assert servo.mcnemar(a, a)["p"] == 1.0
-    m = servo.mcnemar([True, False, True], [False, True, True])
+    assert servoing.mcnemar(a, a)["p"] == 1.0
+    m = servoing.mcnemar([True, False, True], [False, True, True])
     assert (m["a_only"], m["b_only"], m["p"]) == (1, 1, 1.0)

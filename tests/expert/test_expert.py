@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from caveat.config import ExpertConfig, sim_config
-from caveat.expert.planner import make_expert
+from caveat.expert.explorers import make_expert
 from caveat.expert.rollout import run_expert
 from caveat.sim.env import CaveatEnv
 
@@ -63,7 +63,7 @@ def test_unknown_expert_kind_is_rejected(tmp_path):
     from caveat.config import FlightConfig, ForwardLidarConfig
     from caveat.errors import ConfigError
     from caveat.expert.collect import collect
-    from caveat.expert.planner import make_expert
+    from caveat.expert.explorers import make_expert
     from tests.expert.test_collect import tiny
 
     with pytest.raises(ConfigError, match="expert.kind must be one of .*'fuel'.*, got 'rrt'"):

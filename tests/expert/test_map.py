@@ -33,8 +33,8 @@ def test_dilation_accepts_non_bool_masks():
 
 def test_coarse_cell_equals_the_fine_cell_halved():
     from caveat.config import ExpertConfig
+    from caveat.expert.explorers import COARSE, MapExplorer
     from caveat.expert.map import ExplorationMap
-    from caveat.expert.planner import COARSE, MapExplorer
 
     m = ExplorationMap(np.array([-3.3, -2.1, 0.0]), np.array([7.7, 5.2, 3.0]), 0.0, ExpertConfig())
     explorer = MapExplorer.__new__(MapExplorer)  # only the map is needed

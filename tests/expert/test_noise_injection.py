@@ -5,13 +5,13 @@ actually reached, every step says who flew it, and the whole is seeded."""
 import numpy as np
 import pytest
 
+from caveat.common.runtime import episode_seed
 from caveat.config import CollectConfig, ExpertConfig, sim_config
 from caveat.data.format import SOURCES, read_part, write_part
 from caveat.expert.collect import record_episode
-from caveat.expert.planner import FrontierExpert, make_expert
+from caveat.expert.explorers import FrontierExpert, make_expert
 from caveat.expert.rollout import run_expert
 from caveat.sim.env import CaveatEnv
-from caveat.utils import episode_seed
 
 ENV = {"env": {"family": "two_rooms", "max_steps": 30}, "sensors": {"os2": {"columns": 256}}}
 NOISE = ExpertConfig(demo_noise_p=0.6, demo_noise_pos=0.4, demo_noise_yaw_deg=20.0)

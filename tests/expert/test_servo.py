@@ -5,7 +5,7 @@ import pytest
 
 from caveat.config import CollectConfig, ExpertConfig, sim_config
 from caveat.expert.collect import episode_seed, record_episode
-from caveat.expert.planner import make_expert
+from caveat.expert.explorers import make_expert
 from caveat.expert.rollout import run_expert
 from caveat.sim.env import CaveatEnv
 from caveat.sim.servoing import servo_outcome

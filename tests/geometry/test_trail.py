@@ -14,7 +14,7 @@ from caveat.data.format import read_episodes
 from caveat.errors import ConfigError
 from caveat.geometry.trail import trail_at
 from caveat.geometry.transforms import quat_to_yaw
-from caveat.inference.planner import RecedingHorizonPlanner
+from caveat.inference.receding_horizon import RecedingHorizonPlanner
 from caveat.models.policy import DiffusionPolicy
 from tests.train.fixtures import tiny_model, write_synthetic
 

@@ -4,9 +4,9 @@ import torch
 
 from caveat.config import GuidanceConfig, PlannerConfig, RollingConfig, sim_config
 from caveat.errors import ConfigError
-from caveat.eval.planners import _current_odom, would_collide
+from caveat.eval.adapters import _current_odom, would_collide
 from caveat.inference.fallback import fallback_waypoint
-from caveat.inference.planner import RecedingHorizonPlanner, rolling_init
+from caveat.inference.receding_horizon import RecedingHorizonPlanner, rolling_init
 from caveat.inference.sdf import LocalSDF, blocked_segments, guide, local_sdf
 from caveat.models.policy import DiffusionPolicy
 from caveat.sim.env import CaveatEnv

@@ -12,7 +12,7 @@ from caveat.config import GuidanceConfig, PlannerConfig, RollingConfig  # noqa: 
 from caveat.data.format import read_episodes  # noqa: E402
 from caveat.errors import CheckpointError, ConfigError  # noqa: E402
 from caveat.inference.onnx import GRAPHS, MANIFEST, export_graphs, onnx_policy, write_graphs  # noqa: E402
-from caveat.inference.planner import RecedingHorizonPlanner  # noqa: E402
+from caveat.inference.receding_horizon import RecedingHorizonPlanner  # noqa: E402
 from caveat.train.sources import load_policy  # noqa: E402
 from tests.train.fixtures import tiny_run, write_synthetic  # noqa: E402
 

@@ -24,7 +24,7 @@ from caveat.config import CollectConfig, DemoConfig, EvalConfig, PlannerConfig, 
 from caveat.data.dataset import SegmentDataset, list_episodes, observation_shapes
 from caveat.data.format import read_episodes
 from caveat.errors import ActionError, CheckpointError, ConfigError, DemoFormatError, ObservationError
-from caveat.inference.planner import RecedingHorizonPlanner
+from caveat.inference.receding_horizon import RecedingHorizonPlanner
 from caveat.models.policy import DiffusionPolicy
 from caveat.sim.env import CaveatEnv
 from caveat.train.sources import load_policy
@@ -107,7 +107,7 @@ def test_config_values_are_accepted_or_refused_naming_the_key(field, value):
 
 
 def test_composed_configs_never_share_state():
-    """compose merges into a copy of a schema node it builds once per schema (caveat/config.py): what one
+    """compose merges into a copy of a schema node it builds once per schema (caveat/config/__init__.py): what one
     call merged in, or what its caller then changed, never reaches the next call."""
     from caveat.config import _schema_node
 

@@ -12,6 +12,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
+from caveat.common.runtime import exclusive_lock
 from caveat.config import PlannerConfig, compose, sim_config
 from caveat.data.dataset import find_demo_files
 from caveat.errors import (
@@ -23,14 +24,13 @@ from caveat.errors import (
     PlanError,
 )
 from caveat.expert import collect as C
-from caveat.inference.planner import RecedingHorizonPlanner
+from caveat.inference.receding_horizon import RecedingHorizonPlanner
 from caveat.inference.sdf import blocked_segments, guide, local_sdf
 from caveat.models.policy import DiffusionPolicy
 from caveat.sim.env import CaveatEnv
 from caveat.train.checkpoint import load_checkpoint
 from caveat.train.sources import load_policy
 from caveat.train.trainer import latest_run, train
-from caveat.utils import exclusive_lock
 from tests.conftest import ROOT
 from tests.expert.test_collect import TINY, tiny
 from tests.train.fixtures import tiny_model, tiny_run, train_until_crash, write_synthetic
@@ -175,7 +175,8 @@ def test_a_second_collection_into_the_same_out_is_refused(tmp_path):
 
 def test_the_lock_dies_with_a_killed_holder(tmp_path):
     out = tmp_path / "x.h5"
-    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from caveat.utils import exclusive_lock\n"
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time\n"
+                               "from caveat.common.runtime import exclusive_lock\n"
                                f"with exclusive_lock({str(out)!r}):\n    print('held', flush=True); time.sleep(60)"],
                               stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert holder.stdout.readline().strip() == "held"

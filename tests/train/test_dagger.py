@@ -7,13 +7,13 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
+from caveat.common.runtime import episode_seed
 from caveat.config import CollectConfig, ExpertConfig
 from caveat.data.format import SOURCES, read_episodes
 from caveat.expert.collect import collect_family
-from caveat.expert.planner import FrontierExpert
+from caveat.expert.explorers import FrontierExpert
 from caveat.expert.rollout import run_expert
 from caveat.sim.env import CaveatEnv
-from caveat.utils import episode_seed
 from tests.train.fixtures import tiny_run, write_synthetic
 
 ROOM = {"family": "two_rooms", "max_steps": 14, "params": {"length": [6.0, 6.5], "width": [4.0, 4.5]}}
@@ -117,7 +117,7 @@ def test_the_look_ahead_is_what_the_expert_would_command_on_its_present_map(tiny
 @pytest.mark.slow
 def test_dagger_rounds_fine_tune_from_the_previous_policy_and_resume(tiny_policy, capsys):
     from caveat.config import DaggerConfig
-    from caveat.dagger import run_dagger
+    from caveat.dagger.rounds import run_dagger
     from caveat.train.checkpoint import load_checkpoint
     from tests.train.fixtures import tiny_model, tiny_model_args
 

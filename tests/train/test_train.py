@@ -120,7 +120,7 @@ def test_clear_errors(demo, tmp_path, monkeypatch):
 
 def test_sensor_shapes_are_recorded_checked_and_enforced(demo, tmp_path):
     from caveat.data.format import write_file
-    from caveat.inference.planner import RecedingHorizonPlanner
+    from caveat.inference.receding_horizon import RecedingHorizonPlanner
     from tests.train.fixtures import synthetic_episode
 
     other = tmp_path / "other.h5"
@@ -291,7 +291,7 @@ def test_resume_compares_the_precision_as_resolved(demo, tmp_path, monkeypatch):
 
 
 def test_reuse_freed_memory_applies_on_glibc_only():
-    from caveat.utils import reuse_freed_memory
+    from caveat.common.runtime import reuse_freed_memory
 
     assert reuse_freed_memory() == GLIBC
 
@@ -301,7 +301,7 @@ def test_reuse_freed_memory_applies_on_glibc_only():
 def test_reuse_freed_memory_keeps_large_blocks_for_the_next_allocation():
     import resource
 
-    from caveat.utils import reuse_freed_memory
+    from caveat.common.runtime import reuse_freed_memory
 
     assert reuse_freed_memory()
 

@@ -8,14 +8,14 @@ import logging
 
 import hydra
 
-from caveat.cli import quick_help
 from caveat.config import CONFIG_DIR, register_configs, to_object
+from caveat.config.help import quick_help
 from caveat.errors import user_errors
 
 
 def make_node(c):
     from caveat.deploy.ros2.node import PlannerNode
-    from caveat.inference.planner import RecedingHorizonPlanner
+    from caveat.inference.receding_horizon import RecedingHorizonPlanner
     from caveat.train.sources import load_policy
 
     planner = RecedingHorizonPlanner(load_policy(c.policy), c.inference, tuple(c.mount))

@@ -17,7 +17,7 @@ from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
-from caveat.config import DdsConfig
+from caveat.deploy.configuration import DdsConfig
 from caveat.errors import ConfigError
 
 LOOPBACK = """<?xml version="1.0" encoding="UTF-8" ?>

@@ -51,5 +51,5 @@ def register() -> None:
 
     for env_id, entry in (("caveat/Explore-v0", "make_explore"), ("caveat/Servo-v0", "make_servo")):
         if env_id not in gymnasium.registry:
-            gymnasium.register(env_id, entry_point=f"caveat.envs:{entry}", disable_env_checker=True,
+            gymnasium.register(env_id, entry_point=f"caveat.sim.gym:{entry}", disable_env_checker=True,
                                order_enforce=False)

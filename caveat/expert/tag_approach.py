@@ -19,8 +19,9 @@ import math
 
 import numpy as np
 
-from caveat.config import ExpertConfig, FlightConfig, ForwardLidarConfig
+from caveat.expert.configuration import ExpertConfig
 from caveat.geometry.transforms import wrap_angle
+from caveat.sim.configuration import FlightConfig, ForwardLidarConfig
 
 
 class ServoExpert:

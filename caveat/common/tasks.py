@@ -3,12 +3,12 @@
 A task names its default folders (collection writes demos to ``demo_dir``, training reads them and
 writes runs to ``runs_dir``), the expert it collects with and evaluates as ``planner=expert``, the
 evaluation planners that apply to it, how episodes draw their starts, its own episode cap, and its
-evaluation (:class:`caveat.eval.tasks.EvalTask`: trial runner, summary, report, pictures). Code of
+evaluation (:class:`caveat.eval.evaluations.EvalTask`: trial runner, summary, report, pictures). Code of
 higher layers is named by ``"module:attribute"`` targets, resolved when used (as diffusion_policy's
 task configs name their env runner and dataset), so this table sits below every layer that reads it.
 
 Adding a task: one module with its evaluation (trial hooks, summary, report; see
-``caveat/eval/servo.py``), one entry below, and ``configs/task/<name>.yaml`` (one line, ``task:
+``caveat/eval/servoing.py``), one entry below, and ``configs/task/<name>.yaml`` (one line, ``task:
 <name>``, so that ``task=<name>`` selects it); its scene and expert defaults per entry point
 (``configs/task_collect/``, ``configs/task_eval/``) are optional (docs/architecture.md, "Extending").
 """
@@ -30,7 +30,7 @@ class Task:
     name: str
     demo_dir: str  # where collection writes and training reads (relative to the working directory)
     runs_dir: str  # where training runs go (and evaluation looks for the latest one)
-    evaluation: str  # its caveat.eval.tasks.EvalTask
+    evaluation: str  # its caveat.eval.evaluations.EvalTask
     expert: str | None = None  # expert.kind it collects with and evaluates as planner=expert (None: any)
     planners: tuple[str, ...] | None = None  # evaluation planners that apply (None: all)
     start: str | None = None  # start(cfg, scene, free, rng) -> (x, y, z, yaw); None: any free start
@@ -42,7 +42,7 @@ class Task:
 TASKS: dict[str, Task] = {
     "exploration": Task("exploration", "data/demos", "runs", "caveat.eval.exploration:EXPLORATION",
                         pretrained="caveat-small"),
-    "servoing": Task("servoing", "data/servoing", "runs/servoing", "caveat.eval.servo:SERVOING",
+    "servoing": Task("servoing", "data/servoing", "runs/servoing", "caveat.eval.servoing:SERVOING",
                      expert="servoing", planners=("caveat", "expert"), start="caveat.sim.servoing:servoing_start",
                      max_steps="servoing.max_steps", outcome="caveat.sim.servoing:episode_outcome"),
 }

@@ -1,5 +1,4 @@
-"""DAgger with the map-based expert as labeller: ``python -m caveat.dagger [policy=caveat-small]
-[rounds=2] [betas=[0.5,0.25]] [dataset=small] [base_data=[data/demos/small]]`` (docs/policy.md).
+"""DAgger's rounds with the map-based expert as labeller (``python -m caveat.dagger``, docs/policy.md).
 
 Round r (0-based):
 
@@ -23,11 +22,10 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-import hydra
 import numpy as np
 
-from caveat.config import CONFIG_DIR, DaggerConfig, compose_entry, register_configs, to_object
-from caveat.errors import ConfigError, user_errors
+from caveat.config import DaggerConfig, compose_entry, to_object
+from caveat.errors import ConfigError
 
 ROUND_SEED = 1000  # round r collects with seed + ROUND_SEED * (r + 1)
 
@@ -110,15 +108,3 @@ def run_dagger(c: DaggerConfig) -> list[Path]:
         print(f"round {r + 1}: collection {(t1 - t0) / 60:.1f} min, training {(time.perf_counter() - t1) / 60:.1f} "
               f"min; policy {runs[-1]}", flush=True)
     return runs
-
-
-@hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="dagger")
-@user_errors
-def main(cfg) -> None:
-    run_dagger(to_object(cfg))
-
-
-register_configs()
-
-if __name__ == "__main__":
-    main()

@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from caveat.config import EvalConfig
+from caveat.eval.evaluations import EvalTask
 from caveat.eval.metrics import fmt
-from caveat.eval.tasks import EvalTask
 from caveat.eval.trial import TrialHooks, fly
 
 
@@ -305,7 +305,7 @@ def plot_approaches(summary: dict, path: Path, title: str, servo_cfg, per_varian
 
 def write(out_dir: Path, summary: dict) -> None:
     """``summary.json``, ``summary.md``, ``success.png`` and ``approaches.png`` of a servoing summary."""
-    from caveat.config import ServoingConfig
+    from caveat.sim.configuration import ServoingConfig
 
     out_dir = Path(out_dir)
     title, servo_cfg = summary["title"], ServoingConfig(**summary.get("servoing", {}))
@@ -322,8 +322,8 @@ def degradation_strip(cfgs: dict, path: Path) -> None:
     import torch
     from PIL import Image, ImageDraw
 
+    from caveat.common.runtime import episode_seed
     from caveat.sim.env import CaveatEnv
-    from caveat.utils import episode_seed
 
     levels = {}
     for c in cfgs.values():

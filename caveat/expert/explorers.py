@@ -27,15 +27,16 @@ import math
 import numpy as np
 from scipy import ndimage
 
-from caveat.config import ExpertConfig, FlightConfig, ForwardLidarConfig
 from caveat.errors import ConfigError
+from caveat.expert.configuration import ExpertConfig
 from caveat.expert.frontiers import Cluster, FrontierManager
 from caveat.expert.map import ExplorationMap
-from caveat.expert.servo import ServoExpert
+from caveat.expert.tag_approach import ServoExpert
 from caveat.expert.tsp import solve_open_atsp
 from caveat.geometry.occupancy import FREE, UNKNOWN
 from caveat.geometry.search import distance_field, line_of_sight, shortest_path
 from caveat.geometry.transforms import wrap_angle
+from caveat.sim.configuration import FlightConfig, ForwardLidarConfig
 from caveat.sim.flight import FlightState, interpolate
 
 COARSE = 2  # cost fields use cells of COARSE x COARSE voxels, in the plane

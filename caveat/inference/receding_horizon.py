@@ -22,10 +22,10 @@ from collections.abc import Mapping
 import numpy as np
 import torch
 
-from caveat.config import PlannerConfig, RollingConfig
 from caveat.errors import ConfigError, ObservationError, PlanError
 from caveat.geometry.trail import trail_at
 from caveat.geometry.transforms import quat_to_yaw
+from caveat.inference.configuration import PlannerConfig, RollingConfig
 from caveat.inference.sdf import LocalSDF, guide, local_sdf
 from caveat.models.policy import DiffusionPolicy
 

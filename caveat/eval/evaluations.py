@@ -1,5 +1,5 @@
 """What a task contributes to ``python -m caveat.eval``: one :class:`EvalTask` per task, named by the
-task table (``caveat/tasks.py``, ``evaluation``). The driver (:mod:`caveat.eval.run`) runs every
+task table (``caveat/common/tasks.py``, ``evaluation``). The driver (:mod:`caveat.eval.run`) runs every
 variant's trials with ``run_trial``, then ``summarize``, ``write`` and ``pictures``; the command line
 prints ``markdown``; ``python -m caveat.eval.report DIR`` re-renders a folder with ``refresh`` and
 ``write``."""
@@ -10,7 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from caveat.tasks import resolve, task
+from caveat.common.tasks import resolve, task
 
 
 def _same(summary: dict) -> dict:

@@ -19,9 +19,8 @@ from dataclasses import dataclass
 from multiprocessing import get_context
 from typing import Any
 
-from caveat.config import RUNNERS
+from caveat.common.runtime import progress
 from caveat.errors import CaveatError, ConfigError
-from caveat.utils import progress
 
 
 @dataclass
@@ -58,6 +57,8 @@ class _Done:
     def __init__(self, value) -> None:
         self.value = value
 
+
+RUNNERS = ("local", "ray")  # the kinds of Runner
 
 class Runner:
     """``submit`` jobs, ``wait`` for some to finish, read their ``result`` (a value or a :class:`Failure`)."""

@@ -13,12 +13,12 @@ import math
 
 import numpy as np
 
+from caveat.common.tasks import task
 from caveat.config import EvalConfig
 from caveat.errors import ConfigError
 from caveat.inference.fallback import current_odom as _current_odom
 from caveat.inference.fallback import safe_waypoint, would_collide
 from caveat.sim.env import CaveatEnv
-from caveat.tasks import task
 
 PLANNERS: dict[str, type] = {}
 
@@ -44,7 +44,7 @@ class CaveatPlanner:
     """The learned policy through :class:`RecedingHorizonPlanner`, with the protocol's fallback."""
 
     def __init__(self, cfg: EvalConfig, policy) -> None:
-        from caveat.inference.planner import RecedingHorizonPlanner
+        from caveat.inference.receding_horizon import RecedingHorizonPlanner
 
         self.cfg = cfg
         self.planner = RecedingHorizonPlanner(policy, cfg.inference, tuple(cfg.sensors.os2.mount))
@@ -75,7 +75,7 @@ class _MapPlanner:
     def __init__(self, cfg: EvalConfig, policy=None) -> None:
         from omegaconf import OmegaConf
 
-        from caveat.expert.planner import make_expert
+        from caveat.expert.explorers import make_expert
 
         kind = task(cfg.task).expert or self.expert_kind  # e.g. task=servoing: the tag-approach expert
         ec = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(cfg.expert), {"kind": kind,

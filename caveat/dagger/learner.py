@@ -12,7 +12,7 @@ import numpy as np
 
 from caveat.config import CollectConfig
 from caveat.inference.fallback import safe_waypoint
-from caveat.inference.planner import RecedingHorizonPlanner
+from caveat.inference.receding_horizon import RecedingHorizonPlanner
 from caveat.train.sources import load_policy
 
 
