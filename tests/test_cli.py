@@ -128,6 +128,8 @@ def test_the_tools_print_what_they_printed_before(tmp_path, monkeypatch, capsys)
     folders(tmp_path)
     for command, before in BEFORE.items():
         tool, *args = command.split()
+        if "--pair" in args:  # captured before the cluster bootstrap became --pair's default
+            args += ["--ci", "trials"]
         assert {"report": report, "paths": paths}[tool].main(args) == 0
         assert capsys.readouterr().out == before, command
     monkeypatch.chdir(tmp_path / "a")

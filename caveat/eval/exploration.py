@@ -96,7 +96,7 @@ def markdown(summary: dict) -> str:
 
 
 def refresh(summary: dict) -> dict:
-    summary["comparisons"] = report.compare(summary["variants"])
+    summary["comparisons"] = report.compare(summary["variants"], summary.get("ci", "trials"))
     return summary
 
 

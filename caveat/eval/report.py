@@ -98,7 +98,8 @@ def summarize(results: dict[str, list[dict]], max_distance: float, grid_step: fl
                                   "final_coverage": float(np.mean([x[1] for x in xs]))} for seed, xs in layouts.items()}
         v["per_trial"] = [_record(t) for t in trials]
         out["variants"][name] = v
-    out["comparisons"] = compare(out["variants"])
+    out["ci"] = "cluster"  # how its comparisons' CIs resample (compare); a summary without it: trials
+    out["comparisons"] = compare(out["variants"], out["ci"])
     return out
 
 
@@ -106,24 +107,75 @@ def _mean_diff(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
     return np.mean(x - y, axis=axis)
 
 
-def paired(a: list[float], b: list[float], seed: int = 0) -> dict:
+RESAMPLES = 9999  # bootstrap resamples of every CI
+CI_METHODS = ("cluster", "trials")  # resample layouts then their starts (the default), or trials alone
+
+
+def cluster_bootstrap_ci(diff: np.ndarray, clusters: list, seed: int = 0, level: float = 0.95,
+                         n_resamples: int = RESAMPLES) -> tuple[float, float]:
+    """Percentile CI of the mean of ``diff`` by a two-stage (cluster) bootstrap: resample the clusters
+    (layouts) with replacement, then the units (starts) of each drawn cluster with replacement, and
+    take the mean over every drawn unit. The starts of one layout share its walls, so they are not
+    independent trials: resampling trials alone understates the spread when layouts differ."""
+    diff = np.asarray(diff, float)
+    _, inverse = np.unique(np.asarray([str(c) for c in clusters]), return_inverse=True)
+    groups = [diff[inverse == k] for k in range(inverse.max() + 1)]
+    rng = np.random.default_rng(seed)
+    sizes = {len(g) for g in groups}
+    if len(sizes) == 1:  # every layout has as many starts: one vectorised draw
+        m, table = sizes.pop(), np.stack(groups)
+        pick = rng.integers(0, len(groups), (n_resamples, len(groups)))
+        within = rng.integers(0, m, (n_resamples, len(groups), m))
+        means = table[pick[..., None], within].mean(axis=(1, 2))
+    else:
+        means = np.empty(n_resamples)
+        for r in range(n_resamples):
+            drawn = [groups[k] for k in rng.integers(0, len(groups), len(groups))]
+            means[r] = np.concatenate([g[rng.integers(0, len(g), len(g))] for g in drawn]).mean()
+    lo, hi = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
+    return float(lo), float(hi)
+
+
+def holm(pvalues: list[float | None]) -> list[float | None]:
+    """Holm's step-down adjustment of the p values of k comparisons (None stays None): the i-th smallest
+    of m becomes max over j <= i of min(1, (m - j + 1) p_(j)). Controls the family-wise error rate of k
+    candidates compared with one reference."""
+    known = [(p, i) for i, p in enumerate(pvalues) if p is not None]
+    out: list[float | None] = [None] * len(pvalues)
+    running = 0.0
+    for rank, (p, i) in enumerate(sorted(known)):
+        running = max(running, min(1.0, (len(known) - rank) * p))
+        out[i] = running
+    return out
+
+
+def paired(a: list[float], b: list[float], seed: int = 0, clusters: list | None = None) -> dict:
     """Paired comparison of per-trial values ``a`` and ``b`` (the same trials): the mean difference
-    a - b with its 95 % bootstrap CI (``scipy.stats.bootstrap``, paired resampling of trials, BCa), the
-    paired t test and the Wilcoxon signed-rank test (two-sided p values), and the trials won, lost and
-    tied by ``a``."""
+    a - b with its 95 % bootstrap CI, the paired t test and the Wilcoxon signed-rank test (two-sided p
+    values), and the trials won, lost and tied by ``a``. With ``clusters`` (each trial's layout) the CI
+    is :func:`cluster_bootstrap_ci`'s (``ci`` "cluster", with the number of layouts); without, the
+    trials are resampled alone (``scipy.stats.bootstrap``, paired, BCa), as every figure before the
+    cluster bootstrap was computed."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     diff = a - b
     out = {"n": int(len(diff)), "mean_diff": float(diff.mean()), "won": int((diff > 0).sum()),
            "lost": int((diff < 0).sum()), "tied": int((diff == 0).sum()),
            "ci95": [float(diff.mean())] * 2, "t": None, "t_p": None, "wilcoxon_p": None}
+    if clusters is not None:
+        if len(clusters) != len(diff):
+            raise ValueError(f"{len(clusters)} cluster labels for {len(diff)} trials")
+        out.update(ci="cluster", layouts=len({str(c) for c in clusters}))
     if len(diff) < 2:
         return out
     out["wilcoxon_p"] = float(stats.wilcoxon(a, b).pvalue) if np.any(diff != 0) else 1.0
     if np.all(diff == diff[0]):  # every trial differs by the same amount: no spread for a t test or a CI
         return out
-    res = stats.bootstrap((a, b), _mean_diff, paired=True, vectorized=True, n_resamples=9999,
-                          confidence_level=0.95, method="BCa", random_state=np.random.default_rng(seed))
-    lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+    if clusters is not None:
+        lo, hi = cluster_bootstrap_ci(diff, clusters, seed)
+    else:
+        res = stats.bootstrap((a, b), _mean_diff, paired=True, vectorized=True, n_resamples=RESAMPLES,
+                              confidence_level=0.95, method="BCa", random_state=np.random.default_rng(seed))
+        lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
     t = stats.ttest_rel(a, b)
     out.update(ci95=[lo, hi], t=float(t.statistic), t_p=float(t.pvalue))
     return out
@@ -134,9 +186,14 @@ def _by_index(v: dict) -> dict[int, tuple[float, dict]]:
     return {t["index"]: (x, t) for t, x in zip(v["per_trial"], v["auc_per_trial"], strict=True)}
 
 
-def compare(variants: dict) -> list[dict]:
+def compare(variants: dict, ci: str = "trials") -> list[dict]:
     """AUC of the first variant against each other one, paired over the trials they share (the same
-    layouts and starts: trial index i of every variant): :func:`paired`."""
+    layouts and starts: trial index i of every variant): :func:`paired`. ``ci="cluster"`` (what an
+    evaluation records now, :func:`summarize`) resamples layouts, then starts, and adds Holm-adjusted p
+    values over the comparisons (``t_p_holm``, ``wilcoxon_p_holm``); ``trials`` (a summary that records
+    no ``ci``: written before) resamples trials, as it was written."""
+    if ci not in CI_METHODS:
+        raise ValueError(f"ci must be one of {CI_METHODS}, got {ci!r}")
     names = list(variants)
     rows = []
     for other in names[1:]:
@@ -144,8 +201,13 @@ def compare(variants: dict) -> list[dict]:
         common = sorted(set(ia) & set(ib))
         if not common:
             continue
+        layouts = [ia[i][1]["scene_seed"] for i in common] if ci == "cluster" else None
         rows.append({"variant": names[0], "against": other,
-                     **paired([ia[i][0] for i in common], [ib[i][0] for i in common])})
+                     **paired([ia[i][0] for i in common], [ib[i][0] for i in common], clusters=layouts)})
+    if ci == "cluster":
+        for key in ("t_p", "wilcoxon_p"):
+            for row, adjusted in zip(rows, holm([r[key] for r in rows]), strict=True):
+                row[f"{key}_holm"] = adjusted
     return rows
 
 
@@ -187,14 +249,15 @@ def _load_variant(spec: str) -> dict[int, tuple[float, dict]]:
     return {i: (float(np.mean([v[i][0] for v in loaded])), first[i][1]) for i in first}
 
 
-def _shared_trials(a: str, b: str) -> tuple[list[float], list[float]]:
-    """Per-trial AUCs of the trials that two evaluation folders ``DIR[:VARIANT]`` share, in index order."""
+def _shared_trials(a: str, b: str) -> tuple[list[float], list[float], list[int]]:
+    """Per-trial AUCs of the trials that two evaluation folders ``DIR[:VARIANT]`` share, in index order,
+    and each trial's layout (scene seed)."""
     ia, ib = _load_variant(a), _load_variant(b)
     common = sorted(i for i in set(ia) & set(ib) if _trial_key(ia[i][1]) == _trial_key(ib[i][1]))
     if not common:
         raise DataNotFoundError(f"{a} and {b} share no trial (same index, seed, scene and start): not the same "
                                 "environment and protocol")
-    return [ia[i][0] for i in common], [ib[i][0] for i in common]
+    return [ia[i][0] for i in common], [ib[i][0] for i in common], [ia[i][1]["scene_seed"] for i in common]
 
 
 def _folder_key(spec: str) -> tuple:
@@ -214,7 +277,7 @@ def _check_folder_list(specs: list[str]) -> None:
                                 "would count twice")
 
 
-def pair_runs(a: str | list[str], b: str | list[str]) -> dict:
+def pair_runs(a: str | list[str], b: str | list[str], ci: str = "cluster") -> dict:
     """:func:`paired` AUC comparison of variants of two evaluation folders, ``DIR[:VARIANT]`` each (default
     variant ``caveat``), e.g. two policies evaluated with the same protocol; ``DIR1+DIR2+...`` on a side
     averages each trial's AUC over those folders first (e.g. several training seeds of one recipe, to
@@ -223,7 +286,11 @@ def pair_runs(a: str | list[str], b: str | list[str]) -> dict:
     trials of each pair ``a[k]``, ``b[k]`` (e.g. one folder per environment) into one comparison; the
     pairs are pooled in the order of their folder names, so the bootstrap CI does not depend on the
     order they are listed in. A folder listed twice on one side is refused (its trials would count
-    twice)."""
+    twice). ``ci="cluster"`` (the default) resamples layouts, then their starts (the layouts of each
+    folder pair are their own clusters); ``ci="trials"`` resamples trials alone, as every figure
+    computed before the cluster bootstrap (docs/evaluation.md, "Statistics")."""
+    if ci not in CI_METHODS:
+        raise DataNotFoundError(f"ci must be one of {CI_METHODS}, got {ci!r}")
     a = [a] if isinstance(a, str) else list(a)
     b = [b] if isinstance(b, str) else list(b)
     if not a or not b:
@@ -233,12 +300,27 @@ def pair_runs(a: str | list[str], b: str | list[str]) -> dict:
                                 "paired with folder k of B, so both sides need as many")
     for side in (a, b):
         _check_folder_list(side)
-    xa, xb = [], []
-    for fa, fb in sorted(zip(a, b, strict=True), key=lambda pair: (_folder_key(pair[0]), _folder_key(pair[1]))):
-        pa, pb = _shared_trials(fa, fb)
+    xa, xb, layouts = [], [], []
+    pairs = sorted(zip(a, b, strict=True), key=lambda pair: (_folder_key(pair[0]), _folder_key(pair[1])))
+    for k, (fa, fb) in enumerate(pairs):
+        pa, pb, scenes = _shared_trials(fa, fb)
         xa += pa
         xb += pb
-    return paired(xa, xb)
+        layouts += [(k, scene) for scene in scenes]
+    return paired(xa, xb, clusters=layouts if ci == "cluster" else None)
+
+
+def against_reference(reference: str, candidates: list[str], ci: str = "cluster") -> list[dict]:
+    """Each candidate ``DIR[:VARIANT][,DIR...]`` paired with one ``reference`` (:func:`pair_runs`), with
+    Holm-adjusted p values over the k comparisons (``t_p_holm``, ``wilcoxon_p_holm``): k candidates
+    against one reference, with the family-wise error rate controlled."""
+    if not candidates:
+        raise DataNotFoundError("no candidate to compare with the reference")
+    rows = [{"candidate": c, **pair_runs(c.split(","), reference.split(","), ci)} for c in candidates]
+    for key in ("t_p", "wilcoxon_p"):
+        for row, adjusted in zip(rows, holm([r[key] for r in rows]), strict=True):
+            row[f"{key}_holm"] = adjusted
+    return rows
 
 
 def _trials(spec: str) -> list[tuple[tuple, float]]:
@@ -356,13 +438,18 @@ def markdown(summary: dict, title: str) -> str:
             f"{_reach(v, 95)} | {v['collisions']} | {fb} | {v['plan_ms']:.1f} | {reasons} |")
     comps = summary.get("comparisons") or []
     if comps and "ci95" in comps[0]:
-        lines += ["", "| paired AUC difference | mean (points) | 95 % CI (bootstrap) | paired t (p) | Wilcoxon p | "
-                  "won / lost / tied |", "|---|---|---|---|---|---|"]
+        cluster = summary.get("ci") == "cluster"  # a summary without it: its trials resampled alone
+        lines += ["", "| paired AUC difference | mean (points) | 95 % CI ("
+                  + ("layouts, then starts, resampled" if cluster else "bootstrap") + ") | paired t (p) | Wilcoxon p | "
+                  + ("Holm p (t / Wilcoxon) | " if cluster else "") + "won / lost / tied |",
+                  "|" + "---|" * (7 if cluster else 6)]
         for c in comps:
             t = "-" if c["t"] is None else f"{c['t']:.2f} ({_p(c['t_p'])})"
-            lines.append(f"| {c['variant']} - {c['against']} | {c['mean_diff']:+.1f} | [{c['ci95'][0]:+.1f}, "
-                         f"{c['ci95'][1]:+.1f}] | {t} | {_p(c['wilcoxon_p'])} | "
-                         f"{c['won']} / {c['lost']} / {c['tied']} |")
+            ci = f"[{c['ci95'][0]:+.1f}, {c['ci95'][1]:+.1f}]"
+            ci += f" over {c.get('layouts')} layouts" if cluster else ""
+            holm_p = f" {_p(c.get('t_p_holm'))} / {_p(c.get('wilcoxon_p_holm'))} |" if cluster else ""
+            lines.append(f"| {c['variant']} - {c['against']} | {c['mean_diff']:+.1f} | {ci} | {t} | "
+                         f"{_p(c['wilcoxon_p'])} |{holm_p} {c['won']} / {c['lost']} / {c['tied']} |")
     layouts = [v.get("per_layout") for v in summary["variants"].values()]
     if all(layouts) and len(layouts[0]) > 1:
         names = list(summary["variants"])
@@ -443,14 +530,33 @@ def main(argv: list[str] | None = None) -> int:
                         "the same protocol); comma-separated lists of folders pool folder k of A with folder k "
                         "of B (one folder per environment), and DIR1+DIR2+... in place of a folder averages "
                         "each trial's AUC over those folders (training seeds of one recipe on the same trials)")
+    p.add_argument("--against", nargs="+", metavar=("REF", "CANDIDATE"),
+                   help="each CANDIDATE paired with REF (as --pair CANDIDATE REF), with Holm-adjusted p values "
+                        "over the candidates (k candidates against one reference)")
+    p.add_argument("--ci", choices=CI_METHODS, default="cluster",
+                   help="how --pair and --against resample for the 95 %% CI: layouts, then their starts "
+                        "(cluster, the default), or trials alone (trials: how figures before the cluster "
+                        "bootstrap were computed)")
     p.add_argument("--pool", nargs="+", metavar="DIR[,DIR...]",
                    help="each comma-separated list's mean AUC over all its trials, and over several lists (e.g. "
                         "training seeds of one recipe on the same trials) the mean, standard deviation and range "
                         "of those means, and how far each two lists' trials agree (mean and largest absolute AUC "
                         "difference per trial, correlation)")
     a = p.parse_args(argv)
-    if sum(map(bool, (a.folders, a.pair, a.pool))) > 1:
-        p.error("give folders to re-render, --pair A B or --pool LIST..., one of them")
+    if sum(map(bool, (a.folders, a.pair, a.pool, a.against))) > 1:
+        p.error("give folders to re-render, --pair A B, --against REF CANDIDATE... or --pool LIST..., one of them")
+    if a.against is not None and len(a.against) < 2:
+        p.error("--against needs a reference and at least one candidate")
+    if a.against:
+        rows = against_reference(a.against[0], a.against[1:], a.ci)
+        print(f"each candidate - {a.against[0]} ({'layouts, then starts' if a.ci == 'cluster' else 'trials'} "
+              f"resampled; Holm over {len(rows)} candidates):")
+        for r in rows:
+            lo, hi = r["ci95"]
+            print(f"{r['candidate']}: {r['mean_diff']:+.1f} AUC points over {r['n']} trials, 95 % CI [{lo:+.1f}, "
+                  f"{hi:+.1f}], paired t p {_p(r['t_p'])} (Holm {_p(r['t_p_holm'])}), Wilcoxon p "
+                  f"{_p(r['wilcoxon_p'])} (Holm {_p(r['wilcoxon_p_holm'])})")
+        return 0
     if a.pool:
         groups = [g.split(",") for g in a.pool]
         r = pool_runs(groups)
@@ -467,9 +573,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if a.pair:
         A, B = a.pair
-        r = pair_runs(A.split(","), B.split(","))
+        r = pair_runs(A.split(","), B.split(","), a.ci)
         lo, hi = r["ci95"]
-        print(f"{A} - {B} over {r['n']} paired trials: {r['mean_diff']:+.1f} AUC points, 95 % CI "
+        over = f" ({r['layouts']} layouts)" if a.ci == "cluster" else ""
+        print(f"{A} - {B} over {r['n']} paired trials{over}: {r['mean_diff']:+.1f} AUC points, 95 % CI "
               f"[{lo:+.1f}, {hi:+.1f}], paired t p {_p(r['t_p'])}, Wilcoxon p {_p(r['wilcoxon_p'])}, "
               f"won / lost / tied {r['won']} / {r['lost']} / {r['tied']}")
         return 0

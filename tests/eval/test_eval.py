@@ -137,7 +137,7 @@ def test_collect_train_eval_end_to_end(tmp_path):
     assert "| 1 | train.max_steps=6 |" in stdout
     stdout = run_module("-m", "caveat.eval", "-m", "env=two_rooms", "planner=caveat", "trials=1", "max_steps=4",
                         "trial_plots=0", "progress=false", "checkpoint=sw_train/0,nowhere,sw_train/1",
-                        "hydra.sweep.dir=sw_eval", *small, cwd=tmp_path)
+                        "hydra.sweep.dir=sw_eval", *small, cwd=tmp_path, status=2)  # a job failed: status 2
     rows = json.loads((tmp_path / "sw_eval" / "sweep_summary.json").read_text())
     assert [(r["overrides"], r.get("variant"), r.get("trials")) for r in rows] == [
         ("checkpoint=sw_train/0", "caveat", 1), ("checkpoint=nowhere", None, None),
@@ -183,6 +183,74 @@ def test_paired_comparison_equals_scipy_and_a_known_answer():
     assert same["wilcoxon_p"] == 1.0 and same["tied"] == 20 and same["ci95"] == [0.0, 0.0]
 
 
+def test_the_cluster_bootstrap_against_independent_references():
+    """The layout (cluster) bootstrap: (1) one start per layout is the ordinary percentile bootstrap of
+    the trials (scipy.stats.bootstrap, within Monte Carlo error); (2) starts that agree within each
+    layout make it the bootstrap of the layout means; (3) layouts that differ while their starts agree
+    widen it against the trial bootstrap, which treats the 4 starts as independent; (4) it is seeded.
+    Mutation caught: resampling starts across layouts (a trial bootstrap) fails (3)."""
+    from scipy import stats
+
+    rng = np.random.default_rng(4)
+    diff = rng.normal(2.0, 3.0, 40)
+    ref = stats.bootstrap((diff,), np.mean, n_resamples=9999, method="percentile",
+                          random_state=np.random.default_rng(1)).confidence_interval
+    lo, hi = report.cluster_bootstrap_ci(diff, list(range(40)))
+    assert abs(lo - ref.low) < 0.15 and abs(hi - ref.high) < 0.15  # MC error of 9999 resamples
+    layout_effect = rng.normal(0.0, 4.0, 10)
+    same_within = np.repeat(layout_effect, 4)  # 10 layouts x 4 starts that agree
+    clusters = np.repeat(np.arange(10), 4).tolist()
+    lo, hi = report.cluster_bootstrap_ci(same_within, clusters)
+    ref = stats.bootstrap((layout_effect,), np.mean, n_resamples=9999, method="percentile",
+                          random_state=np.random.default_rng(2)).confidence_interval
+    assert abs(lo - ref.low) < 0.15 and abs(hi - ref.high) < 0.15
+    noisy = same_within + rng.normal(0.0, 0.5, 40)
+    cluster = report.paired(noisy + 50, np.full(40, 50.0), clusters=clusters)
+    trials = report.paired(noisy + 50, np.full(40, 50.0))
+    assert cluster["ci"] == "cluster" and cluster["layouts"] == 10 and "ci" not in trials
+    width = cluster["ci95"][1] - cluster["ci95"][0]
+    assert width > 1.6 * (trials["ci95"][1] - trials["ci95"][0])  # about 2 = sqrt(4 starts) here
+    assert cluster == report.paired(noisy + 50, np.full(40, 50.0), clusters=clusters)  # seeded
+    uneven = report.cluster_bootstrap_ci(noisy[:-1], clusters[:-1])  # a layout with 3 starts: the general path
+    assert uneven[0] < noisy[:-1].mean() < uneven[1]
+    assert report.paired([1.0, 2.0, 3.0], [0.0, 1.0, 2.0], clusters=[0, 0, 1])["ci95"] == [1.0, 1.0]
+    with pytest.raises(ValueError, match="2 cluster labels for 3 trials"):
+        report.paired([1.0, 2.0, 3.0], [0.0, 1.5, 2.0], clusters=[0, 1])
+
+
+def test_holm_against_statsmodels_and_a_known_answer():
+    from statsmodels.stats.multitest import multipletests
+
+    assert report.holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])  # by hand
+    assert report.holm([0.5, None, 0.01]) == [pytest.approx(0.5), None, pytest.approx(0.02)]
+    rng = np.random.default_rng(0)
+    for k in (1, 2, 5, 12):
+        p = rng.uniform(0, 0.2, k).tolist()
+        np.testing.assert_allclose(report.holm(p), multipletests(p, method="holm")[1])
+
+
+def test_candidates_against_one_reference_are_holm_adjusted(tmp_path, capsys):
+    def folder(name, covs):
+        trials = [{**synthetic_trial(i, cov), "scene_seed": i // 2} for i, cov in enumerate(covs)]
+        s = report.summarize({"caveat": trials}, 4.0, 1.0, 4.0)
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "summary.json").write_text(json.dumps(s))
+        return str(tmp_path / name)
+
+    ref = folder("ref", [50.0, 55.0, 60.0, 65.0, 40.0, 45.0])
+    cands = [folder("c1", [60.0, 60.0, 70.0, 75.0, 50.0, 52.0]), folder("c2", [49.0, 56.0, 61.0, 64.0, 41.0, 44.0])]
+    rows = report.against_reference(ref, cands)
+    singles = [report.pair_runs(c, ref) for c in cands]
+    assert [r["layouts"] for r in rows] == [3, 3] and rows[0]["ci95"] == singles[0]["ci95"]
+    assert [r["t_p_holm"] for r in rows] == pytest.approx(report.holm([s["t_p"] for s in singles]))
+    assert rows[0]["t_p_holm"] >= rows[0]["t_p"]
+    assert report.main(["--against", ref, *cands]) == 0
+    out = capsys.readouterr().out
+    assert "Holm over 2 candidates" in out and out.count("(Holm ") == 4
+    s = json.loads((tmp_path / "c1" / "summary.json").read_text())
+    assert s["ci"] == "cluster"  # a new evaluation records how its comparisons resample
+
+
 def test_comparisons_pair_the_trials_by_index():
     a = [synthetic_trial(i, cov) for i, cov in enumerate([80.0, 90.0, 70.0])]
     b = [synthetic_trial(i, cov) for i, cov in enumerate([40.0, 95.0, 60.0])]
@@ -219,7 +287,7 @@ def test_two_evaluation_folders_pair_only_the_trials_they_share(tmp_path, capsys
         return s["variants"]["caveat"]["auc_per_trial"]
 
     a, b = folder("a", [80.0, 90.0, 70.0]), folder("b", [40.0, 95.0, 60.0])
-    r = report.pair_runs(str(tmp_path / "a"), str(tmp_path / "b:other"))
+    r = report.pair_runs(str(tmp_path / "a"), str(tmp_path / "b:other"), ci="trials")
     assert r == report.paired(a, b) and (r["won"], r["lost"]) == (2, 1)
     assert report.main(["--pair", str(tmp_path / "a"), str(tmp_path / "b")]) == 0
     assert "over 3 paired trials" in capsys.readouterr().out
@@ -227,9 +295,9 @@ def test_two_evaluation_folders_pair_only_the_trials_they_share(tmp_path, capsys
     # a second environment (other starts), pooled with the first: folder k of one side pairs with folder k
     c, d = folder("c", [10.0, 20.0], start=(2, 2, 1, 0)), folder("d", [30.0, 10.0], start=(2, 2, 1, 0))
     A, B, C, D = (str(tmp_path / n) for n in ("a", "b:other", "c", "d"))
-    pooled = report.pair_runs([A, C], [B, D])
+    pooled = report.pair_runs([A, C], [B, D], ci="trials")
     assert pooled == report.paired(a + c, b + d) and pooled["n"] == 5
-    assert report.pair_runs([C, A], [D, B]) == pooled  # the order the pairs are listed in does not matter
+    assert report.pair_runs([C, A], [D, B], ci="trials") == pooled  # the order the pairs are listed in does not matter
     with pytest.raises(DataNotFoundError, match="share no trial"):  # a with d: other environments
         report.pair_runs([A, C], [D, B])
     assert report.main(["--pair", f"{A},{C}", f"{tmp_path / 'b'},{D}"]) == 0
@@ -249,8 +317,9 @@ def test_two_evaluation_folders_pair_only_the_trials_they_share(tmp_path, capsys
     e = folder("e", [60.0, 70.0, 90.0])
     E = str(tmp_path / "e")
     mean_ae = [(x + y) / 2 for x, y in zip(a, e, strict=True)]
-    assert report.pair_runs(f"{A}+{E}", B) == report.paired(mean_ae, b)
-    assert report.pair_runs([f"{E}+{A}", C], [B, D]) == report.paired(mean_ae + c, b + d)  # order-free, pooled
+    assert report.pair_runs(f"{A}+{E}", B, ci="trials") == report.paired(mean_ae, b)
+    pooled_ae = report.pair_runs([f"{E}+{A}", C], [B, D], ci="trials")  # order-free, pooled
+    assert pooled_ae == report.paired(mean_ae + c, b + d)  # order-free, pooled
     assert report.main(["--pair", f"{A}+{E},{C}", f"{B},{D}"]) == 0
     assert "over 5 paired trials" in capsys.readouterr().out
     with pytest.raises(DataNotFoundError, match="does not fly the trials of"):

@@ -22,6 +22,8 @@ import numpy as np
 from caveat.errors import DataNotFoundError
 from caveat.eval.report import pair_runs
 
+TRIALS = "trials"  # the study's CIs resampled trials alone (before the cluster bootstrap): kept so it reproduces
+
 TARGET_B, TARGET_A = -15.0, -5.0  # AUC points from the expert (issue 12)
 
 
@@ -72,8 +74,9 @@ def main() -> int:
         print("|---|---|---|---|---|---|---|")
         points = []
         for name, what, b, af in rows:
-            both = "" if name == a.against else fmt(pair_runs([spec(b), spec(af)], [spec(ref[2]), spec(ref[3])]))
-            gb, ga = pair_runs(spec(b), spec(eb)), pair_runs(spec(af), spec(ea))
+            both = ("" if name == a.against
+                    else fmt(pair_runs([spec(b), spec(af)], [spec(ref[2]), spec(ref[3])], TRIALS)))
+            gb, ga = pair_runs(spec(b), spec(eb), TRIALS), pair_runs(spec(af), spec(ea), TRIALS)
             points.append((name, gb, ga))
             print(f"| {name} | {what} | {mean_auc(b):.1f} | {mean_auc(af):.1f} | {both} | {fmt(gb)} | {fmt(ga)} |")
         print(f"| expert | | {mean_auc(eb):.1f} | {mean_auc(ea):.1f} | | | |")
