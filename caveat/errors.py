@@ -37,6 +37,10 @@ class CheckpointError(CaveatError, ValueError):
     """A checkpoint is missing, unreadable, non-finite, or does not fit the model or run it is loaded into."""
 
 
+class BagError(CaveatError, ValueError):
+    """A ROS 2 bag cannot be replayed: damaged (metadata or storage), or a recording that never closed."""
+
+
 class ObservationError(CaveatError, ValueError):
     """An observation handed to a planner is malformed (missing key, wrong shape or dtype, NaN, absurd value)."""
 
@@ -51,6 +55,10 @@ class PlanError(CaveatError, FloatingPointError):
 
 class TrainingDivergedError(CaveatError, FloatingPointError):
     """The training loss became NaN or inf (learning rate too high, or broken demonstrations)."""
+
+
+class OutputError(CaveatError, OSError):
+    """An output cannot be written where the user pointed it (no permission, not a folder, a full disk)."""
 
 
 class LockedError(CaveatError, RuntimeError):

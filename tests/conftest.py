@@ -149,9 +149,10 @@ def fast_cfg() -> SimConfig:
 
 
 
-def run_module(*args: str, cwd) -> str:
-    """``python -m ...`` from ``cwd`` with this checkout importable; asserts success, returns stdout."""
+def run_module(*args: str, cwd, status: int = 0) -> str:
+    """``python -m ...`` from ``cwd`` with this checkout importable; asserts its exit status (``status``,
+    success by default), returns stdout."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
     out = subprocess.run([sys.executable, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
-    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
+    assert out.returncode == status, out.stdout[-2000:] + out.stderr[-4000:]
     return out.stdout

@@ -8,7 +8,8 @@ explicit ``out_dir=`` or ``run_dir=`` wins over that folder, so give it a per-jo
 (``'out_dir=ev/${hydra:job.num}'``) or the jobs will share it.
 
 A job that fails with a user error (a bad value among its overrides) records the message and
-the sweep goes on; any other error stops the sweep, as Hydra does.
+the sweep goes on; any other error stops the sweep, as Hydra does. A sweep in which any job failed
+ends, after its summary, with one line naming the failed jobs and exit status 2.
 
 Every job leaves ``job.json`` in its folder (its overrides and headline figures); when the sweep
 ends, :class:`SweepSummary` (a Hydra callback, configured in ``configs/train.yaml`` and
@@ -136,4 +137,14 @@ class SweepSummary(Callback):
         (sweep / "sweep_summary.md").write_text(f"# Sweep {sweep}\n\n{table}")
         (sweep / "sweep_summary.json").write_text(json.dumps(rows, indent=1))
         print(f"\nsweep of {len({r['job'] for r in rows})} jobs:\n{table}\nwrote {sweep}/sweep_summary.md, "
-              "sweep_summary.json")
+              "sweep_summary.json", flush=True)
+        failed = failed_jobs(rows)
+        if failed:  # the summary is written, but the sweep did not do what it was asked: say so, exit 2
+            print(f"error: {len(failed)} of {len({r['job'] for r in rows})} sweep jobs failed: "
+                  + "; ".join(failed), file=sys.stderr)
+            sys.exit(2)  # SystemExit passes Hydra's callback runner, which only warns about an Exception
+
+
+def failed_jobs(rows: list[dict[str, Any]]) -> list[str]:
+    """``job N (its overrides): its error`` for every job of the summary's ``rows`` that failed."""
+    return [f"job {r['job']} ({r['overrides']}): {r['error']}" for r in rows if r.get("error")]

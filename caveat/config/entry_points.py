@@ -88,6 +88,9 @@ class EvalConfig(SimConfig):
     starts: int = 4
     first_layout: int = 0
     layout_seeds: str = "index"  # index | trial
+    # the sealed test split (caveat/eval/splits.py: layouts 100-109 of the test families) flies only with
+    # final=true, for a policy about to ship; its summary records it
+    final: bool = False
     trials: int | None = None  # protocol v1's key: trials=N means layouts=1 starts=N
     seed: int = 0
     checkpoint: str | None = None  # default: the last checkpoint of the latest run in runs_dir
@@ -264,6 +267,11 @@ class Ros2NodeConfig:
             publishes a hover at the current pose instead of a plan, and logs why.
         max_decisions: stop after this many decisions (0: run until interrupted).
         mount: the OS-2's position on the body (m), for the SDF guidance.
+        future_tolerance: s an odometry stamp may run ahead of the previous accepted one plus the node's
+            clock time since it arrived; a message further ahead (or older than the previous one) is out
+            of line: skipped and counted (a glitch stamped in the future cannot lock the node out).
+        resync_after: this many consecutive out-of-line odometry messages whose stamps are in line with
+            each other (a restarted simulator, a clock that jumped) become the new timeline.
     """
 
     policy: str = "caveat-small"
@@ -277,9 +285,13 @@ class Ros2NodeConfig:
     mount: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.12])
     seed: int = 0
     inference: PlannerConfig = field(default_factory=PlannerConfig)
+    future_tolerance: float = 10.0
+    resync_after: int = 3
 
     def __post_init__(self) -> None:
         require(self.period > 0 and self.stale_periods > 0, "ros2 period and stale_periods must be positive")
+        require(self.future_tolerance >= 0, f"ros2 future_tolerance must be >= 0 s, got {self.future_tolerance}")
+        require(self.resync_after >= 1, f"ros2 resync_after must be >= 1, got {self.resync_after}")
         require(self.trigger in ("timer", "odometry"), f"ros2 trigger must be timer or odometry, got {self.trigger!r}")
         require(self.max_decisions >= 0, "ros2 max_decisions must be >= 0")
 

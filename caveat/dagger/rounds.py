@@ -95,9 +95,12 @@ def run_dagger(c: DaggerConfig) -> list[Path]:
         if not Path(d).exists():
             raise ConfigError(f"base_data {d} does not exist: collect the base demonstrations first (e.g. "
                               "python -m caveat.expert.collect dataset=small workers=2)")
+    from caveat.train.sources import load_policy
+
     runs = []
     for r in range(c.rounds):
         learner = learner_source(c, r)
+        load_policy(learner)  # a policy that does not load is refused before its round's folder exists
         t0 = time.perf_counter()
         print(f"\n[round {r + 1}/{c.rounds}] {learner} flies, the expert labels (beta "
               f"{c.betas[min(r, len(c.betas) - 1)]}), into {Path(c.out) / f'round_{r}'}/", flush=True)

@@ -1,4 +1,4 @@
-"""Demonstrations for other tools: robomimic and LeRobot (docs/data.md, "Other tools").
+"""Demonstrations for other tools: robomimic and LeRobot (docs/data.md).
 
 ```bash
 python -m caveat.data.export robomimic data/demos/two_rooms.h5 two_rooms_v2.h5   # any caveat file -> format 2
@@ -9,7 +9,7 @@ python -m caveat.data.export lerobot data/demos/small lerobot/caveat_small      
 (``/data/demo_i/{obs,actions,rewards,dones}``, ``num_samples``, ``/data.attrs["env_args"]``,
 ``/mask/train`` and ``/mask/valid``): robomimic's ``SequenceDataset`` opens it. ``robomimic`` here
 rewrites a file of any readable version as version 2, so files written before version 2 gain those
-fields.
+fields; it writes a new file (an existing output or a folder is refused, never replaced).
 
 **LeRobot.** The ``lerobot`` package pins torch below the version caveat uses, so it cannot be
 installed beside it; this writer produces the LeRobot dataset format v3.0 from its documented schema
@@ -56,7 +56,7 @@ from caveat.data.format import (
     read_episode,
     write_file,
 )
-from caveat.errors import ConfigError, user_errors
+from caveat.errors import ConfigError, OutputError, user_errors
 
 LEROBOT_VERSION = "v3.0"
 CHUNKS_SIZE = 1000  # files per chunk folder (LeRobot's default)
@@ -72,6 +72,11 @@ def to_robomimic(src: str | Path, out: str | Path) -> Path:
     attrs = check_file(src)
     if out.resolve() == src.resolve():
         raise ConfigError(f"{out}: the output would replace its source; choose another path")
+    if out.is_dir():
+        raise ConfigError(f"{out} is a folder; the robomimic export writes one file: name it (e.g. {out / src.name})")
+    if out.exists():
+        raise ConfigError(f"{out} exists; the robomimic export writes a new file and never replaces one "
+                          "(choose another path, or remove it)")
     keep = {k: v for k, v in attrs.items() if k not in ("format_version", "created_by", "total")}
     if "env_args" not in keep:
         cfg = OmegaConf.to_container(OmegaConf.create(str(attrs.get("config") or "{}")))
@@ -83,7 +88,10 @@ def to_robomimic(src: str | Path, out: str | Path) -> Path:
 
     with h5py.File(src, "r") as f:  # keep float16 points as float16
         dtype = str(f[f"data/{names[0]}/obs/points"].dtype) if names else "float32"
-    write_file(out, loaders, keep, points_dtype="float16" if dtype == "float16" else "float32")
+    try:
+        write_file(out, loaders, keep, points_dtype="float16" if dtype == "float16" else "float32")
+    except OSError as e:  # an unwritable place (a damaged source is a DemoFormatError, not an OSError)
+        raise OutputError(f"cannot write {out} ({e.strerror or type(e).__name__}): nothing was written there") from e
     return out
 
 
@@ -184,6 +192,8 @@ def to_lerobot(sources: list[str], out: str | Path, fps: float | None = None, fi
 
     files = find_demo_files(sources)
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{out} exists and is a file; a LeRobot export writes a new folder")
     if out.exists() and any(out.iterdir()):
         raise ConfigError(f"{out} exists and is not empty; a LeRobot export writes a new folder")
     refs = [(f, n) for f in files for n in demo_names(f)]

@@ -271,6 +271,16 @@ def write_file(path: str | Path, episodes: dict[int, Callable[[], Episode]], att
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
+    try:
+        _write_tmp(tmp, episodes, attrs, points_dtype)
+        os.replace(tmp, path)
+    except BaseException:  # a failure (or Ctrl-C) midway leaves no temporary file behind
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _write_tmp(tmp: Path, episodes: dict[int, Callable[[], Episode]], attrs: dict[str, Any],
+               points_dtype: str) -> None:
     with h5py.File(tmp, "w", track_order=True) as f:
         data = f.create_group("data", track_order=True)
         data.attrs["format_version"] = FORMAT_VERSION
@@ -292,4 +302,3 @@ def write_file(path: str | Path, episodes: dict[int, Callable[[], Episode]], att
             mask.create_dataset(key, data=np.array([names[k] for k in idx], dtype="S"), track_times=False)
     with open(tmp, "rb") as fh:
         os.fsync(fh.fileno())
-    os.replace(tmp, path)

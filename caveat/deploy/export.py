@@ -6,6 +6,7 @@ training run. DIR (default ``onnx/<name>``) receives ``encoder.onnx``, ``gru.onn
 ``denoiser.onnx`` and ``manifest.json`` (caveat.inference.onnx); plan with them by
 ``inference.backend=onnx inference.onnx_dir=DIR``. The export is checked on the spot: the ONNX
 planner must reproduce the torch planner's plans on the policy's reference observations within 1e-4.
+DIR is checked writable before the export starts, and every file is written whole or not at all.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ def check_export(policy_source: str, folder: Path, steps: int = 3) -> float:
 
 @user_errors
 def main(argv: list[str] | None = None) -> None:
+    from caveat.common.files import writable_dir
     from caveat.inference.onnx import export_graphs, write_graphs
     from caveat.train.sources import load_policy
 
@@ -50,9 +52,9 @@ def main(argv: list[str] | None = None) -> None:
                     help="shipped policy name, policy folder, checkpoint or training run (default caveat-small)")
     ap.add_argument("--out", help="folder to write (default onnx/<name>)")
     a = ap.parse_args(argv)
-    out = Path(a.out or Path("onnx") / Path(a.policy).name)
+    out = writable_dir(a.out or Path("onnx") / Path(a.policy).name, "--out")  # before the export's 10-20 s
     t0 = time.perf_counter()
-    write_graphs(export_graphs(load_policy(a.policy)), out)
+    write_graphs(export_graphs(load_policy(a.policy)), out)  # each file whole or not at all (OutputError)
     size = sum(f.stat().st_size for f in out.iterdir()) / 2**20
     print(f"wrote {out} ({size:.1f} MiB, {time.perf_counter() - t0:.1f} s): "
           f"{', '.join(sorted(f.name for f in out.iterdir()))}")

@@ -8,7 +8,8 @@ The bag's scans, images and odometry are handed, in time order, to the ROS 2 nod
 planner settings and policy, so it gives the recorded plans again. Any other bag (a real flight's,
 its topics mapped by ``topics.*``) gets a decision every ``period`` s of bag time, with the node's
 staleness rules. The output bag (default ``<BAG>_replay``) holds the inputs and the new plans and
-waypoints.
+waypoints; a replay that fails (a damaged bag, no decision) leaves none behind. A damaged bag, or an
+interrupted recording (``<bag>.partial``), is a :class:`~caveat.errors.BagError`.
 """
 
 from __future__ import annotations
@@ -75,7 +76,7 @@ def replay(bag: str | Path, policy: str | None = None, out: str | Path | None = 
     now = [0.0]
     pn = PlannerNode(nc, planner, clock=lambda: now[0])
     out = Path(out or f"{bag}_replay")
-    writer = BagWriter(out, nc.topics)
+    writer = BagWriter(out, nc.topics, key="out")
     plans: list[np.ndarray] = []
 
     def publish(path, waypoint):
@@ -86,7 +87,7 @@ def replay(bag: str | Path, policy: str | None = None, out: str | Path | None = 
     pn.publish = publish
     t = nc.topics
     handlers = {t.points: pn.on_points, t.image: pn.on_image, t.odometry: pn.on_odometry}
-    next_tick, odometry = None, [0]
+    next_tick, odometry, finished = None, [0], False
     try:
         for topic, stamp, msg in read_messages(bag, [*handlers, TRIAL_TOPIC]):
             now[0] = stamp
@@ -103,14 +104,18 @@ def replay(bag: str | Path, policy: str | None = None, out: str | Path | None = 
                 if stamp >= next_tick:  # one decision per period of bag time; a gap skips the missed ones
                     pn.decide()
                     next_tick += nc.period * (int((stamp - next_tick) // nc.period) + 1)
-    finally:
-        writer.close()
+        if not plans:
+            raise ConfigError(f"{bag} gave no decision: none of its messages are on {t.points}, {t.image} and "
+                              f"{t.odometry} together (map a recording's topics with topics.points=... etc.)")
+        finished = True
+    finally:  # a failed replay leaves no output in the way of the next one
+        if finished:
+            writer.close()
+        else:
+            writer.discard()
     if meta and len(plans) != odometry[0]:
         print(f"warning: {len(plans)} decisions for the {odometry[0]} recorded steps (a step without its scan "
               "or image gets none)", file=sys.stderr)
-    if not plans:
-        raise ConfigError(f"{bag} gave no decision: none of its messages are on {t.points}, {t.image} and "
-                          f"{t.odometry} together (map a recording's topics with topics.points=... etc.)")
     return out, np.stack(plans)
 
 

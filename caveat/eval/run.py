@@ -14,6 +14,7 @@ from caveat.config import EvalConfig, compose, to_object
 from caveat.errors import ConfigError
 from caveat.eval.adapters import planner_class
 from caveat.eval.evaluations import load
+from caveat.eval.splits import check_sealed
 
 _POLICIES: dict = {}
 
@@ -125,6 +126,7 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
         for name, v in vs.items():
             v.record_dir = str(Path(c.record_dir or out / {"bag": "bags", "rerun": "rerun"}[c.record]) / name)
             v.checkpoint = ckpts[name] or v.checkpoint
+    check_sealed(c)
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     try:
@@ -141,7 +143,8 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
                    protocol={"layouts": c.layouts, "starts": c.starts, "first_layout": c.first_layout,
                              "layout_seeds": c.layout_seeds, "max_distance": c.max_distance,
                              "max_steps": c.max_steps},
-                   ray_backend=resolve_backend(c.sensors.ray_backend, c.env.family == "mesh"))
+                   ray_backend=resolve_backend(c.sensors.ray_backend, c.env.family == "mesh"),
+                   **({"final": True} if c.final else {}))
     task.write(out, summary)
     task.pictures(c, vs, results, out)
     return out, summary

@@ -46,6 +46,7 @@ RECORDERS = {"bag": BAG, "rerun": "caveat.viz.recording:EvalRecorder"}  # record
 
 
 def _bag(cfg: EvalConfig, index: int, seed: int, env: CaveatEnv, policy):
+    import hashlib
     from pathlib import Path
 
     from omegaconf import OmegaConf
@@ -58,6 +59,8 @@ def _bag(cfg: EvalConfig, index: int, seed: int, env: CaveatEnv, policy):
         from caveat.inference.onnx import policy_digest
 
         meta["policy_digest"] = policy_digest(policy)
+    # the whole configuration: a rerun of the same evaluation (after a kill) keeps the bags it finished
+    meta["config_digest"] = hashlib.sha256(OmegaConf.to_yaml(OmegaConf.structured(cfg)).encode()).hexdigest()[:16]
     folder = Path(cfg.record_dir or Path(cfg.out_dir or ".") / "bags" / cfg.planner)
     return resolve(BAG)(folder / f"trial_{index:03d}", meta, dt=cfg.flight.decision_dt)
 
@@ -76,7 +79,7 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
     trial = {"distance": [0.0], "poses": [info["pose_world"].tolist()]}
     bag = _bag(cfg, index, seed, env, policy) if cfg.record == "bag" else None
     viz = resolve(RECORDERS["rerun"])(cfg, index, seed, env, planner) if cfg.record == "rerun" else None
-    fallbacks, reason, t0 = 0, "step_cap", time.perf_counter()
+    fallbacks, reason, t0, finished = 0, "step_cap", time.perf_counter(), False
     try:
         for step in range(cfg.max_steps):
             stop = hooks.stop_before_act(info)
@@ -106,10 +109,12 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
             if terminated or truncated:
                 reason = "terminated" if terminated else "step_cap"
                 break
+        finished = True
     finally:
-        for rec in (bag, viz):
-            if rec is not None:
-                rec.close()
+        if bag is not None:  # a trial that failed leaves its bag as an interrupted recording (<bag>.partial)
+            bag.close(finished)
+        if viz is not None:
+            viz.close()
     extra = hooks.result(reason, trial, env)
     reason = extra.pop("reason", reason)
     lat = np.asarray(planner.latency_ms or [0.0])

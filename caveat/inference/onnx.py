@@ -12,10 +12,11 @@ The graphs, each at batch 1 (one UAV, one decision):
 A policy with a trail (``model.trail`` M > 0) has a fourth graph, ``trail.onnx``: ``trail`` (1, M, 4)
 float32 (m) and ``trail_valid`` (1, M) bool -> ``dh`` (1, h_dim), added to the GRU graph's ``h``.
 
-``manifest.json`` beside them names the policy they were exported from (a digest of its weights) and
-their shapes; loading them for another policy is refused. The sampling loop (DDIM or DDPM scheduler,
-rolling initialisation, SDF guidance) stays the planner's own, so the ONNX backend gives the torch
-backend's plans up to float rounding (tests/inference/test_onnx.py: within 1e-4 m).
+``manifest.json`` beside them names the policy they were exported from (a digest of its weights), their
+shapes and each graph file's SHA-256; loading them for another policy, or with a graph file that is not
+the one exported with the manifest (copied from another export, damaged), is refused. The sampling
+loop (DDIM or DDPM scheduler, rolling initialisation, SDF guidance) stays the planner's own, so the ONNX
+backend gives the torch backend's plans up to float rounding (tests/inference/test_onnx.py: within 1e-4 m).
 """
 
 from __future__ import annotations
@@ -36,7 +37,9 @@ from caveat.models.policy import ACTION_DIM, DiffusionPolicy, preprocess
 
 GRAPHS = ("encoder", "gru", "denoiser")  # and "trail" for a policy with one: graphs_of
 MANIFEST = "manifest.json"
+FORMAT = "caveat-onnx/2"  # /2: the manifest holds each graph file's SHA-256 ("graphs")
 OPSET = 18
+MANIFEST_KEYS = ("policy_digest", "points_shape", "image_shape", "graphs")  # what loading reads
 
 
 def graphs_of(policy: DiffusionPolicy) -> tuple[str, ...]:
@@ -129,28 +132,50 @@ def export_graphs(policy: DiffusionPolicy) -> dict[str, bytes]:
         for name in graphs_of(policy):
             args, names, output = ex[name]
             out[name] = _export(wrap[name](policy), args, names, output)
-    manifest = {"format": "caveat-onnx/1", "policy_digest": policy_digest(policy), "opset": OPSET,
+    manifest = {"format": FORMAT, "policy_digest": policy_digest(policy), "opset": OPSET,
                 "points_shape": [n, 3], "image_shape": [ih, iw], "window": m.window, "horizon": m.horizon,
-                "z_dim": m.z_dim, "h_dim": m.h_dim, "model": m.name, "trail": m.trail, "trail_stride": m.trail_stride}
+                "z_dim": m.z_dim, "h_dim": m.h_dim, "model": m.name, "trail": m.trail, "trail_stride": m.trail_stride,
+                "graphs": {f"{g}.onnx": hashlib.sha256(out[g]).hexdigest() for g in graphs_of(policy)}}
     out[MANIFEST] = json.dumps(manifest, indent=1).encode()
     return out
 
 
 def write_graphs(graphs: dict[str, bytes], out: str | Path) -> Path:
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    for name, blob in graphs.items():
-        (out / (name if name == MANIFEST else f"{name}.onnx")).write_bytes(blob)
+    """Write ``graphs`` (from :func:`export_graphs`) into the folder ``out``: each file whole or not at all
+    (a temporary file renamed over it), the manifest last; an :class:`~caveat.errors.OutputError` when
+    ``out`` cannot be written (checked before the first file) or fills up."""
+    from caveat.common.files import writable_dir, write_atomic
+
+    out = writable_dir(out, "the ONNX export folder")
+    for name, blob in sorted(graphs.items(), key=lambda kv: kv[0] == MANIFEST):  # the manifest last
+        write_atomic(out / (name if name == MANIFEST else f"{name}.onnx"), blob)
     return out
 
 
+def _manifest(path: Path) -> dict:
+    """The manifest at ``path``, or a :class:`~caveat.errors.CheckpointError` saying what is wrong with it."""
+    try:
+        manifest = json.loads(path.read_bytes())
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise CheckpointError(f"{path} is damaged (not JSON: {e}): export the policy again with python -m "
+                              "caveat.deploy.export POLICY --out DIR") from None
+    if not isinstance(manifest, dict):
+        raise CheckpointError(f"{path} is damaged (not a JSON object): export the policy again")
+    if manifest.get("format") != FORMAT or not all(k in manifest for k in MANIFEST_KEYS):
+        raise CheckpointError(f"{path} is of format {manifest.get('format')!r}, not {FORMAT!r} (an export by an "
+                              "older caveat records no SHA-256 of its graph files): export the policy again with "
+                              "python -m caveat.deploy.export POLICY --out DIR")
+    return manifest
+
+
 def read_graphs(folder: str | Path, policy: DiffusionPolicy) -> dict[str, bytes]:
-    """The graphs of an export folder, checked against ``policy``."""
+    """The graphs of an export folder, checked against ``policy`` (its weights digest) and against the
+    manifest (each graph file's SHA-256)."""
     folder = Path(folder)
     if not (folder / MANIFEST).is_file():
         raise CheckpointError(f"{folder} is not an ONNX export of caveat (no {MANIFEST}); write one with "
                               "python -m caveat.deploy.export POLICY --out DIR")
-    manifest = json.loads((folder / MANIFEST).read_text())
+    manifest = _manifest(folder / MANIFEST)
     if manifest.get("policy_digest") != policy_digest(policy):
         raise CheckpointError(f"{folder} was exported from another policy (weights digest "
                               f"{manifest.get('policy_digest')}, this policy's {policy_digest(policy)}): export "
@@ -158,31 +183,48 @@ def read_graphs(folder: str | Path, policy: DiffusionPolicy) -> dict[str, bytes]
     missing = [g for g in graphs_of(policy) if not (folder / f"{g}.onnx").is_file()]
     if missing:
         raise CheckpointError(f"{folder} lacks {', '.join(f'{g}.onnx' for g in missing)}")
-    return ({g: (folder / f"{g}.onnx").read_bytes() for g in graphs_of(policy)}
-            | {MANIFEST: (folder / MANIFEST).read_bytes()})
+    graphs = {g: (folder / f"{g}.onnx").read_bytes() for g in graphs_of(policy)}
+    for g, blob in graphs.items():
+        sha, recorded = hashlib.sha256(blob).hexdigest(), manifest["graphs"].get(f"{g}.onnx")
+        if sha != recorded:
+            raise CheckpointError(f"{folder / f'{g}.onnx'} is not the graph exported with {MANIFEST} (SHA-256 "
+                                  f"{sha[:16]}..., the manifest's {str(recorded)[:16]}...): copied from another "
+                                  "export or damaged; export the policy again")
+    return graphs | {MANIFEST: (folder / MANIFEST).read_bytes()}
 
 
-def _session(blob: bytes, threads: int):
+def _session(blob: bytes, threads: int, name: str = "an ONNX graph"):
     import onnxruntime as ort
+    from onnxruntime.capi import onnxruntime_pybind11_state as state
 
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = threads
     opts.inter_op_num_threads = 1
     opts.log_severity_level = 3
-    return ort.InferenceSession(blob, opts, providers=["CPUExecutionProvider"])
+    # what onnxruntime raises for a graph it cannot load (none of them derives from a built-in error)
+    unloadable = tuple(getattr(state, n) for n in ("InvalidProtobuf", "InvalidGraph", "InvalidArgument", "Fail",
+                                                    "NotImplemented", "RuntimeException") if hasattr(state, n))
+    try:
+        return ort.InferenceSession(blob, opts, providers=["CPUExecutionProvider"])
+    except unloadable as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CheckpointError(f"{name} cannot be loaded by onnxruntime ({type(e).__name__}: {first}): export the "
+                              "policy again") from None
 
 
 class OnnxPolicy(DiffusionPolicy):
     """``policy`` with its encoder, GRU and denoiser run by onnxruntime (batch 1). The normaliser, the
     action frame and the schedulers are the torch policy's own, so the sampling loop is unchanged."""
 
-    def __init__(self, policy: DiffusionPolicy, graphs: dict[str, bytes], threads: int | None = None) -> None:
+    def __init__(self, policy: DiffusionPolicy, graphs: dict[str, bytes], threads: int | None = None,
+                 folder: str | Path | None = None) -> None:
         super().__init__(policy.cfg)
         self.load_state_dict(policy.state_dict())
         self.checkpoint = getattr(policy, "checkpoint", {})
         self.eval()
         n = threads or torch.get_num_threads()
-        self.sessions = {g: _session(graphs[g], n) for g in graphs_of(policy)}
+        where = (lambda g: str(Path(folder) / f"{g}.onnx")) if folder is not None else (lambda g: f"the {g} graph")
+        self.sessions = {g: _session(graphs[g], n, where(g)) for g in graphs_of(policy)}
         manifest = json.loads(graphs[MANIFEST])
         self.points_shape, self.image_shape = tuple(manifest["points_shape"]), tuple(manifest["image_shape"])
 
@@ -223,7 +265,7 @@ def onnx_policy(policy: DiffusionPolicy, folder: str | Path | None = None, threa
     except ImportError as e:
         raise ConfigError("inference.backend=onnx needs onnxruntime: pip install -e .[deploy]") from e
     if folder is not None:
-        return OnnxPolicy(policy, read_graphs(folder, policy), threads)
+        return OnnxPolicy(policy, read_graphs(folder, policy), threads, folder)
     t0 = time.perf_counter()
     graphs = export_graphs(policy)
     print(f"exported the policy to ONNX in {time.perf_counter() - t0:.1f} s (python -m caveat.deploy.export writes "

@@ -47,6 +47,16 @@ def rolling_init(prev: torch.Tensor, cfg: RollingConfig, generator: torch.Genera
     return out
 
 
+def check_image_size(shape: tuple[int, ...], model_cfg) -> None:
+    """An :class:`~caveat.errors.ObservationError` for an image too small for the policy's image encoder
+    (each of its ``model.image_channels`` stages halves the image): what the planner and the ROS 2 node
+    refuse, before any resizing."""
+    smallest = 2 ** len(model_cfg.image_channels)
+    if min(shape) < smallest:
+        raise ObservationError(f"observation 'image' of shape {tuple(shape)} is too small for the image encoder "
+                               f"(at least {smallest} x {smallest} pixels)")
+
+
 class RecedingHorizonPlanner:
     """Plans with a trained :class:`DiffusionPolicy` from raw observations (``points`` (N, 3), sensor
     frame; ``image`` (H, W) uint8; ``pose`` (7,), odometry frame). ``mount`` is the OS-2's position on
@@ -203,10 +213,7 @@ class RecedingHorizonPlanner:
         if img.dtype != np.uint8 or img.ndim != 2:
             raise ObservationError(f"observation 'image' is {img.dtype} of shape {img.shape}: expected a (H, W) uint8 "
                                    "mono image (0..255)")
-        smallest = 2 ** len(self.policy.cfg.image_channels)  # each encoder stage halves the image
-        if min(img.shape) < smallest:
-            raise ObservationError(f"observation 'image' of shape {img.shape} is too small for the image encoder "
-                                   f"(at least {smallest} x {smallest} pixels)")
+        check_image_size(img.shape, self.policy.cfg)
         if pose.shape != (7,):
             raise ObservationError(f"observation 'pose' has shape {pose.shape}: expected (7,) "
                                    "[x, y, z, qw, qx, qy, qz]")

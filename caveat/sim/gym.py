@@ -21,6 +21,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from caveat.errors import ConfigError
+
 IDS = {"caveat/Explore-v0": ("exploration", "four_rooms"), "caveat/Servo-v0": ("servoing", "servoing")}
 
 
@@ -28,10 +30,16 @@ def _make(task: str, default_family: str, family: str | None = None, max_steps: 
           render_mode: str | None = None, **sections: Any):
     from caveat.config import sim_config
     from caveat.sim.env import CaveatEnv
+    from caveat.sim.registry import family as known_family
 
-    env = {**sections.pop("env", {}), "family": family or default_family}
+    env = dict(sections.pop("env", {}))
+    env["family"] = family or env.get("family") or default_family  # env={"family": ...} counts too
+    known_family(env["family"])  # an unknown family is refused here, naming the known ones, not at reset()
     if max_steps is not None:
-        env["max_steps"] = int(max_steps)
+        try:
+            env["max_steps"] = int(max_steps)
+        except (TypeError, ValueError, OverflowError) as e:  # NaN, inf, a word
+            raise ConfigError(f"env.max_steps (max_steps=) must be a positive integer, got {max_steps!r}") from e
     return CaveatEnv(sim_config(task=task, env=env, **sections), render_mode=render_mode)
 
 

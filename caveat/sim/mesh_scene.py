@@ -160,6 +160,10 @@ def load_mesh_scene(cfg: MeshEnvConfig, radius: float = 0.2, seed: int = 0, marg
     verts = transform_vertices(m.vertices, up, cfg.scale)
     faces = np.asarray(m.faces, dtype=np.int64)
     faces = faces[~degenerate(verts[faces])]
+    if len(faces) == 0:  # checked after the drop: a mesh of zero-area triangles is no world, not an empty one
+        at = "" if cfg.scale == 1 else f" at env.mesh.scale={cfg.scale}"
+        raise ConfigError(f"mesh {cfg.path}: all {len(m.faces)} triangles are degenerate (zero area{at}); "
+                          "it has no surface to fly in")
     if cfg.bbox is not None:
         lo, hi = np.asarray(cfg.bbox[:3], float), np.asarray(cfg.bbox[3:], float)
         verts, faces = crop(verts, faces, lo, hi)

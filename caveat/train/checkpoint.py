@@ -6,6 +6,7 @@ training state, in ``<run>/checkpoints/step_<n>.pt`` with a ``last`` pointer fil
 from __future__ import annotations
 
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -69,11 +70,28 @@ def usable(path: str | Path) -> str:
     return load_checkpoint(path)["path"]
 
 
+def _unreadable(p: Path, e: Exception) -> str:
+    """The message for a file ``torch.load(weights_only=True)`` refused. Torch's own advice for a file
+    of pickled objects (retry with ``weights_only=False``, i.e. run the file's code) is never passed on:
+    a caveat checkpoint holds only plain containers, so such a file is not one."""
+    text = str(e)
+    if "weights_only" not in text and "WeightsUnpickler" not in text:
+        return f"cannot read checkpoint {p}: {text}"
+    found = re.search(r"GLOBAL ([\w.]+)", text)
+    if found:
+        return (f"{p} is not a caveat checkpoint: it holds Python objects ({found.group(1)}), and a caveat "
+                "checkpoint holds only tensors, numbers, strings, lists and dicts (caveat never runs code "
+                "from a checkpoint)")
+    detail = re.search(r"WeightsUnpickler error:\s*([^\n]+)", text)
+    return (f"{p} is not a caveat checkpoint (or is damaged): it does not read as tensors and plain values"
+            + (f" ({detail.group(1).strip()})" if detail else ""))
+
+
 def _read(p: Path, map_location) -> dict[str, Any]:
     try:
         ckpt = torch.load(p, map_location=map_location, weights_only=True)
     except Exception as e:  # torch raises several kinds for truncated or foreign files
-        raise CheckpointError(f"cannot read checkpoint {p}: {e}") from e
+        raise CheckpointError(_unreadable(p, e)) from e
     if not isinstance(ckpt, dict) or ckpt.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(f"{p} is not a caveat checkpoint (format_version {FORMAT_VERSION})")
     for key in ("model", "ema"):

@@ -14,7 +14,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m caveat.viz", description=__doc__.split("\n\n")[0])
     p.add_argument("demo", help="a caveat demo file (HDF5)")
     p.add_argument("--episode", type=int, default=0, help="episode index (default 0)")
-    p.add_argument("--out", default=None, help="the .rrd to write (default: beside the demo file)")
+    p.add_argument("--out", default=None, help="the .rrd to write (default: beside the demo file); an existing "
+                   "file is replaced only if it is a recording caveat wrote")
     a = p.parse_args(argv)
     from caveat.viz.recording import record_demo
 

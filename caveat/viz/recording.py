@@ -31,11 +31,37 @@ from typing import Any
 
 import numpy as np
 
-from caveat.errors import ConfigError
+from caveat.errors import ConfigError, OutputError
 from caveat.geometry.transforms import rot_z
 
 SDF_RANGE = 1.0  # m: the SDF slice's colour scale saturates at +-1 m
 GUIDED_M = 0.01  # m: the unguided plan is shown where guidance moved a waypoint by more than this
+APPLICATION_ID = "caveat"  # the Rerun application id of every recording caveat writes
+RRD_MAGIC = b"RRF"  # a Rerun recording file starts with it (RRF2: the current file format)
+HEADER_BYTES = 8192  # the recording's first message (its store info) lies within this much of the start
+
+
+def written_by_caveat(path: str | Path) -> bool:
+    """Whether the file ``path`` is a Rerun recording that caveat wrote: Rerun's magic bytes, then the
+    store info naming the application id ``caveat`` (a length-prefixed string in its first message)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(HEADER_BYTES)
+    except OSError:
+        return False
+    app = APPLICATION_ID.encode()
+    return head.startswith(RRD_MAGIC) and bytes([len(app)]) + app in head
+
+
+def check_writable(path: str | Path) -> None:
+    """Refuse to overwrite a file caveat did not write (the project rule: no command overwrites a file it
+    did not create): an existing ``path`` must be an earlier caveat recording."""
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{path} is a folder; name the .rrd file to write")
+    if path.exists() and not written_by_caveat(path):
+        raise ConfigError(f"{path} exists and is not a recording caveat wrote: it is never overwritten "
+                          "(choose another path, or remove the file)")
 
 
 def _rerun():
@@ -61,13 +87,21 @@ def sdf_image(values: np.ndarray) -> np.ndarray:
 class TrialRecording:
     """Writes one ``.rrd`` file; every array in the world frame."""
 
-    def __init__(self, path: str | Path, meta: dict[str, Any], mesh: tuple[np.ndarray, np.ndarray] | None) -> None:
+    def __init__(self, path: str | Path, meta: dict[str, Any], mesh: tuple[np.ndarray, np.ndarray] | None,
+                 key: str = "the recording's folder") -> None:
+        """``key``: the setting that chose ``path`` (``--out``, ``record_dir``), named by the errors."""
+        from caveat.common.files import writable_dir
+
         rr = self.rr = _rerun()
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        check_writable(self.path)
+        writable_dir(self.path.parent, key)  # an OutputError naming key, not a traceback
         # one id per file: trials of two variants (trial_000.rrd in two folders) open as two recordings
-        self.rec = rr.RecordingStream("caveat", recording_id=str(self.path.resolve()))
-        self.rec.save(str(self.path))
+        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=str(self.path.resolve()))
+        try:
+            self.rec.save(str(self.path))
+        except RuntimeError as e:  # Rerun's own: "Failed to create file: ..."
+            raise OutputError(f"cannot write the recording {self.path}: {(str(e).splitlines() or [''])[0]}") from e
         self.rec.log("trial", rr.TextDocument(json.dumps(meta, indent=1, default=str), media_type="text/markdown"),
                      static=True)
         if mesh is not None:
@@ -173,7 +207,8 @@ class EvalRecorder:
         meta = {"trial": index, "seed": seed, "planner": cfg.planner, "env": cfg.env.family,
                 "scene_seed": env.scene.seed, "checkpoint": cfg.checkpoint,
                 "inference": OmegaConf.to_container(OmegaConf.structured(cfg.inference))}
-        self.rec = TrialRecording(folder / f"trial_{index:03d}.rrd", meta, scene_mesh(env.scene))
+        self.rec = TrialRecording(folder / f"trial_{index:03d}.rrd", meta, scene_mesh(env.scene),
+                                  key="record_dir" if cfg.record_dir else "out_dir")
 
     def step(self, k: int, obs: dict, plan: np.ndarray | None, action: np.ndarray, replaced: bool,
              distance: float) -> None:
@@ -213,6 +248,11 @@ def record_demo(path: str | Path, episode: int, out: str | Path | None = None) -
     from caveat.sim.env import OdometryFrame
     from caveat.sim.registry import make_scene
 
+    out = Path(out or Path(path).with_name(f"{Path(path).stem}_episode{episode}.rrd"))
+    if out.resolve() == Path(path).resolve():
+        raise ConfigError(f"--out {out} is the demo file itself: the recording would replace it; choose another "
+                          "path (default: beside the demo file, <name>_episode<i>.rrd)")
+    check_writable(out)
     attrs = check_file(path)
     names = demo_names(path)
     name = f"demo_{episode}"
@@ -230,10 +270,9 @@ def record_demo(path: str | Path, episode: int, out: str | Path | None = None) -
     odom = OdometryFrame(np.array([sx, sy, scene.floor_z]), syaw)
     mount = np.asarray(((cfg.get("sensors") or {}).get("os2") or {}).get("mount", [0.0, 0.0, 0.12]), float)
     guidance = GuidanceConfig()
-    out = Path(out or Path(path).with_name(f"{Path(path).stem}_episode{episode}.rrd"))
     meta = {"file": str(path), "episode": episode, "env": family, "scene_seed": int(ep.attrs["scene_seed"]),
             "steps": ep.num_samples, "coverage": float(ep.coverage[-1]) if ep.num_samples else 0.0}
-    rec = TrialRecording(out, meta, scene_mesh(scene))
+    rec = TrialRecording(out, meta, scene_mesh(scene), key="--out")
     h = 8
     for k in range(ep.num_samples):
         pose7 = ep.pose[k].astype(float)

@@ -79,9 +79,29 @@ def test_the_default_transport_stays_on_the_loopback_interface(tmp_path):
         dds_topic("odom")
 
 
+def test_a_dds_config_that_cyclone_refuses_is_one_line_and_exit_2(tmp_path):
+    """Issue 41: a dds.config file that Cyclone DDS refuses ended the node with DDSException's traceback and
+    exit status 1. An invalid file opens no socket: nothing leaves the loopback default of the other tests."""
+    import subprocess
+    import sys
+
+    from caveat.deploy.ros2.dds import participant
+
+    bad = tmp_path / "bad.xml"
+    bad.write_text('<CycloneDDS xmlns="https://cdds.io/config"><Domain Id="any"><General><Bogus>1</Bogus>'
+                   "</General></Domain></CycloneDDS>")
+    with pytest.raises(ConfigError, match=f"Cyclone DDS cannot start domain 96 with dds.config {bad}"):
+        participant(DdsConfig(domain_id=96, config=str(bad)))
+    p = subprocess.run([sys.executable, "-m", "caveat.deploy.ros2", f"dds.config={bad}", "dds.domain_id=96",
+                        "max_decisions=1"], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    assert p.stderr.splitlines()[-1].startswith(f"error: Cyclone DDS cannot start domain 96 with dds.config {bad}")
+
+
 class FakePlanner:
     def __init__(self, horizon=8):
-        self.policy = type("P", (), {"cfg": type("C", (), {"horizon": horizon})(), "checkpoint": {
+        cfg = type("C", (), {"horizon": horizon, "image_channels": [4, 8]})()  # images of 4 x 4 and more
+        self.policy = type("P", (), {"cfg": cfg, "checkpoint": {
             "data": {"points_shape": [16, 3], "image_shape": [6, 8]}}})()
         self.calls = []
 
@@ -126,6 +146,70 @@ def test_stale_or_missing_inputs_give_a_hover_and_malformed_messages_are_skipped
     node.on_image(M.Image(head, 2, 2, "32FC1", 0, 8, [0] * 16))
     node.on_odometry(M.odometry_msg(np.array([0, 0, 1, 2.0, 0, 0, 0]), M.Header(M.stamp(3.0), "odom")))
     assert node.skipped == 3 and node.odometry.stamp == M.stamp(0.0)
+
+
+def _node_stepper(**cfg):
+    """A node on a fake clock and planner, and ``step(t, x, stamp)``: at clock time t, a scan, image and
+    odometry at (x, 0, 1.2) stamped ``stamp`` (default t), then a decision; it returns the waypoint sent."""
+    from caveat.deploy.ros2.node import PlannerNode
+
+    now = [0.0]
+    node = PlannerNode(Ros2NodeConfig(period=1.0, **cfg), FakePlanner(), clock=lambda: now[0])
+    sent = []
+    node.publish = lambda path, wp: sent.append(M.pose_waypoint(wp))
+
+    def step(t, x, stamp=None, image=None):
+        now[0] = t
+        head = M.Header(M.stamp(t if stamp is None else stamp), "odom")
+        node.on_points(M.cloud_msg(np.ones((16, 3)), head))
+        node.on_image(M.image_msg(np.zeros((6, 8), np.uint8) if image is None else image, head))
+        node.on_odometry(M.odometry_msg(np.array([x, 0, 1.2, 1, 0, 0, 0]), head))
+        node.decide()
+        return sent[-1]
+
+    return node, step
+
+
+def test_a_future_stamped_odometry_is_a_counted_glitch_not_a_lock_out():
+    """Issue 41: one odometry at 50 m stamped 1e6 s used to lock the node out (every later message was
+    older, so skipped as out of order, and the waypoint stayed at [50, 0, 1.2] forever)."""
+    node, step = _node_stepper()
+    for t in range(3):
+        step(t, 0.1 * t)
+    step(3, 50.0, stamp=1e6)  # 1e6 s ahead: rejected, the node keeps following the real stamps
+    for t in range(4, 8):
+        wp = step(t, 0.1 * t)
+    np.testing.assert_allclose(wp, [0.7 + 0.5, 0, 1.2, 0], atol=1e-6)  # planned from the real pose at t = 7
+    assert node.odometry.stamp == M.stamp(7.0) and node.hovers == 0
+    assert node.out_of_line == 1 and node.resyncs == 0 and node.skipped == 1
+
+    # within future_tolerance of the clock time since the last odometry: in line (a simulator faster than real time)
+    node, step = _node_stepper(future_tolerance=10.0)
+    step(0, 0.0)
+    step(0.1, 0.1, stamp=9.0)
+    assert node.out_of_line == 0 and node.odometry.stamp == M.stamp(9.0)
+
+    # a glitch that came first, or a restarted simulator: resync_after messages in line with each other win
+    node, step = _node_stepper(resync_after=3)
+    step(0, 50.0, stamp=1e6)
+    assert step(1, 0.1)[0] == pytest.approx(50.5) and step(2, 0.2)[0] == pytest.approx(50.5)  # 2 out of line
+    np.testing.assert_allclose(step(3, 0.3), [0.8, 0, 1.2, 0], atol=1e-6)  # the third: the new timeline
+    assert node.out_of_line == 2 and node.resyncs == 1 and node.odometry.stamp == M.stamp(3.0)
+    step(4, 60.0, stamp=2.5)  # older than the latest, out of order, as before
+    step(5, 0.5)
+    assert node.out_of_line == 3 and node.odometry.stamp == M.stamp(5.0) and node.resyncs == 1
+
+
+def test_an_image_the_planner_refuses_gives_a_hover_naming_it():
+    """Issue 41: a 1 x 1 image used to be resized to the policy's shape and planned from, though the
+    planner refuses an image smaller than its image encoder takes (ObservationError)."""
+    node, step = _node_stepper()
+    np.testing.assert_allclose(step(0, 1.0), [1.5, 0, 1.2, 0], atol=1e-6)  # a plan
+    np.testing.assert_allclose(step(1, 1.0, image=np.full((1, 1), 128, np.uint8)), [1.0, 0, 1.2, 0], atol=1e-6)
+    assert node.last_reason == ("the observation was refused: observation 'image' of shape (1, 1) is too small for "
+                                "the image encoder (at least 4 x 4 pixels)")
+    assert len(node.planner.calls) == 1 and node.hovers == 1
+    np.testing.assert_allclose(step(2, 1.0), [1.5, 0, 1.2, 0], atol=1e-6)  # a good image again: a plan
 
 
 def test_node_and_bridge_over_dds_fly_the_in_process_plans():

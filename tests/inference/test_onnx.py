@@ -98,3 +98,68 @@ def test_an_export_is_refused_for_another_policy_and_bad_settings(exported):
     policy = onnx_policy(load_policy(run), folder)
     with pytest.raises(ValueError, match="batch 1"):
         policy.encode(torch.zeros(2, 64, 3), torch.zeros(2, 24, 32, dtype=torch.uint8), torch.zeros(2, 7))
+
+
+def test_a_graph_file_not_exported_with_the_manifest_is_refused(exported, tmp_path):
+    """Issue 41: a denoiser.onnx copied from another export used to load (an evaluation exited 0 with plans
+    1.22 m off torch's); a damaged graph or manifest gave onnxruntime's InvalidProtobuf or a JSONDecodeError."""
+    import hashlib
+    import json
+    import shutil
+
+    run, folder, _ = exported
+    other = load_policy(run)
+    with torch.no_grad():
+        other.unet.final[-1].weight.add_(1e-2)
+    foreign = write_graphs(export_graphs(other), tmp_path / "other")
+    mixed = shutil.copytree(folder, tmp_path / "mixed")
+    shutil.copy(foreign / "denoiser.onnx", mixed / "denoiser.onnx")
+    with pytest.raises(CheckpointError, match=r"mixed/denoiser\.onnx is not the graph exported with manifest\.json"):
+        onnx_policy(load_policy(run), mixed)
+
+    damaged = shutil.copytree(folder, tmp_path / "damaged")  # a damaged graph that the manifest vouches for
+    (damaged / "encoder.onnx").write_bytes(b"\x08\x07garbage" * 100)
+    manifest = json.loads((damaged / MANIFEST).read_text())
+    manifest["graphs"]["encoder.onnx"] = hashlib.sha256((damaged / "encoder.onnx").read_bytes()).hexdigest()
+    (damaged / MANIFEST).write_text(json.dumps(manifest))
+    with pytest.raises(CheckpointError, match=r"damaged/encoder\.onnx cannot be loaded by onnxruntime \(Invalid"):
+        onnx_policy(load_policy(run), damaged)
+
+    (damaged / MANIFEST).write_text(json.dumps(manifest)[:40])  # a torn manifest
+    with pytest.raises(CheckpointError, match="manifest.json is damaged"):
+        onnx_policy(load_policy(run), damaged)
+    manifest.pop("graphs")  # an export by an older caveat: no SHA-256 to check the graphs by
+    (damaged / MANIFEST).write_text(json.dumps({**manifest, "format": "caveat-onnx/1"}))
+    with pytest.raises(CheckpointError, match="older caveat records no SHA-256"):
+        onnx_policy(load_policy(run), damaged)
+
+
+def test_an_unwritable_or_full_export_folder_is_one_line_and_leaves_no_torn_graph(exported, tmp_path, capsys):
+    """Issue 41: python -m caveat.deploy.export into a folder it cannot write gave a traceback after the
+    whole export, and a full disk left a truncated encoder.onnx. Now the folder is checked first, and each
+    file is written to a temporary file and renamed."""
+    import resource
+    import subprocess
+    import sys
+
+    from caveat.deploy.export import main
+
+    run, folder, _ = exported
+    (tmp_path / "a_file").write_text("")
+    with pytest.raises(SystemExit) as e:  # a path through a file: refused before exporting
+        main([str(run), "--out", str(tmp_path / "a_file" / "onnx")])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and err.startswith(f"error: --out {tmp_path / 'a_file' / 'onnx'} cannot be written (")
+    assert len(err.splitlines()) == 1
+
+    # a full disk: the file-size limit stops the write half-way into encoder.onnx (EFBIG, as ENOSPC would)
+    limit = (folder / "encoder.onnx").stat().st_size // 2
+    out = tmp_path / "full"
+
+    def small_files():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+
+    p = subprocess.run([sys.executable, "-m", "caveat.deploy.export", str(run), "--out", str(out)],
+                       capture_output=True, text=True, preexec_fn=small_files, timeout=600)
+    assert p.returncode == 2 and p.stderr.startswith(f"error: cannot write {out / 'encoder.onnx'} ("), p.stderr
+    assert "Traceback" not in p.stderr and list(out.iterdir()) == []  # no torn graph, no temporary file

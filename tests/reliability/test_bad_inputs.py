@@ -73,8 +73,9 @@ def value_at(cfg, key: str):
     return cfg
 
 
-# optional keys whose None the schema resolves to a default (its __post_init__, documented beside the field)
-NONE_RESOLVES = {"data", "runs_dir", "env.scene_seed"}
+# optional keys whose None the schema always resolves to a default (its __post_init__, documented beside the
+# field: the task's demo and runs folders); env.scene_seed's None stays None except for a mesh (one layout)
+NONE_RESOLVES = {"data", "runs_dir"}
 
 
 def as_composed(value, got):

@@ -39,7 +39,8 @@ def main(cfg) -> None:
           f"{t.plan}, {t.waypoint} ({c.trigger}, period {c.period:g} s)", flush=True)
     with contextlib.suppress(KeyboardInterrupt):  # Ctrl-C ends the node
         node.spin()
-    print(f"{node.decisions} decisions, {node.hovers} hovers, {node.skipped} messages skipped")
+    print(f"{node.decisions} decisions, {node.hovers} hovers, {node.skipped} messages skipped ({node.out_of_line} "
+          f"odometry messages stamped out of line, {node.resyncs} resyncs to new stamps)")
 
 
 register_configs()

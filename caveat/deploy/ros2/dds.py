@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from cyclonedds.core import DDSException
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.qos import Policy, Qos
@@ -55,14 +56,22 @@ def dds_xml(c: DdsConfig) -> str:
 
 
 def participant(c: DdsConfig) -> DomainParticipant:
-    """A participant on ``c.domain_id`` with the transport of ``c`` (loopback only by default)."""
+    """A participant on ``c.domain_id`` with the transport of ``c`` (loopback only by default). A
+    configuration that Cyclone DDS refuses is a :class:`~caveat.errors.ConfigError` naming ``dds.config``
+    (Cyclone logs the element at fault on stderr just before)."""
     xml = dds_xml(c)
-    if c.domain_id in _DOMAINS:
-        if _DOMAINS[c.domain_id][1] != xml:
-            raise ConfigError(f"DDS domain {c.domain_id} is already open in this process with another configuration")
-    else:
-        _DOMAINS[c.domain_id] = (Domain(c.domain_id, xml), xml)
-    return DomainParticipant(c.domain_id)
+    try:
+        if c.domain_id in _DOMAINS:
+            if _DOMAINS[c.domain_id][1] != xml:
+                raise ConfigError(f"DDS domain {c.domain_id} is already open in this process with another "
+                                  "configuration")
+        else:
+            _DOMAINS[c.domain_id] = (Domain(c.domain_id, xml), xml)
+        return DomainParticipant(c.domain_id)
+    except DDSException as e:
+        what = f"dds.config {c.config}" if c.config is not None else "the loopback configuration"
+        raise ConfigError(f"Cyclone DDS cannot start domain {c.domain_id} with {what} ({e}): see its log line "
+                          "above for the element at fault") from None
 
 
 def dds_topic(name: str) -> str:

@@ -5,8 +5,16 @@ arrived, and once per decision (every ``period`` s, or on each new odometry mess
 ``trigger=odometry``) either plans from them or, when an input is missing or older than
 ``stale_periods`` periods, publishes a hover at the current pose and logs why: never a plan from
 stale data. A message that cannot be read (a cloud without x, y, z float32 fields, an image of an
-unsupported encoding, a non-unit quaternion) is logged and skipped. Outputs carry the stamp of the
-odometry they were planned from, in ``frame_id``.
+unsupported encoding, a non-unit quaternion) is logged and skipped; an image the planner would refuse
+(smaller than its image encoder takes) gives a hover that names it, instead of being resized. Outputs
+carry the stamp of the odometry they were planned from, in ``frame_id``.
+
+Odometry stamps must follow each other: a message older than the latest accepted one, or stamped
+more than ``future_tolerance`` s ahead of it plus the node's clock time since it arrived (a glitch
+from the future), is out of line: skipped and counted (:attr:`PlannerNode.out_of_line`). So one
+bad stamp cannot lock the node out. ``resync_after`` consecutive out-of-line messages that are in
+line with each other (a restarted simulator, a clock that jumped, a glitch that came first) become
+the new timeline (:attr:`PlannerNode.resyncs`).
 
 Observation shapes: a cloud of exactly the policy's N points is used as it is (the simulator
 bridge sends the simulator's own samples); any other cloud is reduced to N by farthest-point
@@ -28,6 +36,7 @@ from caveat.deploy.ros2.dds import COMMAND_QOS, SENSOR_QOS, participant, reader,
 from caveat.errors import ObservationError, PlanError
 from caveat.geometry.fps import farthest_point_sample
 from caveat.geometry.transforms import quat_to_yaw
+from caveat.inference.receding_horizon import check_image_size
 
 log = logging.getLogger("caveat.deploy.ros2")
 
@@ -37,6 +46,7 @@ class Latest:
     value: object = None
     received: float = -np.inf  # monotonic s
     stamp: M.Time | None = None
+    refused: str = ""  # why the planner cannot take it (the node hovers, naming it)
 
 
 class PlannerNode:
@@ -52,6 +62,9 @@ class PlannerNode:
         self.decisions = 0
         self.hovers = 0
         self.skipped = 0
+        self.out_of_line = 0  # odometry messages skipped for their stamp (older, or from the future)
+        self.resyncs = 0  # times the node followed a new run of stamps (resync_after messages in line)
+        self.run: list[tuple[M.Time, float]] = []  # the out-of-line run so far: (stamp, arrival clock)
         self.last_reason = ""
         self.new_odometry = False
         self.decided: M.Time | None = None  # the odometry stamp of the last decision
@@ -79,6 +92,11 @@ class PlannerNode:
             img = M.image_array(msg)
         except ObservationError as e:
             return self._skip("Image", e)
+        try:  # one the planner refuses is refused here, before resizing: the node hovers, naming it
+            check_image_size(img.shape, self.planner.policy.cfg)
+        except ObservationError as e:
+            self.image = Latest(img, self.clock(), msg.header.stamp, refused=str(e))
+            return
         if img.shape != self.image_shape:
             from PIL import Image as PILImage
 
@@ -92,15 +110,40 @@ class PlannerNode:
         if not (np.isfinite(pose).all() and abs(norm - 1.0) < 1e-3):
             bad = ObservationError(f"pose {pose.tolist()} is not finite with a unit quaternion")
             return self._skip("Odometry", bad)
-        st, last = msg.header.stamp, self.odometry.stamp
+        st = msg.header.stamp
         if self.c.trigger == "odometry" and st == self.decided:  # the same step sent again: nothing new
             return
-        if last is not None and M.seconds(st) < M.seconds(last):
-            return self._skip("Odometry", ObservationError(f"stamp {M.seconds(st):.3f} s is older than the latest "
-                                                           f"{M.seconds(last):.3f} s (out of order)"))
-        self.odometry = Latest(pose, self.clock(), st)
+        now = self.clock()
+        why = self._out_of_line(self.odometry.stamp, self.odometry.received, st, now)
+        if why:  # skipped, unless it completes a run of resync_after messages in line with each other
+            follows = bool(self.run) and not self._out_of_line(*self.run[-1], st, now)
+            self.run = [*self.run, (st, now)] if follows else [(st, now)]
+            if len(self.run) < self.c.resync_after:
+                self.out_of_line += 1
+                return self._skip("Odometry", ObservationError(why))
+            log.warning("the odometry's stamps jumped from %.3f s to %.3f s: following the new stamps after %d "
+                        "consecutive messages in line with each other", M.seconds(self.odometry.stamp),
+                        M.seconds(st), len(self.run))
+            self.resyncs += 1
+        self.run = []
+        self.odometry = Latest(pose, now, st)
         self.frame = msg.header.frame_id or self.c.frame_id
         self.new_odometry = True
+
+    def _out_of_line(self, stamp: M.Time | None, received: float, st: M.Time, now: float) -> str:
+        """Why an odometry stamped ``st``, arriving at ``now``, does not follow one stamped ``stamp`` that
+        arrived at ``received`` ('' when it does): it is older (out of order), or further ahead than
+        ``future_tolerance`` beyond the node's clock time since then (a stamp from the future)."""
+        if stamp is None:
+            return ""
+        s, s0 = M.seconds(st), M.seconds(stamp)
+        if s < s0:
+            return f"stamp {s:.3f} s is older than the latest {s0:.3f} s (out of order)"
+        ahead = s - s0 - max(0.0, now - received)
+        if ahead > self.c.future_tolerance:
+            return (f"stamp {s:.3f} s is {ahead:.3f} s ahead of the latest {s0:.3f} s plus the time since it arrived "
+                    f"(future_tolerance {self.c.future_tolerance:g} s): a glitch")
+        return ""
 
     # -- decisions -------------------------------------------------------------------------------------
     def stale(self, now: float) -> str:
@@ -123,6 +166,8 @@ class PlannerNode:
             return None
         pose = self.odometry.value
         reason = self.stale(self.clock())
+        if not reason and self.image.refused:
+            reason = f"the observation was refused: {self.image.refused}"
         plan = None
         if not reason:
             obs = {"points": self.points.value, "image": self.image.value, "pose": pose}
