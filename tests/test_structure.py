@@ -177,7 +177,8 @@ def test_no_unreachable_statements():
 
 # -- every third-party import is a declared dependency ---------------------------------------------
 # installed by `make test` outside pyproject.toml (its declared dependencies would pull a CUDA torch)
-UNDECLARED_BY_DESIGN = {"robomimic": "Makefile: pip install --no-deps robomimic==0.3.0 (tests/data only)"}
+UNDECLARED_BY_DESIGN = {"robomimic": "Makefile: pip install --no-deps robomimic==0.3.0 (tests/data only)",
+                        "lerobot": "scripts/check_lerobot_export.py runs in LeRobot's own venv (docs/data.md)"}
 
 
 def _requirement_name(req: str) -> str:

@@ -2,6 +2,7 @@
 
 ```bash
 python -m caveat.data.export robomimic data/demos/two_rooms.h5 two_rooms_v2.h5   # any caveat file -> format 2
+python -m caveat.data.export robomimic --normalize-actions data/demos/two_rooms.h5 two_rooms_norm.h5
 python -m caveat.data.export lerobot data/demos/small lerobot/caveat_small        # files or folders -> LeRobot v3.0
 ```
 
@@ -10,10 +11,14 @@ python -m caveat.data.export lerobot data/demos/small lerobot/caveat_small      
 ``/mask/train`` and ``/mask/valid``): robomimic's ``SequenceDataset`` opens it. ``robomimic`` here
 rewrites a file of any readable version as version 2, so files written before version 2 gain those
 fields; it writes a new file (an existing output or a folder is refused, never replaced).
+``--normalize-actions`` maps each action dimension to [-1, 1] (robomimic's ``get_dataset_info`` and
+policies expect it), the bounds in ``/data.attrs["action_low"]`` / ``["action_high"]``;
+``denormalize_actions(a, *action_bounds(path))`` undoes it.
 
-**LeRobot.** The ``lerobot`` package pins torch below the version caveat uses, so it cannot be
-installed beside it; this writer produces the LeRobot dataset format v3.0 from its documented schema
-with pyarrow (the ``[export]`` extra):
+**LeRobot.** The ``lerobot`` package pins torch below the version caveat uses, so it does not go
+beside it (docs/data.md: a virtual environment of its own, and ``scripts/check_lerobot_export.py``
+that loads an export with it); this writer produces the LeRobot dataset format v3.0 with pyarrow (the
+``[export]`` extra), typed as LeRobot's own writer (Hugging Face ``datasets``) types it:
 
 ```
 meta/info.json                               codebase_version v3.0, fps, features, totals, paths
@@ -66,8 +71,44 @@ EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
 
 
 # -- robomimic --------------------------------------------------------------------------------------
-def to_robomimic(src: str | Path, out: str | Path) -> Path:
-    """Rewrite the caveat demo file ``src`` (any readable version) as format version 2 at ``out``."""
+ACTION_LOW, ACTION_HIGH = "action_low", "action_high"  # /data attrs of a normalised-action export
+
+
+def action_bounds(path: str | Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """The per-dimension bounds ``(low, high)`` a ``--normalize-actions`` export stored in
+    ``/data.attrs["action_low"]`` and ``["action_high"]``; None for a file whose actions are in metres."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        a = f["data"].attrs
+        if ACTION_LOW not in a:
+            return None
+        return np.asarray(a[ACTION_LOW], np.float64), np.asarray(a[ACTION_HIGH], np.float64)
+
+
+def normalize_actions(actions: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Map each action dimension from [low, high] to [-1, 1] (a dimension with low == high maps to -1;
+    values outside [low, high] are clipped)."""
+    low, high = np.asarray(low, np.float64), np.asarray(high, np.float64)
+    span = np.where(high > low, high - low, 1.0)
+    return np.clip(2.0 * (np.asarray(actions, np.float64) - low) / span - 1.0, -1.0, 1.0).astype(np.float32)
+
+
+def denormalize_actions(actions: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Undo ``normalize_actions``: map [-1, 1] back to [low, high] per dimension (metres and radians,
+    the odometry-frame waypoint x, y, z, yaw). A policy trained on a normalised export predicts in
+    [-1, 1]; pass its output through this with ``action_bounds(export)`` before flying it."""
+    low, high = np.asarray(low, np.float64), np.asarray(high, np.float64)
+    return low + (np.asarray(actions, np.float64) + 1.0) * 0.5 * (high - low)
+
+
+def to_robomimic(src: str | Path, out: str | Path, normalize: bool = False) -> Path:
+    """Rewrite the caveat demo file ``src`` (any readable version) as format version 2 at ``out``.
+
+    ``normalize``: map every action dimension to [-1, 1] (robomimic's ``get_dataset_info`` and its
+    algorithms expect that range), the per-dimension bounds over the whole file stored in
+    ``/data.attrs["action_low"]`` and ``["action_high"]`` (``denormalize_actions`` undoes it). Only
+    ``actions`` is normalised: ``executed`` and ``plans`` stay in metres."""
     src, out = Path(src), Path(out)
     attrs = check_file(src)
     if out.resolve() == src.resolve():
@@ -77,17 +118,34 @@ def to_robomimic(src: str | Path, out: str | Path) -> Path:
     if out.exists():
         raise ConfigError(f"{out} exists; the robomimic export writes a new file and never replaces one "
                           "(choose another path, or remove it)")
+    if normalize and ACTION_LOW in attrs:
+        raise ConfigError(f"{src}: its actions are already normalised (it has /data.attrs[{ACTION_LOW!r}]); "
+                          "export it without --normalize-actions")
     keep = {k: v for k, v in attrs.items() if k not in ("format_version", "created_by", "total")}
     if "env_args" not in keep:
         cfg = OmegaConf.to_container(OmegaConf.create(str(attrs.get("config") or "{}")))
         name = "caveat/Servo-v0" if isinstance(cfg, dict) and cfg.get("task") == "servoing" else "caveat/Explore-v0"
         keep["env_args"] = env_args(name, str(attrs.get("env_family", "")))
     names = demo_names(src)
-    loaders = {int(n.split("_")[1]): (lambda n=n: read_episode(src, n)) for n in names}
     import h5py
 
     with h5py.File(src, "r") as f:  # keep float16 points as float16
         dtype = str(f[f"data/{names[0]}/obs/points"].dtype) if names else "float32"
+        if normalize:  # bounds over every demo of the file, per dimension
+            acts = [np.asarray(f[f"data/{n}/actions"][()], np.float64) for n in names]
+            acts = [a for a in acts if len(a)]
+            if not acts:
+                raise ConfigError(f"{src}: no actions to normalise")
+            low, high = np.min([a.min(0) for a in acts], 0), np.max([a.max(0) for a in acts], 0)
+            keep[ACTION_LOW], keep[ACTION_HIGH] = low, high
+
+    def load(n: str) -> Episode:
+        ep = read_episode(src, n)
+        if normalize:  # executed was filled from the metre labels when read: it stays in metres
+            ep.actions = normalize_actions(ep.actions, keep[ACTION_LOW], keep[ACTION_HIGH])
+        return ep
+
+    loaders = {int(n.split("_")[1]): (lambda n=n: load(n)) for n in names}
     try:
         write_file(out, loaders, keep, points_dtype="float16" if dtype == "float16" else "float32")
     except OSError as e:  # an unwritable place (a damaged source is a DemoFormatError, not an OSError)
@@ -146,8 +204,39 @@ def _columns(ep: Episode, ep_index: int, first: int, task_index: int, fps: float
     return cols
 
 
+ARRAY_ND = {2: "Array2D", 3: "Array3D", 4: "Array4D", 5: "Array5D"}  # Hugging Face datasets' names
+
+
+def _hf_feature(feature: dict) -> dict:
+    """The Hugging Face ``datasets`` feature LeRobot 0.4.4 makes of one of its features
+    (``lerobot.datasets.utils.get_hf_features_from_features``), as ``Features.to_dict()`` writes it."""
+    shape = list(feature["shape"])
+    if feature["dtype"] == "image":
+        return {"_type": "Image"}
+    if shape == [1]:
+        return {"dtype": feature["dtype"], "_type": "Value"}
+    if len(shape) == 1:
+        return {"feature": {"dtype": feature["dtype"], "_type": "Value"}, "length": shape[0], "_type": "List"}
+    return {"shape": shape, "dtype": feature["dtype"], "_type": ARRAY_ND[len(shape)]}
+
+
+def _field(name: str, feature: dict, arr):
+    """The parquet field of one column; an N-D feature carries the extension name and metadata of
+    ``datasets``' ArrayND type (what a table written by LeRobot holds), so ``datasets`` reads it back as one."""
+    import pyarrow as pa
+
+    hf = _hf_feature(feature)
+    meta = None
+    if hf["_type"] in ARRAY_ND.values():
+        meta = {"ARROW:extension:name": f"datasets.features.features.{hf['_type']}ExtensionType",
+                "ARROW:extension:metadata": json.dumps([hf["shape"], hf["dtype"]])}
+    return pa.field(name, arr.type, metadata=meta)
+
+
 def _arrow(values, feature: dict):
-    """A pyarrow array of one column: fixed-size lists for arrays, a struct for images."""
+    """A pyarrow array of one column, typed as LeRobot's writer (Hugging Face ``datasets``) types it:
+    a struct for images, a scalar for shape [1], a fixed-size list for a vector, and nested
+    (variable-size) lists for an N-D feature, ``datasets``' ArrayND storage."""
     import pyarrow as pa
 
     if feature["dtype"] == "image":
@@ -155,9 +244,13 @@ def _arrow(values, feature: dict):
     arr = np.asarray(values)
     if arr.ndim == 1:
         return pa.array(arr)
+    if arr.ndim == 2:
+        return pa.FixedSizeListArray.from_arrays(pa.array(arr.reshape(-1)), int(arr.shape[1]))
     flat = pa.array(arr.reshape(-1))
+    count = arr.size
     for n in reversed(arr.shape[1:]):
-        flat = pa.FixedSizeListArray.from_arrays(flat, int(n))
+        count //= int(n)
+        flat = pa.ListArray.from_arrays(pa.array(np.arange(count + 1, dtype=np.int32) * int(n)), flat)
     return flat
 
 
@@ -210,6 +303,7 @@ def to_lerobot(sources: list[str], out: str | Path, fps: float | None = None, fi
     stats = {k: _Stats() for k, v in features.items() if v["dtype"] != "image"}
     stats["observation.images.camera"] = _Stats()
     fields = list(features.items())
+    hf_meta = json.dumps({"info": {"features": {k: _hf_feature(v) for k, v in fields}}})
 
     episodes, batch, batch_bytes, file_index, index = [], [], 0, 0, 0
 
@@ -217,7 +311,9 @@ def to_lerobot(sources: list[str], out: str | Path, fps: float | None = None, fi
         nonlocal batch, batch_bytes, file_index
         if not batch:
             return
-        table = pa.table({k: pa.concat_arrays([b[k] for b in batch]) for k, _ in fields})
+        cols = {k: pa.concat_arrays([b[k] for b in batch]) for k, _ in fields}
+        schema = pa.schema([_field(k, v, cols[k]) for k, v in fields], metadata={"huggingface": hf_meta})
+        table = pa.Table.from_arrays([cols[k] for k, _ in fields], schema=schema)
         path = out / DATA_PATH.format(chunk_index=file_index // CHUNKS_SIZE, file_index=file_index % CHUNKS_SIZE)
         path.parent.mkdir(parents=True, exist_ok=True)
         pq.write_table(table, path)
@@ -238,7 +334,7 @@ def to_lerobot(sources: list[str], out: str | Path, fps: float | None = None, fi
                          "data/chunk_index": file_index // CHUNKS_SIZE, "data/file_index": file_index % CHUNKS_SIZE,
                          "dataset_from_index": index, "dataset_to_index": index + ep.num_samples,
                          "meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0,
-                         "source_file": str(f), "source_demo": n})
+                         "source_file": str(Path(f).resolve()), "source_demo": n})
         batch.append(arrays)
         batch_bytes += sum(a.nbytes for a in arrays.values())
         index += ep.num_samples
@@ -260,7 +356,8 @@ def to_lerobot(sources: list[str], out: str | Path, fps: float | None = None, fi
             "total_frames": index, "total_tasks": len(families), "chunks_size": CHUNKS_SIZE,
             "data_files_size_in_mb": file_mb, "video_files_size_in_mb": 200, "fps": fps,
             "splits": {"train": f"0:{len(episodes)}"}, "data_path": DATA_PATH, "video_path": None,
-            "features": features, "caveat": {"sources": files, "sources_legend": list(SOURCES)}}
+            "features": features,
+            "caveat": {"sources": [str(Path(f).resolve()) for f in files], "sources_legend": list(SOURCES)}}
     (meta / "info.json").write_text(json.dumps(info, indent=1))
     return out
 
@@ -272,12 +369,15 @@ def main(argv: list[str] | None = None) -> int:
     r = sub.add_parser("robomimic", help="rewrite a demo file as format version 2 (robomimic reads it)")
     r.add_argument("src")
     r.add_argument("out")
+    r.add_argument("--normalize-actions", action="store_true",
+                   help="map each action dimension to [-1, 1] (robomimic expects it); the bounds go to "
+                        "/data.attrs action_low / action_high (caveat.data.export.denormalize_actions undoes it)")
     lr = sub.add_parser("lerobot", help="demo files or folders -> one LeRobot v3.0 dataset folder")
     lr.add_argument("sources", nargs="+", help="demo files or folders, then the output folder last")
     lr.add_argument("--fps", type=float, default=None)
     a = p.parse_args(argv)
     if a.kind == "robomimic":
-        print(f"wrote {to_robomimic(a.src, a.out)}")
+        print(f"wrote {to_robomimic(a.src, a.out, normalize=a.normalize_actions)}")
     else:
         if len(a.sources) < 2:
             p.error("lerobot needs at least one source and the output folder")

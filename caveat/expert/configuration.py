@@ -19,6 +19,8 @@ class ExpertConfig:
 
     The path and yaw-cost limits come from the flight config (``flight.v_max``,
     ``flight.yaw_rate_max``), so the planner and the flight layer cannot disagree.
+    ``window`` > 0 makes the map explorers forget all but their last ``window`` observations (the
+    information bound, docs/expert.md "A windowed expert"); 0, the default, is the whole-episode expert.
     """
 
     kind: str = "fuel"  # fuel | nearest_frontier | servoing (the tag-approach expert of task=servoing)
@@ -51,6 +53,9 @@ class ExpertConfig:
     exact_tsp: int = 11  # solve open ATSPs with up to this many clusters exactly (Held-Karp)
     tsp_time_limit: float = 2.0  # s, safety limit of OR-Tools' local descent beyond that (it stops earlier)
     max_steps: int = 400
+    # the information bound (docs/expert.md): the map remembers only the last ``window`` decision steps'
+    # observations (rebuilt from them every step; the policy sees model.window = 33); 0: the whole episode
+    window: int = 0
     # corrective demonstrations (DART-style noise injection, collection only, docs/policy.md): with
     # probability demo_noise_p per step the UAV executes the expert's waypoint moved by N(0, demo_noise_pos) m
     # in x and y and turned by N(0, demo_noise_yaw_deg), when the expert's own motion check passes it; the
@@ -73,6 +78,7 @@ class ExpertConfig:
             require(getattr(self, name) > 0, f"expert.{name} must be positive, got {getattr(self, name)}")
         require(all(r > 0 for r in self.vp_radii), f"expert.vp_radii must be positive, got {self.vp_radii}")
         require(1 <= self.exact_tsp <= 13, "expert.exact_tsp must be within 1..13 (Held-Karp is exponential)")
+        require(self.window >= 0, f"expert.window must be >= 0 (0: the whole episode), got {self.window}")
         require(0 <= self.demo_noise_p <= 1, f"expert.demo_noise_p must be in [0, 1], got {self.demo_noise_p}")
         require(self.demo_noise_pos >= 0 and self.demo_noise_yaw_deg >= 0,
                "expert.demo_noise_pos and expert.demo_noise_yaw_deg must be >= 0")

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections import deque
 
 import numpy as np
 from scipy import ndimage
@@ -75,6 +76,12 @@ class MapExplorer:
         self.stalls = 0  # consecutive steps the current target allowed only braking
         self._carve_self(np.asarray(pose, dtype=float), start_clearance or self.flight.radius)
         self.info: dict = {}
+        if self.cfg.window:  # the information bound: the map remembers the last ``window`` observations
+            self._box = (np.asarray(lo), np.asarray(hi), floor_z)
+            self._start = (np.asarray(pose, dtype=float).copy(), start_clearance or self.flight.radius)
+            self._window: deque[dict] = deque(maxlen=self.cfg.window)
+            self._events: list[tuple] = []  # this step's decide-time changes of the frontier manager
+            self._rejected: dict[int, list[np.ndarray]] = {}  # cluster id -> its viewpoints given up on
 
     def _carve_self(self, pose: np.ndarray, r: float) -> None:
         """Space the UAV's cage occupies (or, at the start, the guaranteed clear neighbourhood) is free:
@@ -93,10 +100,88 @@ class MapExplorer:
             self.frontiers.update((lo, hi))
 
     def observe(self, scan, pose: np.ndarray) -> None:
+        if self.cfg.window:
+            self._observe_windowed(scan, np.asarray(pose, dtype=float))
+            return
         box = self.map.integrate(scan.origin, scan.endpoints, scan.hit)
         self.frontiers.update(box)
         self._carve_self(pose, self.flight.radius)
         self.grid = self.map.blocked
+
+    # -- the windowed map (expert.window > 0, docs/expert.md) -------------------------------------
+    def _observe_windowed(self, scan, pose: np.ndarray) -> None:
+        """Remember this observation, forget the one ``window`` steps old, and rebuild the map and the
+        frontier manager from scratch by replaying the remembered ones exactly as :meth:`observe` took
+        them in (integrate, frontier update, cage carve), each followed by the frontier changes its
+        step's decision made (spent viewpoints, rescued fragments). The start's guaranteed clearance
+        is part of the first observation and leaves the window with it. With a window as long as the
+        episode the rebuilt map and clusters (ids included) equal the incremental ones."""
+        rec = {"start": self._start, "scan": (np.array(scan.origin, float), np.array(scan.endpoints, float),
+                                              np.array(scan.hit, bool)), "pose": pose.copy(), "events": []}
+        self._start = None
+        self._window.append(rec)
+        old = self.frontiers
+        self.map = ExplorationMap(*self._box, self.cfg)
+        self.frontiers = FrontierManager(self.map, self.cfg, self.forward, planar=self.planar_frontiers)
+        for r in self._window:
+            if r["start"] is not None:
+                self._carve_self(*r["start"])
+            self.frontiers.update(self.map.integrate(*r["scan"]))
+            self._carve_self(r["pose"], self.flight.radius)
+            for ev in r["events"]:
+                if ev[0] == "spend":
+                    self.frontiers.spend(ev[1])
+                else:
+                    self.frontiers.rescue()
+        self._events = rec["events"]
+        self.grid = self.map.blocked
+        self._remap(old)
+
+    def _remap(self, old: FrontierManager) -> None:
+        """Cluster ids restart with every rebuild, so the state that names clusters (the target's
+        cluster, ``failures``, ``skip``, the viewpoints given up on, the tour's cached cost fields)
+        follows a cluster to the rebuilt cluster with exactly the same cells and is dropped otherwise.
+        That is the incremental map's own rule: there a cluster whose cells change is deleted and
+        regrown under a new id, which has no failures, is not skipped and is no target. Positions-only
+        state (the target's position, the nearest-frontier baseline's visited cells) is kept."""
+
+        def key(cells: np.ndarray) -> bytes:
+            return np.ascontiguousarray(cells[np.lexsort(cells.T[::-1])]).tobytes()
+
+        fields = getattr(self, "_fields", None)
+        named = set(self.failures) | self.skip | set(self._rejected) | set(fields or ())
+        if self.target is not None:
+            named.add(self.target[2])
+        new = {key(c.cells): cid for cid, c in self.frontiers.clusters.items()}
+        ids = {cid: new[k] for cid in named if cid in old.clusters and (k := key(old.clusters[cid].cells)) in new}
+        self.failures = {ids[c]: n for c, n in self.failures.items() if c in ids}
+        self.skip = {ids[c] for c in self.skip if c in ids}
+        self._rejected = {ids[c]: v for c, v in self._rejected.items() if c in ids}
+        for cid, gone in self._rejected.items():
+            cl = self.frontiers.clusters[cid]
+            for pos in gone:
+                if len(cl.viewpoints):
+                    keep = np.linalg.norm(cl.viewpoints[:, :3] - pos, axis=1) > 1e-6
+                    cl.viewpoints, cl.coverage = cl.viewpoints[keep], cl.coverage[keep]
+        if fields is not None:
+            self._fields = {ids[c]: f for c, f in fields.items() if c in ids}
+        if self.target is not None:
+            if self.target[2] in ids:
+                t = list(self.target)
+                t[2] = ids[t[2]]
+                self.target = tuple(t)
+            else:
+                self.target, self.path = None, None
+
+    def _spend(self, pose: np.ndarray) -> None:
+        self.frontiers.spend(pose)
+        if self.cfg.window:
+            self._events.append(("spend", np.asarray(pose, dtype=float).copy()))
+
+    def _rescue(self) -> int:
+        if self.cfg.window:
+            self._events.append(("rescue",))
+        return self.frontiers.rescue()
 
     def act(self, scan, pose: np.ndarray) -> np.ndarray:
         """Integrate ``scan`` (a :class:`ForwardScan`), then the next waypoint [x, y, z, yaw] (world)."""
@@ -135,7 +220,7 @@ class MapExplorer:
             if self.done:
                 break
             tgt = self.choose_target(pose)
-            if tgt is None and self.frontiers.rescue():
+            if tgt is None and self._rescue():
                 tgt = self.choose_target(pose)
             if tgt is None:
                 break
@@ -233,6 +318,8 @@ class MapExplorer:
             cl.viewpoints, cl.coverage = cl.viewpoints[keep], cl.coverage[keep]
         if self.failures[cid] >= 3:
             self.skip.add(cid)
+        if self.cfg.window:  # re-applied to the same cluster after each rebuild (_remap)
+            self._rejected.setdefault(cid, []).append(np.asarray(pos, dtype=float).copy())
         self.target, self.path = None, None
 
     # -- cost fields -----------------------------------------------------------------------------
@@ -333,7 +420,7 @@ class MapExplorer:
             ahead = along(min(1.0, total)) - pose[:3]
             yaw = math.atan2(ahead[1], ahead[0]) if np.linalg.norm(ahead[:2]) > 1e-3 else pose[3]
         if np.linalg.norm(pose[:3] - goal) <= self.cfg.reach_tol and abs(wrap_angle(pose[3] - goal_yaw)) < 0.3:
-            self.frontiers.spend(np.array([*pose[:3], pose[3]]))
+            self._spend(np.array([*pose[:3], pose[3]]))
         self.info = {"target": goal.tolist(), "cluster": cid, "path_length": total,
                      "clusters": len(self.frontiers.active), "dormant": len(self.frontiers.clusters)
                      - len(self.frontiers.active), "unsafe": self.unsafe}

@@ -156,3 +156,107 @@ def test_collection_env_args_recreate_its_environment_through_gymnasium():
     assert (env.cfg.env.family, env.cfg.env.max_steps) == ("four_rooms", 77)
     assert env.cfg.sensors.os2.columns == 512 and env.cfg.flight.v_max == 0.4
     env.close()
+
+
+def test_normalized_robomimic_export_passes_robomimics_action_check_and_undoes(tmp_path):
+    import subprocess
+    import sys
+
+    from caveat.data.export import action_bounds, denormalize_actions
+
+    pytest.importorskip("robomimic")
+    path = write_synthetic(tmp_path / "d.h5", lengths=LENGTHS)
+    old = read_episodes(path)
+
+    def dataset_info(p):  # robomimic's own script: it reads the file, then enforces actions in [-1, 1]
+        return subprocess.run([sys.executable, "-m", "robomimic.scripts.get_dataset_info", "--dataset", str(p)],
+                              capture_output=True, text=True, timeout=120)
+
+    raw = dataset_info(path)  # metres: robomimic refuses them
+    assert raw.returncode != 0 and "Dataset should have actions in [-1., 1.]" in raw.stderr
+    out = tmp_path / "norm.h5"
+    assert main(["robomimic", "--normalize-actions", str(path), str(out)]) == 0
+    info = dataset_info(out)
+    assert info.returncode == 0, info.stderr
+    assert f"total trajectories: {len(LENGTHS)}" in info.stdout
+
+    low, high = action_bounds(out)
+    acts = np.concatenate([old[i].actions for i in sorted(old)])
+    np.testing.assert_allclose(low, acts.min(0))
+    np.testing.assert_allclose(high, acts.max(0))
+    assert action_bounds(path) is None
+    new = read_episodes(out)
+    for i in old:
+        a = new[i].actions
+        assert a.min() >= -1.0 and a.max() <= 1.0
+        np.testing.assert_allclose(denormalize_actions(a, low, high), old[i].actions, rtol=0, atol=1e-5)
+        for k in ("pose", "executed", "coverage", "points", "image"):  # only the labels are rescaled
+            np.testing.assert_array_equal(getattr(new[i], k), getattr(old[i], k))
+    with pytest.raises(ConfigError, match="already normalised"):
+        to_robomimic(out, tmp_path / "twice.h5", normalize=True)
+
+
+def test_normalizing_keeps_a_constant_action_dimension_invertible(tmp_path):
+    from caveat.data.export import denormalize_actions, normalize_actions
+
+    a = np.array([[0.0, 2.0, -3.0, 1.5], [1.0, 2.0, 3.0, -1.5], [0.5, 2.0, 0.0, 0.0]], np.float32)
+    low, high = a.min(0).astype(np.float64), a.max(0).astype(np.float64)
+    n = normalize_actions(a, low, high)
+    assert n.dtype == np.float32 and n.min() >= -1 and n.max() <= 1
+    np.testing.assert_allclose(n[:, 0], [-1, 1, 0], atol=1e-7)
+    np.testing.assert_allclose(n[:, 1], -1)
+    np.testing.assert_allclose(denormalize_actions(n, low, high), a, atol=1e-6)
+
+
+def test_lerobot_export_writes_2d_features_and_source_files_as_lerobot_reads_them(tmp_path, monkeypatch):
+    pq = pytest.importorskip("pyarrow.parquet")
+    pytest.importorskip("pandas")
+    from caveat.data.format import Episode, write_file
+    from tests.train.fixtures import synthetic_episode
+
+    eps = {}
+    for i, t in enumerate((6, 5)):  # with the expert's look-ahead: a second 2-D feature
+        e = synthetic_episode(t, i)
+        plans = np.random.default_rng(i).normal(size=(t, 8, 4)).astype(np.float32)
+        plans[:, 0] = e.actions
+        eps[i] = Episode(**{**e.__dict__, "plans": plans})
+    (tmp_path / "demos").mkdir()
+    write_file(tmp_path / "demos/p.h5", {i: (lambda e=e: e) for i, e in eps.items()},
+               {"env_family": "synthetic", "config": ""})
+    monkeypatch.chdir(tmp_path)  # relative sources, as a user types them
+    to_lerobot(["demos"], "lr")
+    info = json.loads((tmp_path / "lr/meta/info.json").read_text())
+    schema = pq.read_schema(tmp_path / "lr/data/chunk-000/file-000.parquet")
+    hf = json.loads(schema.metadata[b"huggingface"])["info"]["features"]  # what datasets.Features.to_dict() writes
+    assert set(hf) == set(info["features"])
+    assert hf["observation.points"] == {"shape": [64, 3], "dtype": "float32", "_type": "Array2D"}
+    assert hf["action.plan"] == {"shape": [8, 4], "dtype": "float32", "_type": "Array2D"}
+    assert hf["action"] == {"feature": {"dtype": "float32", "_type": "Value"}, "length": 4, "_type": "List"}
+    assert hf["observation.images.camera"] == {"_type": "Image"}
+    assert hf["next.done"] == {"dtype": "bool", "_type": "Value"}
+    assert hf["index"] == {"dtype": "int64", "_type": "Value"}
+    for k, shape in (("observation.points", [64, 3]), ("action.plan", [8, 4])):
+        field = schema.field(k)  # datasets' Array2D storage: nested lists, tagged with its extension type
+        assert str(field.type) == "list<element: list<element: float>>"
+        assert field.metadata[b"ARROW:extension:name"] == b"datasets.features.features.Array2DExtensionType"
+        assert json.loads(field.metadata[b"ARROW:extension:metadata"]) == [shape, "float32"]
+    assert str(schema.field("action").type) == "fixed_size_list<element: float>[4]"
+    data = pq.read_table(tmp_path / "lr/data/chunk-000/file-000.parquet").to_pydict()
+    np.testing.assert_array_equal(np.array(data["action.plan"], np.float32),
+                                  np.concatenate([eps[0].plans, eps[1].plans]))
+    np.testing.assert_array_equal(np.array(data["observation.points"], np.float32),
+                                  np.concatenate([eps[0].points, eps[1].points]))
+    episodes = pq.read_table(tmp_path / "lr/meta/episodes/chunk-000/file-000.parquet").to_pylist()
+    src = str((tmp_path / "demos/p.h5").resolve())  # the demo file each episode came from, from anywhere
+    assert [(r["source_file"], r["source_demo"]) for r in episodes] == [(src, "demo_0"), (src, "demo_1")]
+    assert info["caveat"]["sources"] == [src]
+
+
+def test_check_lerobot_export_says_so_without_lerobot(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / "scripts/check_lerobot_export.py"
+    r = subprocess.run([sys.executable, str(script), str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1 and r.stdout.count("\n") == 1 and r.stdout.startswith("FAIL: ")
