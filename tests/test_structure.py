@@ -233,3 +233,28 @@ def test_every_third_party_import_is_declared_in_pyproject():
                 missing[top] = f"{where} (provided by {sorted(dists) or 'nothing installed'})"
     assert not missing, f"imports not declared in pyproject.toml: {missing}"
     assert "safetensors" in names and "pytest-timeout" in names
+
+
+def test_importing_a_package_or_the_configs_imports_no_torch_mujoco_or_numba():
+    """The packages export their names lazily (caveat/common/exports.py) and the schemas import nothing
+    heavy, so `import caveat.inference`, composing a config or an entry point's --help stays light.
+    Mutation caught: an eager `from caveat.inference.receding_horizon import ...` in a package __init__."""
+    import subprocess
+    import sys
+
+    code = ("import sys, caveat, caveat.inference, caveat.models, caveat.train, caveat.expert, caveat.sim, "
+            "caveat.geometry, caveat.config as c; c.compose(c.EvalConfig); "
+            "heavy = sorted(m for m in ('torch', 'mujoco', 'numba') if m in sys.modules); print(heavy)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         env={"PYTHONPATH": str(PACKAGE.parent), "PATH": "/usr/bin:/bin"})
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "[]"
+    import caveat.inference as inference
+
+    assert "RecedingHorizonPlanner" in dir(inference) and "RecedingHorizonPlanner" in inference.__all__
+    try:
+        inference.NoSuchName  # noqa: B018
+    except AttributeError as e:
+        assert "caveat.inference" in str(e) and "NoSuchName" in str(e)
+    else:
+        raise AssertionError("an unknown name must raise AttributeError")

@@ -2,11 +2,6 @@
 
 from caveat.common.exports import lazy_exports
 
-EXPORTS = {
-    "EXPERTS": "explorers",
-    "FrontierExpert": "explorers",
-    "NearestFrontierExpert": "explorers",
-    "make_expert": "explorers",
-}
-__all__ = sorted(EXPORTS)
-__getattr__, __dir__ = lazy_exports(__name__, EXPORTS)
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "explorers": ("EXPERTS", "FrontierExpert", "NearestFrontierExpert", "make_expert"),
+})

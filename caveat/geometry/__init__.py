@@ -7,16 +7,10 @@ each one for tests.
 
 from caveat.common.exports import lazy_exports
 
-EXPORTS = {
-    "TriangleBVH": "bvh",
-    "PrimitiveSet": "distance",
-    "farthest_point_sample": "fps",
-    "farthest_point_sample_naive": "fps",
-    "quat_to_yaw": "transforms",
-    "rot_z": "transforms",
-    "wrap_angle": "transforms",
-    "yaw_to_quat": "transforms",
-    "VoxelGrid": "voxel",
-}
-__all__ = sorted(EXPORTS)
-__getattr__, __dir__ = lazy_exports(__name__, EXPORTS)
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "bvh": ("TriangleBVH",),
+    "distance": ("PrimitiveSet",),
+    "fps": ("farthest_point_sample", "farthest_point_sample_naive"),
+    "transforms": ("quat_to_yaw", "rot_z", "wrap_angle", "yaw_to_quat"),
+    "voxel": ("VoxelGrid",),
+})

@@ -2,14 +2,8 @@
 
 from caveat.common.exports import lazy_exports
 
-EXPORTS = {
-    "fallback_waypoint": "fallback",
-    "RecedingHorizonPlanner": "receding_horizon",
-    "rolling_init": "receding_horizon",
-    "LocalSDF": "sdf",
-    "blocked_segments": "sdf",
-    "guide": "sdf",
-    "local_sdf": "sdf",
-}
-__all__ = sorted(EXPORTS)
-__getattr__, __dir__ = lazy_exports(__name__, EXPORTS)
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "fallback": ("fallback_waypoint",),
+    "receding_horizon": ("RecedingHorizonPlanner", "rolling_init"),
+    "sdf": ("LocalSDF", "blocked_segments", "guide", "local_sdf"),
+})

@@ -2,10 +2,6 @@
 
 from caveat.common.exports import lazy_exports
 
-EXPORTS = {
-    "ActionNormalizer": "policy",
-    "DiffusionPolicy": "policy",
-    "parameter_counts": "policy",
-}
-__all__ = sorted(EXPORTS)
-__getattr__, __dir__ = lazy_exports(__name__, EXPORTS)
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "policy": ("ActionNormalizer", "DiffusionPolicy", "parameter_counts"),
+})

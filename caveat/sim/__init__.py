@@ -5,14 +5,7 @@ Headless rendering: see :mod:`caveat` (``MUJOCO_GL`` defaults to ``egl`` without
 
 from caveat.common.exports import lazy_exports
 
-EXPORTS = {
-    "FAMILIES": "registry",
-    "load_scene": "registry",
-    "make_scene": "registry",
-    "Box": "scene",
-    "Cylinder": "scene",
-    "MeshGeom": "scene",
-    "Scene": "scene",
-}
-__all__ = sorted(EXPORTS)
-__getattr__, __dir__ = lazy_exports(__name__, EXPORTS)
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "registry": ("FAMILIES", "load_scene", "make_scene"),
+    "scene": ("Box", "Cylinder", "MeshGeom", "Scene"),
+})

@@ -2,10 +2,7 @@
 
 from caveat.common.exports import lazy_exports
 
-EXPORTS = {
-    "CheckpointError": "checkpoint",
-    "load_checkpoint": "checkpoint",
-    "load_policy": "sources",
-}
-__all__ = sorted(EXPORTS)
-__getattr__, __dir__ = lazy_exports(__name__, EXPORTS)
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "checkpoint": ("CheckpointError", "load_checkpoint"),
+    "sources": ("load_policy",),
+})
