@@ -80,6 +80,7 @@ def _small_bag(path, steps=4):
     return path
 
 
+@pytest.mark.slow  # over 8 s on a 2-core EPYC: make test runs it, make test-fast does not
 def test_a_killed_recording_is_left_partial_refused_by_replay_and_replaced_by_the_rerun(tmp_path, capsys):
     """Issue 41: kill -9 during record=bag used to leave trial folders without metadata.yaml (replay: "not a
     rosbag2 folder") that blocked the rerun ("a bag is never overwritten"). Now a bag is written into

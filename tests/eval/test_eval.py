@@ -420,6 +420,7 @@ def test_every_planner_flies_a_mesh_with_the_same_outputs(tmp_path):
     assert list(summary["inference"]) == ["caveat"] and summary["inference"]["caveat"]["guidance"]["d_min"] == 0.5
 
 
+@pytest.mark.slow  # over 8 s on a 2-core EPYC: make test runs it, make test-fast does not
 def test_a_single_trial_runs_in_this_process_and_flies_as_in_a_worker(tmp_path):
     """With one trial and workers=2 the evaluation spawns no pool (caveat/common/parallel.py). The trial runs
     here with a worker's single torch thread, and flies exactly as trial 0 of a two-trial evaluation,

@@ -65,6 +65,7 @@ def test_a_process_pool_gives_the_serial_file(reference, tmp_path):
     assert two.read_bytes() == reference.read_bytes()
 
 
+@pytest.mark.slow  # over 8 s on a 2-core EPYC: make test runs it, make test-fast does not
 @pytest.mark.xdist_group("ray")
 def test_ray_gives_the_serial_file(reference, tmp_path):
     pytest.importorskip("ray")  # [ray]: make test installs it (a skip fails under CI)

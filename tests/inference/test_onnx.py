@@ -51,6 +51,7 @@ def test_onnx_plans_equal_torch_plans(exported):
         np.testing.assert_allclose([b.act(o) for o in obs], [a.act(o) for o in obs], atol=1e-4, rtol=0)
 
 
+@pytest.mark.slow  # over 8 s on a 2-core EPYC: make test runs it, make test-fast does not
 def test_a_trail_policy_exports_a_fourth_graph(exported, tmp_path):
     """A policy with a trail (model.trail): trail.onnx beside the three graphs, the same plans as torch."""
     import dataclasses
@@ -134,6 +135,7 @@ def test_a_graph_file_not_exported_with_the_manifest_is_refused(exported, tmp_pa
         onnx_policy(load_policy(run), damaged)
 
 
+@pytest.mark.slow  # over 8 s on a 2-core EPYC: make test runs it, make test-fast does not
 def test_an_unwritable_or_full_export_folder_is_one_line_and_leaves_no_torn_graph(exported, tmp_path, capsys):
     """Issue 41: python -m caveat.deploy.export into a folder it cannot write gave a traceback after the
     whole export, and a full disk left a truncated encoder.onnx. Now the folder is checked first, and each

@@ -210,6 +210,7 @@ def mutate(ckpt: dict, how: str, which: int) -> dict:
     return ckpt
 
 
+@pytest.mark.slow  # over 8 s on a 2-core EPYC: make test runs it, make test-fast does not
 @suite(120)
 @given(how=st.sampled_from(MUTATIONS + ["truncate", "flip"]), which=st.integers(0, 10**6), data=st.data())
 def test_damaged_checkpoints_load_or_are_refused(clean, tmp_path_factory, how, which, data):

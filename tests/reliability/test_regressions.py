@@ -70,6 +70,7 @@ def interrupted_collection(folder, episodes=2):
     return c, parts
 
 
+@pytest.mark.slow  # over 8 s on a 2-core EPYC: make test runs it, make test-fast does not
 def test_training_beside_an_interrupted_collection(tmp_path, demo):
     d = tmp_path / "D"
     c, parts = interrupted_collection(d)

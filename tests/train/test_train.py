@@ -190,6 +190,7 @@ def free_loopback_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow  # over 8 s on a 2-core EPYC: make test runs it, make test-fast does not
 def test_two_process_ddp_step(demo, tmp_path):
     script = tmp_path / "ddp_train.py"
     script.write_text("from tests.train.fixtures import tiny_run\n"
@@ -232,6 +233,7 @@ def test_training_augments_camera_images_on_the_fly_and_reproducibly(demo, tmp_p
         assert not torch.equal(a, b) and torch.equal(b, c)  # augmented, and the same on a rerun
 
 
+@pytest.mark.slow  # over 8 s on a 2-core EPYC: make test runs it, make test-fast does not
 def test_bf16_autocast_matches_float32_and_trains(demo, tmp_path):
     """``train.precision=bf16``: the first step's loss matches float32's from the same weights and batch
     (bf16 keeps 8 bits of mantissa), the weights stay float32, and a short run lowers the loss."""

@@ -71,6 +71,7 @@ def test_a_demonstration_reads_back_with_its_entities_lengths_and_frames(demo, t
     assert "has no episode 5; it holds demo_0" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # over 8 s on a 2-core EPYC: make test runs it, make test-fast does not
 def test_evaluation_trials_record_plans_guidance_and_fallbacks(tmp_path):
     from caveat.eval.run import evaluate
     from caveat.viz.recording import read_recording
