@@ -149,6 +149,13 @@ def holm(pvalues: list[float | None]) -> list[float | None]:
     return out
 
 
+def _add_holm(rows: list[dict]) -> None:
+    """Each comparison row's Holm-adjusted p values over the rows (``t_p_holm``, ``wilcoxon_p_holm``)."""
+    for key in ("t_p", "wilcoxon_p"):
+        for row, adjusted in zip(rows, holm([r[key] for r in rows]), strict=True):
+            row[f"{key}_holm"] = adjusted
+
+
 def paired(a: list[float], b: list[float], seed: int = 0, clusters: list | None = None) -> dict:
     """Paired comparison of per-trial values ``a`` and ``b`` (the same trials): the mean difference
     a - b with its 95 % bootstrap CI, the paired t test and the Wilcoxon signed-rank test (two-sided p
@@ -205,9 +212,7 @@ def compare(variants: dict, ci: str = "trials") -> list[dict]:
         rows.append({"variant": names[0], "against": other,
                      **paired([ia[i][0] for i in common], [ib[i][0] for i in common], clusters=layouts)})
     if ci == "cluster":
-        for key in ("t_p", "wilcoxon_p"):
-            for row, adjusted in zip(rows, holm([r[key] for r in rows]), strict=True):
-                row[f"{key}_holm"] = adjusted
+        _add_holm(rows)
     return rows
 
 
@@ -317,9 +322,7 @@ def against_reference(reference: str, candidates: list[str], ci: str = "cluster"
     if not candidates:
         raise DataNotFoundError("no candidate to compare with the reference")
     rows = [{"candidate": c, **pair_runs(c.split(","), reference.split(","), ci)} for c in candidates]
-    for key in ("t_p", "wilcoxon_p"):
-        for row, adjusted in zip(rows, holm([r[key] for r in rows]), strict=True):
-            row[f"{key}_holm"] = adjusted
+    _add_holm(rows)
     return rows
 
 
