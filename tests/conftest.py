@@ -27,6 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]  # the checkout: tests run from any w
 TRAIN_FAMILIES = names("train")  # A_train..D_train
 TEST_FAMILIES = names("test")  # A_test, B_test
 FAMILIES = TRAIN_FAMILIES + TEST_FAMILIES
+BUILDING_FAMILIES = names("building", "building_test")  # building floors (training and unseen)
 
 
 # -- hypothesis: two profiles, chosen by HYPOTHESIS_PROFILE ------------------------------------------

@@ -1,4 +1,5 @@
-"""Expert benchmark on a ``four_rooms`` scene: map carving, path search and the full decision step.
+"""Expert benchmark on a ``four_rooms`` scene (or ``--family``): map carving, path search and the full
+decision step.
 
 * ``carve_rays_per_s``: forward-LiDAR beams integrated into the occupancy/TSDF map per second
   (numba DDA with per-scan deduplication); baseline in the same run: the same carving written as a
@@ -12,7 +13,10 @@
   descent, costs as a matrix); baseline in the same run: the same search with the costs read
   through a Python callback (``tsp_callback_ms``, the same tours, checked);
 * ``expert_step_ms_median``: a full ``FrontierExpert.act`` (integration, frontier update,
-  viewpoints, tour, refinement, path, safety check) along a whole episode.
+  viewpoints, tour, refinement, path, safety check) along a whole episode. With another family than
+  ``four_rooms`` (``--family building``: the building-scale case, its episode as long as an
+  evaluation's scene budget, caveat/eval/budget.py), the same run also flies ``four_rooms`` seed 0 as
+  the baseline (``four_rooms_step_ms_median``, and the ratio).
 """
 
 from __future__ import annotations
@@ -61,20 +65,26 @@ def _tsp(seed: int, n: int = 30) -> tuple[float, float]:
     return seconds["matrix_s"], seconds["callback_s"]
 
 
-def run(repeat: int = 30, seed: int = 0) -> dict:
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import dijkstra
-
+def _episode(family: str, seed: int):
+    """A whole expert episode in scene ``seed`` of ``family``: (env, expert, rollout, decision seconds).
+    The episode may run as long as an evaluation's budget for the scene."""
     from caveat.config import sim_config
+    from caveat.eval.budget import scene_caps
     from caveat.expert.configuration import ExpertConfig
     from caveat.expert.explorers import make_expert
     from caveat.expert.rollout import run_expert
-    from caveat.geometry.search import _COST, _OFFS, shortest_path
     from caveat.sim.env import CaveatEnv
+    from caveat.sim.registry import family as family_of
 
-    cfg = sim_config(sensors={"camera": {"enabled": False}})
+    cfg = sim_config(env={"family": family}, sensors={"camera": {"enabled": False}})
     env = CaveatEnv(cfg)
-    expert = make_expert(ExpertConfig(), cfg.flight, cfg.sensors.forward)
+    steps = ExpertConfig().max_steps
+    if family_of(family).budget == "scene":
+        env.reset(seed=seed, options={"scene_seed": seed})
+        ref = env.coverage.reference
+        steps = scene_caps(float(ref.count * ref.grid.voxel ** 3))[0]
+        env.budget_steps = steps
+    expert = make_expert(ExpertConfig(max_steps=steps), cfg.flight, cfg.sensors.forward)
     times = []
     orig = expert.act
 
@@ -85,7 +95,23 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
         return out
 
     expert.act = timed
-    ro = run_expert(env, expert, seed=seed, options={"scene_seed": seed}, record=False)
+    ro = run_expert(env, expert, seed=seed, max_steps=steps, options={"scene_seed": seed}, record=False)
+    return env, expert, ro, times
+
+
+def run(repeat: int = 30, seed: int = 0, family: str = "four_rooms") -> dict:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    from caveat.geometry.search import _COST, _OFFS, shortest_path
+
+    env, expert, ro, times = _episode(family, seed)
+    baseline = {}
+    if family != "four_rooms":
+        base_env, _, base_ro, base_times = _episode("four_rooms", 0)
+        base_env.close()
+        baseline = {"four_rooms_step_ms_median": round(1e3 * statistics.median(base_times), 1),
+                    "step_ratio_to_four_rooms": round(statistics.median(times) / statistics.median(base_times), 1)}
     m = expert.map
     scan = env.world.scan_forward()
     n_beams = len(scan.ranges)
@@ -135,7 +161,7 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
     t_tsp, t_tsp_cb = _tsp(seed)
     env.close()
     return {
-        "scene": f"four_rooms seed {seed}, expert episode of {ro.steps} steps, {ro.coverage[-1]:.1f} % coverage",
+        "scene": f"{family} seed {seed}, expert episode of {ro.steps} steps, {ro.coverage[-1]:.1f} % coverage",
         "carve_rays_per_s": round(n_beams / t_carve),
         "python_carve_rays_per_s": round(len(sub) / t_py),
         "carve_speedup": round((t_py / len(sub)) / (t_carve / n_beams), 1),
@@ -151,5 +177,6 @@ def run(repeat: int = 30, seed: int = 0) -> dict:
         "tsp_speedup": round(t_tsp_cb / t_tsp, 1),
         "expert_step_ms_median": round(1e3 * statistics.median(times), 1),
         "expert_step_ms_p90": round(1e3 * float(np.percentile(times, 90)), 1),
+        **baseline,
         "map_voxels": int(m.grid.size),
     }

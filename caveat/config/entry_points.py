@@ -103,7 +103,9 @@ class EvalConfig(SimConfig):
     expert: ExpertConfig = field(default_factory=ExpertConfig)
     ablation: AblationConfig = field(default_factory=AblationConfig)
     max_steps: int = 400  # a trial ends at this many decision steps ...
-    max_distance: float = 200.0  # ... or this distance (m) ...
+    max_distance: float = 200.0  # ... or this distance (m) (budget=fixed; budget=scene scales both with the
+    # scene's reference volume, budget=auto takes the family's rule: caveat/eval/budget.py) ...
+    budget: str = "auto"  # auto | fixed | scene
     # ... or when it stalled: over the last stall_distance m flown, or over the last stall_steps steps, coverage
     # grew by less than stall_gain points and the UAV ended less than stall_move m from where that stretch
     # began (so a planner still gaining coverage, or still travelling somewhere, is never stopped) ...
@@ -149,6 +151,7 @@ class EvalConfig(SimConfig):
         require(self.layout_seeds in ("index", "trial"),
                f"layout_seeds must be index or trial, got {self.layout_seeds!r}")
         require(self.record in ("none", "bag", "rerun"), f"record must be none, bag or rerun, got {self.record!r}")
+        require(self.budget in ("auto", "fixed", "scene"), f"budget must be auto, fixed or scene, got {self.budget!r}")
         if self.env.family == "mesh":
             self.layouts = 1  # one mesh, one layout: its starts vary
         require(self.env.scene_seed is None or self.layouts == 1,

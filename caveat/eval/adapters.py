@@ -69,6 +69,9 @@ class CaveatPlanner:
         return self.planner.invalid_plans
 
 
+NO_CAP = 2**31 - 1  # steps
+
+
 class _MapPlanner:
     expert_kind = "fuel"
 
@@ -78,8 +81,10 @@ class _MapPlanner:
         from caveat.expert.explorers import make_expert
 
         kind = task(cfg.task).expert or self.expert_kind  # e.g. task=servoing: the tag-approach expert
+        # no step cap of its own: the trial's budget ends it (caveat/eval/budget.py), which a fixed budget's
+        # max_steps did before the expert's own cap could fire
         ec = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(cfg.expert), {"kind": kind,
-                                                                                     "max_steps": cfg.max_steps}))
+                                                                                     "max_steps": NO_CAP}))
         self.expert = make_expert(ec, cfg.flight, cfg.sensors.forward)
         self.latency_ms: list[float] = []
 

@@ -2,12 +2,12 @@
 
 A trial ends (``reason``) when the coverage reference is observed (``complete``: ``full_coverage``
 %); when a parallel FUEL-style map, fed the same forward-LiDAR scans (never given to the planner),
-has no frontier cluster with a viewpoint left (``explored``, after ``min_steps``); at
-``max_distance`` (``distance_cap``); when the UAV stalled (:func:`stalled`: no coverage gain and no
-net displacement over the last ``stall_distance`` m flown or ``stall_steps`` steps); or by the
-common rules of :func:`caveat.eval.trial.fly`. None of these can stop a planner that still gains
-coverage, and the AUC holds a trial's final coverage to the cap, so the rules do not decide the
-result (docs/evaluation.md).
+has no frontier cluster with a viewpoint left (``explored``, after ``min_steps``); at the budget's
+distance (``distance_cap``: ``max_distance``, or the scene's, caveat/eval/budget.py); when the UAV
+stalled (:func:`stalled`: no coverage gain and no net displacement over the last ``stall_distance`` m
+flown or ``stall_steps`` steps); or by the common rules of :func:`caveat.eval.trial.fly`. None of
+these can stop a planner that still gains coverage, and the AUC holds a trial's final coverage to the
+cap, so the rules do not decide the result (docs/evaluation.md).
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ class ExplorationHooks(TrialHooks):
             return "complete"
         if step + 1 >= c.min_steps and not self.frontiers.active:
             return "explored"
-        if info["distance"] >= c.max_distance:
+        if info["distance"] >= trial.get("max_distance", c.max_distance):
             return "distance_cap"
         if stalled(trial["distance"], self.coverage, trial["poses"], c):
             return "stalled"

@@ -19,7 +19,8 @@ from caveat.inference.configuration import PlannerConfig
 PLANNER_COUNTS = ("novelty_switches", "escape_triggers", "escape_switches")
 PER_TRIAL = ("index", "seed", "layout", "start_index", "scene_seed", "start", "collisions", "fallbacks",
              "invalid_plans", *PLANNER_COUNTS, "steps", "reason", "plan_ms_median", "distance", "coverage",
-             "reference_m3", "poses")  # poses: x, y, z, yaw per step, to the millimetre (caveat.eval.paths)
+             "reference_m3", "max_steps", "max_distance",  # a scene budget's caps (caveat/eval/budget.py)
+             "poses")  # poses: x, y, z, yaw per step, to the millimetre (caveat.eval.paths)
 
 
 def _record(t: dict) -> dict:
@@ -55,12 +56,18 @@ def summarize(results: dict[str, list[dict]], max_distance: float, grid_step: fl
     """Per variant: mean curve with its 95 % CI, AUC, final coverage, distances to 80/90/95 % (the fraction
     of trials that got there, the distance at which the mean curve and the median trial get there),
     collisions, fallbacks, end reasons, a per-layout breakdown and the per-trial records; then the paired
-    comparisons of the first variant against each other one (:func:`compare`)."""
-    grid = np.arange(0.0, max_distance + 1e-9, grid_step)
+    comparisons of the first variant against each other one (:func:`compare`).
+
+    Trials whose caps came from their scene (``max_distance`` in the record, caveat/eval/budget.py) are
+    scored to their own cap (``auc``, the grid reaching the largest) and to ``cap`` (``auc_to_cap``)."""
+    own = [t["max_distance"] for ts in results.values() for t in ts if "max_distance" in t]
+    grid = np.arange(0.0, max([max_distance, *own]) + 1e-9, grid_step)
     out = {"distance_grid": grid.tolist(), "auc_cap_m": cap, "variants": {}}
+    if own:
+        out["budget"] = "scene"
     for name, trials in results.items():
         curves = np.stack([on_grid(t["distance"], t["coverage"], grid) for t in trials])
-        aucs = [auc(c, grid, cap) for c in curves]
+        aucs = [auc(c, grid, t.get("max_distance", cap)) for c, t in zip(curves, trials, strict=True)]
         mean = curves.mean(0)
         v = {
             "trials": len(trials),
@@ -84,6 +91,10 @@ def summarize(results: dict[str, list[dict]], max_distance: float, grid_step: fl
                 v[key] = int(sum(t[key] for t in trials))
         if all("reference_m3" in t for t in trials):
             v["reference_m3"] = float(np.mean([t["reference_m3"] for t in trials]))
+        if own:  # the scene budgets and the AUC on the common scale
+            v["auc_to_cap"] = float(np.mean([auc(c, grid, cap) for c in curves]))
+            v["max_distance"] = float(np.mean([t.get("max_distance", max_distance) for t in trials]))
+            v["max_steps"] = float(np.mean([t.get("max_steps", 0) for t in trials]))
         for pct in THRESHOLDS:
             d = np.array([distance_to(t["distance"], t["coverage"], pct) for t in trials])
             k = int(np.isfinite(d).sum())
@@ -424,19 +435,28 @@ def markdown(summary: dict, title: str) -> str:
     v2 = any("mean_curve_distance_to_80" in v for v in summary["variants"].values())
     dxx = "mean curve / median trial (reached)" if v2 else "mean over reached (reached)"
     changes = planner_changes(summary)
+    scene = summary.get("budget") == "scene"
+    auc_head = f"AUC to {cap:.0f} m (%)"
+    if scene:
+        auc_head = f"AUC to its own cap (%) | {auc_head} | cap (m / steps)"
     lines = [f"# {title}", "",
              *(["Planner settings beyond the defaults (inference.*): "
                 + "; ".join(f"{n}: {', '.join(d)}" for n, d in changes.items()), ""] if changes else []),
-             f"| variant | trials | AUC to {cap:.0f} m (%) | final coverage (%) | distance (m) | d80 (m), {dxx} | "
+             *(["Budget: each trial's caps scale with its scene's coverage reference (budget=scene, "
+                "caveat/eval/budget.py); the table gives the mean caps.", ""] if scene else []),
+             f"| variant | trials | {auc_head} | final coverage (%) | distance (m) | d80 (m), {dxx} | "
              "d90 (m) | d95 (m) | collisions | fallbacks | plan (ms) | ended by |",
-             "|" + "---|" * 12]
+             "|" + "---|" * (14 if scene else 12)]
     for name, v in summary["variants"].items():
         reasons = ", ".join(f"{k} {n}" for k, n in v["reasons"].items())
         fb = str(v["fallbacks"])
         if "steps" in v:  # and their share of the decision steps
             fb += f" ({100 * v['fallbacks'] / max(v['steps'], 1):.1f} %)"
+        auc_cells = f"{v['auc']:.1f} +- {v['auc_std']:.1f}"
+        if scene:
+            auc_cells += f" | {v['auc_to_cap']:.1f} | {v['max_distance']:.0f} / {v['max_steps']:.0f}"
         lines.append(
-            f"| {name} | {v['trials']} | {v['auc']:.1f} +- {v['auc_std']:.1f} | {v['final_coverage']:.1f} +- "
+            f"| {name} | {v['trials']} | {auc_cells} | {v['final_coverage']:.1f} +- "
             f"{v['final_coverage_std']:.1f} | {v['distance']:.1f} | {_reach(v, 80)} | {_reach(v, 90)} | "
             f"{_reach(v, 95)} | {v['collisions']} | {fb} | {v['plan_ms']:.1f} | {reasons} |")
     comps = summary.get("comparisons") or []

@@ -17,6 +17,7 @@ from caveat.common.runtime import episode_seed
 from caveat.common.tasks import resolve
 from caveat.config import EvalConfig
 from caveat.eval.adapters import planner_class
+from caveat.eval.budget import trial_budget
 from caveat.sim.env import CaveatEnv
 
 
@@ -67,7 +68,8 @@ def _bag(cfg: EvalConfig, index: int, seed: int, env: CaveatEnv, policy):
 
 def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv | None = None) -> dict:
     """Trial ``index``: ``{index, seed, scene_seed, start, distance, poses, collisions, fallbacks, steps,
-    reason, plan_ms_mean, plan_ms_median, seconds}`` plus the hooks' fields."""
+    reason, plan_ms_mean, plan_ms_median, seconds}`` plus the hooks' fields, and ``max_steps`` and
+    ``max_distance`` when its budget came from the scene (caveat/eval/budget.py)."""
     seed = episode_seed(cfg.seed, index)
     env = env or CaveatEnv(cfg)
     planner = planner_class(cfg.planner)(cfg, policy)
@@ -76,12 +78,17 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
     hooks.begin(env, obs, info, seed)
     obs = hooks.observe(obs)
     planner.reset(env, info, seed)
+    ref = env.coverage.reference
+    budget = trial_budget(cfg, float(ref.count * ref.grid.voxel ** 3))
+    env.budget_steps = budget.max_steps
     trial = {"distance": [0.0], "poses": [info["pose_world"].tolist()]}
+    if budget.rule == "scene":  # the record states its own caps (a fixed budget's are the summary's)
+        trial.update(max_steps=budget.max_steps, max_distance=budget.max_distance)
     bag = _bag(cfg, index, seed, env, policy) if cfg.record == "bag" else None
     viz = resolve(RECORDERS["rerun"])(cfg, index, seed, env, planner) if cfg.record == "rerun" else None
     fallbacks, reason, t0, finished = 0, "step_cap", time.perf_counter(), False
     try:
-        for step in range(cfg.max_steps):
+        for step in range(budget.max_steps):
             stop = hooks.stop_before_act(info)
             if stop:
                 reason = stop

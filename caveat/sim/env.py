@@ -80,6 +80,7 @@ class CaveatEnv(gym.Env):
         self._loaded = False  # self.scene came from load_scene (not from options), so it can be reused
         self.coverage: CoverageTracker | None = None
         self.odom: OdometryFrame | None = None
+        self.budget_steps: int | None = None  # an evaluation trial's step cap, when it exceeds env.max_steps
 
     @property
     def start_clearance(self) -> float:
@@ -160,7 +161,7 @@ class CaveatEnv(gym.Env):
         self.coverage.update(scan.origin, scan.endpoints)
         gain = self.coverage.percent - before
         terminated = bool(result.collided and self.cfg.env.terminate_on_collision)
-        truncated = self.steps >= self.cfg.env.max_steps
+        truncated = self.steps >= max(self.cfg.env.max_steps, self.budget_steps or 0)
         info = self._info(scan, result.collided, result.clipped, gain, result.path)
         return obs, float(gain), terminated, truncated, info
 

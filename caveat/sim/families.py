@@ -20,7 +20,7 @@ import numpy as np
 
 from caveat.sim.clutter import ClutterPlacer, Item, Rect, scatter
 from caveat.sim.freespace import FreeSpace
-from caveat.sim.layout import OPEN, Plan, WallRun, connect_grid, grid_plan
+from caveat.sim.layout import OPEN, Plan, WallRun, connect_grid, grid_edges, grid_plan
 from caveat.sim.scene import Scene
 
 CHECK_RADIUS = 0.2  # m, UAV cage radius the connectivity guarantee is made for
@@ -416,3 +416,86 @@ class ComplexDenseParams(ComplexParams):
 
 def complex_topology_dense(seed: int, p: ComplexDenseParams) -> Scene:
     return _complex("complex_topology_dense", seed, p)
+
+
+# ---------------------------------------------------------------------------------------------
+# building floors (building, building_test): the building scale of a UAV explorer's real work
+
+
+@dataclass(frozen=True)
+class BuildingParams(CommonParams):
+    """One floor of an office-like building: a grid of room bands crossed by corridors. Corridor rows
+    and columns are open along their length; a random spanning tree of doors joins every room,
+    preferring doors onto a corridor (rooms off a corridor, some reached only through another room:
+    dead ends), extra doors close loops and open edges merge rooms into larger ones."""
+
+    length: tuple[float, float] = (25.0, 37.0)  # floor extent along x (m)
+    width: tuple[float, float] = (25.0, 35.0)  # along y (m)
+    room_size: tuple[float, float] = (3.8, 6.5)  # width of one band of rooms (m)
+    corridor_width: tuple[float, float] = (1.6, 2.4)
+    corridors: tuple[int, int] = (1, 2)  # corridor bands along each axis
+    p_loop: float = 0.15
+    p_open: float = 0.1
+    door_width: tuple[float, float] = (0.9, 1.3)
+    clutter_density: float = 0.05
+
+
+def _bands(rng: np.random.Generator, length: float, room_size, corridor_width, n_corridors: int):
+    """Widths of the bands that partition ``length``: rooms of ``room_size`` (scaled so they fill the
+    length exactly) and ``n_corridors`` corridors at distinct interior positions. Returns the band
+    widths and the indices of the corridors."""
+    corridors = [draw(rng, corridor_width) for _ in range(n_corridors)]
+    rooms_length = length - sum(corridors)
+    rooms = []
+    while sum(rooms) < rooms_length or len(rooms) < n_corridors + 1:
+        rooms.append(draw(rng, room_size))
+    rooms = list(np.asarray(rooms) * rooms_length / sum(rooms))
+    slots = sorted(rng.choice(np.arange(1, len(rooms)), size=n_corridors, replace=False)) if n_corridors else []
+    widths, where = [], []
+    for k, w in enumerate(rooms):
+        if k in slots:
+            where.append(len(widths))
+            widths.append(corridors[slots.index(k)])
+        widths.append(w)
+    return np.asarray(widths), where
+
+
+def _building(family: str, seed: int, p: BuildingParams) -> Scene:
+    rng = family_rng(family, seed)
+    length, width, h, t = draw(rng, p.length), draw(rng, p.width), draw(rng, p.height), draw(rng, p.thickness)
+    wx, cols = _bands(rng, length, p.room_size, p.corridor_width, draw_int(rng, p.corridors))
+    wy, rows = _bands(rng, width, p.room_size, p.corridor_width, draw_int(rng, p.corridors))
+    nx, ny = len(wx), len(wy)
+    forced = {(i, j, 1, 0) for j in rows for i in range(nx - 1)} | {(i, j, 0, 1) for i in cols for j in range(ny - 1)}
+    onto_corridor = {e for e in grid_edges(nx, ny) if e[0] in cols or e[1] in rows
+                     or e[0] + e[2] in cols or e[1] + e[3] in rows}
+    xs, ys = np.concatenate([[0.0], np.cumsum(wx)]), np.concatenate([[0.0], np.cumsum(wy)])
+    state = connect_grid(rng, nx, ny, p.p_loop, p.p_open, forced_open=forced, first=onto_corridor)
+    door_width = _pick(rng, p.door_width, lambda a, b: max(b - a, 1e-9))  # one interval per layout
+    plan = grid_plan(rng, xs, ys, state, h, t, door_width, p.door_height)
+    return _finish(family, seed, rng, plan, p)
+
+
+def building(seed: int, p: BuildingParams) -> Scene:
+    return _building("building", seed, p)
+
+
+@dataclass(frozen=True)
+class BuildingTestParams(BuildingParams):
+    """Unseen building floors: larger, with larger rooms, more and narrower corridors, doors narrower
+    or wider than any in training, taller and thicker walls, more clutter (every range disjoint from
+    ``building``'s, as the other test families)."""
+
+    length: tuple[float, float] = (38.0, 45.0)
+    width: tuple[float, float] = (36.0, 42.0)
+    room_size: tuple[float, float] = (6.8, 8.5)
+    corridor_width: tuple[float, float] = (1.2, 1.5)
+    corridors: tuple[int, int] = (3, 3)
+    door_width: tuple = ((0.8, 0.88), (1.35, 1.5))
+    height: tuple[float, float] = (3.3, 3.8)
+    thickness: tuple[float, float] = (0.22, 0.3)
+    clutter_density: float = 0.07
+
+
+def building_test(seed: int, p: BuildingTestParams) -> Scene:
+    return _building("building_test", seed, p)

@@ -128,10 +128,12 @@ def grid_edges(nx: int, ny: int) -> list[tuple[int, int, int, int]]:
 
 
 def connect_grid(rng: np.random.Generator, nx: int, ny: int, p_loop: float, p_open: float,
-                 forced_open: set[tuple[int, int, int, int]] | None = None) -> dict:
+                 forced_open: set[tuple[int, int, int, int]] | None = None,
+                 first: set[tuple[int, int, int, int]] | None = None) -> dict:
     """Edge states of a cell grid: a random spanning tree of DOORs (all cells reachable), extra
     DOORs with probability ``p_loop`` (loops), OPEN edges with probability ``p_open`` (merged
-    rooms), and ``forced_open`` edges (corridors) that are always OPEN."""
+    rooms), and ``forced_open`` edges (corridors) that are always OPEN. The tree takes the edges in
+    random order, those in ``first`` (e.g. the doors onto a corridor) before the others."""
     forced_open = forced_open or set()
     edges = grid_edges(nx, ny)
     state = {e: WALL for e in edges}
@@ -140,7 +142,10 @@ def connect_grid(rng: np.random.Generator, nx: int, ny: int, p_loop: float, p_op
         state[e] = OPEN
         i, j, di, dj = e
         ds.union(i * ny + j, (i + di) * ny + (j + dj))
-    for k in rng.permutation(len(edges)):
+    order = rng.permutation(len(edges))
+    if first:  # a stable partition of the random order: no further draw, so callers without it keep their grids
+        order = [k for k in order if edges[k] in first] + [k for k in order if edges[k] not in first]
+    for k in order:
         e = edges[k]
         if e in forced_open:
             continue

@@ -2,11 +2,14 @@
 
 A family is a pure function ``build(seed, params) -> Scene`` with its parameter dataclass (the keys
 ``env.params`` may override) and a role: ``train`` (A_train..D_train), ``test`` (A_test, B_test,
-ranges disjoint from training), ``servoing`` (scenes with a tag) or ``mesh`` (a triangle mesh file,
+ranges disjoint from training), ``building`` and ``building_test`` (building floors of 25-45 m, for
+training and unseen), ``servoing`` (scenes with a tag) or ``mesh`` (a triangle mesh file,
 its parameters being ``env.mesh`` and the cage radius). ``wide`` families are training families with
 widened parameter ranges that still avoid the test ranges (the layout-diversity lever). Look families
 up with :func:`family`, build scenes with :func:`make_scene` (from parameter overrides) or
-:func:`load_scene` (from a config).
+:func:`load_scene` (from a config). A family's ``budget`` is its evaluations' default caps
+(``budget=auto``, caveat/eval/budget.py): ``fixed`` (400 steps / 200 m, the room families and the
+meshes, so earlier results stay comparable) or ``scene`` (scaled to the scene's reference volume).
 
 A project of your own adds a family with :func:`register_family`::
 
@@ -27,7 +30,8 @@ from caveat.sim import families as fam
 from caveat.sim import mesh_scene, servoing
 from caveat.sim.scene import Scene
 
-ROLES = ("train", "wide", "test", "servoing", "mesh")
+ROLES = ("train", "wide", "test", "building", "building_test", "servoing", "mesh")
+BUDGETS = ("fixed", "scene")  # an evaluation's caps: eval's max_steps / max_distance, or scaled to the scene
 
 
 def _env_params(cfg: SimConfig) -> dict[str, Any]:
@@ -48,6 +52,7 @@ class Family:
     params: type
     role: str = "train"
     overrides: Callable[[SimConfig], dict[str, Any]] = _env_params
+    budget: str = "fixed"  # an evaluation's default caps (budget=auto): fixed, or derived from the scene
 
 
 FAMILIES: dict[str, Family] = {
@@ -67,6 +72,9 @@ FAMILIES: dict[str, Family] = {
                                       fam.LongRoomWideParams, "wide"),
     "complex_topology_dense": Family("complex_topology_dense", fam.complex_topology_dense,
                                      fam.ComplexDenseParams, "wide"),
+    "building": Family("building", fam.building, fam.BuildingParams, "building", budget="scene"),
+    "building_test": Family("building_test", fam.building_test, fam.BuildingTestParams, "building_test",
+                            budget="scene"),
     "servoing": Family("servoing", servoing.servoing, servoing.ServoingParams, "servoing"),
     "servoing_test": Family("servoing_test", servoing.servoing_test, servoing.ServoingTestParams, "servoing"),
     "mesh": Family("mesh", mesh_scene.mesh_family, mesh_scene.MeshParams, "mesh", _mesh_params),
@@ -74,15 +82,17 @@ FAMILIES: dict[str, Family] = {
 
 
 def register_family(name: str, params: type, role: str = "train",
-                    overrides: Callable[[SimConfig], dict[str, Any]] = _env_params):
+                    overrides: Callable[[SimConfig], dict[str, Any]] = _env_params, budget: str = "fixed"):
     """Decorator: add ``build(seed, params) -> Scene`` to :data:`FAMILIES` under ``name``."""
     if role not in ROLES:
         raise ConfigError(f"family role must be one of {ROLES}, got {role!r}")
+    if budget not in BUDGETS:
+        raise ConfigError(f"family budget must be one of {BUDGETS}, got {budget!r}")
 
     def deco(build: Callable[[int, Any], Scene]):
         if name in FAMILIES:
             raise ConfigError(f"scene family {name!r} is already registered")
-        FAMILIES[name] = Family(name, build, params, role, overrides)
+        FAMILIES[name] = Family(name, build, params, role, overrides, budget)
         return build
 
     return deco

@@ -6,8 +6,8 @@ import pytest
 from caveat.errors import ConfigError
 from caveat.sim.families import CHECK_RADIUS, START_MARGIN, check_space
 from caveat.sim.registry import FAMILIES, family_params, make_scene, names
+from tests.conftest import BUILDING_FAMILIES, ROOT, TEST_FAMILIES, TRAIN_FAMILIES
 from tests.conftest import FAMILIES as ALL
-from tests.conftest import ROOT, TEST_FAMILIES, TRAIN_FAMILIES
 
 
 def assert_valid(scene):
@@ -22,7 +22,7 @@ def assert_valid(scene):
     assert free.component_at(start).any()
 
 
-@pytest.mark.parametrize("family", ALL)
+@pytest.mark.parametrize("family", ALL + BUILDING_FAMILIES)
 def test_family_builds_connected_with_feasible_start(family):
     for seed in range(6):
         assert_valid(make_scene(family, seed))
@@ -35,7 +35,7 @@ def test_family_many_seeds(family):
         assert_valid(make_scene(family, seed))
 
 
-@pytest.mark.parametrize("family", ALL)
+@pytest.mark.parametrize("family", ALL + BUILDING_FAMILIES)
 def test_family_is_deterministic_and_seed_dependent(family):
     a, b, c = make_scene(family, 4), make_scene(family, 4), make_scene(family, 5)
     assert a.summary() == b.summary()
@@ -44,7 +44,7 @@ def test_family_is_deterministic_and_seed_dependent(family):
     assert a.summary() != c.summary()
 
 
-@pytest.mark.parametrize("family", ALL)
+@pytest.mark.parametrize("family", ALL + BUILDING_FAMILIES)
 def test_family_has_technical_clutter(family):
     kinds = set()
     for seed in range(6):
@@ -59,15 +59,51 @@ def _ranges(params):
 
 
 @pytest.mark.parametrize("test_family,train_family", [("complex_topology_test", "complex_topology"),
-                                                      ("occluded_long_room_test", "occluded_long_room")])
+                                                      ("occluded_long_room_test", "occluded_long_room"),
+                                                      ("building_test", "building")])
 def test_test_variants_do_not_overlap_training_ranges(test_family, train_family):
     te, tr = _ranges(family_params(test_family)), _ranges(family_params(train_family))
     differing = [k for k in te if te[k] != tr[k]]
     assert len(differing) >= 6
     for k in differing:
-        a, b = te[k], tr[k]
-        if isinstance(a, tuple):  # [lo, hi] ranges must be disjoint
-            assert a[1] < b[0] or b[1] < a[0], f"{k}: test {a} overlaps train {b}"
+        if isinstance(te[k], tuple):  # [lo, hi] ranges (or unions of them) must be disjoint
+            for a in _intervals(te[k]):
+                for b in _intervals(tr[k]):
+                    assert a[1] < b[0] or b[1] < a[0], f"{k}: test {a} overlaps train {b}"
+
+
+def _rooms(scene):
+    """Rooms of a building floor: the free components of the band once every opening (door or open
+    edge) is closed, counted by the free cells of a coarse top-down grid inside walls."""
+    from scipy import ndimage
+
+    lo, hi = scene.bounds
+    res = 0.25
+    xs, ys = np.arange(lo[0] + res / 2, hi[0], res), np.arange(lo[1] + res / 2, hi[1], res)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    walls = np.zeros(gx.shape, bool)
+    for b in scene.boxes:
+        if b.kind == "wall":
+            (cx, cy, _), (hx, hy, _) = b.center, b.half
+            walls |= (np.abs(gx - cx) <= hx + res) & (np.abs(gy - cy) <= hy + res)
+    for o in scene.openings:  # close the doors
+        (cx, cy), half = o.center, 0.5 * o.width + res
+        along_x = o.axis == "x"
+        walls |= (np.abs(gx - cx) <= (half if along_x else 0.3)) & (np.abs(gy - cy) <= (0.3 if along_x else half))
+    labels, n = ndimage.label(~walls)
+    sizes = np.bincount(labels.ravel())[1:] * res ** 2
+    return int((sizes >= 4.0).sum())  # m2: slivers along walls are not rooms
+
+
+@pytest.mark.parametrize("family", BUILDING_FAMILIES)
+def test_building_floors_are_building_sized_with_rooms_corridors_and_doors(family):
+    for seed in range(3):
+        scene = make_scene(family, seed)
+        lo, hi = scene.bounds
+        assert np.all((hi - lo)[:2] >= 25.0) and np.all((hi - lo)[:2] <= 45.0)
+        widths = [o.width for o in scene.openings]
+        assert widths and min(widths) >= 0.8 - 1e-9 and max(widths) <= 1.5 + 1e-9
+        assert 8 <= _rooms(scene) <= 45, f"{family} seed {seed}: {_rooms(scene)} rooms"
 
 
 def test_unknown_family_or_parameter_is_a_clear_error():
