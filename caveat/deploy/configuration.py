@@ -20,6 +20,7 @@ class Ros2TopicsConfig:
     odometry: str = "/odom"  # nav_msgs/Odometry: the pose in the odometry frame
     plan: str = "/caveat/plan"  # nav_msgs/Path: the 8-waypoint plan, odometry frame
     waypoint: str = "/caveat/waypoint"  # geometry_msgs/PoseStamped: the waypoint to fly this period
+    status: str = "/caveat/status"  # std_msgs/String, once per decision: "plan" or "hover: <reason>"
 
 
 @dataclass

@@ -4,7 +4,8 @@ One recording per trial or episode, opened with ``rerun FILE.rrd``. Entities (wo
 
 | entity | archetype | what |
 |---|---|---|
-| ``world/scene`` | Mesh3D, static | the scene's solids as triangles |
+| ``world`` | ViewCoordinates, static | z up |
+| ``world/scene`` | Mesh3D, static | the scene's solids as triangles, the ceiling left out |
 | ``world/os2`` | Points3D | the OS-2 points of the step (after FPS), in the world frame |
 | ``world/uav`` | Points3D + Arrows3D | the UAV and its heading |
 | ``world/trajectory`` | LineStrips3D | the path flown so far |
@@ -16,7 +17,10 @@ One recording per trial or episode, opened with ``rerun FILE.rrd``. Entities (wo
 | ``metrics/coverage`` | Scalars | coverage (%) after the step, at the distance flown after it |
 | ``events/fallback`` | TextLog | each invalid-motion fallback (evaluations) |
 | ``events/perturbed`` | TextLog | each step whose waypoint noise injection moved (demonstrations) |
-| ``trial`` | TextDocument, static | the trial's description (JSON) |
+| ``trial`` | TextDocument, static | the trial's description (Markdown: a table, nested settings as JSON) |
+
+The file also holds the layout the viewer opens with (a blueprint, :mod:`caveat.viz.blueprint`): the
+3-D ``world``, the camera and the SDF slice in two 2-D views, the coverage plot, the trial's text.
 
 Timelines: ``step`` (decision step) and ``distance_cm`` (distance flown, cm), so the coverage plot
 reads against distance as the protocol's curve does. A step's sensor data and plan sit at the
@@ -25,6 +29,7 @@ distance flown before it, its coverage at the distance after it.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -33,6 +38,7 @@ import numpy as np
 
 from caveat.errors import ConfigError, OutputError
 from caveat.geometry.transforms import rot_z
+from caveat.viz.blueprint import trial_blueprint
 
 SDF_RANGE = 1.0  # m: the SDF slice's colour scale saturates at +-1 m
 GUIDED_M = 0.01  # m: the unguided plan is shown where guidance moved a waypoint by more than this
@@ -84,6 +90,17 @@ def sdf_image(values: np.ndarray) -> np.ndarray:
     return (255 * out).astype(np.uint8)
 
 
+def trial_text(meta: dict[str, Any]) -> str:
+    """The trial's description as Markdown: a table of its plain values, then each nested one (the
+    inference settings) as a JSON block."""
+    plain = {k: v for k, v in meta.items() if not isinstance(v, (dict, list))}
+    lines = ["| | |", "|---|---|", *(f"| {k} | `{v}` |" for k, v in plain.items())]
+    for k, v in meta.items():
+        if k not in plain:
+            lines += ["", f"**{k}**", "", "```json", json.dumps(v, indent=1, default=str), "```"]
+    return "\n".join(lines)
+
+
 class TrialRecording:
     """Writes one ``.rrd`` file; every array in the world frame."""
 
@@ -98,12 +115,12 @@ class TrialRecording:
         writable_dir(self.path.parent, key)  # an OutputError naming key, not a traceback
         # one id per file: trials of two variants (trial_000.rrd in two folders) open as two recordings
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=str(self.path.resolve()))
-        try:
-            self.rec.save(str(self.path))
+        try:  # the layout it opens with (caveat/viz/blueprint.py) is saved in the file
+            self.rec.save(str(self.path), default_blueprint=trial_blueprint(None if mesh is None else mesh[0]))
         except RuntimeError as e:  # Rerun's own: "Failed to create file: ..."
             raise OutputError(f"cannot write the recording {self.path}: {(str(e).splitlines() or [''])[0]}") from e
-        self.rec.log("trial", rr.TextDocument(json.dumps(meta, indent=1, default=str), media_type="text/markdown"),
-                     static=True)
+        self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self.rec.log("trial", rr.TextDocument(trial_text(meta), media_type="text/markdown"), static=True)
         if mesh is not None:
             v, f = mesh
             self.rec.log("world/scene", rr.Mesh3D(vertex_positions=np.asarray(v, np.float32),
@@ -188,7 +205,10 @@ def plan_world(plan: np.ndarray, odom) -> np.ndarray:
 
 
 def scene_mesh(scene) -> tuple[np.ndarray, np.ndarray]:
-    m = scene.to_trimesh(sections=32)
+    """The scene's solids as triangles, without the ceiling, which would hide the rooms from the 3-D
+    view's eye above them (a mesh family's ceiling is part of its mesh and stays)."""
+    open_top = dataclasses.replace(scene, boxes=[b for b in scene.boxes if b.kind != "ceiling"])
+    m = open_top.to_trimesh(sections=32)
     return np.asarray(m.vertices), np.asarray(m.faces)
 
 

@@ -1,6 +1,6 @@
 """Rerun recordings, read back with Rerun's own dataframe API (a catalog server on 127.0.0.1)."""
 
-import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -62,13 +62,36 @@ def test_a_demonstration_reads_back_with_its_entities_lengths_and_frames(demo, t
     perturbed = column(t, "/events/perturbed:TextLog:text") if "/events/perturbed:TextLog:text" in \
         t.column_names else []
     assert sum(v is not None for v in perturbed) == int((ep.source == 1).sum()) > 0
-    doc = json.loads(column(t, "/trial:TextDocument:text")[0][0])
-    assert doc["episode"] == 0 and doc["steps"] == n
+    doc = column(t, "/trial:TextDocument:text")[0][0]  # Markdown: a table of the plain values
+    assert "| episode | `0` |" in doc and f"| steps | `{n}` |" in doc
     dist = read_recording(out, index="distance_cm")
     assert sorted(column(dist, "distance_cm")) == column(dist, "distance_cm")  # a timeline of distance flown
     with pytest.raises(SystemExit):  # a user error: a message, no traceback
         main([str(demo), "--episode", "5"])
     assert "has no episode 5; it holds demo_0" in capsys.readouterr().err
+
+
+def test_a_recording_opens_with_its_blueprint_each_image_in_its_own_view(demo, tmp_path):
+    from caveat.viz.blueprint import VIEWS, read_views
+    from caveat.viz.recording import read_recording, record_demo
+
+    out = record_demo(demo, 0, tmp_path / "ep.rrd")
+    views = read_views(out)  # the blueprint stored in the file, through Rerun's RRD reader
+    assert {name: (v["class"], v["origin"]) for name, v in views.items()} == VIEWS == {
+        "scene": ("3D", "world"), "camera": ("2D", "camera"), "SDF slice": ("2D", "sdf"),
+        "coverage": ("TimeSeries", "metrics"), "trial": ("TextDocument", "trial"), "events": ("TextLog", "events")}
+    assert all(v["contents"] == ["$origin/**"] for v in views.values())
+    # each 2-D view holds one image of the recording: the camera is not drawn over the SDF slice
+    images = [c.split(":")[0] for c in read_recording(out).column_names if c.endswith(":Image:buffer")]
+    assert sorted(images) == ["/camera/image", "/sdf/slice"]
+    under = {name: [i for i in images if i.startswith(f"/{views[name]['origin']}/")]
+             for name in ("camera", "SDF slice", "scene")}
+    assert under == {"camera": ["/camera/image"], "SDF slice": ["/sdf/slice"], "scene": []}
+    # the 3-D eye looks at the scene's middle, from outside and above it
+    ep = read_episode(demo, "demo_0")
+    lo, hi = make_scene("two_rooms", int(ep.attrs["scene_seed"])).bounds
+    position, target = (np.asarray(p) for p in views["scene"]["eye"])
+    assert np.all((lo[:2] < target[:2]) & (target[:2] < hi[:2])) and position[2] > hi[2]
 
 
 @pytest.mark.slow  # over 8 s on a 2-core EPYC: make test runs it, make test-fast does not
@@ -95,3 +118,23 @@ def test_evaluation_trials_record_plans_guidance_and_fallbacks(tmp_path):
             assert unguided and all(len(u[0]) == 9 for u in unguided)  # guidance moved some plans
     with pytest.raises(ConfigError, match="record must be"):
         compose(EvalConfig, {"record": "video"})
+
+
+LAVAPIPE = "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json"  # Debian's mesa-vulkan-drivers
+
+
+@pytest.mark.slow  # the viewer renders on the CPU: about 10 s
+@pytest.mark.skipif(not Path(LAVAPIPE).exists(), reason="no Vulkan driver (apt-get install mesa-vulkan-drivers)")
+def test_the_installed_viewer_draws_a_recording_to_a_picture(demo, tmp_path, monkeypatch):
+    from PIL import Image
+
+    from caveat.viz.recording import record_demo
+    from caveat.viz.screenshot import screenshot
+
+    monkeypatch.setenv("WGPU_BACKEND", "vulkan")
+    monkeypatch.setenv("VK_ICD_FILENAMES", LAVAPIPE)
+    out = screenshot(record_demo(demo, 0, tmp_path / "ep.rrd"), tmp_path / "ep.png", size="800x500")
+    img = np.asarray(Image.open(out).convert("RGB"))
+    assert img.shape == (500, 800, 3)
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 64  # the views drawn, not a black window
+    assert not (tmp_path / "ep.raw.png").exists()

@@ -20,7 +20,9 @@ def make_node(c):
 
     planner = RecedingHorizonPlanner(load_policy(c.policy), c.inference, tuple(c.mount))
     planner.reset(c.seed)
-    return PlannerNode(c, planner)
+    node = PlannerNode(c, planner)
+    node.warm_up()  # before reading anything: the first real decision is not a cold one
+    return node
 
 
 @quick_help("ros2", example="policy=caveat-small dds.domain_id=0 trigger=odometry")
@@ -36,7 +38,7 @@ def main(cfg) -> None:
     t = c.topics
     where = "this machine only (127.0.0.1)" if c.dds.config is None else f"the network of {c.dds.config}"
     print(f"caveat ROS 2 node on DDS domain {c.dds.domain_id}, {where}: {t.points}, {t.image}, {t.odometry} -> "
-          f"{t.plan}, {t.waypoint} ({c.trigger}, period {c.period:g} s)", flush=True)
+          f"{t.plan}, {t.waypoint}, {t.status} ({c.trigger}, period {c.period:g} s)", flush=True)
     with contextlib.suppress(KeyboardInterrupt):  # Ctrl-C ends the node
         node.spin()
     print(f"{node.decisions} decisions, {node.hovers} hovers, {node.skipped} messages skipped ({node.out_of_line} "

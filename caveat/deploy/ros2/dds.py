@@ -10,7 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cyclonedds.core import DDSException
+from cyclonedds._clayer import ddspy_take
+from cyclonedds.core import DDSException, InstanceState, SampleState, ViewState
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.qos import Policy, Qos
@@ -40,6 +41,9 @@ LOOPBACK = """<?xml version="1.0" encoding="UTF-8" ?>
 # ROS 2's profiles (rmw/qos_profiles.h): sensor data is best effort, keep last 5; everything else
 # (the default profile) reliable, keep last 10; both volatile
 SENSOR_QOS = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(5), Policy.Durability.Volatile)
+# the node's scan reader keeps only the newest cloud: the planner uses the latest scan, and a backlog of
+# big clouds would only delay it (writers of either depth match it)
+CLOUD_QOS = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(1), Policy.Durability.Volatile)
 COMMAND_QOS = Qos(Policy.Reliability.Reliable(duration(milliseconds=100)), Policy.History.KeepLast(10),
                   Policy.Durability.Volatile)
 
@@ -92,3 +96,13 @@ def writer(dp: DomainParticipant, name: str, msg_type, qos: Qos = COMMAND_QOS) -
 def take(r: DataReader, msg_type, n: int = 64) -> list:
     """The valid samples waiting on ``r`` (disposals and other invalid samples dropped)."""
     return [s for s in r.take(N=n) if isinstance(s, msg_type)]
+
+
+def take_raw(r: DataReader, n: int = 64) -> list[bytes]:
+    """The CDR payloads of the valid samples waiting on ``r``, not deserialised: cyclonedds turns a
+    ``sequence<uint8>`` into a Python list of ints (a 4 M-point cloud: 48 M ints, over a second with
+    the GIL held); :func:`caveat.deploy.ros2.msgs.cloud_from_cdr` reads the bytes as they are."""
+    ret = ddspy_take(r._ref, SampleState.Any | ViewState.Any | InstanceState.Any, n)
+    if isinstance(ret, int):
+        raise DDSException(ret, f"Occurred while taking data in {r!r}")
+    return [data for data, info in ret if info.valid_data]

@@ -56,6 +56,22 @@ class PointCloud2(IdlStruct, typename="sensor_msgs::msg::dds_::PointCloud2_"):
 
 
 @dataclass
+class PointCloud2Bytes(IdlStruct, typename="sensor_msgs::msg::dds_::PointCloud2_"):
+    """:class:`PointCloud2` as read by the node (:func:`cloud_from_cdr`): ``data`` as bytes, one copy,
+    instead of a list of ints. The same CDR (a uint32 length, then the octets); never a topic's type."""
+
+    header: Header = field(default_factory=Header)
+    height: uint32 = 0
+    width: uint32 = 0
+    fields: sequence[PointField] = field(default_factory=list)
+    is_bigendian: bool = False
+    point_step: uint32 = 0
+    row_step: uint32 = 0
+    data: bytes = b""
+    is_dense: bool = False
+
+
+@dataclass
 class Image(IdlStruct, typename="sensor_msgs::msg::dds_::Image_"):
     header: Header = field(default_factory=Header)
     height: uint32 = 0
@@ -165,8 +181,15 @@ def cloud_msg(points: np.ndarray, header: Header) -> PointCloud2:
     return PointCloud2(header, 1, len(p), fields, False, 12, 12 * len(p), list(p.tobytes()), True)
 
 
-def cloud_points(msg: PointCloud2) -> np.ndarray:
-    """The finite x, y, z points (M, 3) float32 of a cloud of any layout; ObservationError if it has none."""
+def cloud_from_cdr(raw: bytes) -> PointCloud2Bytes:
+    """A PointCloud2's CDR payload (:func:`caveat.deploy.ros2.dds.take_raw`) with its data as bytes."""
+    return PointCloud2Bytes.deserialize(raw)
+
+
+def cloud_points(msg: PointCloud2 | PointCloud2Bytes, max_points: int = 0) -> np.ndarray:
+    """The finite x, y, z points (M, 3) float32 of a cloud of any layout; ObservationError if it has none.
+    ``max_points`` > 0: a bigger cloud is first thinned by a stride to at most that many points (numpy on
+    the raw rows: O(N), before any per-point work)."""
     names = {f.name: f for f in msg.fields}
     missing = [n for n in "xyz" if n not in names]
     if missing:
@@ -185,6 +208,8 @@ def cloud_points(msg: PointCloud2) -> np.ndarray:
         raise ObservationError(f"PointCloud2 holds {len(data)} bytes, fewer than {h} rows x {row} bytes")
     rows = np.frombuffer(data[: h * row], np.uint8).reshape(h, row)[:, : w * step]  # row padding dropped
     raw = rows.reshape(h * w, step)
+    if max_points and len(raw) > max_points:
+        raw = raw[:: -(-len(raw) // max_points)]
     dt = np.dtype(">f4" if msg.is_bigendian else "<f4")
     xyz = np.stack([raw[:, names[a].offset:names[a].offset + 4].copy().view(dt)[:, 0] for a in "xyz"], 1)
     return xyz[np.isfinite(xyz).all(axis=1)].astype(np.float32)

@@ -18,13 +18,21 @@ the new timeline (:attr:`PlannerNode.resyncs`).
 
 Observation shapes: a cloud of exactly the policy's N points is used as it is (the simulator
 bridge sends the simulator's own samples); any other cloud is reduced to N by farthest-point
-sampling, as the simulator samples an OS-2 scan. An image of another size than the policy's is
+sampling, as the simulator samples an OS-2 scan, after a stride thins one of more than
+:data:`FPS_MAX` points to that many. An image of another size than the policy's is
 resized (area filter).
+
+Stalls (issue 41): clouds are read and reduced on their own thread (:meth:`PlannerNode.start_ingest`),
+newest only, so the decision loop keeps its period while a big cloud arrives; a scan that goes stale
+meanwhile gives a hover that says a cloud is being reduced. Every decision is also reported on the
+``status`` topic (``plan`` or ``hover: <reason>``). :meth:`PlannerNode.warm_up` runs the planner
+once before the node reads anything, so that its first decision is not a cold one.
 """
 
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from dataclasses import dataclass
 
@@ -32,13 +40,17 @@ import numpy as np
 
 from caveat.config import Ros2NodeConfig
 from caveat.deploy.ros2 import msgs as M
-from caveat.deploy.ros2.dds import COMMAND_QOS, SENSOR_QOS, participant, reader, take, writer
+from caveat.deploy.ros2.dds import CLOUD_QOS, COMMAND_QOS, SENSOR_QOS, participant, reader, take, take_raw, writer
 from caveat.errors import ObservationError, PlanError
 from caveat.geometry.fps import farthest_point_sample
 from caveat.geometry.transforms import quat_to_yaw
 from caveat.inference.receding_horizon import check_image_size
 
 log = logging.getLogger("caveat.deploy.ros2")
+
+# a cloud of more points is thinned by a stride to this many before farthest-point sampling: FPS to
+# 1024 takes 0.16 s from 65,536 points (four OS-2 frames), 10 s from 4 M on this CPU (docs/deployment.md)
+FPS_MAX = 65_536
 
 
 @dataclass
@@ -70,6 +82,12 @@ class PlannerNode:
         self.decided: M.Time | None = None  # the odometry stamp of the last decision
         self.frame = c.frame_id  # the odometry's frame: the plan's
         self.publish = lambda path, waypoint: None
+        self.report = lambda text: None  # the status topic: "plan" or "hover: <reason>", once per decision
+        self.cloud_reader = None
+        self.cloud_pending: bytes | M.PointCloud2 | None = None  # the newest cloud not yet read (CDR or a message)
+        self.reducing: tuple[int, float] | None = None  # (points, since) while a cloud is being reduced
+        self.first_plan_ms: float | None = None
+        self.stopped = threading.Event()
 
     # -- inputs ----------------------------------------------------------------------------------------
     def _skip(self, what: str, e: Exception) -> None:
@@ -78,7 +96,7 @@ class PlannerNode:
 
     def on_points(self, msg: M.PointCloud2) -> None:
         try:
-            pts = M.cloud_points(msg)
+            pts = M.cloud_points(msg, FPS_MAX)
             if len(pts) == 0:
                 raise ObservationError("the cloud has no finite point")
             if len(pts) != self.n_points:
@@ -153,7 +171,11 @@ class PlannerNode:
             if latest.value is None:
                 return f"no {name} received yet"
             if now - latest.received > limit:
-                return f"{name} is {now - latest.received:.2f} s old (limit {limit:g} s)"
+                why = f"{name} is {now - latest.received:.2f} s old (limit {limit:g} s)"
+                reducing = self.reducing
+                if name == "scan" and reducing is not None:
+                    why += f", a cloud of {reducing[0]:,} points being reduced for {now - reducing[1]:.2f} s"
+                return why
         return ""
 
     def decide(self) -> tuple[np.ndarray, str] | None:
@@ -172,7 +194,11 @@ class PlannerNode:
         if not reason:
             obs = {"points": self.points.value, "image": self.image.value, "pose": pose}
             try:
+                t0 = time.perf_counter()
                 plan = np.asarray(self.planner.act(obs), np.float32)
+                if self.first_plan_ms is None:
+                    self.first_plan_ms = 1e3 * (time.perf_counter() - t0)
+                    log.info("first decision planned in %.0f ms", self.first_plan_ms)
             except ObservationError as e:
                 reason = f"the observation was refused: {e}"
             except PlanError as e:  # a non-finite plan (inference.on_invalid_plan=error): hold, keep running
@@ -187,7 +213,28 @@ class PlannerNode:
         self.decisions += 1
         header = M.Header(self.odometry.stamp or M.Time(), self.frame)  # the plan is in the odometry's frame
         self.publish(M.path_msg(plan, header), M.waypoint_pose(plan[0], header))
+        self.report(f"hover: {reason}" if reason else "plan")
         return plan, reason
+
+    def warm_up(self, steps: int = 2) -> float:
+        """Plan ``steps`` times from a synthetic observation (a 3 m sphere of points, a grey image, a
+        hover at 1.2 m) and reduce a synthetic cloud, then reset the planner to ``seed``: the first real
+        decision runs on loaded kernels and warm caches, and plans as it would have without. Seconds taken."""
+        t0 = time.perf_counter()
+        d = np.random.default_rng(0).normal(size=(2 * self.n_points, 3))
+        sphere = (3.0 * d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
+        farthest_point_sample(sphere, self.n_points, ordered=True)
+        obs = {"points": sphere[: self.n_points], "image": np.full(self.image_shape, 128, np.uint8),
+               "pose": np.array([0, 0, 1.2, 1, 0, 0, 0], np.float32)}
+        for _ in range(steps):
+            try:
+                self.planner.act(obs)
+            except (ObservationError, PlanError) as e:  # the kernels ran all the same
+                log.warning("the warm-up's plan was refused: %s", e)
+        self.planner.reset(self.c.seed)
+        seconds = time.perf_counter() - t0
+        log.info("planner warmed up in %.1f s", seconds)
+        return seconds
 
     def synchronised(self) -> bool:
         """Whether the latest scan and image carry the latest odometry's stamp."""
@@ -198,30 +245,69 @@ class PlannerNode:
         """Readers and writers on the configured topics (sensor-data QoS in, reliable out)."""
         dp = dp if dp is not None else participant(self.c.dds)
         t = self.c.topics
-        self.readers = [(reader(dp, t.points, M.PointCloud2, SENSOR_QOS), M.PointCloud2, self.on_points),
-                        (reader(dp, t.image, M.Image, SENSOR_QOS), M.Image, self.on_image),
+        self.cloud_reader = reader(dp, t.points, M.PointCloud2, CLOUD_QOS)  # read by the ingest thread
+        self.readers = [(reader(dp, t.image, M.Image, SENSOR_QOS), M.Image, self.on_image),
                         (reader(dp, t.odometry, M.Odometry, SENSOR_QOS), M.Odometry, self.on_odometry)]
         path_w, wp_w = writer(dp, t.plan, M.Path, COMMAND_QOS), writer(dp, t.waypoint, M.PoseStamped, COMMAND_QOS)
+        status_w = writer(dp, t.status, M.String, COMMAND_QOS)
 
         def publish(path, waypoint):
             path_w.write(path)
             wp_w.write(waypoint)
 
         self.publish = publish
+        self.report = lambda text: status_w.write(M.String(text))
         self.participant = dp
         return self
 
+    def start_ingest(self, poll_s: float = 0.002) -> threading.Thread:
+        """The thread that reads and reduces clouds (:meth:`on_points`), newest first and only: from
+        :attr:`cloud_reader` (attached) or :attr:`cloud_pending` (set by hand), until :attr:`stopped`."""
+
+        def ingest():
+            while not self.stopped.is_set():
+                raws = take_raw(self.cloud_reader) if self.cloud_reader is not None else []
+                if raws:
+                    self.cloud_pending = raws[-1]
+                msg, self.cloud_pending = self.cloud_pending, None
+                if msg is None:
+                    time.sleep(poll_s)
+                    continue
+                try:
+                    msg = M.cloud_from_cdr(msg) if isinstance(msg, bytes) else msg
+                except Exception as e:  # noqa: BLE001 (any CDR that does not parse): skipped, like a bad cloud
+                    self._skip("PointCloud2", e)
+                    continue
+                self.reducing = (int(msg.width) * int(msg.height), self.clock())
+                try:
+                    self.on_points(msg)
+                finally:
+                    self.reducing = None
+
+        thread = threading.Thread(target=ingest, name="caveat-cloud-ingest", daemon=True)
+        thread.start()
+        return thread
+
     def poll(self) -> None:
-        """Hand every waiting message to its handler, the odometry last (a decision on a new
-        odometry then sees the scan and image sent with it)."""
+        """Hand every waiting image and odometry to its handler, the odometry last (a decision on a new
+        odometry then sees the image sent with it; clouds have their own thread)."""
         for r, msg_type, handle in self.readers:
             for msg in take(r, msg_type):
                 handle(msg)
 
     def spin(self, poll_s: float = 0.002) -> None:
-        """Decide until ``max_decisions`` (or forever): every ``period`` s, or on each new odometry."""
+        """Decide until ``max_decisions`` (or :attr:`stopped` is set): every ``period`` s, or on each new
+        odometry; clouds meanwhile on the ingest thread."""
+        self.stopped.clear()
+        self.start_ingest()
+        try:
+            self._loop(poll_s)
+        finally:
+            self.stopped.set()
+
+    def _loop(self, poll_s: float) -> None:
         next_tick = self.clock()
-        while not self.c.max_decisions or self.decisions < self.c.max_decisions:
+        while not self.stopped.is_set() and (not self.c.max_decisions or self.decisions < self.c.max_decisions):
             self.poll()
             now = self.clock()
             if self.c.trigger == "odometry":
