@@ -81,8 +81,8 @@ def _episode(family: str, seed: int):
     steps = ExpertConfig().max_steps
     if family_of(family).budget == "scene":
         env.reset(seed=seed, options={"scene_seed": seed})
-        ref = env.coverage.reference
-        steps = scene_caps(float(ref.count * ref.grid.voxel ** 3))[0]
+        area = env.coverage.reference.floor_area(env.scene.storeys, cfg.coverage.z_band)
+        steps = scene_caps(area)[0]
         env.budget_steps = steps
     expert = make_expert(ExpertConfig(max_steps=steps), cfg.flight, cfg.sensors.forward)
     times = []

@@ -91,6 +91,8 @@ class _MapPlanner:
     def reset(self, env: CaveatEnv, info: dict, seed: int) -> None:
         lo, hi = env.scene.bounds
         extra = {"env": env} if getattr(self.expert, "privileged", False) else {}
+        if len(env.scene.storeys) > 1:  # a building of several storeys: the box reaches the highest one's band
+            extra["top_floor_z"] = env.scene.storeys[-1]
         self.expert.reset(lo, hi, env.scene.floor_z, info["pose_world"], env.start_clearance, **extra)
         self.latency_ms = []
 

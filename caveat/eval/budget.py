@@ -2,12 +2,17 @@
 
 ``fixed`` is the protocol's 400 steps / 200 m (``max_steps`` / ``max_distance``), sized for the room
 clusters: every family of the paper and every mesh keeps it, so earlier results stay comparable.
-``scene`` scales both with the scene's coverage reference (the free volume a trial must observe):
-the distance cap is ``metres_per_m3`` m per m3 of reference, never below ``max_distance``, and the
-step cap keeps the fixed budget's steps per metre. ``auto`` (the default) takes the family's own
+``scene`` scales both with the free floor area of the scene's coverage reference (its footprint in
+the coverage band, summed over the storeys: what a trial must fly over, whatever the storey
+heights): the distance cap is :data:`METRES_PER_M2` m per m2, never below ``max_distance``, and the
+step cap allows :data:`STEP_SLACK` times the fixed budget's steps per metre: in a building the
+expert's turns at doors and corners shorten its steps (0.39 m per step on average over a whole
+``building`` layout against the 0.5 m of 400 steps / 200 m), and the distance should be the cap
+that binds. ``auto`` (the default) takes the family's own
 (``Family.budget`` in caveat/sim/registry.py: ``scene`` for the building families). The expert
-finished buildings of 1,188-1,399 m3 in 261-383 m (docs/expert.md), about 0.2-0.3 m per m3: the cap
-of 0.4 m per m3 leaves it room, and the room families stay at 200 m (under 500 m3).
+finished buildings of about 790 and 930 m2 (1,188 and 1,399 m3 in the band) in 261 and 383 m, 0.33
+and 0.41 m per m2 (docs/expert.md): a cap of 0.6 m per m2 leaves it room, and the room families,
+all under 333 m2, stay at 200 m.
 """
 
 from __future__ import annotations
@@ -18,7 +23,8 @@ from dataclasses import dataclass
 from caveat.config import EvalConfig
 from caveat.sim.registry import family
 
-METRES_PER_M3 = 0.4  # scene budgets: metres of flight per m3 of coverage reference
+METRES_PER_M2 = 0.6  # scene budgets: metres of flight per m2 of the reference's free floor area
+STEP_SLACK = 1.5  # scene budgets: steps per metre, relative to the fixed budget's
 
 
 @dataclass(frozen=True)
@@ -35,18 +41,18 @@ def rule_of(c: EvalConfig) -> str:
     return family(c.env.family).budget if c.budget == "auto" else c.budget
 
 
-def scene_caps(reference_m3: float, max_steps: int = 400, max_distance: float = 200.0) -> tuple[int, float]:
-    """Step and distance caps for a scene whose coverage reference holds ``reference_m3`` m3: the
-    distance at ``METRES_PER_M3`` (rounded up to 10 m, at least ``max_distance``), and the steps at
-    ``max_steps / max_distance`` per metre."""
-    distance = max(float(max_distance), 10.0 * math.ceil(METRES_PER_M3 * reference_m3 / 10.0))
-    return int(math.ceil(max_steps * distance / max_distance)), distance
+def scene_caps(floor_m2: float, max_steps: int = 400, max_distance: float = 200.0) -> tuple[int, float]:
+    """Step and distance caps for a scene whose coverage reference spans ``floor_m2`` m2 of free floor:
+    the distance at :data:`METRES_PER_M2` (rounded up to 10 m, at least ``max_distance``), and the
+    steps at :data:`STEP_SLACK` ``* max_steps / max_distance`` per metre."""
+    distance = max(float(max_distance), 10.0 * math.ceil(METRES_PER_M2 * floor_m2 / 10.0 - 1e-9))
+    return int(math.ceil(STEP_SLACK * max_steps * distance / max_distance - 1e-9)), distance
 
 
-def trial_budget(c: EvalConfig, reference_m3: float) -> Budget:
-    """The caps of a trial of evaluation ``c`` in a scene whose coverage reference holds
-    ``reference_m3`` m3 of free volume."""
+def trial_budget(c: EvalConfig, floor_m2: float) -> Budget:
+    """The caps of a trial of evaluation ``c`` in a scene whose coverage reference spans ``floor_m2``
+    m2 of free floor (:meth:`caveat.sim.coverage.CoverageReference.floor_area`)."""
     rule = rule_of(c)
     if rule == "fixed":
         return Budget(c.max_steps, float(c.max_distance), rule)
-    return Budget(*scene_caps(reference_m3, c.max_steps, c.max_distance), rule)
+    return Budget(*scene_caps(floor_m2, c.max_steps, c.max_distance), rule)

@@ -31,7 +31,7 @@ class ExplorationHooks(TrialHooks):
         from caveat.expert.map import ExplorationMap
 
         lo, hi = env.scene.bounds
-        self.map = ExplorationMap(lo, hi, env.scene.floor_z, self.cfg.expert)
+        self.map = ExplorationMap(lo, hi, env.scene.floor_z, self.cfg.expert, env.scene.storeys[-1])
         self.frontiers = FrontierManager(self.map, self.cfg.expert, self.cfg.sensors.forward)
         self._integrate(info)
         self.coverage = [info["coverage"]]

@@ -19,7 +19,7 @@ from caveat.inference.configuration import PlannerConfig
 PLANNER_COUNTS = ("novelty_switches", "escape_triggers", "escape_switches")
 PER_TRIAL = ("index", "seed", "layout", "start_index", "scene_seed", "start", "collisions", "fallbacks",
              "invalid_plans", *PLANNER_COUNTS, "steps", "reason", "plan_ms_median", "distance", "coverage",
-             "reference_m3", "max_steps", "max_distance",  # a scene budget's caps (caveat/eval/budget.py)
+             "reference_m3", "floor_m2", "max_steps", "max_distance",  # a scene budget's (caveat/eval/budget.py)
              "poses")  # poses: x, y, z, yaw per step, to the millimetre (caveat.eval.paths)
 
 

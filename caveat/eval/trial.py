@@ -78,12 +78,12 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
     hooks.begin(env, obs, info, seed)
     obs = hooks.observe(obs)
     planner.reset(env, info, seed)
-    ref = env.coverage.reference
-    budget = trial_budget(cfg, float(ref.count * ref.grid.voxel ** 3))
+    area = env.coverage.reference.floor_area(env.scene.storeys, cfg.coverage.z_band)
+    budget = trial_budget(cfg, area)
     env.budget_steps = budget.max_steps
     trial = {"distance": [0.0], "poses": [info["pose_world"].tolist()]}
     if budget.rule == "scene":  # the record states its own caps (a fixed budget's are the summary's)
-        trial.update(max_steps=budget.max_steps, max_distance=budget.max_distance)
+        trial.update(max_steps=budget.max_steps, max_distance=budget.max_distance, floor_m2=round(area, 2))
     bag = _bag(cfg, index, seed, env, policy) if cfg.record == "bag" else None
     viz = resolve(RECORDERS["rerun"])(cfg, index, seed, env, planner) if cfg.record == "rerun" else None
     fallbacks, reason, t0, finished = 0, "step_cap", time.perf_counter(), False

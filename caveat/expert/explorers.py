@@ -58,11 +58,12 @@ class MapExplorer:
 
     # -- episode ---------------------------------------------------------------------------------
     def reset(self, lo: np.ndarray, hi: np.ndarray, floor_z: float, pose: np.ndarray,
-              start_clearance: float | None = None) -> None:
+              start_clearance: float | None = None, top_floor_z: float | None = None) -> None:
         """New episode in the exploration box [lo, hi] (world, m); ``pose`` = [x, y, z, yaw];
         ``start_clearance`` (m): the free radius the environment guarantees around the start
-        (default: the cage radius)."""
-        self.map = ExplorationMap(np.asarray(lo), np.asarray(hi), floor_z, self.cfg)
+        (default: the cage radius); ``top_floor_z``: the highest storey's floor in a building of several
+        (the box and the flight band reach its band; default: one storey, at ``floor_z``)."""
+        self.map = ExplorationMap(np.asarray(lo), np.asarray(hi), floor_z, self.cfg, top_floor_z)
         self.frontiers = FrontierManager(self.map, self.cfg, self.forward, planar=self.planar_frontiers)
         self.done = False
         self.steps = 0
@@ -77,7 +78,7 @@ class MapExplorer:
         self._carve_self(np.asarray(pose, dtype=float), start_clearance or self.flight.radius)
         self.info: dict = {}
         if self.cfg.window:  # the information bound: the map remembers the last ``window`` observations
-            self._box = (np.asarray(lo), np.asarray(hi), floor_z)
+            self._box = (np.asarray(lo), np.asarray(hi), floor_z, top_floor_z)
             self._start = (np.asarray(pose, dtype=float).copy(), start_clearance or self.flight.radius)
             self._window: deque[dict] = deque(maxlen=self.cfg.window)
             self._events: list[tuple] = []  # this step's decide-time changes of the frontier manager
@@ -121,7 +122,8 @@ class MapExplorer:
         self._start = None
         self._window.append(rec)
         old = self.frontiers
-        self.map = ExplorationMap(*self._box, self.cfg)
+        lo, hi, floor_z, top_floor_z = self._box
+        self.map = ExplorationMap(lo, hi, floor_z, self.cfg, top_floor_z)
         self.frontiers = FrontierManager(self.map, self.cfg, self.forward, planar=self.planar_frontiers)
         for r in self._window:
             if r["start"] is not None:
@@ -441,8 +443,8 @@ class FrontierExpert(MapExplorer):
 
     name = "fuel"
 
-    def reset(self, lo, hi, floor_z, pose, start_clearance=None) -> None:
-        super().reset(lo, hi, floor_z, pose, start_clearance)
+    def reset(self, lo, hi, floor_z, pose, start_clearance=None, top_floor_z=None) -> None:
+        super().reset(lo, hi, floor_z, pose, start_clearance, top_floor_z)
         self._fields: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # cluster id -> (top viewpoint, field)
 
     def _cost(self, length: float, yaw_a: float, yaw_b: float, vel: np.ndarray | None = None,
@@ -555,8 +557,8 @@ class NearestFrontierExpert(MapExplorer):
     planar_frontiers = True
     standoff = 0.0
 
-    def reset(self, lo, hi, floor_z, pose, start_clearance=None) -> None:
-        super().reset(lo, hi, floor_z, pose, start_clearance)
+    def reset(self, lo, hi, floor_z, pose, start_clearance=None, top_floor_z=None) -> None:
+        super().reset(lo, hi, floor_z, pose, start_clearance, top_floor_z)
         self.visited_cells: list[np.ndarray] = []
 
     def choose_target(self, pose: np.ndarray):

@@ -159,7 +159,7 @@ class FrontierManager:
     def _viewpoints(self, cl: Cluster) -> None:
         c, m = self.cfg, self.map
         g = m.grid
-        z = float(np.clip(cl.mean[2], m.floor_z + c.plan_z[0] + 0.1, m.floor_z + c.plan_z[1] - 0.1))
+        z = float(np.clip(cl.mean[2], m.plan_band[0] + 0.1, m.plan_band[1] - 0.1))
         phi = np.arange(c.vp_bearings) * 2 * math.pi / c.vp_bearings
         pts = np.concatenate([np.stack([cl.mean[0] + r * np.cos(phi), cl.mean[1] + r * np.sin(phi),
                                         np.full_like(phi, z)], -1) for r in c.vp_radii])

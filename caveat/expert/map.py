@@ -1,7 +1,7 @@
 """The expert's voxel map: log-odds occupancy and a TSDF from the forward LiDAR, plus the planning grid.
 
 The map covers the exploration box (the scene bounds in x and y, the floor to ``box_z[1] + 0.5``
-m in z), which the expert is given like FUEL's user-set bounding box; it never reads the scene's
+m in z; in a building of several storeys, up to that above the highest floor), which the expert is given like FUEL's user-set bounding box; it never reads the scene's
 geometry. The *planning* grid ``blocked`` is what paths, viewpoints and commands are checked
 against: a voxel is blocked when it lies within ``inflate`` of an occupied voxel, within
 ``unknown_margin`` of an unknown one (UNKNOWN is never free for planning), or outside the
@@ -38,10 +38,13 @@ def dilate_cube(mask: np.ndarray, k: int) -> np.ndarray:
 class ExplorationMap:
     """Voxel map of one episode, world frame (m)."""
 
-    def __init__(self, lo: np.ndarray, hi: np.ndarray, floor_z: float, cfg: ExpertConfig) -> None:
+    def __init__(self, lo: np.ndarray, hi: np.ndarray, floor_z: float, cfg: ExpertConfig,
+                 top_floor_z: float | None = None) -> None:
         self.cfg = cfg
         self.floor_z = float(floor_z)
-        top = min(float(hi[2]), self.floor_z + cfg.box_z[1] + 0.5)
+        # a building of several storeys: the box and the band reach from the lowest floor's to the highest's
+        self.top_floor_z = self.floor_z if top_floor_z is None else float(top_floor_z)
+        top = min(float(hi[2]), self.top_floor_z + cfg.box_z[1] + 0.5)
         self.grid = VoxelGrid.covering(np.array([lo[0], lo[1], self.floor_z]), np.array([hi[0], hi[1], top]),
                                        cfg.voxel)
         shape = self.grid.shape
@@ -61,8 +64,9 @@ class ExplorationMap:
         # voxel at least k * v from it: paths, shortcuts and commands may lie anywhere in free voxels
         self.k_occ = max(0, math.ceil(cfg.inflate / v - 1e-9))
         self.k_unk = max(0, math.ceil(cfg.unknown_margin / v - 1e-9))
-        self.plan_layers = (self.layer(self.floor_z + cfg.plan_z[0]), self.layer(self.floor_z + cfg.plan_z[1]))
-        self.box_layers = (self.layer(self.floor_z + cfg.box_z[0]), self.layer(self.floor_z + cfg.box_z[1]))
+        self.plan_band = (self.floor_z + cfg.plan_z[0], self.top_floor_z + cfg.plan_z[1])  # absolute z (m)
+        self.plan_layers = (self.layer(self.plan_band[0]), self.layer(self.plan_band[1]))
+        self.box_layers = (self.layer(self.floor_z + cfg.box_z[0]), self.layer(self.top_floor_z + cfg.box_z[1]))
 
     # -- coordinates -----------------------------------------------------------------------------
     def layer(self, z: float) -> int:

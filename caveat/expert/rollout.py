@@ -60,6 +60,8 @@ def run_expert(env: CaveatEnv, expert, seed: int, max_steps: int | None = None, 
     lo, hi = env.scene.bounds
     pose = info["pose_world"]
     extra = {"env": env} if getattr(expert, "privileged", False) else {}  # ground-truth experts see the env
+    if len(env.scene.storeys) > 1:  # a building of several storeys: the box reaches the highest one's band
+        extra["top_floor_z"] = env.scene.storeys[-1]
     expert.reset(lo, hi, env.scene.floor_z, pose, env.start_clearance, **extra)
     ro = Rollout(coverage=[info["coverage"]], distance=[0.0], scene_seed=env.scene.seed, start=tuple(env.start))
     if "target" in info:

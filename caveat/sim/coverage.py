@@ -1,7 +1,8 @@
 """Ground-truth exploration coverage (docs/design.md, interpretation 2).
 
 Reference set: voxels (default 0.1 m) of free space inside the exploration box and the altitude
-band (default 0.5-2.0 m above the floor) that the UAV's cage can reach. Concretely, let ``C`` be
+band (default 0.5-2.0 m above the floor; in a building of several storeys, from that band of the
+lowest floor to that of the highest, the whole volume between) that the UAV's cage can reach. Concretely, let ``C`` be
 the 6-connected component, containing the start, of voxels whose centre has clearance >= the cage
 radius (where the cage centre can go). The reference is every voxel with a centre outside the
 solids (clearance > 0) that lies within one cage radius of ``C``: the space the cage can sweep.
@@ -33,6 +34,16 @@ class CoverageReference:
     def count(self) -> int:
         return int(self.mask.sum())
 
+    def floor_area(self, floors: list[float], band: tuple[float, float] | None) -> float:
+        """The free floor area the reference spans (m2): per storey (floor height in ``floors``), the
+        footprint of its voxels in ``band`` above that floor (None: the whole box, one footprint)."""
+        g = self.grid
+        if band is None:
+            return float(self.mask.any(axis=2).sum() * g.voxel ** 2)
+        zc = g.origin[2] + (np.arange(g.shape[2]) + 0.5) * g.voxel
+        return float(sum(self.mask[:, :, (zc >= f + band[0]) & (zc <= f + band[1])].any(axis=2).sum()
+                         for f in floors) * g.voxel ** 2)
+
     @classmethod
     def build(cls, scene, start: np.ndarray, voxel: float, radius: float,
               z_band: tuple[float, float] | None) -> CoverageReference:
@@ -57,10 +68,11 @@ class CoverageReference:
 
 def band_space(scene, voxel: float, radius: float, z_band: tuple[float, float] | None,
                cap: float | None = None) -> FreeSpace:
-    """Free space of the exploration box, limited to ``z_band`` above the floor (None: full box)."""
+    """Free space of the exploration box, limited to ``z_band`` above the floor (None: full box); in a
+    building of several storeys, from the band of the lowest to the band of the highest."""
     lo, hi = (np.asarray(b, dtype=float).copy() for b in scene.bounds)
     if z_band is not None:
-        lo[2], hi[2] = scene.floor_z + z_band[0], scene.floor_z + z_band[1]
+        lo[2], hi[2] = scene.span(z_band)
     return FreeSpace.compute(scene, lo, hi, voxel, radius, cap=cap)
 
 

@@ -137,12 +137,13 @@ class FlightLayer:
     """Executes waypoints for a UAV with cage ``cfg.radius`` inside the box ``[lo, hi]``."""
 
     def __init__(self, cfg: FlightConfig, primitives: PrimitiveSet, lo: np.ndarray, hi: np.ndarray,
-                 floor_z: float) -> None:
+                 floor_z: float, top_floor_z: float | None = None) -> None:
         self.cfg = cfg
         self.primitives = primitives
         r = cfg.radius
+        top = floor_z if top_floor_z is None else top_floor_z  # the highest storey's floor (one storey: floor_z)
         self.lo = np.array([lo[0] + r, lo[1] + r, floor_z + cfg.z_min])
-        self.hi = np.array([hi[0] - r, hi[1] - r, floor_z + cfg.z_max])
+        self.hi = np.array([hi[0] - r, hi[1] - r, top + cfg.z_max])
         if np.any(self.hi < self.lo):
             raise ValueError(f"flight box is empty: lo={self.lo}, hi={self.hi}")
 

@@ -1,10 +1,13 @@
 """Top-down picture of a scene: ``python -m caveat.sim.render env=four_rooms seed=3 out=scene.png``.
 
 Draws the solids that reach into the coverage band, the coverage reference set (blue), doors
-and the start pose; prints the scene summary.
+and the start pose; prints the scene summary. A building of several storeys gets one picture per
+storey (``scene_storey0.png``, ``scene_storey1.png``, ...).
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import hydra
 import numpy as np
@@ -22,11 +25,17 @@ def render_scene(c, out: str) -> dict:
     band = c.coverage.z_band
     ref = CoverageReference.build(scene, np.array(scene.start[:3]), c.coverage.voxel, c.flight.radius,
                                   tuple(band) if band else None)
-    zb = (scene.floor_z + band[0], scene.floor_z + band[1]) if band else None
-    fig = scene_figure(scene, band=zb, reference=ref,
-                       title=f"{scene.family} (seed {scene.seed}): {ref.count} reference voxels")
-    path = save_figure(fig, out)
-    summary = scene.summary() | {"reference_voxels": ref.count, "png": str(path)}
+    storeys = scene.storeys
+    paths = []
+    for k, floor in enumerate(storeys):  # one picture per storey of a building (one storey: ``out``)
+        zb = (floor + band[0], floor + band[1]) if band else None
+        title = f"{scene.family} (seed {scene.seed}): {ref.count} reference voxels"
+        path = Path(out)
+        if len(storeys) > 1:
+            title += f", storey {k} (floor at {floor:.2f} m)"
+            path = path.with_name(f"{path.stem}_storey{k}{path.suffix}")
+        paths.append(str(save_figure(scene_figure(scene, band=zb, reference=ref, title=title), path)))
+    summary = scene.summary() | {"reference_voxels": ref.count, "png": ", ".join(paths)}
     return summary
 
 

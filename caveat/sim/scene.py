@@ -75,6 +75,7 @@ class Opening:
     center: tuple[float, float]
     width: float
     axis: str  # 'x' if the wall runs along x, else 'y'
+    z: float = 0.0  # the floor height of its storey (m)
 
 
 @dataclass
@@ -84,6 +85,9 @@ class Scene:
     ``bounds`` is the exploration box ``(lo, hi)`` (m, world frame): the UAV flies and coverage is
     measured inside it. ``floor_z`` is the floor height under the start (the odometry origin's
     z). ``start`` is a default feasible start ``(x, y, z, yaw)``; environments may sample others.
+    ``levels`` holds the floor heights of a building's storeys, lowest first (empty: one storey, at
+    ``floor_z``): the flight band, the expert's box and the coverage reference span from the lowest
+    storey's band to the highest's (:meth:`span`).
     """
 
     family: str
@@ -97,6 +101,17 @@ class Scene:
     openings: list[Opening] = field(default_factory=list)
     markers: list = field(default_factory=list)  # caveat.sim.marker.Marker: visual only, on a wall's face
     params: dict[str, Any] = field(default_factory=dict)
+    levels: list[float] = field(default_factory=list)  # storeys' floor heights (m); empty: [floor_z]
+
+    @property
+    def storeys(self) -> list[float]:
+        """The floor heights of the storeys, lowest first."""
+        return [float(z) for z in self.levels] or [float(self.floor_z)]
+
+    def span(self, band) -> tuple[float, float]:
+        """Absolute heights of a band given above the floor, ``(low, high)``, stretched over every
+        storey: from ``low`` above the lowest floor to ``high`` above the highest."""
+        return self.storeys[0] + float(band[0]), self.storeys[-1] + float(band[1])
 
     @cached_property
     def primitives(self) -> PrimitiveSet:
@@ -155,4 +170,5 @@ class Scene:
             "openings": len(self.openings),
             "markers": len(self.markers),
             "start": [round(float(v), 3) for v in self.start],
+            **({"levels": [round(z, 3) for z in self.storeys]} if self.levels else {}),
         }

@@ -14,12 +14,21 @@ _SKIP = ("floor", "ceiling")
 
 
 def draw_scene(ax, scene, band: tuple[float, float] | None = None) -> None:
-    """Footprints of the solids that reach into ``band`` (absolute z; default: all but floor/ceiling)."""
+    """Footprints of the solids that reach into ``band`` (absolute z; default: all but floor/ceiling).
+    In a building of several storeys, the floor of the band's storey is shaded, so that the openings
+    to the storey below (an atrium, a stairwell) show."""
     from matplotlib.patches import Circle, Polygon
 
     def in_band(z0, z1):
         return band is None or (z1 > band[0] and z0 < band[1])
 
+    if band is not None and len(scene.storeys) > 1:
+        for b in scene.boxes:
+            top = b.center[2] + b.half[2]
+            if b.kind == "floor" and band[0] - 1.0 < top <= band[0]:
+                (x, y), (hx, hy) = b.center[:2], b.half[:2]
+                ax.add_patch(Polygon([[x - hx, y - hy], [x + hx, y - hy], [x + hx, y + hy], [x - hx, y + hy]],
+                                     color="#e8e8e8", lw=0, zorder=0.5))
     for b in scene.boxes:
         if b.kind in _SKIP or not in_band(b.center[2] - b.half[2], b.center[2] + b.half[2]):
             continue
@@ -101,9 +110,13 @@ def scene_figure(scene, title: str | None = None, band: tuple[float, float] | No
     w = 9.0
     fig, ax = plt.subplots(figsize=(w, max(3.0, w * ext[1] / max(ext[0], 1e-6)) + 0.6))
     if reference is not None:
-        draw_mask(ax, reference.grid, reference.mask.any(axis=2), (0.2, 0.4, 0.9), alpha=0.18)
+        layers = slice(None)
+        if band is not None:  # the reference's layers inside the band (a storey of a building)
+            zc = reference.grid.origin[2] + (np.arange(reference.grid.shape[2]) + 0.5) * reference.grid.voxel
+            layers = (zc >= band[0]) & (zc <= band[1])
+        draw_mask(ax, reference.grid, reference.mask[:, :, layers].any(axis=2), (0.2, 0.4, 0.9), alpha=0.18)
         if observed is not None:
-            seen = (observed.astype(bool) & reference.mask).any(axis=2)
+            seen = (observed.astype(bool) & reference.mask)[:, :, layers].any(axis=2)
             draw_mask(ax, reference.grid, seen, (0.1, 0.7, 0.2), alpha=0.45, zorder=2)
     draw_scene(ax, scene, band)
     if trajectory is not None and len(trajectory):
@@ -112,7 +125,8 @@ def scene_figure(scene, title: str | None = None, band: tuple[float, float] | No
     s = scene.start if start is None else start
     draw_pose(ax, s[0], s[1], s[3], label="start")
     for o in scene.openings:
-        ax.plot([o.center[0]], [o.center[1]], "s", color="#2ca02c", ms=3, zorder=4)
+        if band is None or band[0] - 1.0 <= o.z <= band[1]:  # the doors of the band's storey
+            ax.plot([o.center[0]], [o.center[1]], "s", color="#2ca02c", ms=3, zorder=4)
     ax.set_xlim(lo[0] - 0.4, hi[0] + 0.4)
     ax.set_ylim(lo[1] - 0.4, hi[1] + 0.4)
     ax.set_aspect("equal")

@@ -38,7 +38,7 @@ class World:
         self.camera = (Camera(self.model, cfg.sensors.camera, self.handles.camera, (CAGE_GROUP,))
                        if render and cfg.sensors.camera.enabled else None)
         lo, hi = scene.bounds
-        self.flight = FlightLayer(cfg.flight, scene.primitives, lo, hi, scene.floor_z)
+        self.flight = FlightLayer(cfg.flight, scene.primitives, lo, hi, scene.floor_z, scene.storeys[-1])
         x, y, z, yaw = scene.start
         self.state = FlightState(np.array([x, y, z], dtype=float), float(yaw))
         self.set_state(self.state)

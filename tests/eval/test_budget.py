@@ -7,7 +7,7 @@ from omegaconf import OmegaConf
 from caveat.config import EvalConfig
 from caveat.errors import ConfigError
 from caveat.eval import report
-from caveat.eval.budget import METRES_PER_M3, rule_of, scene_caps, trial_budget
+from caveat.eval.budget import METRES_PER_M2, rule_of, scene_caps, trial_budget
 from caveat.eval.exploration import run_trial
 from caveat.sim.registry import names, register_family
 from tests.conftest import BUILDING_FAMILIES, FAMILIES, ROOT
@@ -17,12 +17,28 @@ def config(**over):
     return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(EvalConfig), over))
 
 
-def test_scene_caps_scale_with_the_reference_and_keep_the_fixed_floor():
-    assert scene_caps(100.0) == (400, 200.0)  # a room cluster: the protocol's budget
-    assert scene_caps(200.0 / METRES_PER_M3) == (400, 200.0)
-    assert scene_caps(1300.0) == (1040, 520.0)  # 0.4 m per m3, rounded up to 10 m; 2 steps per metre
-    assert scene_caps(1301.0) == (1060, 530.0)
-    assert scene_caps(1300.0, max_steps=100, max_distance=50.0) == (1040, 520.0)
+def test_scene_caps_scale_with_the_floor_area_and_keep_the_fixed_floor():
+    assert scene_caps(100.0) == (600, 200.0)  # a room cluster: the protocol's distance
+    assert scene_caps(200.0 / METRES_PER_M2) == (600, 200.0)
+    assert scene_caps(850.0) == (1530, 510.0)  # 0.6 m per m2, rounded up to 10 m; 1.5 x 2 steps per metre
+    assert scene_caps(851.0) == (1560, 520.0)
+    assert scene_caps(850.0, max_steps=100, max_distance=50.0) == (1530, 510.0)
+
+
+def test_the_floor_area_counts_each_storey_once_whatever_its_height():
+    from caveat.geometry.voxel import VoxelGrid
+    from caveat.sim.coverage import CoverageReference
+
+    grid = VoxelGrid.covering(np.zeros(3), np.array([2.0, 1.0, 6.0]), 0.5)  # 4 x 2 x 12 voxels
+    mask = np.zeros(grid.shape, bool)
+    mask[:, :, 1:4] = True  # the ground storey's band, 0.5-2.0 m: 8 cells of 0.25 m2
+    mask[:2, :, 7:10] = True  # half of it again on a storey at 3.0 m
+    ref = CoverageReference(grid, mask, mask, None)
+    assert ref.floor_area([0.0], (0.5, 2.0)) == pytest.approx(2.0)
+    assert ref.floor_area([0.0, 3.0], (0.5, 2.0)) == pytest.approx(3.0)
+    mask[:2, :, 4:7] = True  # the air between the storeys adds volume, not floor
+    assert ref.floor_area([0.0, 3.0], (0.5, 2.0)) == pytest.approx(3.0)
+    assert ref.floor_area([0.0, 3.0], None) == pytest.approx(2.0)  # the whole box: one footprint
 
 
 @pytest.mark.parametrize("family", FAMILIES + names("mesh"))
@@ -32,14 +48,14 @@ def test_room_families_and_meshes_keep_the_fixed_budget_by_default(family):
     assert rule_of(c) == "fixed"
     b = trial_budget(c, 5000.0)  # however large the scene
     assert (b.max_steps, b.max_distance) == (400, 200.0)
-    assert trial_budget(config(env=env, budget="scene"), 5000.0).max_distance == 2000.0
+    assert trial_budget(config(env=env, budget="scene"), 5000.0).max_distance == 3000.0
 
 
 @pytest.mark.parametrize("family", BUILDING_FAMILIES)
 def test_building_families_budget_from_their_scene_unless_fixed(family):
     assert rule_of(config(env={"family": family})) == "scene"
-    assert trial_budget(config(env={"family": family}), 1300.0).max_distance == 520.0
-    b = trial_budget(config(env={"family": family}, budget="fixed"), 1300.0)
+    assert trial_budget(config(env={"family": family}), 850.0).max_distance == 510.0
+    b = trial_budget(config(env={"family": family}, budget="fixed"), 850.0)
     assert (b.max_steps, b.max_distance, b.rule) == (400, 200.0, "fixed")
 
 
@@ -56,8 +72,8 @@ def test_a_scene_budget_trial_records_its_caps_and_is_scored_on_its_own_and_the_
     # max_steps 4 of 200 m: the building's scene caps keep that ratio, so the trial ends at its own step cap
     c = config(env={"family": "building"}, max_steps=4, **small)
     t = run_trial(c, 0)
-    ref = t["reference_m3"]
-    steps, distance = scene_caps(ref, 4, 200.0)
+    steps, distance = scene_caps(t["floor_m2"], 4, 200.0)
+    assert t["floor_m2"] == pytest.approx(t["reference_m3"] / 1.5, rel=0.1)  # one storey: about volume / band
     assert (t["max_steps"], t["max_distance"]) == (steps, distance) and distance > 200.0
     assert t["steps"] == steps and t["reason"] == "step_cap"
     fixed = run_trial(config(env={"family": "building"}, max_steps=4, budget="fixed", **small), 0)

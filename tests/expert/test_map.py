@@ -44,3 +44,16 @@ def test_coarse_cell_equals_the_fine_cell_halved():
     for p in points:
         c = m.cell(p)
         assert explorer.coarse_cell(p) == (int(c[0] // COARSE), int(c[1] // COARSE))
+
+
+def test_the_map_of_a_two_storey_building_spans_both_storeys_bands():
+    from caveat.config import ExpertConfig
+    from caveat.expert.map import ExplorationMap
+
+    cfg = ExpertConfig()
+    lo, hi = np.zeros(3), np.array([4.0, 4.0, 8.0])
+    one, two = ExplorationMap(lo, hi, 0.0, cfg), ExplorationMap(lo, hi, 0.0, cfg, top_floor_z=3.2)
+    assert one.plan_band == pytest.approx((0.6, 1.8)) and two.plan_band == pytest.approx((0.6, 5.0))
+    top = two.grid.origin[2] + two.grid.shape[2] * two.grid.voxel
+    assert top >= 3.2 + cfg.box_z[1] + 0.5 - 1e-9 > one.grid.origin[2] + one.grid.shape[2] * one.grid.voxel
+    assert two.box_layers[1] == two.layer(3.2 + cfg.box_z[1]) and two.plan_layers[1] == two.layer(5.0)

@@ -60,7 +60,8 @@ def _ranges(params):
 
 @pytest.mark.parametrize("test_family,train_family", [("complex_topology_test", "complex_topology"),
                                                       ("occluded_long_room_test", "occluded_long_room"),
-                                                      ("building_test", "building")])
+                                                      ("building_test", "building"),
+                                                      ("building_2f_test", "building_2f")])
 def test_test_variants_do_not_overlap_training_ranges(test_family, train_family):
     te, tr = _ranges(family_params(test_family)), _ranges(family_params(train_family))
     differing = [k for k in te if te[k] != tr[k]]
@@ -194,3 +195,24 @@ def test_draw_from_a_union_of_ranges_never_lands_in_a_gap_and_a_plain_range_draw
     draw(a, (0.0, 1.0))
     b.uniform(0.0, 1.0)
     assert a.random() == b.random()  # a plain range consumes exactly one draw, as before unions existed
+
+
+@pytest.mark.parametrize("family", ["building_2f", "building_2f_test"])
+def test_two_storey_buildings_join_their_storeys_through_an_atrium_or_a_stairwell(family):
+    from caveat.sim.coverage import CoverageReference
+
+    kinds = set()
+    for seed in range(4):
+        scene = make_scene(family, seed)
+        ground, upper = scene.storeys
+        assert ground == 0.0 and upper > 2.5 and scene.bounds[1][2] > upper + 2.5
+        free = check_space(scene)
+        reach = free.component_at(np.array(scene.start[:3]))
+        zc = free.grid.origin[2] + (np.arange(free.grid.shape[2]) + 0.5) * free.grid.voxel
+        assert reach[:, :, zc > upper + 0.5].any(), f"{family} seed {seed}: the upper storey is out of reach"
+        kinds.add(scene.params["opening"])
+    assert kinds == {"atrium", "stairwell"}
+    # the coverage reference counts both storeys: about twice the floor of one
+    ref = CoverageReference.build(scene, np.array(scene.start[:3]), 0.2, CHECK_RADIUS, (0.5, 2.0))
+    one = ref.floor_area([0.0], (0.5, 2.0))
+    assert 1.6 * one < ref.floor_area(scene.storeys, (0.5, 2.0)) < 2.2 * one
