@@ -1,14 +1,14 @@
 """The expert's voxel map: log-odds occupancy and a TSDF from the forward LiDAR, plus the planning grid.
 
-The map covers the exploration box (the scene bounds in x and y, the floor to ``box_z[1] + 0.5``
-m in z; in a building of several storeys, up to that above the highest floor), which the expert is
+The map covers the exploration box (the scene bounds in x and y, the floor to ``box_z[1] + 0.5`` m
+in z; in a building of several storeys, up to that above the highest floor), which the expert is
 given like FUEL's user-set bounding box; it never reads the scene's geometry. The *planning* grid
-``blocked`` is what paths, viewpoints and commands are checked against: a voxel is blocked when it lies within ``inflate`` of an occupied voxel, within
-``unknown_margin`` of an unknown one (UNKNOWN is never free for planning), or outside the
-flight band ``plan_z``. Occupied, for planning, also covers every voxel that ever held a LiDAR
-return: returns are samples of the true surface, while a miss only says that a beam crossed part
-of the voxel, so grazing beams must not erase the edge of a wall from the planner's view. Both
-grids are updated incrementally inside the box each scan touched.
+``blocked`` is what paths, viewpoints and commands are checked against: a voxel is blocked when it
+lies within ``inflate`` of an occupied voxel, within ``unknown_margin`` of an unknown one (UNKNOWN
+is never free for planning), or outside the flight band ``plan_z``. Occupied, for planning, also
+covers every voxel that ever held a LiDAR return: returns are samples of the true surface, while a
+miss only says that a beam crossed part of the voxel, so grazing beams must not erase the edge of a
+wall from the planner's view. Both grids are updated incrementally inside the box each scan touched.
 """
 
 from __future__ import annotations
