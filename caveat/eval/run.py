@@ -144,6 +144,7 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
                              "layout_seeds": c.layout_seeds, "max_distance": c.max_distance,
                              "max_steps": c.max_steps},
                    ray_backend=resolve_backend(c.sensors.ray_backend, c.env.family == "mesh"),
+                   **({"mesh": Path(c.env.mesh.path).name} if c.env.family == "mesh" else {}),
                    **({"final": True} if c.final else {}))
     task.write(out, summary)
     task.pictures(c, vs, results, out)

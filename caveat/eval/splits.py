@@ -1,21 +1,25 @@
 """The sealed final test split (docs/evaluation.md, "The sealed test split").
 
-Layouts 100-109 of each test family, 4 starts each, are flown only for a policy about to ship and for
-the paper comparison, never to choose between candidates: every choice is made on the selection layouts
-(0-99) and the office mesh. An evaluation that would fly a sealed layout is refused unless it says
-``final=true``, and its summary then records ``"final": true`` (``tests/eval/test_splits.py`` checks
-that no result folder without it flew a sealed layout). The building-scale test family and a held-out
-building mesh join the split when they exist.
+Layouts 100-109 of each test family (A_test, B_test and the building floors ``building_test``), 4
+starts each, and the building mesh ``assets/meshes/lab_building.obj`` (12 starts) are flown only for a
+policy about to ship and for the paper comparison, never to choose between candidates: every choice is
+made on the selection layouts (0-99) and the office mesh. An evaluation that would fly a sealed layout
+or the sealed mesh is refused unless it says ``final=true``, and its summary then records ``"final":
+true`` (``tests/eval/test_splits.py`` checks that no result folder without it flew either).
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 from caveat.config import EvalConfig
 from caveat.errors import ConfigError
 
 SEALED_LAYOUTS = range(100, 110)  # scene seeds
 SEALED_STARTS = 4
-SEALED_FAMILIES = ("complex_topology_test", "occluded_long_room_test")
+SEALED_FAMILIES = ("complex_topology_test", "occluded_long_room_test", "building_test")
+SEALED_MESHES = ("lab_building.obj",)  # file names (assets/meshes/)
+SEALED_MESH_STARTS = 12
 
 
 def sealed_layouts(c: EvalConfig) -> list[int]:
@@ -27,8 +31,19 @@ def sealed_layouts(c: EvalConfig) -> list[int]:
     return sorted(s for s in flown if s in SEALED_LAYOUTS)
 
 
+def sealed_mesh(c: EvalConfig) -> str | None:
+    """The sealed mesh evaluation ``c`` would fly (its file name), or None."""
+    name = Path(c.env.mesh.path).name if c.env.family == "mesh" and c.env.mesh.path else ""
+    return name if name in SEALED_MESHES else None
+
+
 def check_sealed(c: EvalConfig) -> None:
-    """Refuse an evaluation of sealed layouts that is not marked ``final=true``."""
+    """Refuse an evaluation of sealed layouts, or of the sealed mesh, that is not marked ``final=true``."""
+    mesh = sealed_mesh(c)
+    if mesh and not c.final:
+        raise ConfigError(f"the mesh {mesh} is the sealed test split's building: it flies only for a policy about "
+                          "to ship, with final=true (docs/evaluation.md, 'The sealed test split'); choose between "
+                          "candidates on the office mesh")
     sealed = sealed_layouts(c)
     if sealed and not c.final:
         raise ConfigError(f"layouts {sealed[0]}-{sealed[-1]} of {c.env.family} are the sealed test split "

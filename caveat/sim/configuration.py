@@ -25,6 +25,9 @@ class MeshEnvConfig:
     start: list[float] | None = None  # [x, y, z, yaw] start; None: sampled in free space
     start_in_largest: bool = True  # the sampled start lies in the largest free component (not a closet)
     floor_z: float | None = None  # floor height; None: ray cast down from the start
+    # a building of several storeys: their floor heights, lowest first (m, after scale and up axis); the flight
+    # band, the expert's box and the coverage reference then span them all (docs/simulator.md); None: one storey
+    levels: list[float] | None = None
 
     def __post_init__(self) -> None:
         require(self.up_axis == "auto" or self.up_axis.lstrip("+-") in ("x", "y", "z"),
@@ -35,6 +38,9 @@ class MeshEnvConfig:
         if self.bbox is not None:
             require(all(self.bbox[i] < self.bbox[i + 3] for i in range(3)), f"mesh.bbox is empty: {self.bbox}")
         require(self.start is None or len(self.start) == 4, "mesh.start must be [x, y, z, yaw]")
+        require(self.levels is None or (len(self.levels) >= 1 and all(math.isfinite(z) for z in self.levels)
+                                        and list(self.levels) == sorted(self.levels)),
+               f"mesh.levels must be finite floor heights, lowest first, got {self.levels}")
 
 
 @dataclass

@@ -188,6 +188,12 @@ def load_mesh_scene(cfg: MeshEnvConfig, radius: float = 0.2, seed: int = 0, marg
         start, floor = choose_start(scene, radius, margin, seed, voxel, largest=cfg.start_in_largest)
     scene.start = start
     scene.floor_z = floor if cfg.floor_z is None else float(cfg.floor_z)
+    if cfg.levels:  # the storeys of a building: the lowest is the floor
+        if not (lo[2] - 1e-6 <= cfg.levels[0] and cfg.levels[-1] < hi[2]):
+            raise ConfigError(f"mesh.levels {list(cfg.levels)} lie outside the mesh box's heights "
+                              f"{lo[2]:.2f}..{hi[2]:.2f} m")
+        scene.levels = [float(z) for z in cfg.levels]
+        scene.floor_z = scene.levels[0]
     return scene
 
 

@@ -9,7 +9,7 @@ import pytest
 
 from caveat.config import EvalConfig, compose
 from caveat.errors import ConfigError
-from caveat.eval.splits import SEALED_FAMILIES, SEALED_LAYOUTS, check_sealed, sealed_layouts
+from caveat.eval.splits import SEALED_FAMILIES, SEALED_LAYOUTS, SEALED_MESHES, check_sealed, sealed_layouts
 from tests.conftest import ROOT
 
 SMALL = {"sensors": {"os2": {"columns": 256, "num_points": 64}, "camera": {"width": 32, "height": 24},
@@ -18,7 +18,7 @@ SMALL = {"sensors": {"os2": {"columns": 256, "num_points": 64}, "camera": {"widt
 
 def test_the_split_is_layouts_100_to_109_of_each_test_family():
     assert list(SEALED_LAYOUTS) == list(range(100, 110))
-    assert set(SEALED_FAMILIES) == {"complex_topology_test", "occluded_long_room_test"}
+    assert set(SEALED_FAMILIES) == {"complex_topology_test", "occluded_long_room_test", "building_test"}
     c = compose(EvalConfig, SMALL, {"env": {"family": "complex_topology_test"}, "first_layout": 98, "layouts": 4})
     assert sealed_layouts(c) == [100, 101]  # a range that reaches into the split counts
     assert sealed_layouts(compose(EvalConfig, SMALL, {"env": {"family": "complex_topology_test"}})) == []
@@ -30,6 +30,16 @@ def test_the_split_is_layouts_100_to_109_of_each_test_family():
         check_sealed(c)
     check_sealed(compose(EvalConfig, SMALL, {"env": {"family": "complex_topology_test"}, "first_layout": 98,
                                              "layouts": 4, "final": True}))
+
+
+def test_the_sealed_building_mesh_flies_only_when_final():
+    assert SEALED_MESHES == ("lab_building.obj",) and (ROOT / "assets/meshes/lab_building.obj").is_file()
+    sealed = {"env": {"family": "mesh", "mesh": {"path": str(ROOT / "assets/meshes/lab_building.obj")}}}
+    with pytest.raises(ConfigError, match="lab_building.obj is the sealed test split's building"):
+        check_sealed(compose(EvalConfig, SMALL, sealed))
+    check_sealed(compose(EvalConfig, SMALL, {**sealed, "final": True}))
+    check_sealed(compose(EvalConfig, SMALL, {"env": {"family": "mesh", "mesh": {"path": str(
+        ROOT / "assets/meshes/office.obj")}}}))  # the office is a selection mesh
 
 
 def test_an_evaluation_of_the_split_is_refused_unless_final_and_then_recorded(tmp_path):
@@ -50,6 +60,7 @@ def test_no_result_folder_flew_the_sealed_split_without_being_marked_final():
     checked = 0
     for path in sorted((ROOT / "docs" / "results").glob("*/summary.json")):
         s = json.loads(path.read_text())
+        assert s.get("mesh") not in SEALED_MESHES or s.get("final") is True, path.parent.name
         if s.get("env") not in SEALED_FAMILIES:
             continue
         seeds = {t["scene_seed"] for v in s["variants"].values() for t in v.get("per_trial", [])}

@@ -5,6 +5,7 @@ import pytest
 import trimesh
 
 from caveat.config import MeshEnvConfig
+from caveat.errors import ConfigError
 from caveat.sim.mesh_scene import load_mesh_scene, transform_vertices
 
 MESHES = Path(__file__).resolve().parents[2] / "assets" / "meshes"  # not the cwd: pytest may run from anywhere
@@ -191,3 +192,30 @@ def test_up_axis_auto_picks_the_thinnest_extent_of_each_building():
     assert auto.params["up_axis"] == "y" and auto.start == explicit.start
     office = load_mesh_scene(MeshEnvConfig(path=OFFICE), seed=0)
     assert np.ptp(np.stack(office.bounds), axis=0)[2] == pytest.approx(3.0, abs=0.05)  # 3 m storey, z up
+
+
+@pytest.mark.parametrize("name", ["office.obj", "l_building.obj", "office_2f.obj", "lab_building.obj"])
+def test_every_mesh_in_the_repo_loads_connected_with_an_indoor_start(name):
+    """The checks the procedural families get: one free component in the coverage band from the start
+    (every storey of a building, joined through its atrium), an indoor start with its clearance."""
+    from caveat.sim.coverage import CoverageReference
+
+    levels = [0.0, 3.0] if name == "office_2f.obj" else None
+    cfg = MeshEnvConfig(path=str(MESHES / name), up_axis="y" if name == "l_building.obj" else "auto", levels=levels)
+    scene = load_mesh_scene(cfg, seed=0)
+    start = np.array(scene.start[:3])
+    assert scene.clearance(start[None], cap=2.0)[0] >= 0.2 + 0.5 - 1e-6
+    ref = CoverageReference.build(scene, start, 0.2, 0.2, (0.5, 2.0))
+    zc = ref.grid.origin[2] + (np.arange(ref.grid.shape[2]) + 0.5) * ref.grid.voxel
+    if levels:  # the upper storey is in the reference, reached from the ground floor through the atrium
+        assert scene.storeys == levels and ref.mask[:, :, zc > 3.5].sum() > 0.3 * ref.mask[:, :, zc < 2.0].sum()
+    footprint = ref.mask.any(axis=2).sum() * 0.04
+    lo, hi = scene.bounds
+    assert footprint > 0.6 * (hi[0] - lo[0]) * (hi[1] - lo[1]) or name == "l_building.obj"
+
+
+def test_mesh_levels_are_checked():
+    with pytest.raises(ConfigError, match="mesh.levels must be finite floor heights, lowest first"):
+        MeshEnvConfig(path=OFFICE, levels=[3.0, 0.0])
+    with pytest.raises(ConfigError, match="lie outside the mesh box"):
+        load_mesh_scene(MeshEnvConfig(path=OFFICE, levels=[0.0, 7.0]))
