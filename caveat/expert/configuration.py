@@ -53,6 +53,15 @@ class ExpertConfig:
     exact_tsp: int = 11  # solve open ATSPs with up to this many clusters exactly (Held-Karp)
     tsp_time_limit: float = 2.0  # s, safety limit of OR-Tools' local descent beyond that (it stops earlier)
     max_steps: int = 400
+    # no-progress bans (FUEL-style blacklisting, docs/expert.md "Buildings and storeys"): when, over the last
+    # progress_steps decisions, the map has gained fewer than progress_voxels known voxels and the UAV has ended
+    # less than progress_move m from where it was (an oscillation, not a transit), the current target is banned
+    # for ban_steps decisions, with every viewpoint within ban_radius m of it; 0: off (the default)
+    progress_steps: int = 0
+    progress_voxels: int = 2000
+    progress_move: float = 2.0
+    ban_steps: int = 150
+    ban_radius: float = 1.0
     # the information bound (docs/expert.md): the map remembers only the last ``window`` decision steps'
     # observations (rebuilt from them every step; the policy sees model.window = 33); 0: the whole episode
     window: int = 0
@@ -73,6 +82,8 @@ class ExpertConfig:
         require(self.p_min < self.p_occ < self.p_max, "expert needs p_min < p_occ < p_max")
         require(self.p_miss < 0.5 < self.p_hit, "expert needs p_miss < 0.5 < p_hit")
         require(len(self.box_z) == 2 and self.box_z[0] < self.box_z[1], "expert.box_z must be [low, high]")
+        require(self.progress_steps >= 0 and self.progress_voxels >= 0 and self.ban_steps > 0 and self.ban_radius > 0,
+               "expert.progress_steps and progress_voxels must be >= 0, ban_steps and ban_radius positive")
         require(len(self.plan_z) == 2 and self.plan_z[0] < self.plan_z[1], "expert.plan_z must be [low, high]")
         for name in ("cluster_min", "down_sample", "vp_bearings", "vp_top"):
             require(getattr(self, name) > 0, f"expert.{name} must be positive, got {getattr(self, name)}")

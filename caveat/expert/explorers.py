@@ -75,6 +75,10 @@ class MapExplorer:
         self.predicted: FlightState | None = None  # where the last command should leave the UAV
         self.unsafe = 0  # brakings that the motion check could not clear either
         self.stalls = 0  # consecutive steps the current target allowed only braking
+        self.known: list[int] = []  # known voxels of the map after each observation (no-progress bans)
+        self.trace: list[np.ndarray] = []  # the UAV's position at each decision (no-progress bans)
+        self.banned: list[tuple[np.ndarray, int]] = []  # (target position, banned until this decision step)
+        self.bans = 0  # targets banned in the episode
         self._carve_self(np.asarray(pose, dtype=float), start_clearance or self.flight.radius)
         self.info: dict = {}
         if self.cfg.window:  # the information bound: the map remembers the last ``window`` observations
@@ -108,6 +112,11 @@ class MapExplorer:
         self.frontiers.update(box)
         self._carve_self(pose, self.flight.radius)
         self.grid = self.map.blocked
+        self._count_known()
+
+    def _count_known(self) -> None:
+        if self.cfg.progress_steps:
+            self.known.append(int(np.count_nonzero(self.map.state)))
 
     # -- the windowed map (expert.window > 0, docs/expert.md) -------------------------------------
     def _observe_windowed(self, scan, pose: np.ndarray) -> None:
@@ -138,6 +147,7 @@ class MapExplorer:
         self._events = rec["events"]
         self.grid = self.map.blocked
         self._remap(old)
+        self._count_known()
 
     def _remap(self, old: FrontierManager) -> None:
         """Cluster ids restart with every rebuild, so the state that names clusters (the target's
@@ -218,14 +228,21 @@ class MapExplorer:
         self.now = self._state(pose)
         if self.steps > self.cfg.max_steps:
             self.done = True
-        for _ in range(4):  # a target whose path fails is dropped and another chosen
+        self._ban_without_progress()
+        for _ in range(4):  # a target whose path fails (or that is banned) is dropped and another chosen
             if self.done:
                 break
             tgt = self.choose_target(pose)
             if tgt is None and self._rescue():
                 tgt = self.choose_target(pose)
+            if tgt is None and self.banned:  # nothing else left: the banned targets get another chance
+                self.banned.clear()
+                tgt = self.choose_target(pose)
             if tgt is None:
                 break
+            if self._is_banned(tgt[0]):
+                self.reject(tgt)
+                continue
             cmd = self.command(pose, *tgt)
             if cmd is not None:
                 self.spun = 0.0
@@ -309,6 +326,31 @@ class MapExplorer:
     # -- targets ---------------------------------------------------------------------------------
     def choose_target(self, pose: np.ndarray) -> tuple[np.ndarray, float, int] | None:
         raise NotImplementedError
+
+    def _ban_without_progress(self) -> None:
+        """No-progress bans (``expert.progress_steps`` > 0): pursuing a target for ``progress_steps``
+        decisions while the map gains fewer than ``progress_voxels`` known voxels and the UAV ends less
+        than ``progress_move`` m from where it was bans it for ``ban_steps`` decisions, and the count
+        starts again. Positions, not cluster ids, are banned, so
+        the windowed map's rebuilds keep them."""
+        c = self.cfg
+        n = c.progress_steps
+        if not n:
+            return
+        self.banned = [(p, until) for p, until in self.banned if until > self.steps]
+        self.trace.append(self.now.pos.copy())
+        if self.target is None or len(self.known) <= n or len(self.trace) <= n:
+            return
+        moved = float(np.linalg.norm(self.trace[-1] - self.trace[-1 - n]))
+        if self.known[-1] - self.known[-1 - n] < c.progress_voxels and moved < c.progress_move:
+            self.banned.append((np.asarray(self.target[0], dtype=float).copy(), self.steps + c.ban_steps))
+            self.bans += 1
+            self.target, self.path = None, None
+            self.known, self.trace = self.known[-1:], self.trace[-1:]
+
+    def _is_banned(self, pos: np.ndarray) -> bool:
+        r = self.cfg.ban_radius
+        return any(np.linalg.norm(np.asarray(pos, float) - p) <= r for p, _ in self.banned)
 
     def reject(self, target) -> None:
         """The target could not be reached: drop its viewpoint (or its cluster after repeated failures)."""

@@ -71,3 +71,32 @@ def test_unknown_expert_kind_is_rejected(tmp_path):
     with pytest.raises(ConfigError, match="expert.kind"):  # before any episode is collected
         collect(tiny(episodes=1, out=str(tmp_path / "x.h5"), **{"expert.kind": "rrt"}))
     assert not list(tmp_path.iterdir())
+
+
+def test_a_target_pursued_without_progress_is_banned_and_another_chosen(kind="fuel"):
+    """No-progress bans (expert.progress_steps): a UAV that keeps the same target while neither its map
+    grows nor it gets anywhere (here: the same scan and pose every step, an oscillation's signature)
+    bans that target after progress_steps decisions and picks another; with bans off it never does.
+    The bans live in the explorers' shared base class; the nearest-frontier baseline has them too.
+    Mutation caught: _ban_without_progress returning early, or _is_banned always False."""
+    cfg, env = small_env()
+    obs, info = env.reset(seed=0)
+    scan, pose = info["forward_scan"], info["pose_world"]
+    for steps, expect in ((0, False), (5, True)):
+        expert = make_expert(ExpertConfig(kind=kind, progress_steps=steps), cfg.flight, cfg.sensors.forward)
+        lo, hi = env.scene.bounds
+        expert.reset(lo, hi, env.scene.floor_z, pose, env.start_clearance)
+        first = None
+        chosen = []
+        for _ in range(8):  # the ban comes at decision 6; the next target's, at 11
+            expert.act(scan, pose)
+            if expert.target is not None:
+                chosen.append(np.asarray(expert.target[0], float).copy())
+                first = chosen[0] if first is None else first
+        assert first is not None
+        assert (expert.bans > 0) is expect
+        if expect:
+            assert expert._is_banned(first) and np.linalg.norm(chosen[-1] - first) > expert.cfg.ban_radius
+        else:
+            assert all(np.allclose(c, first) for c in chosen)
+    env.close()

@@ -68,7 +68,8 @@ def test_a_short_window_maps_only_the_last_observations():
     windowed, _ = fly(3, 8, observe=observe)
     whole, _ = fly(0, 8)
     assert len(recorded) == 8
-    ref = ExplorationMap(*windowed._box, ExpertConfig())
+    lo, hi, floor_z, top_floor_z = windowed._box
+    ref = ExplorationMap(lo, hi, floor_z, ExpertConfig(), top_floor_z)
     r = windowed.flight.radius
     for origin, ends, hit, pose in recorded[-3:]:
         ref.integrate(origin, ends, hit)
