@@ -1,4 +1,4 @@
-# python -m caveat.train [task=exploration|servoing] [model=small|paper] [train=cpu|paper|quick] [data=[FILES_OR_DIRS]] [resume=true]
+# python -m caveat.train [task=exploration|servoing] [model=small|medium|paper] [train=cpu|paper|quick] [data=[FILES_OR_DIRS]] [resume=true]
 defaults:
   - train_schema
   - model: small

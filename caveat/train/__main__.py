@@ -1,4 +1,4 @@
-"""``python -m caveat.train [model=small|paper] [train=cpu|paper|quick] [data=[...]] [resume=true]``.
+"""``python -m caveat.train [model=small|medium|paper] [train=cpu|paper|quick] [data=[...]] [resume=true]``.
 
 With no arguments it trains ``model=small`` with ``train=cpu`` on every demo file under
 ``data/demos`` (the collection entry point's default output). Multi-process:
