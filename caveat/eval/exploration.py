@@ -46,8 +46,9 @@ class ExplorationHooks(TrialHooks):
         self.coverage.append(info["coverage"])
         if info["coverage"] >= c.full_coverage:
             return "complete"
-        if step + 1 >= c.min_steps and not self.frontiers.active:
-            return "explored"
+        if step + 1 >= c.min_steps and not self.frontiers.active and not (c.expert.revive_dormant
+                                                                          and self.frontiers.revive()):
+            return "explored"  # (with revive_dormant, as the expert would: its dormant clusters checked again)
         if info["distance"] >= trial.get("max_distance", c.max_distance):
             return "distance_cap"
         if stalled(trial["distance"], self.coverage, trial["poses"], c):

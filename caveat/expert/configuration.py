@@ -43,6 +43,12 @@ class ExpertConfig:
     vp_bearings: int = 24
     vp_min_coverage: int = 4  # downsampled cells a viewpoint must see
     vp_top: int = 15  # viewpoints kept per cluster
+    # a cluster that no ring viewpoint sees gets candidates on a dense 0.2 m grid around it (at three heights):
+    # the frontiers seen through a narrow door or up an atrium (docs/expert.md); False: such a cluster is dormant
+    dense_viewpoints: bool = False
+    # when no target is left, the dormant clusters' viewpoints are computed again on the map as it is now (they
+    # were computed when the cluster last changed); False: a dormant cluster stays dormant until its cells change
+    revive_dormant: bool = False
     vp_min_dist: float = 0.75  # FUEL's min_candidate_dist (m)
     vp_range: float = 4.5  # visibility range for viewpoint coverage (m, below the LiDAR's 5 m)
     w_dir: float = 1.5  # FUEL's motion-consistency weight

@@ -142,6 +142,8 @@ class MapExplorer:
             for ev in r["events"]:
                 if ev[0] == "spend":
                     self.frontiers.spend(ev[1])
+                elif ev[0] == "revive":
+                    self.frontiers.revive()
                 else:
                     self.frontiers.rescue()
         self._events = rec["events"]
@@ -195,6 +197,11 @@ class MapExplorer:
             self._events.append(("rescue",))
         return self.frontiers.rescue()
 
+    def _revive(self) -> int:
+        if self.cfg.window:
+            self._events.append(("revive",))
+        return self.frontiers.revive()
+
     def act(self, scan, pose: np.ndarray) -> np.ndarray:
         """Integrate ``scan`` (a :class:`ForwardScan`), then the next waypoint [x, y, z, yaw] (world)."""
         pose = np.asarray(pose, dtype=float)
@@ -234,6 +241,8 @@ class MapExplorer:
                 break
             tgt = self.choose_target(pose)
             if tgt is None and self._rescue():
+                tgt = self.choose_target(pose)
+            if tgt is None and self.cfg.revive_dormant and self._revive():
                 tgt = self.choose_target(pose)
             if tgt is None and self.banned:  # nothing else left: the banned targets get another chance
                 self.banned.clear()

@@ -56,3 +56,23 @@ def test_small_clusters_are_ignored_and_observation_removes_clusters():
     m.state[:] = FREE  # everything observed: no frontier is left
     fm.update(box)
     assert not fm.clusters
+
+
+def test_a_dormant_cluster_is_revived_once_the_space_in_front_of_it_is_known():
+    """A cluster's viewpoints are computed when its cells change, on the map of that moment; revive()
+    computes them again on the map as it is (the room in front of a door it is seen through becomes
+    known while the frontier cells beyond stay the same). The A_test starts that never left their room
+    (trials 8 and 16 of layouts 0-4) ended so: `done` at 9-14 % without it, complete with it
+    (docs/expert.md). Mutation caught: revive() skipping dormant clusters."""
+    cfg = ExpertConfig()
+    m = ExplorationMap(np.zeros(3), np.array([6.0, 4.0, 2.6]), 0.0, cfg)
+    m.state[27:30] = FREE  # a thin known slab before the unknown half: no ring point is clear of unknown
+    m._update_blocked(np.zeros(3, np.int64), np.asarray(m.grid.shape) - 1)
+    fm = FrontierManager(m, cfg, ForwardLidarConfig())
+    fm.update((np.zeros(3, np.int64), np.asarray(m.grid.shape) - 1))
+    assert fm.clusters and not fm.active  # dormant: every cluster without a viewpoint
+    assert fm.revive() == 0  # the map has not changed: still none
+    m.state[:27] = FREE  # the space in front becomes known; the frontier cells (x = 29) stay as they were
+    m._update_blocked(np.zeros(3, np.int64), np.asarray(m.grid.shape) - 1)
+    assert not fm.active  # nothing recomputed them
+    assert fm.revive() == len(fm.active) > 0
