@@ -535,6 +535,20 @@ def rerender(out_dir: Path) -> None:
 
 
 @user_errors
+def coverage_at(summary: dict, distances: list[float]) -> dict[str, list[tuple[float, float]]]:
+    """Per variant, the mean coverage (%) at each of ``distances`` (m) with the half-width of its 95 %
+    CI over trials (Student t): the paper's way of quoting its curves ("85-90 % within 40 m")."""
+    out = {}
+    for name, v in summary["variants"].items():
+        trials = v.get("per_trial") or []
+        if not trials:
+            raise DataNotFoundError(f"variant {name!r} of the summary stores no trials: re-run the evaluation")
+        grid = np.asarray([float(d) for d in distances])
+        curves = np.stack([on_grid(t["distance"], t["coverage"], grid) for t in trials])
+        out[name] = list(zip(curves.mean(0).tolist(), ci95_halfwidth(curves).tolist(), strict=True))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m caveat.eval.report``: re-render evaluation folders, or compare (``--pair``) and pool
     (``--pool``) their trials (docs/evaluation.md); ``--help`` for the three forms."""
@@ -560,12 +574,31 @@ def main(argv: list[str] | None = None) -> int:
                    help="how --pair and --against resample for the 95 %% CI: layouts, then their starts "
                         "(cluster, the default), or trials alone (trials: how figures before the cluster "
                         "bootstrap were computed)")
+    p.add_argument("--at", metavar="D1,D2,...",
+                   help="with folders: print each variant's mean coverage at these distances (m), with its 95 %% "
+                        "CI over trials, instead of re-rendering (e.g. --at 40,45,70,75, the paper's figures)")
     p.add_argument("--pool", nargs="+", metavar="DIR[,DIR...]",
                    help="each comma-separated list's mean AUC over all its trials, and over several lists (e.g. "
                         "training seeds of one recipe on the same trials) the mean, standard deviation and range "
                         "of those means, and how far each two lists' trials agree (mean and largest absolute AUC "
                         "difference per trial, correlation)")
     a = p.parse_args(argv)
+    if a.at and not a.folders:
+        p.error("--at needs the evaluation folders to read")
+    if a.at:
+        try:
+            distances = [float(d) for d in a.at.split(",")]
+        except ValueError:
+            p.error(f"--at takes distances in metres separated by commas, got {a.at!r}")
+        for folder in a.folders:
+            path = Path(folder) / "summary.json"
+            if not path.is_file():
+                raise DataNotFoundError(f"{folder} holds no summary.json: not an evaluation folder")
+            s = json.loads(path.read_text())
+            print(f"{folder}: mean coverage (%) at " + ", ".join(f"{d:g} m" for d in distances))
+            for name, cells in coverage_at(s, distances).items():
+                print(f"  {name}: " + ", ".join(f"{m:.1f} +- {h:.1f}" for m, h in cells))
+        return 0
     if sum(map(bool, (a.folders, a.pair, a.pool, a.against))) > 1:
         p.error("give folders to re-render, --pair A B, --against REF CANDIDATE... or --pool LIST..., one of them")
     if a.against is not None and len(a.against) < 2:

@@ -508,3 +508,15 @@ def test_pooling_evaluation_folders_gives_each_groups_mean_and_their_spread(tmp_
     with pytest.raises(SystemExit) as e:
         report.main(["--help"])
     assert e.value.code == 0 and "--pool" in capsys.readouterr().out
+
+
+def test_coverage_at_the_papers_distances_is_the_mean_curve_with_its_ci(tmp_path, capsys):
+    trials = [synthetic_trial(i, cov) for i, cov in enumerate([60.0, 90.0, 85.0])]  # 0, cov at 2 m, held
+    s = report.summarize({"a": trials}, max_distance=4.0, grid_step=1.0, cap=4.0)
+    at = report.coverage_at(s, [1.0, 2.0, 10.0])["a"]
+    assert [m for m, _ in at] == pytest.approx([0.0, 235 / 3, 235 / 3])  # held after the trial ends
+    assert at[1][1] == pytest.approx(4.302653 * np.std([60, 90, 85], ddof=1) / np.sqrt(3), rel=1e-5)
+    (tmp_path / "e").mkdir()
+    (tmp_path / "e" / "summary.json").write_text(json.dumps(s))
+    assert report.main(["--at", "2,10", str(tmp_path / "e")]) == 0
+    assert "a: 78.3 +- " in capsys.readouterr().out
