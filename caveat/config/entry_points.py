@@ -104,7 +104,7 @@ class EvalConfig(SimConfig):
     ablation: AblationConfig = field(default_factory=AblationConfig)
     max_steps: int = 400  # a trial ends at this many decision steps ...
     max_distance: float = 200.0  # ... or this distance (m) (budget=fixed; budget=scene scales both with the
-    # scene's reference volume, budget=auto takes the family's rule: caveat/eval/budget.py) ...
+    # free floor area of the scene's coverage reference, budget=auto takes the family's rule: caveat/eval/budget.py)
     budget: str = "auto"  # auto | fixed | scene
     # ... or when it stalled: over the last stall_distance m flown, or over the last stall_steps steps, coverage
     # grew by less than stall_gain points and the UAV ended less than stall_move m from where that stretch

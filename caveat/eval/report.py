@@ -534,7 +534,6 @@ def rerender(out_dir: Path) -> None:
     task.write(Path(out_dir), task.refresh(summary))
 
 
-@user_errors
 def coverage_at(summary: dict, distances: list[float]) -> dict[str, list[tuple[float, float]]]:
     """Per variant, the mean coverage (%) at each of ``distances`` (m) with the half-width of its 95 %
     CI over trials (Student t): the paper's way of quoting its curves ("85-90 % within 40 m")."""
@@ -549,6 +548,7 @@ def coverage_at(summary: dict, distances: list[float]) -> dict[str, list[tuple[f
     return out
 
 
+@user_errors
 def main(argv: list[str] | None = None) -> int:
     """``python -m caveat.eval.report``: re-render evaluation folders, or compare (``--pair``) and pool
     (``--pool``) their trials (docs/evaluation.md); ``--help`` for the three forms."""
@@ -585,6 +585,8 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     if a.at and not a.folders:
         p.error("--at needs the evaluation folders to read")
+    if a.at and (a.pair or a.pool or a.against):
+        p.error("--at reads evaluation folders: give it folders, without --pair, --against or --pool")
     if a.at:
         try:
             distances = [float(d) for d in a.at.split(",")]

@@ -1,11 +1,13 @@
 """The sealed final test split (docs/evaluation.md, "The sealed test split").
 
-Layouts 100-109 of each test family (A_test, B_test and the building floors ``building_test``), 4
-starts each, and the building mesh ``assets/meshes/lab_building.obj`` (12 starts) are flown only for a
-policy about to ship and for the paper comparison, never to choose between candidates: every choice is
-made on the selection layouts (0-99) and the office mesh. An evaluation that would fly a sealed layout
-or the sealed mesh is refused unless it says ``final=true``, and its summary then records ``"final":
-true`` (``tests/eval/test_splits.py`` checks that no result folder without it flew either).
+Layouts 100-109 of A_test, B_test and the building floors ``building_test`` (the two-storey
+``building_2f_test`` is not sealed: the expert does not finish it yet, docs/expert.md), 4 starts
+each, and the building mesh ``assets/meshes/lab_building.obj`` (12 starts) are flown only for a
+policy about to ship and for the paper comparison, never to choose between candidates: every choice
+is made on the selection layouts (0-99) and the office mesh. An evaluation that would fly a sealed
+layout or the sealed mesh is refused unless it says ``final=true``, and its summary then records
+``"final": true`` (``tests/eval/test_splits.py`` checks that no result folder without it flew
+either).
 """
 
 from __future__ import annotations

@@ -43,9 +43,6 @@ class ExpertConfig:
     vp_bearings: int = 24
     vp_min_coverage: int = 4  # downsampled cells a viewpoint must see
     vp_top: int = 15  # viewpoints kept per cluster
-    # a cluster that no ring viewpoint sees gets candidates on a dense 0.2 m grid around it (at three heights):
-    # the frontiers seen through a narrow door or up an atrium (docs/expert.md); False: such a cluster is dormant
-    dense_viewpoints: bool = False
     # when no target is left, the dormant clusters' viewpoints are computed again on the map as it is now (they
     # were computed when the cluster last changed); False: a dormant cluster stays dormant until its cells change
     revive_dormant: bool = False
@@ -88,8 +85,14 @@ class ExpertConfig:
         require(self.p_min < self.p_occ < self.p_max, "expert needs p_min < p_occ < p_max")
         require(self.p_miss < 0.5 < self.p_hit, "expert needs p_miss < 0.5 < p_hit")
         require(len(self.box_z) == 2 and self.box_z[0] < self.box_z[1], "expert.box_z must be [low, high]")
-        require(self.progress_steps >= 0 and self.progress_voxels >= 0 and self.ban_steps > 0 and self.ban_radius > 0,
-               "expert.progress_steps and progress_voxels must be >= 0, ban_steps and ban_radius positive")
+        require(self.progress_steps >= 0 and self.progress_voxels >= 0 and self.progress_move >= 0,
+               f"expert.progress_steps, progress_voxels and progress_move must be >= 0, got {self.progress_steps}, "
+               f"{self.progress_voxels} and {self.progress_move}")
+        require(self.ban_steps > 0 and self.ban_radius > 0,
+               f"expert.ban_steps and ban_radius must be positive, got {self.ban_steps} and {self.ban_radius}")
+        require(not self.window or not (self.progress_steps or self.revive_dormant),
+               "expert.window (the information bound) replays today's expert exactly; it does not combine with "
+               "progress_steps or revive_dormant")
         require(len(self.plan_z) == 2 and self.plan_z[0] < self.plan_z[1], "expert.plan_z must be [low, high]")
         for name in ("cluster_min", "down_sample", "vp_bearings", "vp_top"):
             require(getattr(self, name) > 0, f"expert.{name} must be positive, got {getattr(self, name)}")

@@ -75,9 +75,10 @@ class MapExplorer:
         self.predicted: FlightState | None = None  # where the last command should leave the UAV
         self.unsafe = 0  # brakings that the motion check could not clear either
         self.stalls = 0  # consecutive steps the current target allowed only braking
-        self.known: list[int] = []  # known voxels of the map after each observation (no-progress bans)
-        self.trace: list[np.ndarray] = []  # the UAV's position at each decision (no-progress bans)
+        self.known: list[int] = []  # known voxels of the map after each observation (no-progress bans) ...
+        self.trace: list[np.ndarray] = []  # ... and the UAV's position then
         self.banned: list[tuple[np.ndarray, int]] = []  # (target position, banned until this decision step)
+        self.adopted: tuple[np.ndarray, int] | None = None  # the current target's position, observations then
         self.bans = 0  # targets banned in the episode
         self._carve_self(np.asarray(pose, dtype=float), start_clearance or self.flight.radius)
         self.info: dict = {}
@@ -112,11 +113,12 @@ class MapExplorer:
         self.frontiers.update(box)
         self._carve_self(pose, self.flight.radius)
         self.grid = self.map.blocked
-        self._count_known()
+        self._count_known(pose)
 
-    def _count_known(self) -> None:
+    def _count_known(self, pose: np.ndarray) -> None:
         if self.cfg.progress_steps:
             self.known.append(int(np.count_nonzero(self.map.state)))
+            self.trace.append(np.asarray(pose[:3], dtype=float).copy())
 
     # -- the windowed map (expert.window > 0, docs/expert.md) -------------------------------------
     def _observe_windowed(self, scan, pose: np.ndarray) -> None:
@@ -149,7 +151,7 @@ class MapExplorer:
         self._events = rec["events"]
         self.grid = self.map.blocked
         self._remap(old)
-        self._count_known()
+        self._count_known(pose)
 
     def _remap(self, old: FrontierManager) -> None:
         """Cluster ids restart with every rebuild, so the state that names clusters (the target's
@@ -244,9 +246,6 @@ class MapExplorer:
                 tgt = self.choose_target(pose)
             if tgt is None and self.cfg.revive_dormant and self._revive():
                 tgt = self.choose_target(pose)
-            if tgt is None and self.banned:  # nothing else left: the banned targets get another chance
-                self.banned.clear()
-                tgt = self.choose_target(pose)
             if tgt is None:
                 break
             if self._is_banned(tgt[0]):
@@ -337,25 +336,33 @@ class MapExplorer:
         raise NotImplementedError
 
     def _ban_without_progress(self) -> None:
-        """No-progress bans (``expert.progress_steps`` > 0): pursuing a target for ``progress_steps``
-        decisions while the map gains fewer than ``progress_voxels`` known voxels and the UAV ends less
-        than ``progress_move`` m from where it was bans it for ``ban_steps`` decisions, and the count
-        starts again. Positions, not cluster ids, are banned, so
-        the windowed map's rebuilds keep them."""
+        """No-progress bans (``expert.progress_steps`` > 0): a target pursued for ``progress_steps``
+        observations (it counts as the same while it stays within ``ban_radius`` of where it was adopted)
+        over which the map gained fewer than ``progress_voxels`` known voxels and the UAV ended less than
+        ``progress_move`` m from where it was is banned: it is rejected as a target whose path failed
+        (its viewpoint dropped; a cluster rejected three times is given up until its cells change), and
+        for ``ban_steps`` decisions any target within ``ban_radius`` of it is rejected too, as a cluster
+        regrown there proposes it again."""
         c = self.cfg
         n = c.progress_steps
         if not n:
             return
         self.banned = [(p, until) for p, until in self.banned if until > self.steps]
-        self.trace.append(self.now.pos.copy())
-        if self.target is None or len(self.known) <= n or len(self.trace) <= n:
+        if self.target is None:
+            self.adopted = None
+            return
+        pos = np.asarray(self.target[0], dtype=float)
+        if self.adopted is None or np.linalg.norm(pos - self.adopted[0]) > c.ban_radius:
+            self.adopted = (pos.copy(), len(self.known))
+            return
+        if len(self.known) - self.adopted[1] < n:
             return
         moved = float(np.linalg.norm(self.trace[-1] - self.trace[-1 - n]))
         if self.known[-1] - self.known[-1 - n] < c.progress_voxels and moved < c.progress_move:
-            self.banned.append((np.asarray(self.target[0], dtype=float).copy(), self.steps + c.ban_steps))
+            self.banned.append((pos.copy(), self.steps + c.ban_steps))
             self.bans += 1
-            self.target, self.path = None, None
-            self.known, self.trace = self.known[-1:], self.trace[-1:]
+            self.reject(self.target)
+            self.adopted = None
 
     def _is_banned(self, pos: np.ndarray) -> bool:
         r = self.cfg.ban_radius

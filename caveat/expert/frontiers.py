@@ -175,22 +175,6 @@ class FrontierManager:
         pts = np.concatenate([np.stack([cl.mean[0] + r * np.cos(phi), cl.mean[1] + r * np.sin(phi),
                                         np.full_like(phi, z)], -1) for r in c.vp_radii])
         self._score_viewpoints(cl, pts)
-        if not len(cl.viewpoints) and c.dense_viewpoints:
-            self._score_viewpoints(cl, self._dense_candidates(cl, z))
-
-    def _dense_candidates(self, cl: Cluster, z: float) -> np.ndarray:
-        """The fallback of a cluster no ring viewpoint sees (``expert.dense_viewpoints``): every point of
-        a 0.2 m grid within the rings' outer radius of the cluster's mean, at its height and 0.4 m above
-        and below it (within the flight band). A frontier seen through a narrow door, or up an atrium,
-        is seen only from a few places near the opening, which the rings' 24 bearings miss."""
-        c, m = self.cfg, self.map
-        r = max(c.vp_radii)
-        axis = np.arange(-r, r + 1e-9, 0.2)
-        dx, dy = np.meshgrid(axis, axis, indexing="ij")
-        near = np.hypot(dx, dy) <= r
-        zs = np.clip([z, z - 0.4, z + 0.4], m.plan_band[0] + 0.1, m.plan_band[1] - 0.1)
-        return np.concatenate([np.stack([cl.mean[0] + dx[near], cl.mean[1] + dy[near],
-                                         np.full(int(near.sum()), h)], -1) for h in np.unique(zs)])
 
     def _score_viewpoints(self, cl: Cluster, pts: np.ndarray) -> None:
         """The cluster's viewpoints among the candidate positions ``pts`` (N, 3): free, clear of unknown

@@ -49,7 +49,8 @@ class CoverageReference:
               z_band: tuple[float, float] | None) -> CoverageReference:
         """Reference set of ``scene`` for a UAV of cage ``radius`` starting at ``start`` (m).
 
-        ``z_band`` is relative to ``scene.floor_z``; None uses the full height of the box.
+        ``z_band`` is relative to ``scene.floor_z`` (in a building of several storeys, from the band of
+        the lowest floor to that of the highest, :meth:`Scene.span`); None uses the full height of the box.
         """
         return cls.from_free(band_space(scene, voxel, radius, z_band), start)
 

@@ -189,6 +189,9 @@ def load_mesh_scene(cfg: MeshEnvConfig, radius: float = 0.2, seed: int = 0, marg
     scene.start = start
     scene.floor_z = floor if cfg.floor_z is None else float(cfg.floor_z)
     if cfg.levels:  # the storeys of a building: the lowest is the floor
+        if cfg.floor_z is not None and abs(cfg.floor_z - cfg.levels[0]) > 1e-6:
+            raise ConfigError(f"mesh.floor_z={cfg.floor_z} and mesh.levels={list(cfg.levels)} disagree: the lowest "
+                              "storey is the floor; give one of them")
         if not (lo[2] - 1e-6 <= cfg.levels[0] and cfg.levels[-1] < hi[2]):
             raise ConfigError(f"mesh.levels {list(cfg.levels)} lie outside the mesh box's heights "
                               f"{lo[2]:.2f}..{hi[2]:.2f} m")

@@ -9,7 +9,8 @@ widened parameter ranges that still avoid the test ranges (the layout-diversity 
 up with :func:`family`, build scenes with :func:`make_scene` (from parameter overrides) or
 :func:`load_scene` (from a config). A family's ``budget`` is its evaluations' default caps
 (``budget=auto``, caveat/eval/budget.py): ``fixed`` (400 steps / 200 m, the room families and the
-meshes, so earlier results stay comparable) or ``scene`` (scaled to the scene's reference volume).
+meshes, so earlier results stay comparable) or ``scene`` (scaled to the free floor area of the scene's
+coverage reference).
 
 A project of your own adds a family with :func:`register_family`::
 
@@ -26,6 +27,7 @@ from typing import Any
 
 from caveat.config import SimConfig
 from caveat.errors import ConfigError
+from caveat.sim import buildings as bld
 from caveat.sim import families as fam
 from caveat.sim import mesh_scene, servoing
 from caveat.sim.scene import Scene
@@ -72,11 +74,11 @@ FAMILIES: dict[str, Family] = {
                                       fam.LongRoomWideParams, "wide"),
     "complex_topology_dense": Family("complex_topology_dense", fam.complex_topology_dense,
                                      fam.ComplexDenseParams, "wide"),
-    "building": Family("building", fam.building, fam.BuildingParams, "building", budget="scene"),
-    "building_test": Family("building_test", fam.building_test, fam.BuildingTestParams, "building_test",
+    "building": Family("building", bld.building, bld.BuildingParams, "building", budget="scene"),
+    "building_test": Family("building_test", bld.building_test, bld.BuildingTestParams, "building_test",
                             budget="scene"),
-    "building_2f": Family("building_2f", fam.building_2f, fam.Building2fParams, "building", budget="scene"),
-    "building_2f_test": Family("building_2f_test", fam.building_2f_test, fam.Building2fTestParams,
+    "building_2f": Family("building_2f", bld.building_2f, bld.Building2fParams, "building", budget="scene"),
+    "building_2f_test": Family("building_2f_test", bld.building_2f_test, bld.Building2fTestParams,
                                "building_test", budget="scene"),
     "servoing": Family("servoing", servoing.servoing, servoing.ServoingParams, "servoing"),
     "servoing_test": Family("servoing_test", servoing.servoing_test, servoing.ServoingTestParams, "servoing"),

@@ -520,3 +520,12 @@ def test_coverage_at_the_papers_distances_is_the_mean_curve_with_its_ci(tmp_path
     (tmp_path / "e" / "summary.json").write_text(json.dumps(s))
     assert report.main(["--at", "2,10", str(tmp_path / "e")]) == 0
     assert "a: 78.3 +- " in capsys.readouterr().out
+
+
+def test_report_errors_are_one_line_not_tracebacks(tmp_path, capsys):
+    """Mutation caught: @user_errors lost from report.main (a folder without summary.json raised)."""
+    with pytest.raises(SystemExit) as e:
+        report.main(["--at", "40", str(tmp_path)])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "holds no summary.json" in err and "Traceback" not in err

@@ -100,3 +100,13 @@ def test_a_target_pursued_without_progress_is_banned_and_another_chosen(kind="fu
         else:
             assert all(np.allclose(c, first) for c in chosen)
     env.close()
+
+
+def test_the_windowed_expert_refuses_the_switches_it_does_not_replay():
+    from caveat.errors import ConfigError
+
+    for over in ({"progress_steps": 20}, {"revive_dormant": True}):
+        with pytest.raises(ConfigError, match="does not combine with progress_steps or revive_dormant"):
+            ExpertConfig(window=33, **over)
+    with pytest.raises(ConfigError, match="progress_move must be >= 0, got 0, 2000 and -1.0"):
+        ExpertConfig(progress_move=-1.0)

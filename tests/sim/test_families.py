@@ -74,20 +74,21 @@ def test_test_variants_do_not_overlap_training_ranges(test_family, train_family)
 
 
 def _rooms(scene):
-    """Rooms of a building floor: the free components of the band once every opening (door or open
-    edge) is closed, counted by the free cells of a coarse top-down grid inside walls."""
+    """Rooms of a building's ground floor: the free components of its band once every door is closed,
+    counted by the free cells of a coarse top-down grid inside walls."""
     from scipy import ndimage
 
     lo, hi = scene.bounds
+    band = scene.span((0.5, 2.0)) if len(scene.storeys) == 1 else (0.5, 2.0)
     res = 0.25
     xs, ys = np.arange(lo[0] + res / 2, hi[0], res), np.arange(lo[1] + res / 2, hi[1], res)
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
     walls = np.zeros(gx.shape, bool)
     for b in scene.boxes:
-        if b.kind == "wall":
+        if b.kind == "wall" and b.center[2] - b.half[2] < band[1] and b.center[2] + b.half[2] > band[0]:
             (cx, cy, _), (hx, hy, _) = b.center, b.half
             walls |= (np.abs(gx - cx) <= hx + res) & (np.abs(gy - cy) <= hy + res)
-    for o in scene.openings:  # close the doors
+    for o in (o for o in scene.openings if o.z == scene.storeys[0]):  # close the ground floor's doors
         (cx, cy), half = o.center, 0.5 * o.width + res
         along_x = o.axis == "x"
         walls |= (np.abs(gx - cx) <= (half if along_x else 0.3)) & (np.abs(gy - cy) <= (0.3 if along_x else half))
@@ -98,13 +99,43 @@ def _rooms(scene):
 
 @pytest.mark.parametrize("family", BUILDING_FAMILIES)
 def test_building_floors_are_building_sized_with_rooms_corridors_and_doors(family):
+    p = family_params(family)
+    doors = _intervals(p.door_width)
     for seed in range(3):
         scene = make_scene(family, seed)
         lo, hi = scene.bounds
         assert np.all((hi - lo)[:2] >= 25.0) and np.all((hi - lo)[:2] <= 45.0)
         widths = [o.width for o in scene.openings]
-        assert widths and min(widths) >= 0.8 - 1e-9 and max(widths) <= 1.5 + 1e-9
+        assert widths and all(any(a - 1e-9 <= w <= b + 1e-9 for a, b in doors) for w in widths)
         assert 8 <= _rooms(scene) <= 45, f"{family} seed {seed}: {_rooms(scene)} rooms"
+
+
+@pytest.mark.parametrize("family", BUILDING_FAMILIES)
+def test_building_room_bands_stay_within_their_range(family):
+    """The bands of rooms fill the floor exactly and each stays inside ``room_size`` (the test families'
+    ranges must not reach into training's). Mutation caught: widths drawn past the length and scaled
+    down (15-53 % of bands below the range)."""
+    from caveat.sim.buildings import _bands
+    from caveat.sim.families import draw, draw_int
+
+    p = family_params(family)
+    lo, hi = p.room_size
+    for seed in range(300):
+        rng = np.random.default_rng(seed)
+        length = draw(rng, p.length)
+        widths, corridors = _bands(rng, length, p.room_size, p.corridor_width, draw_int(rng, p.corridors))
+        rooms = np.delete(widths, corridors)
+        assert widths.sum() == pytest.approx(length)
+        assert rooms.min() >= lo - 1e-9 and rooms.max() <= hi + 1e-9, (seed, rooms)
+        assert len(corridors) == len(set(corridors)) and all(0 < k < len(widths) - 1 for k in corridors)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family", BUILDING_FAMILIES)
+def test_building_families_many_seeds_and_the_sealed_layouts(family):
+    seeds = list(range(6, 16)) + (list(range(100, 110)) if family == "building_test" else [])
+    for seed in seeds:
+        assert_valid(make_scene(family, seed))
 
 
 def test_unknown_family_or_parameter_is_a_clear_error():
@@ -202,7 +233,7 @@ def test_two_storey_buildings_join_their_storeys_through_an_atrium_or_a_stairwel
     from caveat.sim.coverage import CoverageReference
 
     kinds = set()
-    for seed in range(4):
+    for seed in range(6):
         scene = make_scene(family, seed)
         ground, upper = scene.storeys
         assert ground == 0.0 and upper > 2.5 and scene.bounds[1][2] > upper + 2.5
