@@ -21,10 +21,16 @@ from caveat.eval import report
 from caveat.eval.evaluations import EvalTask
 from caveat.eval.trial import TrialHooks, fly
 
+MAP_PLANNERS = ("expert", "nearest_frontier")
+
 
 class ExplorationHooks(TrialHooks):
     def __init__(self, cfg: EvalConfig) -> None:
         self.cfg = cfg
+        # a map-based planner that revives its dormant clusters (expert.revive_dormant) is not stopped while its
+        # own map would still find a target: the parallel map revives too. For a learned planner the rule is
+        # protocol v2's as it stands, so its trials reproduce
+        self.revives = cfg.planner in MAP_PLANNERS and cfg.expert.revive_dormant
 
     def begin(self, env, obs, info, seed) -> None:
         from caveat.expert.frontiers import FrontierManager
@@ -46,9 +52,8 @@ class ExplorationHooks(TrialHooks):
         self.coverage.append(info["coverage"])
         if info["coverage"] >= c.full_coverage:
             return "complete"
-        if step + 1 >= c.min_steps and not self.frontiers.active and not (c.expert.revive_dormant
-                                                                          and self.frontiers.revive()):
-            return "explored"  # (with revive_dormant, as the expert would: its dormant clusters checked again)
+        if step + 1 >= c.min_steps and not self.frontiers.active and not (self.revives and self.frontiers.revive()):
+            return "explored"
         if info["distance"] >= trial.get("max_distance", c.max_distance):
             return "distance_cap"
         if stalled(trial["distance"], self.coverage, trial["poses"], c):

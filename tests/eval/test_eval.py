@@ -529,3 +529,15 @@ def test_report_errors_are_one_line_not_tracebacks(tmp_path, capsys):
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert "holds no summary.json" in err and "Traceback" not in err
+
+
+def test_only_a_reviving_map_planner_makes_the_explored_rule_revive():
+    """The explored rule's parallel map revives its dormant clusters only for a map-based planner that
+    does so itself (expert.revive_dormant): a learned planner's trials keep protocol v2's rule."""
+    from caveat.eval.exploration import ExplorationHooks
+
+    def hooks(planner, revive):
+        return ExplorationHooks(config(EvalConfig, planner=planner, expert={"revive_dormant": revive})).revives
+
+    assert hooks("expert", True) and hooks("nearest_frontier", True)
+    assert not hooks("expert", False) and not hooks("caveat", True) and not hooks("random_walk", True)
