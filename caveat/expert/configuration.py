@@ -45,7 +45,8 @@ class ExpertConfig:
     vp_top: int = 15  # viewpoints kept per cluster
     # when no target is left, the dormant clusters' viewpoints are computed again on the map as it is now (they
     # were computed when the cluster last changed); False: a dormant cluster stays dormant until its cells change
-    revive_dormant: bool = False
+    # (the expert before 2026-12-24, docs/studies/expert-finishes.md)
+    revive_dormant: bool = True
     vp_min_dist: float = 0.75  # FUEL's min_candidate_dist (m)
     vp_range: float = 4.5  # visibility range for viewpoint coverage (m, below the LiDAR's 5 m)
     w_dir: float = 1.5  # FUEL's motion-consistency weight
@@ -56,11 +57,11 @@ class ExpertConfig:
     exact_tsp: int = 11  # solve open ATSPs with up to this many clusters exactly (Held-Karp)
     tsp_time_limit: float = 2.0  # s, safety limit of OR-Tools' local descent beyond that (it stops earlier)
     max_steps: int = 400
-    # no-progress bans (FUEL-style blacklisting, docs/expert.md "Buildings and storeys"): when, over the last
+    # no-progress bans (FUEL-style blacklisting, docs/studies/expert-finishes.md): when, over the last
     # progress_steps decisions, the map has gained fewer than progress_voxels known voxels and the UAV has ended
     # less than progress_move m from where it was (an oscillation, not a transit), the current target is banned
-    # for ban_steps decisions, with every viewpoint within ban_radius m of it; 0: off (the default)
-    progress_steps: int = 0
+    # for ban_steps decisions, with every viewpoint within ban_radius m of it; 0: off (the expert before 2026-12-24)
+    progress_steps: int = 20
     progress_voxels: int = 2000
     progress_move: float = 2.0
     ban_steps: int = 150
@@ -91,8 +92,8 @@ class ExpertConfig:
         require(self.ban_steps > 0 and self.ban_radius > 0,
                f"expert.ban_steps and ban_radius must be positive, got {self.ban_steps} and {self.ban_radius}")
         require(not self.window or not (self.progress_steps or self.revive_dormant),
-               "expert.window (the information bound) replays today's expert exactly; it does not combine with "
-               "progress_steps or revive_dormant")
+               "expert.window (the information bound) replays the expert without revival and bans exactly: set "
+               "expert.revive_dormant=false expert.progress_steps=0 with it")
         require(len(self.plan_z) == 2 and self.plan_z[0] < self.plan_z[1], "expert.plan_z must be [low, high]")
         for name in ("cluster_min", "down_sample", "vp_bearings", "vp_top"):
             require(getattr(self, name) > 0, f"expert.{name} must be positive, got {getattr(self, name)}")

@@ -106,7 +106,7 @@ def test_the_windowed_expert_refuses_the_switches_it_does_not_replay():
     from caveat.errors import ConfigError
 
     for over in ({"progress_steps": 20}, {"revive_dormant": True}):
-        with pytest.raises(ConfigError, match="does not combine with progress_steps or revive_dormant"):
-            ExpertConfig(window=33, **over)
-    with pytest.raises(ConfigError, match="progress_move must be >= 0, got 0, 2000 and -1.0"):
+        with pytest.raises(ConfigError, match="set expert.revive_dormant=false expert.progress_steps=0 with it"):
+            ExpertConfig(window=33, **{"revive_dormant": False, "progress_steps": 0, **over})
+    with pytest.raises(ConfigError, match="progress_move must be >= 0, got 20, 2000 and -1.0"):
         ExpertConfig(progress_move=-1.0)

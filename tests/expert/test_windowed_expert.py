@@ -18,7 +18,8 @@ def fly(window: int | None, steps: int, seed: int = 0, kind: str = "fuel", obser
     """Fly ``steps`` decisions of an expert (``window`` None: the field left unset) in the small scene;
     the expert and its waypoints (``observe(expert, scan, pose)`` is called before each act)."""
     cfg, env = small_env()
-    ec = ExpertConfig(kind=kind) if window is None else ExpertConfig(kind=kind, window=window)
+    plain = {"kind": kind, "revive_dormant": False, "progress_steps": 0}  # what the window replays exactly
+    ec = ExpertConfig(**plain) if window is None else ExpertConfig(**plain, window=window)
     expert = make_expert(ec, cfg.flight, cfg.sensors.forward)
     obs, info = env.reset(seed=seed)
     lo, hi = env.scene.bounds
@@ -69,7 +70,7 @@ def test_a_short_window_maps_only_the_last_observations():
     whole, _ = fly(0, 8)
     assert len(recorded) == 8
     lo, hi, floor_z, top_floor_z = windowed._box
-    ref = ExplorationMap(lo, hi, floor_z, ExpertConfig(), top_floor_z)
+    ref = ExplorationMap(lo, hi, floor_z, ExpertConfig(revive_dormant=False, progress_steps=0), top_floor_z)
     r = windowed.flight.radius
     for origin, ends, hit, pose in recorded[-3:]:
         ref.integrate(origin, ends, hit)
@@ -106,7 +107,8 @@ def test_the_evaluation_flies_the_windowed_expert():
     from caveat.config import EvalConfig, compose_entry, to_object
     from caveat.eval.adapters import planner_class
 
-    cfg = to_object(compose_entry("eval", ["planner=expert", "expert.window=33"]))
+    cfg = to_object(compose_entry("eval", ["planner=expert", "expert.window=33", "expert.revive_dormant=false",
+                                           "expert.progress_steps=0"]))
     assert isinstance(cfg, EvalConfig)
     planner = planner_class(cfg.planner)(cfg)
     assert planner.expert.cfg.window == 33 and planner.expert.cfg.kind == "fuel"
