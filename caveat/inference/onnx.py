@@ -6,11 +6,8 @@ The graphs, each at batch 1 (one UAV, one decision):
 - ``encoder.onnx``: ``points`` (1, N, 3) float32 (sensor frame, m), ``image`` (1, H, W) uint8, ``pose``
   (1, 7) -> ``z`` (1, z_dim); the input scaling is inside the graph.
 - ``gru.onnx``: ``z_window`` (1, W, z_dim) -> ``h`` (1, h_dim), from a zero state.
-- ``denoiser.onnx``: ``x`` (1, H, 4) normalized plan, ``film`` (1, F) -> ``eps`` (1, H, 4). ``film`` is
-  the U-Net's FiLM parameters of one denoising step (every residual block's scale and bias, in block
-  order), which the torch path also computes once per sampling run for all its steps from the state h
-  and the timesteps (:meth:`caveat.models.unet.ConditionalUnet1D.prepare`): the backend does the same
-  with the policy's own weights, so the graph runs only the U-Net proper at each step.
+- ``denoiser.onnx``: ``x`` (1, H, 4) normalized plan, ``timestep`` (1,) int64, ``h`` (1, h_dim) ->
+  ``eps`` (1, H, 4).
 
 A policy with a trail (``model.trail`` M > 0) has a fourth graph, ``trail.onnx``: ``trail`` (1, M, 4)
 float32 (m) and ``trail_valid`` (1, M) bool -> ``dh`` (1, h_dim), added to the GRU graph's ``h``.
@@ -40,7 +37,7 @@ from caveat.models.policy import ACTION_DIM, DiffusionPolicy, preprocess
 
 GRAPHS = ("encoder", "gru", "denoiser")  # and "trail" for a policy with one: graphs_of
 MANIFEST = "manifest.json"
-FORMAT = "caveat-onnx/3"  # /2: each graph file's SHA-256 ("graphs"); /3: the denoiser takes FiLM parameters
+FORMAT = "caveat-onnx/2"  # /2: the manifest holds each graph file's SHA-256 ("graphs")
 OPSET = 18
 MANIFEST_KEYS = ("policy_digest", "points_shape", "image_shape", "graphs")  # what loading reads
 
@@ -86,22 +83,13 @@ class _Gru(nn.Module):
         return self.gru(z_window)[1][-1]
 
 
-def film_sizes(policy: DiffusionPolicy) -> list[int]:
-    """The widths of the U-Net's FiLM parameters per residual block (2C each), in block order."""
-    with torch.no_grad():
-        films = policy.unet.prepare(torch.zeros(1, policy.cfg.h_dim), torch.zeros(1, dtype=torch.int64))
-    return [int(f.shape[-1]) for f in films[0]]
-
-
 class _Denoiser(nn.Module):
-    """The U-Net at one denoising step from its FiLM parameters, flat (1, F) (:func:`film_sizes`)."""
-
     def __init__(self, policy: DiffusionPolicy) -> None:
         super().__init__()
-        self.unet, self.sizes = policy.unet, film_sizes(policy)
+        self.unet = policy.unet
 
-    def forward(self, x, film):
-        return self.unet(x, None, None, films=list(torch.split(film, self.sizes, dim=-1)))
+    def forward(self, x, timestep, h):
+        return self.unet(x, timestep, h)
 
 
 def _export(module: nn.Module, args: tuple, names: list[str], output: str) -> bytes:
@@ -131,8 +119,8 @@ def export_graphs(policy: DiffusionPolicy) -> dict[str, bytes]:
         "encoder": ((torch.zeros(1, n, 3), torch.zeros(1, ih, iw, dtype=torch.uint8), torch.zeros(1, 7)),
                     ["points", "image", "pose"], "z"),
         "gru": ((torch.zeros(1, m.window, m.z_dim),), ["z_window"], "h"),
-        "denoiser": ((torch.zeros(1, m.horizon, ACTION_DIM), torch.zeros(1, sum(film_sizes(policy)))),
-                     ["x", "film"], "eps"),
+        "denoiser": ((torch.zeros(1, m.horizon, ACTION_DIM), torch.zeros(1, dtype=torch.int64),
+                      torch.zeros(1, m.h_dim)), ["x", "timestep", "h"], "eps"),
         "trail": ((torch.zeros(1, m.trail, 4), torch.ones(1, m.trail, dtype=torch.bool)), ["trail", "trail_valid"],
                   "dh"),
     }
@@ -263,10 +251,8 @@ class OnnxPolicy(DiffusionPolicy):
     def denoiser(self, h: torch.Tensor, timesteps: torch.Tensor) -> Callable[[torch.Tensor, int], torch.Tensor]:
         if h.shape[0] != 1:
             raise ValueError("the ONNX backend plans one state at a time (batch 1)")
-        with torch.no_grad():  # every step's FiLM parameters at once, as the torch path computes them
-            films = [torch.cat(f, dim=-1).float().numpy() for f in self.unet.prepare(h.float(), timesteps)]
-        session = self.sessions["denoiser"]
-        return lambda x, i: torch.from_numpy(session.run(None, {"x": x.detach().float().numpy(), "film": films[i]})[0])
+        steps = [t.reshape(1).to(torch.int64) for t in timesteps]
+        return lambda x, i: self._run("denoiser", x=x.float(), timestep=steps[i], h=h.float())
 
     def loss(self, *args, **kwargs):
         raise ConfigError("an ONNX policy plans only; train the torch policy")
