@@ -258,18 +258,18 @@ def building_2f(seed: int, p: Building2fParams) -> Scene:
 
 @dataclass(frozen=True)
 class Building2fTestParams(Building2fParams):
-    """Unseen two-storey buildings: larger, with larger rooms, more and narrower corridors, doors
-    narrower or wider than in training, taller storeys, thicker walls and slabs, a larger atrium or a
-    wider stairwell (ranges disjoint from ``building_2f``'s)."""
+    """Unseen two-storey buildings: larger, with ``building_test``'s rooms, corridors, doors, storey
+    heights and walls, thicker slabs, a larger atrium or a wider stairwell (ranges disjoint from
+    ``building_2f``'s)."""
 
     length: tuple[float, float] = (34.0, 40.0)
     width: tuple[float, float] = (33.0, 37.0)
-    room_size: tuple[float, float] = (6.8, 8.5)
-    corridor_width: tuple[float, float] = (1.2, 1.5)
-    corridors: tuple[int, int] = (3, 3)
-    door_width: tuple = ((0.8, 0.88), (1.35, 1.5))
-    height: tuple[float, float] = (3.3, 3.8)
-    thickness: tuple[float, float] = (0.22, 0.3)
+    room_size: tuple[float, float] = BuildingTestParams.room_size
+    corridor_width: tuple[float, float] = BuildingTestParams.corridor_width
+    corridors: tuple[int, int] = BuildingTestParams.corridors
+    door_width: tuple = BuildingTestParams.door_width
+    height: tuple[float, float] = BuildingTestParams.height
+    thickness: tuple[float, float] = BuildingTestParams.thickness
     slab: tuple[float, float] = (0.32, 0.4)
     atrium: tuple[float, float] = (9.5, 11.0)
     stairwell: tuple[float, float] = (3.4, 3.8)
