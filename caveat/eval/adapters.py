@@ -39,6 +39,11 @@ def planner_class(name: str) -> type:
     return PLANNERS[name]
 
 
+def is_map_planner(name: str) -> bool:
+    """Whether planner ``name`` plans on its own exploration map (the expert and its baselines)."""
+    return issubclass(planner_class(name), _MapPlanner)
+
+
 @register("caveat")
 class CaveatPlanner:
     """The learned policy through :class:`RecedingHorizonPlanner`, with the protocol's fallback."""

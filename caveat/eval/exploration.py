@@ -18,10 +18,9 @@ import numpy as np
 
 from caveat.config import EvalConfig
 from caveat.eval import report
+from caveat.eval.adapters import is_map_planner
 from caveat.eval.evaluations import EvalTask
 from caveat.eval.trial import TrialHooks, fly
-
-MAP_PLANNERS = ("expert", "nearest_frontier")
 
 
 class ExplorationHooks(TrialHooks):
@@ -30,7 +29,7 @@ class ExplorationHooks(TrialHooks):
         # a map-based planner that revives its dormant clusters (expert.revive_dormant) is not stopped while its
         # own map would still find a target: the parallel map revives too. For a learned planner the rule is
         # protocol v2's as it stands, so its trials reproduce
-        self.revives = cfg.planner in MAP_PLANNERS and cfg.expert.revive_dormant
+        self.revives = is_map_planner(cfg.planner) and cfg.expert.revive_dormant
 
     def begin(self, env, obs, info, seed) -> None:
         from caveat.expert.frontiers import FrontierManager
