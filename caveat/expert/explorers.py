@@ -40,7 +40,7 @@ from caveat.geometry.transforms import wrap_angle
 from caveat.sim.configuration import FlightConfig, ForwardLidarConfig
 from caveat.sim.flight import FlightState, interpolate
 
-COARSE = 2  # cost fields use cells of COARSE x COARSE voxels, in the plane
+COARSE = 2  # cost fields use cells of COARSE x COARSE voxels in the plane (one layer per storey)
 SURFACE_MARGIN = 0.03  # m of the cage's clearance to known surfaces kept in flight (returns are ~3 cm apart at 2 m)
 UNKNOWN_MARGIN = 0.005  # m between the cage and unknown space in flight (planning keeps expert.unknown_margin)
 APPROACH = 0.7  # m: the nearest-frontier baseline flies to a free voxel this close to its frontier cell
@@ -384,29 +384,65 @@ class MapExplorer:
 
     # -- cost fields -----------------------------------------------------------------------------
     def coarse_free(self) -> np.ndarray:
-        """Plane grid of COARSE-voxel cells: free if any voxel of the flight band in it is (optimistic:
-        costs only; real paths use the fine grid)."""
+        """Cost grid (X, Y, L) of COARSE x COARSE-voxel columns, one layer per storey's flight band:
+        a cell is free if any voxel of its band in it is (optimistic: costs only; real paths use the
+        fine grid). One storey: one layer, the plane of the band. Two storeys (the map's lowest and
+        highest floor): the lower band, a layer between the bands that is free where a column of free
+        voxels joins them (a stairwell, an atrium), and the upper band, so that a slab between two
+        free cells one above the other is not a short cut (docs/expert.md, "Tour costs")."""
         m = self.map
         z0, z1 = m.plan_layers
-        free = ~self.grid[:, :, z0:z1 + 1]
-        free = free.any(axis=2)
-        nx, ny = free.shape
-        px, py = (-nx) % COARSE, (-ny) % COARSE
-        free = np.pad(free, ((0, px), (0, py)))
-        return free.reshape(free.shape[0] // COARSE, COARSE, free.shape[1] // COARSE, COARSE).any(axis=(1, 3))
+        if not self._storey_layers():
+            return self._coarse(~self.grid[:, :, z0:z1 + 1]).any(axis=2, keepdims=True)
+        a, b = m.layer(self._band_tops[0]), m.layer(self._band_tops[1])  # last voxel below / first above
+        lower = self._coarse(~self.grid[:, :, z0:a + 1]).any(axis=2)
+        shaft = self._coarse((~self.grid[:, :, a + 1:b]).all(axis=2, keepdims=True))[..., 0]
+        upper = self._coarse(~self.grid[:, :, b:z1 + 1]).any(axis=2)
+        return np.stack([lower, shaft, upper], axis=2)
 
-    def coarse_cell(self, p: np.ndarray) -> tuple[int, int]:
-        """The coarse plane cell of a finite world point ``p``: ``map.cell(p)[:2] // COARSE``, in scalar
-        arithmetic (the tour costs call it per viewpoint pair)."""
+    @staticmethod
+    def _coarse(free: np.ndarray) -> np.ndarray:
+        """(X, Y, Z) voxel mask -> (X / COARSE, Y / COARSE, Z): free if any of its columns is."""
+        nx, ny, nz = free.shape
+        free = np.pad(free, ((0, (-nx) % COARSE), (0, (-ny) % COARSE), (0, 0)))
+        return free.reshape(free.shape[0] // COARSE, COARSE, free.shape[1] // COARSE, COARSE, nz).any(axis=(1, 3))
+
+    def _storey_layers(self) -> bool:
+        """Whether the cost grid has a layer per storey: two storeys whose flight bands do not overlap."""
+        m = self.map
+        lo_top, hi_bottom = m.floor_z + self.cfg.plan_z[1], m.top_floor_z + self.cfg.plan_z[0]
+        self._band_tops = (lo_top, hi_bottom)
+        return m.layer(hi_bottom) > m.layer(lo_top) + 1
+
+    def cost_layer(self, z: float) -> int:
+        """The cost grid's layer of a point at height ``z`` (m): the lower band's (0) below the upper
+        storey's floor, the upper band's (2) above it; one storey: 0. The layer between the bands only
+        joins them: a point under a ceiling above the lower band is still on the lower storey."""
+        if not self._storey_layers():
+            return 0
+        return 0 if z < self.map.top_floor_z else 2
+
+    def coarse_cell(self, p: np.ndarray) -> tuple[int, int, int]:
+        """The cost grid's cell of a finite world point ``p``: ``map.cell(p)[:2] // COARSE`` in the plane,
+        in scalar arithmetic (the tour costs call it per viewpoint pair), and the layer of its height."""
         g = self.map.grid
         v, (nx, ny) = g.voxel, g.shape[:2]
         i = min(max(math.floor((float(p[0]) - float(g.origin[0])) / v), 0), nx - 1)
         j = min(max(math.floor((float(p[1]) - float(g.origin[1])) / v), 0), ny - 1)
-        return i // COARSE, j // COARSE
+        return i // COARSE, j // COARSE, self.cost_layer(float(p[2]))
 
-    def field_from(self, free2d: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """Path-length field (m) from ``p`` over the coarse plane grid."""
-        return distance_field(~free2d, self.coarse_cell(p)) * (COARSE * self.map.grid.voxel)
+    def coarse_cells(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`coarse_cell` of world points (P, 3), as index arrays."""
+        c = self.map.cell(pts) // COARSE
+        layers = np.array([self.cost_layer(float(z)) for z in pts[:, 2]], np.int64)
+        return c[:, 0], c[:, 1], layers
+
+    def field_from(self, free: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """Path-length field (m) from ``p`` over the cost grid: 8-connected in a layer, and between
+        layers at the cost of half the storeys' height (to the layer between the bands and on)."""
+        step = COARSE * self.map.grid.voxel
+        rise = 0.5 * (self.map.top_floor_z - self.map.floor_z) / step
+        return distance_field(~free, self.coarse_cell(p), rise=rise) * step
 
     # -- commands --------------------------------------------------------------------------------
     def plan_path(self, pose: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
@@ -530,8 +566,8 @@ class FrontierExpert(MapExplorer):
         clusters = [c for c in self.frontiers.active if c.id not in self.skip]
         if not clusters:
             return None
-        free2d = self.coarse_free()
-        here = self.field_from(free2d, pose[:3])
+        free = self.coarse_free()
+        here = self.field_from(free, pose[:3])
         vel = self.now.vel  # FUEL's motion-consistency term uses the current velocity
         # reachable clusters, with their best reachable viewpoint
         nodes: list[tuple[Cluster, np.ndarray]] = []
@@ -549,25 +585,25 @@ class FrontierExpert(MapExplorer):
         for j, (_, v) in enumerate(nodes):
             cost[0, j + 1] = self._cost(here[self.coarse_cell(v[:3])], pose[3], v[3], vel, v[:3] - pose[:3])
         for i, (cl, vi) in enumerate(nodes):
-            fi = self._field(cl.id, vi, free2d)
+            fi = self._field(cl.id, vi, free)
             for j, (_, vj) in enumerate(nodes):
                 if i != j:
                     cost[i + 1, j + 1] = self._cost(fi[self.coarse_cell(vj[:3])], vi[3], vj[3])
         order = solve_open_atsp(cost, self.cfg.exact_tsp, self.cfg.tsp_time_limit)
         tour = [nodes[k - 1] for k in order]
-        goal = self.refine(pose, tour, here, vel, free2d)
+        goal = self.refine(pose, tour, here, vel, free)
         self.info["tour"] = [cl.id for cl, _ in tour]
         return goal[:3], float(goal[3]), tour[0][0].id
 
-    def _field(self, cid: int, vp: np.ndarray, free2d: np.ndarray) -> np.ndarray:
+    def _field(self, cid: int, vp: np.ndarray, free: np.ndarray) -> np.ndarray:
         """Cost field from a cluster's top viewpoint, cached while that viewpoint stays its top one."""
         cached = self._fields.get(cid)
-        if cached is None or not np.allclose(cached[0], vp) or cached[1].shape != free2d.shape:
-            cached = (vp.copy(), self.field_from(free2d, vp[:3]))
+        if cached is None or not np.allclose(cached[0], vp) or cached[1].shape != free.shape:
+            cached = (vp.copy(), self.field_from(free, vp[:3]))
             self._fields[cid] = cached
         return cached[1]
 
-    def refine(self, pose, tour, here, vel, free2d) -> np.ndarray:
+    def refine(self, pose, tour, here, vel, free) -> np.ndarray:
         """Dijkstra over the layered graph of the next clusters' good viewpoints (FUEL's local refinement)."""
         c = self.cfg
         layers: list[np.ndarray] = []
@@ -587,13 +623,19 @@ class FrontierExpert(MapExplorer):
         for k in range(1, len(layers)):
             prev, cur = layers[k - 1], layers[k]
             top = tour[k - 1][1]
-            field = self._field(tour[k - 1][0].id, top, free2d)
+            field = self._field(tour[k - 1][0].id, top, free)
             step = np.full((len(prev), len(cur)), np.inf)
+            # grid coordinates, cost cells and distances to the top viewpoint once per viewpoint, not per
+            # pair (the same floats: elementwise arithmetic, and the same norms)
+            grid_a, grid_b = self.map.to_grid(prev[:, :3]), self.map.to_grid(cur[:, :3])
+            around = [field[self.coarse_cell(vb[:3])] for vb in cur]
             for a, va in enumerate(prev):
+                via_top = np.linalg.norm(va[:3] - top[:3])
                 for b, vb in enumerate(cur):
-                    d = np.linalg.norm(vb[:3] - va[:3])
-                    length = d if self._los(va[:3], vb[:3]) else field[self.coarse_cell(vb[:3])] + np.linalg.norm(
-                        va[:3] - top[:3])
+                    if line_of_sight(self.grid, grid_a[a], grid_b[b], 0.3):
+                        length = np.linalg.norm(vb[:3] - va[:3])
+                    else:
+                        length = around[b] + via_top
                     step[a, b] = self._cost(length, va[3], vb[3])
             total = best[:, None] + step
             back.append(np.argmin(total, axis=0))
@@ -628,12 +670,12 @@ class NearestFrontierExpert(MapExplorer):
             if np.linalg.norm(pose[:3] - goal) > self.cfg.reach_tol or abs(wrap_angle(pose[3] - yaw)) > 0.3:
                 return self.target  # committed until reached (and looked at) or its cluster is gone
             self.visited_cells.append(cell)
-        free2d = self.coarse_free()
-        here = self.field_from(free2d, pose[:3])
+        free = self.coarse_free()
+        here = self.field_from(free, pose[:3])
         # frontier cells border unknown space, so they are blocked themselves: rate each by the best
         # free approach within APPROACH m (path length there + the straight rest)
         k = max(1, round(APPROACH / (COARSE * self.map.grid.voxel)))
-        near = ndimage.minimum_filter(here, size=2 * k + 1, mode="constant", cval=np.inf)
+        near = ndimage.minimum_filter(here, size=(2 * k + 1, 2 * k + 1, 1), mode="constant", cval=np.inf)
         cands = []
         for cl in clusters:
             pts = self.map.center(cl.cells)
@@ -641,8 +683,7 @@ class NearestFrontierExpert(MapExplorer):
                 pts = pts[np.linalg.norm(pts - v, axis=1) > 0.5]
             if len(pts) == 0:
                 continue
-            cc = (self.map.cell(pts) // COARSE)[:, :2]
-            d = near[cc[:, 0], cc[:, 1]]
+            d = near[self.coarse_cells(pts)]
             j = int(np.argmin(d))
             if np.isfinite(d[j]):
                 cands.append((float(d[j]), cl, pts[j]))
@@ -675,7 +716,7 @@ class NearestFrontierExpert(MapExplorer):
         rest = np.linalg.norm(pts - cell, axis=1)
         ok = rest <= APPROACH
         idx, pts, rest = idx[ok], pts[ok], rest[ok]
-        cost = here[idx[:, 0] // COARSE, idx[:, 1] // COARSE] + rest
+        cost = here[self.coarse_cells(pts)] + rest
         if len(cost) == 0 or not np.isfinite(cost.min()):
             return None
         return pts[int(np.argmin(cost))]

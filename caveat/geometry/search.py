@@ -156,15 +156,21 @@ def line_of_sight(blocked, a, b, step):
     return True
 
 
-def distance_field(blocked: np.ndarray, start, max_dist: float = np.inf) -> np.ndarray:
+def distance_field(blocked: np.ndarray, start, max_dist: float = np.inf, rise: float | None = None) -> np.ndarray:
     """Dijkstra distances (voxels) from cell ``start`` over the free cells of ``blocked``.
 
-    A 2-D ``blocked`` (X, Y) gives an 8-connected planar field (X, Y); a 3-D one a 26-connected field.
+    A 2-D ``blocked`` (X, Y) gives an 8-connected planar field (X, Y); a 3-D one a 26-connected field,
+    or, with ``rise``, a layered one: 8-connected within each layer and straight up or down to the
+    next layer at the cost ``rise`` (voxels), as for a stack of storeys.
     """
     if blocked.ndim == 2:
         d = dijkstra_field(blocked[:, :, None], np.array([start[0], start[1], 0], np.int64), float(max_dist),
                            _OFFS_XY, _COST_XY)
         return d[:, :, 0]
+    if rise is not None:
+        offs = np.concatenate([_OFFS_XY, np.array([(0, 0, -1), (0, 0, 1)], np.int64)])
+        cost = np.concatenate([_COST_XY, [float(rise), float(rise)]])
+        return dijkstra_field(blocked, np.asarray(start, np.int64), float(max_dist), offs, cost)
     return dijkstra_field(blocked, np.asarray(start, np.int64), float(max_dist), _OFFS, _COST)
 
 

@@ -133,8 +133,12 @@ def resize_gray(img: np.ndarray, height: int, width: int) -> np.ndarray:
     if (h, w) == (height, width):
         return img
     if h % height == 0 and w % width == 0:
+        # the block means of img.reshape(height, fh, width, fw).mean(axis=(1, 3), dtype=float32), rounded
+        # half to even: integer sums (exact; rows first, over contiguous memory) divided in float32
+        # as numpy's mean divides, 3x faster at 640 x 400 -> 160 x 100 (docs/benchmarks.md, "Collection")
         fh, fw = h // height, w // width
-        return img.reshape(height, fh, width, fw).mean(axis=(1, 3), dtype=np.float32).round().astype(np.uint8)
+        sums = img.reshape(height, fh, w).sum(axis=1, dtype=np.uint32).reshape(height, width, fw).sum(axis=2)
+        return np.round(sums.astype(np.float32) / np.float32(fh * fw)).astype(np.uint8)
     from PIL import Image
 
     return np.asarray(Image.fromarray(img).resize((width, height), Image.Resampling.BOX))

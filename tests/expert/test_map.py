@@ -41,9 +41,46 @@ def test_coarse_cell_equals_the_fine_cell_halved():
     explorer.map = m
     points = np.random.default_rng(2).uniform(-6, 10, (5000, 3))  # inside and outside the grid
     points[:10, :2] = m.grid.origin[:2] + np.arange(10)[:, None] * m.grid.voxel  # on voxel edges
+    explorer.cfg = ExpertConfig()
     for p in points:
         c = m.cell(p)
-        assert explorer.coarse_cell(p) == (int(c[0] // COARSE), int(c[1] // COARSE))
+        assert explorer.coarse_cell(p) == (int(c[0] // COARSE), int(c[1] // COARSE), 0)  # one storey: one layer
+    i, j, layers = explorer.coarse_cells(points)
+    assert [tuple(c) for c in zip(i, j, layers, strict=True)] == [explorer.coarse_cell(p) for p in points]
+
+
+def test_tour_costs_of_two_storeys_go_through_the_stairwell():
+    """The cost grid of a two-storey map has a layer per band and one between them, free only where a
+    free column joins the bands: the cost from a point to the one above it is the way round through
+    the opening. Mutation caught: the planar grid of every band merged (the cost would be ~0)."""
+    from caveat.config import ExpertConfig
+    from caveat.expert.explorers import MapExplorer
+    from caveat.expert.map import ExplorationMap
+
+    cfg = ExpertConfig()
+    m = ExplorationMap(np.zeros(3), np.array([8.0, 4.0, 8.0]), 0.0, cfg, top_floor_z=3.2)
+    explorer = MapExplorer.__new__(MapExplorer)
+    explorer.map, explorer.cfg = m, cfg
+    z0, z1 = m.plan_layers
+    slab = (m.layer(2.6), m.layer(3.0))
+    explorer.grid = np.ones(m.grid.shape, bool)
+    explorer.grid[:, :, z0:z1 + 1] = False  # both storeys' air is free ...
+    explorer.grid[:, :, slab[0]:slab[1] + 1] = True  # ... under and over a slab
+    opening = m.cell(np.array([7.0, 2.0, 0.0]))
+    explorer.grid[opening[0] - 3:opening[0] + 3, opening[1] - 3:opening[1] + 3, slab[0]:slab[1] + 1] = False
+    free = explorer.coarse_free()
+    assert free.shape[2] == 3 and free[:, :, 0].all() and free[:, :, 2].all()
+    assert 0 < free[:, :, 1].sum() <= 16  # the layer between the bands: the opening only (6 x 6 voxels)
+    below, above = np.array([1.0, 2.0, 1.2]), np.array([1.0, 2.0, 3.2 + 1.2])
+    under_the_slab, on_the_floor_above = np.array([1.0, 2.0, 2.4]), np.array([1.0, 2.0, 3.3])
+    assert [explorer.coarse_cell(p)[2] for p in (below, under_the_slab, on_the_floor_above, above)] == [0, 0, 2, 2]
+    cost = explorer.field_from(free, below)[explorer.coarse_cell(above)]
+    assert 2 * 5.5 + 3.2 < cost < 2 * 6.5 + 3.2 + 0.5  # 6 m to the opening, up 3.2 m, 6 m back
+
+    one = ExplorationMap(np.zeros(3), np.array([8.0, 4.0, 8.0]), 0.0, cfg)
+    explorer.map = one
+    explorer.grid = np.zeros(one.grid.shape, bool)
+    assert explorer.coarse_free().shape[2] == 1
 
 
 def test_the_map_of_a_two_storey_building_spans_both_storeys_bands():

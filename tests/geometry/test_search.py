@@ -4,10 +4,11 @@ from caveat.geometry.frontier import _N6, _N26, grow_clusters, update_frontier_f
 from caveat.geometry.search import distance_field, line_of_sight, shortest_path
 
 
-def _graph_distance(blocked: np.ndarray, start) -> np.ndarray:
+def _graph_distance(blocked: np.ndarray, start, moves: dict | None = None) -> np.ndarray:
     """Shortest 26-connected distances (voxels) from ``start`` computed independently of
     caveat.geometry.search: the graph of free cells, an edge to each neighbour whose move leaves every
-    cell of its bounding box free (no corner cutting), weighted by its length; scipy's Dijkstra."""
+    cell of its bounding box free (no corner cutting), weighted by its length; scipy's Dijkstra.
+    ``moves``: other neighbours, {offset: weight}."""
     from itertools import product
 
     from scipy.sparse import coo_matrix
@@ -16,9 +17,9 @@ def _graph_distance(blocked: np.ndarray, start) -> np.ndarray:
     shape = blocked.shape
     ids = np.arange(blocked.size).reshape(shape)
     rows, cols, weights = [], [], []
-    for off in product((-1, 0, 1), repeat=3):
-        if off == (0, 0, 0):
-            continue
+    if moves is None:
+        moves = {off: np.linalg.norm(off) for off in product((-1, 0, 1), repeat=3) if off != (0, 0, 0)}
+    for off, weight in moves.items():
         ok = ~blocked  # the move from free cell c to c + off: every cell c + b, b in the box of off, free
         for box in product(*[range(min(0, o), max(0, o) + 1) for o in off]):
             if box == (0, 0, 0):
@@ -31,7 +32,7 @@ def _graph_distance(blocked: np.ndarray, start) -> np.ndarray:
         c = np.flatnonzero(ok.ravel())
         rows.append(c)
         cols.append(c + int(np.dot(off, [shape[1] * shape[2], shape[2], 1])))  # ok: c + off is in the grid
-        weights.append(np.full(len(c), np.linalg.norm(off)))
+        weights.append(np.full(len(c), float(weight)))
     g = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))),
                    shape=(blocked.size, blocked.size)).tocsr()
     return dijkstra(g, indices=int(ids[tuple(start)])).reshape(shape)
@@ -82,6 +83,25 @@ def test_no_corner_cutting_and_planar_fields():
     plane[5, :9] = True
     d = distance_field(plane, (0, 0))
     assert d.shape == (10, 10) and np.isfinite(d[9, 0]) and d[9, 0] > 9
+
+
+def test_layered_field_equals_a_graph_search_with_storey_moves():
+    """``rise``: 8-connected within a layer, straight up or down between layers at that cost; a
+    slab (a blocked layer) is crossed only through its openings. Mutations caught: diagonal moves
+    between layers (26-connected), or the rise cost ignored (1 voxel)."""
+    rng = np.random.default_rng(4)
+    blocked = rng.random((14, 12, 3)) < 0.2
+    blocked[:, :, 1] = True  # the layer between two storeys: a slab ...
+    blocked[10:12, 2:4, 1] = False  # ... with one stairwell
+    start, goal = (0, 0, 0), (0, 1, 2)
+    blocked[start] = blocked[goal] = False
+    rise = 7.5
+    moves = {(di, dj, 0): np.hypot(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)}
+    moves |= {(0, 0, -1): rise, (0, 0, 1): rise}
+    d = distance_field(blocked, start, rise=rise)
+    reference = _graph_distance(blocked, start, moves)
+    np.testing.assert_allclose(d, reference, atol=1e-9)
+    assert np.isfinite(d[goal]) and d[goal] > 2 * rise + 2 * 9  # up the stairwell and back, not through the slab
 
 
 def test_line_of_sight():

@@ -129,3 +129,26 @@ def test_camera_never_sees_the_cage():
     shown = w.render()
     assert np.abs(hidden.astype(int) - shown).mean() > 1.0
     w.close()
+
+
+def test_box_resize_equals_the_float32_block_mean_rounded_half_to_even():
+    """The recorded image is the block mean of the gray render, as numpy's float32 mean rounds it
+    (the definition every recorded dataset used). Every sum of a 4 x 4 block (0 .. 4080, ties
+    included) and random images at the recorded sizes; a 3 x 3 block (a division that is not exact).
+    Mutations caught: rounding half up, or truncating instead of rounding."""
+    from caveat.sim.sensors import resize_gray
+
+    def reference(img, h, w):
+        fh, fw = img.shape[0] // h, img.shape[1] // w
+        return img.reshape(h, fh, w, fw).mean(axis=(1, 3), dtype=np.float32).round().astype(np.uint8)
+
+    sums = np.arange(0, 16 * 255 + 1)
+    blocks = np.zeros((len(sums), 16), np.uint8)  # block k holds 16 values summing to sums[k]
+    for k, s in enumerate(sums):
+        blocks[k, : s // 255], blocks[k, s // 255: s // 255 + 1] = 255, s % 255
+    img = blocks.reshape(len(sums), 4, 4).transpose(1, 0, 2).reshape(4, 4 * len(sums))
+    np.testing.assert_array_equal(resize_gray(img, 1, len(sums)), reference(img, 1, len(sums)))
+    rng = np.random.default_rng(3)
+    for shape, size in (((400, 640), (100, 160)), ((200, 320), (100, 160)), ((300, 480), (100, 160))):
+        img = rng.integers(0, 256, shape, dtype=np.uint8)
+        np.testing.assert_array_equal(resize_gray(img, *size), reference(img, *size))
