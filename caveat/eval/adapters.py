@@ -48,6 +48,8 @@ def is_map_planner(name: str) -> bool:
 class CaveatPlanner:
     """The learned policy through :class:`RecedingHorizonPlanner`, with the protocol's fallback."""
 
+    reads = ("points", "image")  # the observations it needs (the pose always comes; caveat/eval/trial.py)
+
     def __init__(self, cfg: EvalConfig, policy) -> None:
         from caveat.inference.receding_horizon import RecedingHorizonPlanner
 
@@ -79,6 +81,7 @@ NO_CAP = 2**31 - 1  # steps
 
 class _MapPlanner:
     expert_kind = "fuel"
+    reads = ()  # plans on its own map from the forward scan and the pose
 
     def __init__(self, cfg: EvalConfig, policy=None) -> None:
         from omegaconf import OmegaConf
@@ -129,6 +132,8 @@ class NearestFrontierPlanner(_MapPlanner):
 class RandomWalkPlanner:
     """Flies straight at 0.5 m per step in a random direction, at the start's altitude, and draws a new
     direction (seeded) whenever the next step would collide, or after a random 3-10 steps."""
+
+    reads = ()  # the pose only
 
     def __init__(self, cfg: EvalConfig, policy=None) -> None:
         self.cfg = cfg

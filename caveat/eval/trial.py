@@ -18,7 +18,7 @@ from caveat.common.tasks import resolve
 from caveat.config import EvalConfig
 from caveat.eval.adapters import planner_class
 from caveat.eval.budget import trial_budget
-from caveat.sim.env import CaveatEnv
+from caveat.sim.env import POLICY_SENSORS, CaveatEnv
 
 
 class TrialHooks:
@@ -73,6 +73,8 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
     seed = episode_seed(cfg.seed, index)
     env = env or CaveatEnv(cfg)
     planner = planner_class(cfg.planner)(cfg, policy)
+    # skip the sensors the planner does not read (the record is the same), unless the trial is recorded
+    env.observed = POLICY_SENSORS if cfg.record != "none" else frozenset(getattr(planner, "reads", POLICY_SENSORS))
     layout = cfg.layout_of(index)
     obs, info = env.reset(seed=seed, options=None if layout is None else {"scene_seed": layout})
     hooks.begin(env, obs, info, seed)

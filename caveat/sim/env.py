@@ -55,6 +55,9 @@ class OdometryFrame:
         return np.concatenate([p, yaw_to_quat(yaw)]).astype(np.float32)
 
 
+POLICY_SENSORS = frozenset({"points", "image"})  # the observations only the learned policy reads
+
+
 class CaveatEnv(gym.Env):
     """Exploration of one scene per episode (see the module docstring for the interface)."""
 
@@ -81,6 +84,10 @@ class CaveatEnv(gym.Env):
         self.coverage: CoverageTracker | None = None
         self.odom: OdometryFrame | None = None
         self.budget_steps: int | None = None  # an evaluation trial's step cap, when it exceeds env.max_steps
+        # the policy's sensors that observations compute; one left out reads zeros of its shape (an
+        # evaluation of a planner that reads neither, the expert or the random walk, skips the OS-2 scan
+        # and the camera: caveat/eval/trial.py). The forward scan and the coverage are always computed.
+        self.observed: frozenset[str] = POLICY_SENSORS
 
     @property
     def start_clearance(self) -> float:
@@ -168,9 +175,12 @@ class CaveatEnv(gym.Env):
     # -- observation -----------------------------------------------------------------------------
     def _observe(self):
         w = self.world
-        scan = w.scan_os2(self.np_random)
-        points = w.os2.sample(scan)
-        image = w.render()
+        space = self.observation_space
+        if "points" in self.observed:
+            points = w.os2.sample(w.scan_os2(self.np_random))
+        else:
+            points = np.zeros(space["points"].shape, np.float32)
+        image = w.render() if "image" in self.observed else np.zeros(space["image"].shape, np.uint8)
         pose = self.odom.pose7(w.state.pos, w.state.yaw)
         if not (np.all(np.isfinite(points)) and np.all(np.isfinite(pose))):
             raise FloatingPointError(f"non-finite observation at step {self.steps}: "

@@ -541,3 +541,32 @@ def test_only_a_reviving_map_planner_makes_the_explored_rule_revive():
 
     assert hooks("expert", True) and hooks("nearest_frontier", True)
     assert not hooks("expert", False) and not hooks("caveat", True) and not hooks("random_walk", True)
+
+
+@pytest.mark.parametrize("planner", ["expert", "random_walk"])
+def test_a_planner_that_reads_no_policy_sensor_skips_them_with_the_same_record(planner, monkeypatch):
+    """The expert and the random walk read neither the OS-2 points nor the camera, so their trials
+    compute neither (the evaluation's largest saving, docs/benchmarks.md) and record exactly what a
+    trial computing both records. Mutations caught: the skip leaking into what a planner reads (a
+    different record), or no skip at all (the camera rendered)."""
+    from caveat.eval import adapters
+    from caveat.sim.world import World
+
+    calls = {"render": 0, "scan_os2": 0}
+    for name in calls:
+        real = getattr(World, name)
+
+        def counted(self, *args, _real=real, _name=name, **kwargs):
+            calls[_name] += 1
+            return _real(self, *args, **kwargs)
+
+        monkeypatch.setattr(World, name, counted)
+    c = config(EvalConfig, planner=planner, max_steps=20, seed=2)
+    skipped = run_trial(c, 0)
+    assert calls == {"render": 0, "scan_os2": 0}
+    monkeypatch.setattr(adapters.planner_class(planner), "reads", ("points", "image"))
+    full = run_trial(c, 0)
+    assert calls["render"] == calls["scan_os2"] == full["steps"] + 1  # the reset's observation and every step's
+    timing = ("seconds", "plan_ms_mean", "plan_ms_median")
+    assert {k: v for k, v in skipped.items() if k not in timing} == {k: v for k, v in full.items() if k not in timing}
+    assert adapters.planner_class("caveat").reads == ("points", "image")
