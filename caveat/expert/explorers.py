@@ -392,9 +392,9 @@ class MapExplorer:
         free cells one above the other is not a short cut (docs/expert.md, "Tour costs")."""
         m = self.map
         z0, z1 = m.plan_layers
-        if not self._storey_layers():
+        if not m.storey_layers:
             return self._coarse(~self.grid[:, :, z0:z1 + 1]).any(axis=2, keepdims=True)
-        a, b = m.layer(self._band_tops[0]), m.layer(self._band_tops[1])  # last voxel below / first above
+        a, b = m.layer(m.band_gap[0]), m.layer(m.band_gap[1])  # the lower band's last layer, the upper's first
         lower = self._coarse(~self.grid[:, :, z0:a + 1]).any(axis=2)
         shaft = self._coarse((~self.grid[:, :, a + 1:b]).all(axis=2, keepdims=True))[..., 0]
         upper = self._coarse(~self.grid[:, :, b:z1 + 1]).any(axis=2)
@@ -407,18 +407,11 @@ class MapExplorer:
         free = np.pad(free, ((0, (-nx) % COARSE), (0, (-ny) % COARSE), (0, 0)))
         return free.reshape(free.shape[0] // COARSE, COARSE, free.shape[1] // COARSE, COARSE, nz).any(axis=(1, 3))
 
-    def _storey_layers(self) -> bool:
-        """Whether the cost grid has a layer per storey: two storeys whose flight bands do not overlap."""
-        m = self.map
-        lo_top, hi_bottom = m.floor_z + self.cfg.plan_z[1], m.top_floor_z + self.cfg.plan_z[0]
-        self._band_tops = (lo_top, hi_bottom)
-        return m.layer(hi_bottom) > m.layer(lo_top) + 1
-
     def cost_layer(self, z: float) -> int:
         """The cost grid's layer of a point at height ``z`` (m): the lower band's (0) below the upper
         storey's floor, the upper band's (2) above it; one storey: 0. The layer between the bands only
         joins them: a point under a ceiling above the lower band is still on the lower storey."""
-        if not self._storey_layers():
+        if not self.map.storey_layers:
             return 0
         return 0 if z < self.map.top_floor_z else 2
 

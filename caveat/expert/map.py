@@ -67,6 +67,10 @@ class ExplorationMap:
         self.plan_band = (self.floor_z + cfg.plan_z[0], self.top_floor_z + cfg.plan_z[1])  # absolute z (m)
         self.plan_layers = (self.layer(self.plan_band[0]), self.layer(self.plan_band[1]))
         self.box_layers = (self.layer(self.floor_z + cfg.box_z[0]), self.layer(self.top_floor_z + cfg.box_z[1]))
+        # two storeys whose flight bands do not overlap: the tour's cost grid has a layer per band and one
+        # between them (MapExplorer.coarse_free); band_gap is (top of the lower band, bottom of the upper)
+        self.band_gap = (self.floor_z + cfg.plan_z[1], self.top_floor_z + cfg.plan_z[0])
+        self.storey_layers = self.layer(self.band_gap[1]) > self.layer(self.band_gap[0]) + 1
 
     # -- coordinates -----------------------------------------------------------------------------
     def layer(self, z: float) -> int:
