@@ -33,7 +33,8 @@ import torch
 from torch import nn
 
 from caveat.errors import CheckpointError, ConfigError
-from caveat.models.policy import ACTION_DIM, DiffusionPolicy, preprocess
+from caveat.models.policy import ACTION_DIM, DiffusionPolicy, ObservationStep
+from caveat.models.unet import dense_convolutions
 
 GRAPHS = ("encoder", "gru", "denoiser")  # and "trail" for a policy with one: graphs_of
 MANIFEST = "manifest.json"
@@ -65,15 +66,6 @@ def observation_shapes(policy: DiffusionPolicy) -> tuple[tuple[int, int], tuple[
     return tuple(data["points_shape"]), tuple(data["image_shape"])
 
 
-class _Encoder(nn.Module):
-    def __init__(self, policy: DiffusionPolicy) -> None:
-        super().__init__()
-        self.encoder, self.scale = policy.encoder, policy.cfg.points_scale
-
-    def forward(self, points, image, pose):
-        return self.encoder(*preprocess(points, image, pose, self.scale))
-
-
 class _Gru(nn.Module):
     def __init__(self, policy: DiffusionPolicy) -> None:
         super().__init__()
@@ -84,9 +76,12 @@ class _Gru(nn.Module):
 
 
 class _Denoiser(nn.Module):
+    """The U-Net with its convolutions as matrix products at the policy's horizon (the torch backend's
+    traced denoiser does the same): one MatMul per convolution instead of onnxruntime's Conv kernels."""
+
     def __init__(self, policy: DiffusionPolicy) -> None:
         super().__init__()
-        self.unet = policy.unet
+        self.unet = dense_convolutions(policy.unet, policy.cfg.horizon)
 
     def forward(self, x, timestep, h):
         return self.unet(x, timestep, h)
@@ -124,7 +119,7 @@ def export_graphs(policy: DiffusionPolicy) -> dict[str, bytes]:
         "trail": ((torch.zeros(1, m.trail, 4), torch.ones(1, m.trail, dtype=torch.bool)), ["trail", "trail_valid"],
                   "dh"),
     }
-    wrap = {"encoder": _Encoder, "gru": _Gru, "denoiser": _Denoiser,
+    wrap = {"encoder": ObservationStep, "gru": _Gru, "denoiser": _Denoiser,
             "trail": lambda p: p.trail_encoder}  # it takes metres: its scaling is inside
     out = {}
     # the exporter prints its progress; keep a caller's output clean
@@ -239,6 +234,9 @@ class OnnxPolicy(DiffusionPolicy):
             raise ValueError(f"the ONNX graphs take points {self.points_shape} and images {self.image_shape}, got "
                              f"{tuple(points.shape[1:])} and {tuple(image.shape[1:])}")
         return self._run("encoder", points=points.float(), image=image.to(torch.uint8), pose=pose.float())
+
+    def encode_one(self, points, image, pose) -> torch.Tensor:
+        return self.encode(points, image, pose)
 
     def state(self, z_window: torch.Tensor, trail: torch.Tensor | None = None,
               trail_valid: torch.Tensor | None = None) -> torch.Tensor:

@@ -187,7 +187,7 @@ class RecedingHorizonPlanner:
     def _window_features(self, pts: torch.Tensor, img: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
         """Features (1, window, z) of the last ``window`` observations: the new one is encoded once and
         appended to the cache (older features are reused, never recomputed)."""
-        z = self.policy.encode(pts, img, pose)
+        z = self.policy.encode_one(pts, img, pose)
         self.cache = torch.cat([self.cache[:, 1:], z[:, None]], dim=1)
         return self.cache
 

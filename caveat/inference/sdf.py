@@ -4,18 +4,72 @@ Built fresh at every decision step from the current scan only (docs/design.md, i
 points within +-``band`` of the flight altitude are projected onto the plane and rasterised into
 ``cell``-sized cells of a grid of half-size ``extent`` around the UAV; the SDF is the Euclidean
 distance transform of the free cells minus that of the occupied ones (m, positive in free space).
-Everything is vectorised: no Python loop over cells or waypoints.
+Everything is vectorised: no Python loop over cells or waypoints; the distance transform is a numba
+kernel (:func:`squared_distances`), exact like scipy's ``distance_transform_edt``, which it replaces
+at about a fifth of the cost (docs/benchmarks.md, "Inference").
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 from scipy import ndimage
 
 from caveat.geometry.transforms import quat_to_yaw, rot_z
 from caveat.inference.configuration import GuidanceConfig
+
+
+@nb.njit(cache=True)
+def squared_distances(target: np.ndarray) -> np.ndarray:
+    """Squared Euclidean distances (n, m) float64, in cells, from each cell to the nearest ``True`` cell
+    of ``target`` (n, m) bool; inf where there is none. Felzenszwalb & Huttenlocher's exact transform:
+    the distance along each row, then the lower envelope of parabolas along each column. Every value
+    is an integer held exactly in float64, so its square root is scipy's ``distance_transform_edt``
+    to the last bit (its background: the ``True`` cells)."""
+    n, m = target.shape
+    rows = np.empty((m, n))  # squared distances along each row, stored column by column
+    for i in range(n):
+        d = math.inf
+        for j in range(m):
+            d = 0.0 if target[i, j] else d + 1.0
+            rows[j, i] = d
+        d = math.inf
+        for j in range(m - 1, -1, -1):
+            d = 0.0 if target[i, j] else d + 1.0
+            rows[j, i] = min(rows[j, i], d) ** 2
+    out = np.empty((n, m))
+    sites = np.empty(n, np.int64)  # the parabolas of the lower envelope, and where each one starts
+    starts = np.empty(n + 1)
+    for j in range(m):
+        f = rows[j]
+        k = -1
+        for q in range(n):
+            if f[q] == math.inf:
+                continue
+            s = -math.inf
+            while k >= 0:
+                p = sites[k]
+                s = ((f[q] + q * q) - (f[p] + p * p)) / (2.0 * (q - p))
+                if s > starts[k]:
+                    break
+                k -= 1
+            k += 1
+            sites[k] = q
+            starts[k] = s if k > 0 else -math.inf
+        if k < 0:
+            out[:, j] = math.inf
+            continue
+        starts[k + 1] = math.inf
+        k = 0
+        for q in range(n):
+            while starts[k + 1] < q:
+                k += 1
+            p = sites[k]
+            out[q, j] = (q - p) * (q - p) + f[p]
+    return out
 
 
 @dataclass
@@ -38,8 +92,9 @@ class LocalSDF:
             idx = np.floor(g[ok]).astype(np.int64)
             occ[idx[:, 0], idx[:, 1]] = True
         if occ.any():
-            outside = ndimage.distance_transform_edt(~occ) * cell
-            inside = ndimage.distance_transform_edt(occ) * cell
+            outside = np.sqrt(squared_distances(occ)) * cell
+            # scipy's transform of a grid without free cells (no background) is its own convention: kept
+            inside = (np.sqrt(squared_distances(~occ)) if not occ.all() else ndimage.distance_transform_edt(occ)) * cell
             values = outside - inside  # positive in free space; occupied cells <= 0
             values[occ] = np.minimum(values[occ], 0.0)
         else:

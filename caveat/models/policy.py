@@ -36,7 +36,7 @@ from caveat.geometry.trail import TRAIL_FEATURES
 from caveat.models.configuration import ModelConfig
 from caveat.models.diffusion import DDIM, DDPM
 from caveat.models.encoders import ObservationEncoder, TrailEncoder
-from caveat.models.unet import ConditionalUnet1D
+from caveat.models.unet import ConditionalUnet1D, dense_convolutions
 
 ACTION_DIM = 4
 
@@ -132,12 +132,13 @@ class DiffusionPolicy(nn.Module):
                               if cfg.trail else None)
         self.normalizer = ActionNormalizer()
         self.ddpm, self.ddim = make_schedulers(cfg)
-        self._traced: dict[int, torch.jit.ScriptModule] | None = None  # see optimize_for_inference
+        self._traced: dict[object, torch.jit.ScriptModule] | None = None  # see optimize_for_inference
 
     def optimize_for_inference(self) -> DiffusionPolicy:
-        """Trace and freeze the U-Net's denoising step (per batch size, on first use): the same numbers
-        with about half the per-step overhead on CPU. The trace holds the weights of this moment; call it
-        after loading them (``load_state_dict`` and ``train()`` drop the traces)."""
+        """Trace and freeze the U-Net's denoising step (per batch size, on first use; its convolutions as
+        matrix products) and the encoder of :meth:`encode_one` (per input shapes): the same numbers up to
+        float rounding, with a fraction of the per-step overhead on CPU. The trace holds the weights of
+        this moment; call it after loading them (``load_state_dict`` and ``train()`` drop the traces)."""
         self.eval()
         self._traced = {}
         return self
@@ -151,7 +152,10 @@ class DiffusionPolicy(nn.Module):
         self._traced = None
         return super().load_state_dict(*args, **kwargs)
 
-    def _denoiser(self, x: torch.Tensor, films: list[torch.Tensor]):
+    def _denoiser(self, x: torch.Tensor, film: torch.Tensor) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
+        """``run(x, film)`` -> eps: the U-Net at one step's FiLM parameters (B, F). Traced and frozen per
+        batch size after :meth:`optimize_for_inference`, with its convolutions as matrix products
+        (:func:`~caveat.models.unet.dense_convolutions`)."""
         if self._traced is None or self.training:
             return lambda xx, ff: self.unet(xx, None, None, films=ff)
         b = x.shape[0]
@@ -160,9 +164,26 @@ class DiffusionPolicy(nn.Module):
 
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # tracing warns about Python-level shape checks
-                traced = torch.jit.trace(_FilmStep(self.unet), (x, films), check_trace=False)
+                step = _FilmStep(dense_convolutions(self.unet, self.cfg.horizon))
+                traced = torch.jit.trace(step, (x, film), check_trace=False)
                 self._traced[b] = torch.jit.freeze(traced.eval())
         return self._traced[b]
+
+    def encode_one(self, points: torch.Tensor, image: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+        """:meth:`encode` of one batch of observations (B, N, 3), (B, H, W), (B, 7) without a validity mask,
+        through a traced and frozen copy of the encoder (per input shapes) after
+        :meth:`optimize_for_inference`: the same numbers, about a millisecond less at batch 1 on a CPU."""
+        if self._traced is None or self.training:
+            return self.encode(points, image, pose)
+        key = ("encode", tuple(points.shape), tuple(image.shape), tuple(pose.shape))
+        if key not in self._traced:
+            import warnings
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # tracing warns about Python-level shape checks
+                traced = torch.jit.trace(ObservationStep(self).eval(), (points, image, pose), check_trace=False)
+                self._traced[key] = torch.jit.freeze(traced)
+        return self._traced[key](points, image, pose)
 
     def denoiser(self, h: torch.Tensor, timesteps: torch.Tensor) -> Callable[[torch.Tensor, int], torch.Tensor]:
         """The noise prediction of one sampling run for states h (B, h_dim) over ``timesteps``:
@@ -307,6 +328,18 @@ class DiffusionPolicy(nn.Module):
                                       pose=obs_window["pose"][:, -1])
 
 
+class ObservationStep(nn.Module):
+    """Raw observations (B, N, 3), (B, H, W) uint8, (B, 7) -> z (B, z_dim): the input scaling and the
+    encoder (what :meth:`DiffusionPolicy.encode_one` traces and ``caveat.inference.onnx`` exports)."""
+
+    def __init__(self, policy: DiffusionPolicy) -> None:
+        super().__init__()
+        self.encoder, self.scale = policy.encoder, policy.cfg.points_scale
+
+    def forward(self, points: torch.Tensor, image: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+        return self.encoder(*preprocess(points, image, pose, self.scale))
+
+
 class _FilmStep(nn.Module):
     """U-Net call with precomputed FiLM parameters (what gets traced)."""
 
@@ -314,8 +347,8 @@ class _FilmStep(nn.Module):
         super().__init__()
         self.unet = unet
 
-    def forward(self, x: torch.Tensor, films: list[torch.Tensor]) -> torch.Tensor:
-        return self.unet(x, None, None, films=films)
+    def forward(self, x: torch.Tensor, film: torch.Tensor) -> torch.Tensor:
+        return self.unet(x, None, None, films=film)
 
 
 def parameter_counts(policy: DiffusionPolicy) -> dict[str, int]:

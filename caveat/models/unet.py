@@ -55,14 +55,6 @@ class FiLMResidualBlock(nn.Module):
         out = scale * out + bias
         return self.block2(out) + self.skip(x)
 
-    def film_parts(self, h: torch.Tensor, e: torch.Tensor, h_dim: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """The FiLM map is Linear(Mish([h, e])) and Mish acts elementwise, so it splits exactly into
-        a state part (B, 2C) and a diffusion-step part (T, 2C)."""
-        lin = self.film[1]
-        w_h, w_e = lin.weight[:, :h_dim], lin.weight[:, h_dim:]
-        fm = nn.functional.mish
-        return fm(h) @ w_h.T + lin.bias, fm(e) @ w_e.T
-
 
 class ConditionalUnet1D(nn.Module):
     """eps_theta(x_k, k, h): x (B, H, A), k (B,), h (B, cond_dim) -> (B, H, A).
@@ -94,6 +86,8 @@ class ConditionalUnet1D(nn.Module):
                 nn.ConvTranspose1d(a, a, 4, stride=2, padding=1)]))
         self.final = nn.Sequential(ConvBlock(dims[0], dims[0], kernel, groups), nn.Conv1d(dims[0], action_dim, 1))
         self.levels = len(dims)
+        self.action_dim, self.cond_dim = action_dim, cond_dim
+        self.film_sizes = [2 * blk.c_out for blk in self.blocks()]  # widths of prepare's FiLM parameters, per block
 
     def blocks(self) -> list[FiLMResidualBlock]:
         out = []
@@ -104,13 +98,14 @@ class ConditionalUnet1D(nn.Module):
             out += [r1, r2]
         return out
 
-    def forward(self, x: torch.Tensor, k: torch.Tensor, cond: torch.Tensor,
-                films: list[torch.Tensor] | None = None) -> torch.Tensor:
-        """``films``: per-block FiLM parameters from :meth:`prepare` (then ``k`` and ``cond`` are unused)."""
+    def forward(self, x: torch.Tensor, k: torch.Tensor | None, cond: torch.Tensor | None,
+                films: torch.Tensor | None = None) -> torch.Tensor:
+        """``films`` (B, F): one step's FiLM parameters from :meth:`prepare` (then ``k`` and ``cond`` are
+        unused)."""
         if x.shape[1] % (2 ** (self.levels - 1)):
             raise ValueError(f"horizon {x.shape[1]} is not divisible by 2^{self.levels - 1} (U-Net levels)")
         c = torch.cat([cond, self.step(k)], dim=-1) if films is None else None
-        f = iter(films) if films is not None else None
+        f = iter(films.split(self.film_sizes, dim=-1)) if films is not None else None
 
         def run(block, h):
             return block(h, c, next(f) if f is not None else None)
@@ -128,10 +123,63 @@ class ConditionalUnet1D(nn.Module):
         h = self.final(h)
         return h.transpose(1, 2)
 
-    def prepare(self, cond: torch.Tensor, timesteps: torch.Tensor) -> list[list[torch.Tensor]]:
-        """FiLM parameters for every denoising step of one sampling run: ``out[i][b]`` (B, 2C) for step
-        ``timesteps[i]`` and block b. The condition is constant over the run, so its share is computed
-        once, and the step share once per timestep: exact, and it saves every FiLM matmul per step."""
-        e = self.step(timesteps)  # (T, step_dim)
-        parts = [blk.film_parts(cond, e, cond.shape[-1]) for blk in self.blocks()]
-        return [[ph + pe[i][None] for ph, pe in parts] for i in range(len(timesteps))]
+    def prepare(self, cond: torch.Tensor, timesteps: torch.Tensor) -> torch.Tensor:
+        """FiLM parameters (T, B, F) for every denoising step of one sampling run: ``out[i]`` for step
+        ``timesteps[i]``, every block's scale and bias side by side (``film_sizes``). Each block's FiLM
+        map is Linear(Mish([h, e])) and Mish acts elementwise, so it splits exactly into a state part
+        (constant over the run: computed once) and a diffusion-step part (once per timestep); the
+        blocks' maps are stacked into one matrix. Exact, and it saves every FiLM matmul per step."""
+        lins = [blk.film[1] for blk in self.blocks()]
+        weight, bias = torch.cat([lin.weight for lin in lins]), torch.cat([lin.bias for lin in lins])
+        d = cond.shape[-1]
+        state = nn.functional.mish(cond) @ weight[:, :d].T + bias  # (B, F)
+        step = nn.functional.mish(self.step(timesteps)) @ weight[:, d:].T  # (T, F)
+        return state[None] + step[:, None]
+
+
+class DenseConv1d(nn.Module):
+    """A ``Conv1d`` or ``ConvTranspose1d`` at one fixed input length as one matrix product: the same
+    linear map, (B, C_in, L) -> (B, C_out, L_out). At batch 1 and the horizon's few waypoints the
+    convolution's im2col and dispatch cost far more than its arithmetic; a (C_in L, C_out L_out) matrix
+    is small (at most 512 x 256 for ``model=small``) and costs one ``addmm``."""
+
+    def __init__(self, conv: nn.Conv1d | nn.ConvTranspose1d, length: int) -> None:
+        super().__init__()
+        basis = torch.eye(conv.in_channels * length, dtype=conv.weight.dtype).reshape(-1, conv.in_channels, length)
+        with torch.no_grad():  # the map of each unit input, without the bias: the matrix's rows, exactly
+            rows = (conv._conv_forward(basis, conv.weight, None) if isinstance(conv, nn.Conv1d)
+                    else nn.functional.conv_transpose1d(basis, conv.weight, None, conv.stride, conv.padding,
+                                                        conv.output_padding, conv.groups, conv.dilation))
+        self.c_out, self.l_out = rows.shape[1], rows.shape[2]
+        self.register_buffer("matrix", rows.reshape(basis.shape[0], -1).contiguous())
+        bias = conv.bias if conv.bias is not None else torch.zeros(self.c_out)
+        self.register_buffer("bias", bias.detach().repeat_interleave(self.l_out))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.addmm(self.bias, x.reshape(x.shape[0], -1), self.matrix).view(-1, self.c_out, self.l_out)
+
+
+def dense_convolutions(unet: ConditionalUnet1D, horizon: int) -> ConditionalUnet1D:
+    """A copy of ``unet`` for plans of ``horizon`` waypoints whose 1-D convolutions are
+    :class:`DenseConv1d` (for inference: the same function up to float rounding, several times faster
+    on a CPU at batch 1). Each convolution's input length is read from one forward pass."""
+    import copy
+
+    out = copy.deepcopy(unet).eval()
+    convs = {name: m for name, m in out.named_modules() if isinstance(m, (nn.Conv1d, nn.ConvTranspose1d))}
+    lengths: dict[str, int] = {}
+
+    def record(name: str):
+        def hook(module, args) -> None:
+            lengths[name] = args[0].shape[-1]
+        return hook
+
+    hooks = [m.register_forward_pre_hook(record(name)) for name, m in convs.items()]
+    with torch.no_grad():
+        out(torch.zeros(1, horizon, out.action_dim), torch.zeros(1, dtype=torch.int64), torch.zeros(1, out.cond_dim))
+    for h in hooks:
+        h.remove()
+    for name, conv in convs.items():
+        parent, _, attr = name.rpartition(".")
+        setattr(out.get_submodule(parent) if parent else out, attr, DenseConv1d(conv, lengths[name]))
+    return out
