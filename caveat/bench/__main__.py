@@ -1,4 +1,4 @@
-"""``python -m caveat.bench sim|expert|collect|train|inference|deploy|startup [--json] [--repeat N]``:
+"""``python -m caveat.bench sim|expert|collect|train|inference|eval|deploy|startup [--json] [--repeat N]``:
 hot-path benchmarks with in-run baselines."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import sys
 from caveat.errors import user_errors
 
 BENCHES = {"sim": "caveat.bench.sim", "expert": "caveat.bench.expert", "collect": "caveat.bench.collect",
-           "train": "caveat.bench.train",
+           "train": "caveat.bench.train", "eval": "caveat.bench.evaluation",
            "inference": "caveat.bench.inference", "deploy": "caveat.bench.deploy", "startup": "caveat.bench.startup"}
 
 

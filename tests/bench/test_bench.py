@@ -85,3 +85,27 @@ def test_commands_start_without_diffusers_or_dynamo():
             "; bad = [m for m in ('diffusers', 'torch._dynamo') if m in sys.modules]; assert not bad, bad")
     cpu, wall = _import_cost(code)
     assert cpu > 0 and wall > 0
+
+
+def test_the_evaluation_bench_times_each_part_and_its_baseline_flies_the_same_trials():
+    """``caveat.bench.evaluation``'s machinery on two short expert trials: the clock sees the planner,
+    the forward scan, the coverage and the flight but no OS-2 scan or camera (the expert reads
+    neither), its baseline computes both, the records agree, and the patched methods are restored."""
+    from omegaconf import OmegaConf
+
+    from caveat.bench.evaluation import TIMING_KEYS, _fly
+    from caveat.config import EvalConfig
+    from caveat.eval import adapters
+    from caveat.sim.world import World
+
+    cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(EvalConfig), {
+        "sensors": {"os2": {"columns": 256}}, "env": {"family": "two_rooms"}, "max_steps": 15, "seed": 4}))
+    real = World.scan_os2
+    fast, seconds, parts = _fly(cfg, "expert", 2, None)
+    slow, _, every = _fly(cfg, "expert", 2, None, every_sensor=True)
+    assert seconds > 0 and {"planner", "forward_scan", "coverage", "flight"} <= set(parts)
+    assert "os2" not in parts and "camera" not in parts
+    assert every["os2"] > 0 and every["camera"] > 0  # the baseline calls both (the camera disabled, as in workers)
+    assert [{k: v for k, v in r.items() if k not in TIMING_KEYS} for r in fast] == \
+        [{k: v for k, v in r.items() if k not in TIMING_KEYS} for r in slow]
+    assert World.scan_os2 is real and adapters.planner_class("expert").reads == ()
