@@ -60,10 +60,10 @@ def _fly(cfg, planner: str, trials: int, policy, every_sensor: bool = False) -> 
 
     c = copy.deepcopy(cfg)
     c.planner = planner
-    if planner != "caveat":
-        c.sensors.camera.enabled = False  # as evaluation workers fly them (caveat/eval/run.py)
     cls = adapters.planner_class(planner)
     reads = cls.reads
+    if "image" not in reads:
+        c.sensors.camera.enabled = False  # as evaluation workers fly them (caveat/eval/run.py)
     targets = [(World, m, name) for m, name in TIMED.items()] + [(cls, "act", "planner"),
                                                                  (CoverageTracker, "update", "coverage")]
     if every_sensor:

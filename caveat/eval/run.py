@@ -96,8 +96,8 @@ def _trial(cfg_yaml: str, name: str, index: int, checkpoint: str | None, threads
 
     torch.set_num_threads(threads)
     c = compose(EvalConfig, OmegaConf.create(cfg_yaml))
-    if c.planner != "caveat":
-        c.sensors.camera.enabled = False  # only the policy looks at images
+    if "image" not in getattr(planner_class(c.planner), "reads", ("image",)):
+        c.sensors.camera.enabled = False  # a planner that reads no image needs no camera (nor its GL context)
     return name, load(c.task).run_trial(c, index, _policy(checkpoint))
 
 

@@ -124,6 +124,7 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
             bag.close(finished)
         if viz is not None:
             viz.close()
+        env.observed = POLICY_SENSORS  # an environment used after the trial observes everything again
     extra = hooks.result(reason, trial, env)
     reason = extra.pop("reason", reason)
     lat = np.asarray(planner.latency_ms or [0.0])

@@ -389,16 +389,19 @@ class MapExplorer:
         fine grid). One storey: one layer, the plane of the band. Two storeys (the map's lowest and
         highest floor): the lower band, a layer between the bands that is free where a column of free
         voxels joins them (a stairwell, an atrium), and the upper band, so that a slab between two
-        free cells one above the other is not a short cut (docs/expert.md, "Tour costs")."""
+        free cells one above the other is not a short cut (docs/expert.md, "Tour costs"). The grid is
+        kept for :meth:`coarse_cell` until the next call."""
         m = self.map
         z0, z1 = m.plan_layers
         if not m.storey_layers:
-            return self._coarse(~self.grid[:, :, z0:z1 + 1]).any(axis=2, keepdims=True)
+            self._cost_free = self._coarse(~self.grid[:, :, z0:z1 + 1]).any(axis=2, keepdims=True)
+            return self._cost_free
         a, b = m.layer(m.band_gap[0]), m.layer(m.band_gap[1])  # the lower band's last layer, the upper's first
         lower = self._coarse(~self.grid[:, :, z0:a + 1]).any(axis=2)
         shaft = self._coarse((~self.grid[:, :, a + 1:b]).all(axis=2, keepdims=True))[..., 0]
         upper = self._coarse(~self.grid[:, :, b:z1 + 1]).any(axis=2)
-        return np.stack([lower, shaft, upper], axis=2)
+        self._cost_free = np.stack([lower, shaft, upper], axis=2)
+        return self._cost_free
 
     @staticmethod
     def _coarse(free: np.ndarray) -> np.ndarray:
@@ -407,28 +410,32 @@ class MapExplorer:
         free = np.pad(free, ((0, (-nx) % COARSE), (0, (-ny) % COARSE), (0, 0)))
         return free.reshape(free.shape[0] // COARSE, COARSE, free.shape[1] // COARSE, COARSE, nz).any(axis=(1, 3))
 
-    def cost_layer(self, z: float) -> int:
-        """The cost grid's layer of a point at height ``z`` (m): the lower band's (0) below the upper
-        storey's floor, the upper band's (2) above it; one storey: 0. The layer between the bands only
-        joins them: a point under a ceiling above the lower band is still on the lower storey."""
+    def _layers(self, i: np.ndarray, j: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """The cost grid's layer of points at coarse cells (i, j) and heights ``z`` (m): the upper band's
+        (2) from the upper storey's floor up, the lower band's (0) up to the lower band's top; between
+        the two (under a ceiling, or over the upper steps of a stair flight) the first of the lower
+        band, the connector and the upper band that is free there (0 where none is)."""
         if not self.map.storey_layers:
-            return 0
-        return 0 if z < self.map.top_floor_z else 2
+            return np.zeros(np.shape(z), np.int64)
+        free = getattr(self, "_cost_free", None)
+        if free is None or free.shape[:2] != tuple(-(-n // COARSE) for n in self.map.grid.shape[:2]):
+            free = self.coarse_free()
+        between = np.where(free[i, j, 0], 0, np.where(free[i, j, 1], 1, np.where(free[i, j, 2], 2, 0)))
+        return np.where(z >= self.map.top_floor_z, 2, np.where(z <= self.map.band_gap[0], 0, between))
 
     def coarse_cell(self, p: np.ndarray) -> tuple[int, int, int]:
         """The cost grid's cell of a finite world point ``p``: ``map.cell(p)[:2] // COARSE`` in the plane,
-        in scalar arithmetic (the tour costs call it per viewpoint pair), and the layer of its height."""
+        in scalar arithmetic (the tour costs call it per viewpoint pair), and its layer (:meth:`_layers`)."""
         g = self.map.grid
         v, (nx, ny) = g.voxel, g.shape[:2]
-        i = min(max(math.floor((float(p[0]) - float(g.origin[0])) / v), 0), nx - 1)
-        j = min(max(math.floor((float(p[1]) - float(g.origin[1])) / v), 0), ny - 1)
-        return i // COARSE, j // COARSE, self.cost_layer(float(p[2]))
+        i = min(max(math.floor((float(p[0]) - float(g.origin[0])) / v), 0), nx - 1) // COARSE
+        j = min(max(math.floor((float(p[1]) - float(g.origin[1])) / v), 0), ny - 1) // COARSE
+        return i, j, (int(self._layers(i, j, float(p[2]))) if self.map.storey_layers else 0)
 
     def coarse_cells(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`coarse_cell` of world points (P, 3), as index arrays."""
         c = self.map.cell(pts) // COARSE
-        layers = np.array([self.cost_layer(float(z)) for z in pts[:, 2]], np.int64)
-        return c[:, 0], c[:, 1], layers
+        return c[:, 0], c[:, 1], self._layers(c[:, 0], c[:, 1], pts[:, 2])
 
     def field_from(self, free: np.ndarray, p: np.ndarray) -> np.ndarray:
         """Path-length field (m) from ``p`` over the cost grid: 8-connected in a layer, and between

@@ -41,7 +41,6 @@ def test_coarse_cell_equals_the_fine_cell_halved():
     explorer.map = m
     points = np.random.default_rng(2).uniform(-6, 10, (5000, 3))  # inside and outside the grid
     points[:10, :2] = m.grid.origin[:2] + np.arange(10)[:, None] * m.grid.voxel  # on voxel edges
-    explorer.cfg = ExpertConfig()
     for p in points:
         c = m.cell(p)
         assert explorer.coarse_cell(p) == (int(c[0] // COARSE), int(c[1] // COARSE), 0)  # one storey: one layer
@@ -52,9 +51,11 @@ def test_coarse_cell_equals_the_fine_cell_halved():
 def test_tour_costs_of_two_storeys_go_through_the_stairwell():
     """The cost grid of a two-storey map has a layer per band and one between them, free only where a
     free column joins the bands: the cost from a point to the one above it is the way round through
-    the opening. Mutation caught: the planar grid of every band merged (the cost would be ~0)."""
+    the opening. Mutations caught: the planar grid of every band merged (the cost would be ~0), the
+    connector's slice one voxel too wide or short (a voxel at its ends), a UAV over solid steps put
+    in the blocked lower band (no field)."""
     from caveat.config import ExpertConfig
-    from caveat.expert.explorers import MapExplorer
+    from caveat.expert.explorers import COARSE, MapExplorer
     from caveat.expert.map import ExplorationMap
 
     cfg = ExpertConfig()
@@ -62,20 +63,46 @@ def test_tour_costs_of_two_storeys_go_through_the_stairwell():
     explorer = MapExplorer.__new__(MapExplorer)
     explorer.map, explorer.cfg = m, cfg
     z0, z1 = m.plan_layers
+    a, b = m.layer(m.band_gap[0]), m.layer(m.band_gap[1])  # the lower band's last layer, the upper's first
     slab = (m.layer(2.6), m.layer(3.0))
     explorer.grid = np.ones(m.grid.shape, bool)
     explorer.grid[:, :, z0:z1 + 1] = False  # both storeys' air is free ...
     explorer.grid[:, :, slab[0]:slab[1] + 1] = True  # ... under and over a slab
-    opening = m.cell(np.array([7.0, 2.0, 0.0]))
-    explorer.grid[opening[0] - 3:opening[0] + 3, opening[1] - 3:opening[1] + 3, slab[0]:slab[1] + 1] = False
+    o = m.cell(np.array([7.0, 2.0, 0.0]))
+    hole = (slice(o[0] - 4, o[0] + 4), slice(o[1] - 4, o[1] + 4))
+    explorer.grid[hole + (slice(slab[0], slab[1] + 1),)] = False
     free = explorer.coarse_free()
     assert free.shape[2] == 3 and free[:, :, 0].all() and free[:, :, 2].all()
-    assert 0 < free[:, :, 1].sum() <= 16  # the layer between the bands: the opening only (6 x 6 voxels)
+    assert 0 < free[:, :, 1].sum() <= 25  # the layer between the bands: the opening only (8 x 8 voxels)
     below, above = np.array([1.0, 2.0, 1.2]), np.array([1.0, 2.0, 3.2 + 1.2])
     under_the_slab, on_the_floor_above = np.array([1.0, 2.0, 2.4]), np.array([1.0, 2.0, 3.3])
     assert [explorer.coarse_cell(p)[2] for p in (below, under_the_slab, on_the_floor_above, above)] == [0, 0, 2, 2]
     cost = explorer.field_from(free, below)[explorer.coarse_cell(above)]
     assert 2 * 5.5 + 3.2 < cost < 2 * 6.5 + 3.2 + 0.5  # 6 m to the opening, up 3.2 m, 6 m back
+    points = np.random.default_rng(5).uniform([0, 0, 0], [8, 4, 5], (500, 3))
+    i, j, layers = explorer.coarse_cells(points)
+    assert [tuple(c) for c in zip(i, j, layers, strict=True)] == [explorer.coarse_cell(p) for p in points]
+    assert set(layers.tolist()) >= {0, 2}
+
+    # the UAV over the top steps of a flight in the opening (its upper half solid up to 2.75 m; the lower
+    # steps leave the other half's columns free)
+    steps = explorer.grid.copy()
+    steps[o[0]:o[0] + 4, o[1] - 4:o[1] + 4, z0:m.layer(2.75) + 1] = True
+    explorer.grid = steps
+    on_the_stairs = np.array([7.25, 2.0, 2.9])
+    free = explorer.coarse_free()
+    assert explorer.coarse_cell(on_the_stairs)[2] in (1, 2)
+    field = explorer.field_from(free, on_the_stairs)
+    assert np.isfinite(field[explorer.coarse_cell(above)]) and np.isfinite(field[explorer.coarse_cell(below)])
+    for end, closes in ((a + 1, True), (b - 1, True), (a, False), (b, False)):  # the connector's own voxels only
+        grid = np.ones(m.grid.shape, bool)
+        grid[:, :, z0:z1 + 1] = False
+        grid[:, :, slab[0]:slab[1] + 1] = True
+        grid[hole + (slice(slab[0], slab[1] + 1),)] = False
+        grid[hole + (end,)] = True
+        explorer.grid = grid
+        assert (explorer.coarse_free()[:, :, 1].sum() == 0) == closes, end
+    assert COARSE == 2
 
     one = ExplorationMap(np.zeros(3), np.array([8.0, 4.0, 8.0]), 0.0, cfg)
     explorer.map = one
