@@ -36,7 +36,7 @@ from caveat.geometry.trail import TRAIL_FEATURES
 from caveat.models.configuration import ModelConfig
 from caveat.models.diffusion import DDIM, DDPM
 from caveat.models.encoders import ObservationEncoder, TrailEncoder
-from caveat.models.unet import ConditionalUnet1D, dense_convolutions
+from caveat.models.unet import ConditionalUnet1D
 
 ACTION_DIM = 4
 
@@ -135,9 +135,9 @@ class DiffusionPolicy(nn.Module):
         self._traced: dict[object, torch.jit.ScriptModule] | None = None  # see optimize_for_inference
 
     def optimize_for_inference(self) -> DiffusionPolicy:
-        """Trace and freeze the U-Net's denoising step (per batch size, on first use; its convolutions as
-        matrix products) and the encoder of :meth:`encode_one` (per input shapes): the same numbers up to
-        float rounding, with a fraction of the per-step overhead on CPU. The trace holds the weights of
+        """Trace and freeze the U-Net's denoising step (per batch size, on first use) and the encoder of
+        :meth:`encode_one` (per input shapes): the same numbers to the last bit, with a fraction of the
+        per-step overhead on CPU. The trace holds the weights of
         this moment; call it after loading them (``load_state_dict`` and ``train()`` drop the traces)."""
         self.eval()
         self._traced = {}
@@ -154,8 +154,10 @@ class DiffusionPolicy(nn.Module):
 
     def _denoiser(self, x: torch.Tensor, film: torch.Tensor) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
         """``run(x, film)`` -> eps: the U-Net at one step's FiLM parameters (B, F). Traced and frozen per
-        batch size after :meth:`optimize_for_inference`, with its convolutions as matrix products
-        (:func:`~caveat.models.unet.dense_convolutions`)."""
+        batch size after :meth:`optimize_for_inference`. Its convolutions stay convolutions: as matrix
+        products (:func:`~caveat.models.unet.dense_convolutions`, what the ONNX export uses) a step is 2-3x
+        faster at batch 1, but its sums round differently, and closed-loop trials amplify that into
+        other trajectories, so stored evaluations would no longer reproduce (docs/benchmarks.md)."""
         if self._traced is None or self.training:
             return lambda xx, ff: self.unet(xx, None, None, films=ff)
         b = x.shape[0]
@@ -164,7 +166,7 @@ class DiffusionPolicy(nn.Module):
 
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # tracing warns about Python-level shape checks
-                step = _FilmStep(dense_convolutions(self.unet, self.cfg.horizon))
+                step = _FilmStep(self.unet)
                 traced = torch.jit.trace(step, (x, film), check_trace=False)
                 self._traced[b] = torch.jit.freeze(traced.eval())
         return self._traced[b]

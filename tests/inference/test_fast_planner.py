@@ -82,3 +82,23 @@ def test_the_fast_planner_plans_what_the_reference_planner_plans(monkeypatch):
     for p, e in zip(plans, expected, strict=True):
         np.testing.assert_allclose(p, e, atol=1e-4, rtol=0)
     assert np.abs(np.diff(np.stack(plans), axis=0)).max() > 1e-2  # the plans move: not a trivial comparison
+
+
+def test_the_traced_denoiser_and_encoder_equal_the_eager_modules_to_the_last_bit():
+    """Stored evaluations reproduce to the last digit only if the planner's fast paths compute exactly
+    what the eager modules compute (a closed loop turns 1e-6 m into other trajectories). Mutation
+    caught: the torch denoiser traced from the dense U-Net (``dense_convolutions``, what the ONNX export
+    uses), whose sums round differently."""
+    torch.manual_seed(0)
+    policy = DiffusionPolicy(tiny_model()).eval()
+    h, x = torch.randn(2, policy.cfg.h_dim), torch.randn(2, policy.cfg.horizon, 4)
+    timesteps = torch.arange(9, -1, -1) * 10
+    eager = policy.denoiser(h, timesteps)
+    expected = [eager(x, i) for i in range(10)]
+    points, image, pose = torch.randn(1, 64, 3), torch.randint(0, 255, (1, 24, 32), dtype=torch.uint8), torch.randn(1, 7)
+    z = policy.encode(points, image, pose)
+    policy.optimize_for_inference()
+    fast = policy.denoiser(h, timesteps)
+    with torch.inference_mode():
+        assert all(torch.equal(fast(x, i), e) for i, e in enumerate(expected))
+        assert torch.equal(policy.encode_one(points, image, pose), z)
