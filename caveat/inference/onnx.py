@@ -208,8 +208,9 @@ def _session(blob: bytes, threads: int, name: str = "an ONNX graph"):
 
 
 class OnnxPolicy(DiffusionPolicy):
-    """``policy`` with its encoder, GRU and denoiser run by onnxruntime (batch 1). The normaliser, the
-    action frame and the schedulers are the torch policy's own, so the sampling loop is unchanged."""
+    """``policy`` with its encoder, GRU and denoiser run by onnxruntime (batch 1), ``threads`` intra-op
+    threads per session (default 1). The normaliser, the action frame and the schedulers are the torch
+    policy's own, so the sampling loop is unchanged."""
 
     def __init__(self, policy: DiffusionPolicy, graphs: dict[str, bytes], threads: int | None = None,
                  folder: str | Path | None = None) -> None:
@@ -217,7 +218,9 @@ class OnnxPolicy(DiffusionPolicy):
         self.load_state_dict(policy.state_dict())
         self.checkpoint = getattr(policy, "checkpoint", {})
         self.eval()
-        n = threads or torch.get_num_threads()
+        # one intra-op thread by default: at batch 1 each node's work is too small to split, and two
+        # threads cost the planner step 2.3x (47 against 21 ms, 2-core AMD EPYC, docs/benchmarks.md)
+        n = threads or 1
         where = (lambda g: str(Path(folder) / f"{g}.onnx")) if folder is not None else (lambda g: f"the {g} graph")
         self.sessions = {g: _session(graphs[g], n, where(g)) for g in graphs_of(policy)}
         manifest = json.loads(graphs[MANIFEST])
