@@ -95,7 +95,8 @@ def test_the_traced_denoiser_and_encoder_equal_the_eager_modules_to_the_last_bit
     timesteps = torch.arange(9, -1, -1) * 10
     eager = policy.denoiser(h, timesteps)
     expected = [eager(x, i) for i in range(10)]
-    points, image, pose = torch.randn(1, 64, 3), torch.randint(0, 255, (1, 24, 32), dtype=torch.uint8), torch.randn(1, 7)
+    points, pose = torch.randn(1, 64, 3), torch.randn(1, 7)
+    image = torch.randint(0, 255, (1, 24, 32), dtype=torch.uint8)
     z = policy.encode(points, image, pose)
     policy.optimize_for_inference()
     fast = policy.denoiser(h, timesteps)
