@@ -76,11 +76,12 @@ def test_the_fast_planner_plans_what_the_reference_planner_plans(monkeypatch):
     monkeypatch.setattr(sdf_module, "squared_distances", lambda target: ndimage.distance_transform_edt(~target) ** 2)
     expected = [reference.act(o) for o in observations]
     assert {1, ('encode', (1, 96, 3), (1, 24, 32), (1, 7))} <= set(fast.policy._traced)  # the fast paths ran
-    # float32 rounding (other summation orders) is amplified by random weights and compounded by rolling;
-    # the shipped caveat-small gives the previous code's plans to 6e-6 m over 45 steps (docs/benchmarks.md)
+    # the reference calls the U-Net on (x, t, h), the planner on precomputed FiLM parameters: float32
+    # rounding (other summation orders, other thread counts) that random weights amplify and rolling
+    # compounds, 1.03e-4 m at most seen in the parallel suite; the mutations above move plans by > 1e-2
     np.testing.assert_allclose(plans[0], expected[0], atol=1e-5, rtol=0)
     for p, e in zip(plans, expected, strict=True):
-        np.testing.assert_allclose(p, e, atol=1e-4, rtol=0)
+        np.testing.assert_allclose(p, e, atol=1e-3, rtol=0)
     assert np.abs(np.diff(np.stack(plans), axis=0)).max() > 1e-2  # the plans move: not a trivial comparison
 
 
