@@ -54,7 +54,6 @@ def _fly(cfg, planner: str, trials: int, policy, every_sensor: bool = False) -> 
 
     from caveat.eval import adapters
     from caveat.eval.exploration import run_trial
-    from caveat.geometry.fps import farthest_point_sample  # noqa: F401  (compiled before the clock runs)
     from caveat.sim.coverage import CoverageTracker
     from caveat.sim.world import World
 

@@ -76,8 +76,9 @@ class _Gru(nn.Module):
 
 
 class _Denoiser(nn.Module):
-    """The U-Net with its convolutions as matrix products at the policy's horizon (the torch backend's
-    traced denoiser does the same): one MatMul per convolution instead of onnxruntime's Conv kernels."""
+    """The U-Net with its convolutions as matrix products at the policy's horizon: one MatMul per
+    convolution instead of onnxruntime's Conv kernels (the torch backend keeps its convolutions, so
+    that its plans stay bit-identical: ``DiffusionPolicy._denoiser``)."""
 
     def __init__(self, policy: DiffusionPolicy) -> None:
         super().__init__()

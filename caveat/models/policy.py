@@ -155,8 +155,8 @@ class DiffusionPolicy(nn.Module):
     def _denoiser(self, x: torch.Tensor, film: torch.Tensor) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
         """``run(x, film)`` -> eps: the U-Net at one step's FiLM parameters (B, F). Traced and frozen per
         batch size after :meth:`optimize_for_inference`. Its convolutions stay convolutions: as matrix
-        products (:func:`~caveat.models.unet.dense_convolutions`, what the ONNX export uses) a step is 2-3x
-        faster at batch 1, but its sums round differently, and closed-loop trials amplify that into
+        products (:func:`~caveat.models.unet.dense_convolutions`, what the ONNX export uses) a step is about
+        3x faster at batch 1, but its sums round differently, and closed-loop trials amplify that into
         other trajectories, so stored evaluations would no longer reproduce (docs/benchmarks.md)."""
         if self._traced is None or self.training:
             return lambda xx, ff: self.unet(xx, None, None, films=ff)

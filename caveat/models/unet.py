@@ -141,7 +141,7 @@ class DenseConv1d(nn.Module):
     """A ``Conv1d`` or ``ConvTranspose1d`` at one fixed input length as one matrix product: the same
     linear map, (B, C_in, L) -> (B, C_out, L_out). At batch 1 and the horizon's few waypoints the
     convolution's im2col and dispatch cost far more than its arithmetic; a (C_in L, C_out L_out) matrix
-    is small (at most 512 x 256 for ``model=small``) and costs one ``addmm``."""
+    is small (at most 256 x 256 for ``model=small``) and costs one ``addmm``."""
 
     def __init__(self, conv: nn.Conv1d | nn.ConvTranspose1d, length: int) -> None:
         super().__init__()
