@@ -12,7 +12,7 @@ from omegaconf import OmegaConf
 from caveat.common.parallel import run_all
 from caveat.config import EvalConfig, compose, to_object
 from caveat.errors import ConfigError
-from caveat.eval.adapters import planner_class
+from caveat.eval.adapters import is_map_planner, planner_class
 from caveat.eval.evaluations import load
 from caveat.eval.splits import check_sealed
 
@@ -139,6 +139,8 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
     summary.update(task=c.task, env=c.env.family, seed=c.seed, checkpoint=next((k for k in ckpts.values() if k), None),
                    checkpoints=ckpts, weights_sha256={k: digests[v] for k, v in ckpts.items()},
                    inference={k: dataclasses.asdict(v.inference) for k, v in vs.items() if ckpts[k]},
+                   # the map-based planners' settings: the expert's defaults have changed between studies
+                   expert={k: dataclasses.asdict(v.expert) for k, v in vs.items() if is_map_planner(v.planner)},
                    title=f"{c.env.family}: {label} ({trials_label(c)}, seed {c.seed})",
                    protocol={"layouts": c.layouts, "starts": c.starts, "first_layout": c.first_layout,
                              "layout_seeds": c.layout_seeds, "max_distance": c.max_distance,

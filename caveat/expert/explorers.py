@@ -79,6 +79,8 @@ class MapExplorer:
         self.trace: list[np.ndarray] = []  # ... and the UAV's position then
         self.banned: list[tuple[np.ndarray, int]] = []  # (target position, banned until this decision step)
         self.adopted: tuple[np.ndarray, int] | None = None  # the current target's position, observations then
+        self.aims: list[np.ndarray | None] = []  # the target at each decision (stretch bans) ...
+        self.stretch_from = 0  # ... counted from this observation on (the last stretch ban's)
         self.bans = 0  # targets banned in the episode
         self._carve_self(np.asarray(pose, dtype=float), start_clearance or self.flight.radius)
         self.info: dict = {}
@@ -348,6 +350,10 @@ class MapExplorer:
         if not n:
             return
         self.banned = [(p, until) for p, until in self.banned if until > self.steps]
+        if c.stretch_radius:
+            self.aims.append(None if self.target is None else np.asarray(self.target[0], dtype=float).copy())
+            if self._ban_stretch():
+                return
         if self.target is None:
             self.adopted = None
             return
@@ -363,6 +369,34 @@ class MapExplorer:
             self.bans += 1
             self.reject(self.target)
             self.adopted = None
+
+    def _ban_stretch(self) -> bool:
+        """Stretch bans (``expert.stretch_radius`` > 0): over the last ``progress_steps`` observations the
+        map gained fewer than ``progress_voxels`` known voxels while the UAV stayed within ``stretch_radius``
+        m of the stretch's mean position, whatever targets it pursued: every target of the stretch is
+        banned as one no-progress target is, and the current one rejected. This is the oscillation the
+        per-target rule misses: a patch whose regrown clusters propose new viewpoints, each reached or
+        abandoned within a few decisions, none showing anything new (docs/studies/stretch-bans.md).
+        True when it fired."""
+        c = self.cfg
+        n = c.progress_steps
+        if len(self.known) - self.stretch_from <= n or self.known[-1] - self.known[-1 - n] >= c.progress_voxels:
+            return False
+        trace = np.asarray(self.trace[-1 - n:])
+        if np.linalg.norm(trace - trace.mean(0), axis=1).max() >= c.stretch_radius:
+            return False
+        aims = [a for a in self.aims[-n:] if a is not None]
+        if not aims:
+            return False
+        for a in aims:
+            if not self._is_banned(a):
+                self.banned.append((a, self.steps + c.ban_steps))
+        self.bans += 1
+        if self.target is not None:
+            self.reject(self.target)
+        self.adopted = None
+        self.stretch_from = len(self.known)
+        return True
 
     def _is_banned(self, pos: np.ndarray) -> bool:
         r = self.cfg.ban_radius

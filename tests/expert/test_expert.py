@@ -102,6 +102,39 @@ def test_a_target_pursued_without_progress_is_banned_and_another_chosen(kind="fu
     env.close()
 
 
+def test_a_stretch_without_progress_bans_every_target_of_an_alternating_oscillation():
+    """Stretch bans (expert.stretch_radius): the UAV zig-zags 1.5 m between two targets that alternate at
+    every decision while the map gains nothing. The per-target rule never fires (no target is kept for
+    progress_steps decisions); the stretch rule bans both after progress_steps observations. A transit
+    to one far target at 0.5 m per decision through known space, which gains nothing either, is never
+    banned.
+    Mutation caught: _ban_stretch returning False, banning only the current target, or ignoring the
+    stretch's spread (the transit is banned)."""
+    cfg, env = small_env()
+    _, info = env.reset(seed=0)
+    lo, hi = env.scene.bounds
+    a, b = np.array([1.0, 1.0, 1.2]), np.array([2.5, 1.0, 1.2])
+    for radius, path, expect in ((0.0, "zigzag", 0), (2.0, "zigzag", 1), (2.0, "transit", 0)):
+        expert = make_expert(ExpertConfig(progress_steps=10, stretch_radius=radius), cfg.flight, cfg.sensors.forward)
+        expert.reset(lo, hi, env.scene.floor_z, info["pose_world"], env.start_clearance)
+        for i in range(30):  # the stretch rule may fire from the 11th decision on (10 observations back)
+            expert.known.append(1000)  # the map gains nothing
+            if path == "zigzag":
+                expert.trace.append((a, b)[i % 2])
+                expert.target = ((a, b)[i % 2].copy(), 0.0, 7 + i % 2)
+            else:
+                expert.trace.append(np.array([0.5 * i, 0.0, 1.2]))
+                expert.target = (np.array([20.0, 0.0, 1.2]), 0.0, 9)
+            expert.steps += 1
+            expert._ban_without_progress()
+            if expert.bans:
+                break
+        assert expert.bans == expect, (radius, path)
+        assert (expert._is_banned(a) and expert._is_banned(b)) is bool(expect)
+        assert not expert._is_banned(np.array([20.0, 0.0, 1.2]))
+    env.close()
+
+
 def test_the_windowed_expert_refuses_the_switches_it_does_not_replay():
     from caveat.errors import ConfigError
 
