@@ -105,8 +105,20 @@ def refresh(summary: dict) -> dict:
     return summary
 
 
+def storey_tracks(poses, storeys: list[float]) -> list[np.ndarray]:
+    """A trajectory (T, >=3) cut by storey: for storey k (floor heights, lowest first) the positions from
+    its floor up to the next storey's floor (the lowest storey: from below, the top one: upwards), the
+    others NaN, so that a line drawn through them breaks where the UAV left the storey."""
+    p = np.asarray(poses, dtype=float)[:, :3]
+    bounds = [-np.inf, *storeys[1:], np.inf]
+    return [np.where(((p[:, 2] >= lo) & (p[:, 2] < hi))[:, None], p, np.nan)
+            for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
 def pictures(c: EvalConfig, cfgs: dict[str, EvalConfig], results: dict[str, list[dict]], out: Path) -> None:
-    """Top-down pictures of the first ``trial_plots`` trials of each variant (``trajectories/``)."""
+    """Top-down pictures of the first ``trial_plots`` trials of each variant (``trajectories/``); in a
+    building of several storeys one per storey (``<variant>_<trial>_storey<k>.png``), each with that
+    storey's walls and the part of the flight spent on it."""
     if not c.trial_plots:
         return
     from caveat.sim.registry import load_scene
@@ -122,8 +134,17 @@ def pictures(c: EvalConfig, cfgs: dict[str, EvalConfig], results: dict[str, list
             scene = scenes[t["scene_seed"]]
             title = (f"{name}, trial {t['index']}: {t['coverage'][-1]:.1f}% in {t['distance'][-1]:.1f} m "
                      f"({t['reason']})")
-            fig = scene_figure(scene, trajectory=np.asarray(t["poses"]), start=t["start"], title=title)
-            save_figure(fig, pics / f"{name}_{t['index']:02d}.png", dpi=70)
+            stem = f"{name}_{t['index']:02d}"
+            if len(scene.storeys) == 1:
+                fig = scene_figure(scene, trajectory=np.asarray(t["poses"]), start=t["start"], title=title)
+                save_figure(fig, pics / f"{stem}.png", dpi=70)
+                continue
+            band = cfgs[name].coverage.z_band
+            for k, (floor, track) in enumerate(zip(scene.storeys, storey_tracks(t["poses"], scene.storeys),
+                                                   strict=True)):
+                fig = scene_figure(scene, trajectory=track, start=t["start"], title=f"{title}, storey {k}",
+                                   band=(floor + band[0], floor + band[1]) if band else None)
+                save_figure(fig, pics / f"{stem}_storey{k}.png", dpi=70)
 
 
 EXPLORATION = EvalTask("exploration", run_trial, summarize, write, markdown, pictures,

@@ -572,3 +572,18 @@ def test_a_planner_that_reads_no_policy_sensor_skips_them_with_the_same_record(p
     timing = ("seconds", "plan_ms_mean", "plan_ms_median")
     assert {k: v for k, v in skipped.items() if k not in timing} == {k: v for k, v in full.items() if k not in timing}
     assert adapters.planner_class("caveat").reads == ("points", "image")
+
+
+def test_a_two_storey_trajectory_is_cut_by_storey_for_its_pictures():
+    """Each storey's picture draws the flight between its floor and the next one's; a line through the
+    NaNs breaks where the UAV climbed, and every position is on exactly one storey."""
+    from caveat.eval.exploration import storey_tracks
+
+    z = np.array([1.0, 1.5, 2.9, 3.1, 4.2, 2.0, 6.5])
+    poses = np.stack([np.arange(7.0), np.zeros(7), z, np.zeros(7)], axis=1)
+    tracks = storey_tracks(poses, [0.0, 3.0])
+    assert len(tracks) == 2 and all(t.shape == (7, 3) for t in tracks)
+    on = [~np.isnan(t[:, 0]) for t in tracks]
+    assert on[0].tolist() == [True, True, True, False, False, True, False]
+    assert np.array_equal(on[0], ~on[1]) and np.array_equal(tracks[1][on[1]], poses[on[1], :3])
+    assert len(storey_tracks(poses, [0.0])) == 1 and not np.isnan(storey_tracks(poses, [0.0])[0]).any()
