@@ -73,7 +73,7 @@ def test_tour_costs_of_two_storeys_go_through_the_stairwell():
     explorer.grid[hole + (slice(slab[0], slab[1] + 1),)] = False
     free = explorer.coarse_free()
     assert free.shape[2] == 3 and free[:, :, 0].all() and free[:, :, 2].all()
-    assert 0 < free[:, :, 1].sum() <= 25  # the layer between the bands: the opening only (8 x 8 voxels)
+    assert 0 < free[:, :, 1].sum() <= (8 // COARSE + 1) ** 2  # between the bands: the opening only (8 x 8 voxels)
     below, above = np.array([1.0, 2.0, 1.2]), np.array([1.0, 2.0, 3.2 + 1.2])
     under_the_slab, on_the_floor_above = np.array([1.0, 2.0, 2.4]), np.array([1.0, 2.0, 3.3])
     assert [explorer.coarse_cell(p)[2] for p in (below, under_the_slab, on_the_floor_above, above)] == [0, 0, 2, 2]
@@ -102,7 +102,6 @@ def test_tour_costs_of_two_storeys_go_through_the_stairwell():
         grid[hole + (end,)] = True
         explorer.grid = grid
         assert (explorer.coarse_free()[:, :, 1].sum() == 0) == closes, end
-    assert COARSE == 2
 
     one = ExplorationMap(np.zeros(3), np.array([8.0, 4.0, 8.0]), 0.0, cfg)
     explorer.map = one
