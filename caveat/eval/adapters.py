@@ -83,17 +83,21 @@ class _MapPlanner:
     expert_kind = "fuel"
     reads = ()  # plans on its own map from the forward scan and the pose
 
-    def __init__(self, cfg: EvalConfig, policy=None) -> None:
+    @classmethod
+    def flown(cls, cfg: EvalConfig):
+        """The expert configuration this planner flies: ``cfg.expert`` with its kind (e.g. task=servoing:
+        the tag-approach expert) and no step cap of its own (the trial's budget ends it,
+        caveat/eval/budget.py, which a fixed budget's max_steps did before the expert's cap could fire)."""
         from omegaconf import OmegaConf
 
+        kind = task(cfg.task).expert or cls.expert_kind
+        return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(cfg.expert), {"kind": kind,
+                                                                                     "max_steps": NO_CAP}))
+
+    def __init__(self, cfg: EvalConfig, policy=None) -> None:
         from caveat.expert.explorers import make_expert
 
-        kind = task(cfg.task).expert or self.expert_kind  # e.g. task=servoing: the tag-approach expert
-        # no step cap of its own: the trial's budget ends it (caveat/eval/budget.py), which a fixed budget's
-        # max_steps did before the expert's own cap could fire
-        ec = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(cfg.expert), {"kind": kind,
-                                                                                     "max_steps": NO_CAP}))
-        self.expert = make_expert(ec, cfg.flight, cfg.sensors.forward)
+        self.expert = make_expert(self.flown(cfg), cfg.flight, cfg.sensors.forward)
         self.latency_ms: list[float] = []
 
     def reset(self, env: CaveatEnv, info: dict, seed: int) -> None:

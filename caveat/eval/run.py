@@ -140,7 +140,8 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
                    checkpoints=ckpts, weights_sha256={k: digests[v] for k, v in ckpts.items()},
                    inference={k: dataclasses.asdict(v.inference) for k, v in vs.items() if ckpts[k]},
                    # the map-based planners' settings: the expert's defaults have changed between studies
-                   expert={k: dataclasses.asdict(v.expert) for k, v in vs.items() if is_map_planner(v.planner)},
+                   expert={k: dataclasses.asdict(planner_class(v.planner).flown(v)) for k, v in vs.items()
+                           if is_map_planner(v.planner)},
                    title=f"{c.env.family}: {label} ({trials_label(c)}, seed {c.seed})",
                    protocol={"layouts": c.layouts, "starts": c.starts, "first_layout": c.first_layout,
                              "layout_seeds": c.layout_seeds, "max_distance": c.max_distance,

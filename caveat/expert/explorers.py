@@ -79,9 +79,9 @@ class MapExplorer:
         self.trace: list[np.ndarray] = []  # ... and the UAV's position then
         self.banned: list[tuple[np.ndarray, int]] = []  # (target position, banned until this decision step)
         self.adopted: tuple[np.ndarray, int] | None = None  # the current target's position, observations then
-        self.aims: list[np.ndarray | None] = []  # the target at each decision (stretch bans) ...
-        self.stretch_from = 0  # ... counted from this observation on (the last stretch ban's)
-        self.bans = 0  # targets banned in the episode
+        self.aims: list[np.ndarray | None] = []  # ... and the target flown towards it (stretch bans) ...
+        self.stretch_from = 0  # ... counted from this observation on (the last ban's)
+        self.bans = 0  # bans in the episode (a stretch ban, of every target of its stretch, counts once)
         self._carve_self(np.asarray(pose, dtype=float), start_clearance or self.flight.radius)
         self.info: dict = {}
         if self.cfg.window:  # the information bound: the map remembers the last ``window`` observations
@@ -115,12 +115,16 @@ class MapExplorer:
         self.frontiers.update(box)
         self._carve_self(pose, self.flight.radius)
         self.grid = self.map.blocked
-        self._count_known(pose)
+        self._remember(pose)
 
-    def _count_known(self, pose: np.ndarray) -> None:
+    def _remember(self, pose: np.ndarray) -> None:
+        """What the no-progress bans look back on, one entry per observation: the map's known voxels, the
+        UAV's position and the target it flew towards (None: it had none)."""
         if self.cfg.progress_steps:
             self.known.append(int(np.count_nonzero(self.map.state)))
             self.trace.append(np.asarray(pose[:3], dtype=float).copy())
+            if self.cfg.stretch_radius:
+                self.aims.append(None if self.target is None else np.asarray(self.target[0], dtype=float).copy())
 
     # -- the windowed map (expert.window > 0, docs/expert.md) -------------------------------------
     def _observe_windowed(self, scan, pose: np.ndarray) -> None:
@@ -153,7 +157,7 @@ class MapExplorer:
         self._events = rec["events"]
         self.grid = self.map.blocked
         self._remap(old)
-        self._count_known(pose)
+        self._remember(pose)
 
     def _remap(self, old: FrontierManager) -> None:
         """Cluster ids restart with every rebuild, so the state that names clusters (the target's
@@ -350,10 +354,8 @@ class MapExplorer:
         if not n:
             return
         self.banned = [(p, until) for p, until in self.banned if until > self.steps]
-        if c.stretch_radius:
-            self.aims.append(None if self.target is None else np.asarray(self.target[0], dtype=float).copy())
-            if self._ban_stretch():
-                return
+        if c.stretch_radius and self._ban_stretch():
+            return
         if self.target is None:
             self.adopted = None
             return
@@ -369,6 +371,7 @@ class MapExplorer:
             self.bans += 1
             self.reject(self.target)
             self.adopted = None
+            self.stretch_from = len(self.known)  # a stretch ban looks at the stretch after this one
 
     def _ban_stretch(self) -> bool:
         """Stretch bans (``expert.stretch_radius`` > 0): over the last ``progress_steps`` observations the
@@ -388,9 +391,12 @@ class MapExplorer:
         aims = [a for a in self.aims[-n:] if a is not None]
         if not aims:
             return False
+        until = self.steps + c.ban_steps
+        self.banned = [(p, until if any(np.linalg.norm(p - a) <= c.ban_radius for a in aims) else u)
+                       for p, u in self.banned]  # banned again: for ban_steps from now
         for a in aims:
             if not self._is_banned(a):
-                self.banned.append((a, self.steps + c.ban_steps))
+                self.banned.append((a, until))
         self.bans += 1
         if self.target is not None:
             self.reject(self.target)

@@ -420,6 +420,7 @@ def test_every_planner_flies_a_mesh_with_the_same_outputs(tmp_path):
     assert list(summary["inference"]) == ["caveat"] and summary["inference"]["caveat"]["guidance"]["d_min"] == 0.5
     assert list(summary["expert"]) == ["expert", "nearest_frontier"]  # the map planners' settings, as flown
     assert summary["expert"]["expert"]["progress_steps"] == c.expert.progress_steps > 0
+    assert [summary["expert"][k]["kind"] for k in ("expert", "nearest_frontier")] == ["fuel", "nearest_frontier"]
 
 
 @pytest.mark.slow  # over 8 s on a 2-core EPYC: make test runs it, make test-fast does not
