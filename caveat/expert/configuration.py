@@ -55,7 +55,11 @@ class ExpertConfig:
     refine_ratio: float = 0.8
     reach_tol: float = 0.25  # a viewpoint counts as reached within this (m)
     exact_tsp: int = 11  # solve open ATSPs with up to this many clusters exactly (Held-Karp)
-    tsp_time_limit: float = 2.0  # s, safety limit of OR-Tools' local descent beyond that (it stops earlier)
+    # OR-Tools' local descent beyond exact_tsp stops at a local optimum or after tsp_solutions improving
+    # solutions: bounds on work, so tours do not depend on the CPU's load; tsp_time_limit (s) is a safety
+    # net far above them (it was 2 s until 2026-12-24, and building-scale tours ran into it)
+    tsp_solutions: int = 200
+    tsp_time_limit: float = 60.0
     max_steps: int = 400
     # no-progress bans (FUEL-style blacklisting, docs/studies/expert-finishes.md): when, over the last
     # progress_steps decisions, the map has gained fewer than progress_voxels known voxels and the UAV has ended
@@ -93,6 +97,9 @@ class ExpertConfig:
         require(self.progress_steps >= 0 and self.progress_voxels >= 0 and self.progress_move >= 0,
                f"expert.progress_steps, progress_voxels and progress_move must be >= 0, got {self.progress_steps}, "
                f"{self.progress_voxels} and {self.progress_move}")
+        require(self.tsp_solutions >= 0 and self.tsp_time_limit > 0,
+               f"expert.tsp_solutions must be >= 0 and tsp_time_limit positive, got {self.tsp_solutions} and "
+               f"{self.tsp_time_limit}")
         require(self.stretch_radius >= 0, f"expert.stretch_radius must be >= 0, got {self.stretch_radius}")
         require(not self.stretch_radius or self.progress_steps,
                "expert.stretch_radius needs expert.progress_steps > 0 (the stretch's length)")

@@ -629,7 +629,7 @@ class FrontierExpert(MapExplorer):
             for j, (_, vj) in enumerate(nodes):
                 if i != j:
                     cost[i + 1, j + 1] = self._cost(fi[self.coarse_cell(vj[:3])], vi[3], vj[3])
-        order = solve_open_atsp(cost, self.cfg.exact_tsp, self.cfg.tsp_time_limit)
+        order = solve_open_atsp(cost, self.cfg.exact_tsp, self.cfg.tsp_time_limit, self.cfg.tsp_solutions)
         tour = [nodes[k - 1] for k in order]
         goal = self.refine(pose, tour, here, vel, free)
         self.info["tour"] = [cl.id for cl, _ in tour]

@@ -65,10 +65,11 @@ def brute_force(cost: np.ndarray) -> tuple[list[int], float]:
     return list(best), path_cost(cost, best)
 
 
-def _ortools(cost: np.ndarray, time_limit: float, arc_costs: str = "matrix") -> list[int]:
-    """OR-Tools' greedy descent from the cheapest-arc path. ``arc_costs="callback"`` reads the costs
-    through a Python transit callback instead of a matrix: the same tours, 5x slower (the former
-    code, kept as the expert benchmark's baseline)."""
+def _ortools(cost: np.ndarray, time_limit: float, arc_costs: str = "matrix", solutions: int = 0) -> list[int]:
+    """OR-Tools' greedy descent from the cheapest-arc path, stopped at a local optimum or after
+    ``solutions`` improving solutions (0: no bound), whichever comes first. ``arc_costs="callback"``
+    reads the costs through a Python transit callback instead of a matrix: the same tours, 5x slower
+    (the former code, kept as the expert benchmark's baseline)."""
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
     n = cost.shape[0]
@@ -86,10 +87,15 @@ def _ortools(cost: np.ndarray, time_limit: float, arc_costs: str = "matrix") -> 
     routing.SetArcCostEvaluatorOfAllVehicles(cb)
     params = pywrapcp.DefaultRoutingSearchParameters()
     params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
-    # greedy descent stops at a local optimum, so the tour never depends on the machine's speed (a
-    # time-limited metaheuristic would make demonstrations irreproducible); the limit is a safety net
+    # greedy descent stops at a local optimum, or after a number of solutions: bounds on work, so the
+    # tour never depends on the machine's speed or load. A time limit does: at building scale a tour of
+    # 170 clusters took 1.6 s beside a training run and more under heavier load, past the former 2 s
+    # limit, and runs of one trial parted there (docs/studies/stretch-bans.md). The time limit is a
+    # safety net far above that
     params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GREEDY_DESCENT
     params.time_limit.FromMilliseconds(max(1, int(1000 * time_limit)))
+    if solutions:
+        params.solution_limit = solutions
     sol = routing.SolveWithParameters(params)
     if sol is None:
         raise RuntimeError("OR-Tools found no tour")
@@ -102,7 +108,7 @@ def _ortools(cost: np.ndarray, time_limit: float, arc_costs: str = "matrix") -> 
     return order
 
 
-def solve_open_atsp(cost: np.ndarray, exact_max: int = 11, time_limit: float = 2.0) -> list[int]:
+def solve_open_atsp(cost: np.ndarray, exact_max: int = 11, time_limit: float = 60.0, solutions: int = 200) -> list[int]:
     """Visiting order of nodes 1..N (an open path from node 0) for the (N+1, N+1) matrix ``cost``."""
     cost = np.asarray(cost, dtype=np.float64)
     if cost.ndim != 2 or cost.shape[0] != cost.shape[1] or cost.shape[0] < 1:
@@ -117,4 +123,4 @@ def solve_open_atsp(cost: np.ndarray, exact_max: int = 11, time_limit: float = 2
     if n <= exact_max:
         big = np.where(np.isfinite(c), c, 1e9)
         return [int(v) for v in _held_karp(big)[0]]
-    return _ortools(c, time_limit)
+    return _ortools(c, time_limit, solutions=solutions)

@@ -53,3 +53,26 @@ def test_ortools_cost_matrix_gives_the_tours_of_a_python_callback():
         assert order == _ortools(cost, 60.0, arc_costs="callback") == solve_open_atsp(cost, exact_max=8,
                                                                                          time_limit=60.0)
         assert sorted(order) == list(range(1, n))
+
+
+def test_the_descent_is_bounded_by_work_not_time():
+    """Beyond exact_tsp, tours end at the local optimum or after ``solutions`` improving solutions: bounds
+    on work, so a loaded CPU cannot change a tour (the time limit is far above them). A bound smaller
+    than the descent needs stops it early, at a costlier tour; the default bound leaves a 60-node tour,
+    a room's size and more, at its optimum; every bound gives the same tour twice."""
+    from caveat.expert.tsp import _ortools
+
+    rng = np.random.default_rng(11)
+    pts = rng.uniform(0, 40, (61, 2))
+    cost = np.linalg.norm(pts[:, None] - pts[None], axis=2) * rng.uniform(1, 1.3, (61, 61))
+    cost[:, 0] = 0.0
+
+    def length(order):
+        path = [0, *order]
+        return sum(cost[a, b] for a, b in zip(path[:-1], path[1:], strict=False))
+
+    free = _ortools(cost, 60.0)
+    assert solve_open_atsp(cost) == free  # the default bound (200 solutions) is not reached here
+    early = _ortools(cost, 60.0, solutions=3)
+    assert early == _ortools(cost, 60.0, solutions=3) and sorted(early) == list(range(1, 61))
+    assert length(early) > length(free) + 1e-6
