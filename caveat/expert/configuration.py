@@ -43,6 +43,12 @@ class ExpertConfig:
     vp_bearings: int = 24
     vp_min_coverage: int = 4  # downsampled cells a viewpoint must see
     vp_top: int = 15  # viewpoints kept per cluster
+    # a cluster whose unknown neighbours all lie below its cells (the top of a cabinet grazed from its own
+    # height, a slab's edge over an atrium) is cleared only by looking down at it, one whose unknown lies all
+    # above only by looking up: its viewpoints are placed this far (m) above (below) it, within the flight
+    # band, and it stays dormant when the band leaves no viewpoint a voxel above (below) it; 0: at its mean
+    # height like every other cluster (the expert before 2026-12-24, docs/studies/vertical-frontiers.md)
+    vp_lift: float = 0.5
     # when no target is left, the dormant clusters' viewpoints are computed again on the map as it is now (they
     # were computed when the cluster last changed); False: a dormant cluster stays dormant until its cells change
     # (the expert before 2026-12-24, docs/studies/expert-finishes.md)
@@ -112,6 +118,7 @@ class ExpertConfig:
         for name in ("cluster_min", "down_sample", "vp_bearings", "vp_top"):
             require(getattr(self, name) > 0, f"expert.{name} must be positive, got {getattr(self, name)}")
         require(all(r > 0 for r in self.vp_radii), f"expert.vp_radii must be positive, got {self.vp_radii}")
+        require(self.vp_lift >= 0, f"expert.vp_lift must be >= 0, got {self.vp_lift}")
         require(1 <= self.exact_tsp <= 13, "expert.exact_tsp must be within 1..13 (Held-Karp is exponential)")
         require(self.window >= 0, f"expert.window must be >= 0 (0: the whole episode), got {self.window}")
         require(0 <= self.demo_noise_p <= 1, f"expert.demo_noise_p must be in [0, 1], got {self.demo_noise_p}")

@@ -28,6 +28,7 @@ from caveat.geometry.frontier import (
     update_frontier_flags,
     viewpoint_coverage,
 )
+from caveat.geometry.occupancy import UNKNOWN
 from caveat.sim.configuration import ForwardLidarConfig
 
 
@@ -168,9 +169,36 @@ class FrontierManager:
             self._viewpoints(cl)
             self.clusters[cid] = cl
 
+    def facing(self, cells: np.ndarray) -> int:
+        """Where the unknown face neighbours (inside the box) of frontier ``cells`` (M, 3) lie: -1 all
+        below them, +1 all above, 0 some beside them (or none, or planar frontiers)."""
+        if len(self.neighbours) < 6:
+            return 0
+        st, (z0, z1) = self.map.state, self.map.box_layers
+        hi = np.asarray(st.shape) - 1
+        found = []
+        for off in _N6:
+            nb = cells + off
+            ok = np.all((nb >= 0) & (nb <= hi), axis=1) & (nb[:, 2] >= z0) & (nb[:, 2] <= z1)
+            nb = nb[ok]
+            found.append(bool(np.any(st[nb[:, 0], nb[:, 1], nb[:, 2]] == UNKNOWN)))
+        if any(found[:4]) or found[4] == found[5]:
+            return 0
+        return 1 if found[4] else -1
+
     def _viewpoints(self, cl: Cluster) -> None:
         c, m = self.cfg, self.map
-        z = float(np.clip(cl.mean[2], m.plan_band[0] + 0.1, m.plan_band[1] - 0.1))
+        band = (m.plan_band[0] + 0.1, m.plan_band[1] - 0.1)
+        side = self.facing(cl.cells) if c.vp_lift > 0 else 0
+        if side == 0:
+            z = float(np.clip(cl.mean[2], *band))
+        else:  # look down at (up to) the cluster from a voxel above (below) it at least, or not at all
+            heights = m.center(cl.cells)[:, 2]
+            edge = float(heights.max() if side < 0 else heights.min())
+            z = float(np.clip(edge - side * c.vp_lift, *band))
+            if -side * (z - edge) < m.grid.voxel - 1e-9:
+                cl.viewpoints, cl.coverage = np.zeros((0, 4)), np.zeros(0, np.int64)
+                return
         phi = np.arange(c.vp_bearings) * 2 * math.pi / c.vp_bearings
         pts = np.concatenate([np.stack([cl.mean[0] + r * np.cos(phi), cl.mean[1] + r * np.sin(phi),
                                         np.full_like(phi, z)], -1) for r in c.vp_radii])
