@@ -74,10 +74,6 @@ class ExpertConfig:
     progress_steps: int = 20
     progress_voxels: int = 2000
     progress_move: float = 2.0
-    # stretch bans (docs/studies/stretch-bans.md): the same no-progress test over the last progress_steps
-    # observations whatever the targets, with the UAV staying within stretch_radius m of the stretch's mean
-    # position, bans every target of the stretch; 0: off
-    stretch_radius: float = 0.0
     ban_steps: int = 150
     ban_radius: float = 1.0
     # the information bound (docs/expert.md): the map remembers only the last ``window`` decision steps'
@@ -106,9 +102,6 @@ class ExpertConfig:
         require(self.tsp_solutions >= 0 and self.tsp_time_limit > 0,
                f"expert.tsp_solutions must be >= 0 and tsp_time_limit positive, got {self.tsp_solutions} and "
                f"{self.tsp_time_limit}")
-        require(self.stretch_radius >= 0, f"expert.stretch_radius must be >= 0, got {self.stretch_radius}")
-        require(not self.stretch_radius or self.progress_steps,
-               "expert.stretch_radius needs expert.progress_steps > 0 (the stretch's length)")
         require(self.ban_steps > 0 and self.ban_radius > 0,
                f"expert.ban_steps and ban_radius must be positive, got {self.ban_steps} and {self.ban_radius}")
         require(not self.window or not (self.progress_steps or self.revive_dormant),

@@ -79,9 +79,7 @@ class MapExplorer:
         self.trace: list[np.ndarray] = []  # ... and the UAV's position then
         self.banned: list[tuple[np.ndarray, int]] = []  # (target position, banned until this decision step)
         self.adopted: tuple[np.ndarray, int] | None = None  # the current target's position, observations then
-        self.aims: list[np.ndarray | None] = []  # ... and the target flown towards it (stretch bans) ...
-        self.stretch_from = 0  # ... counted from this observation on (the last ban's)
-        self.bans = 0  # bans in the episode (a stretch ban, of every target of its stretch, counts once)
+        self.bans = 0  # no-progress bans in the episode
         self._carve_self(np.asarray(pose, dtype=float), start_clearance or self.flight.radius)
         self.info: dict = {}
         if self.cfg.window:  # the information bound: the map remembers the last ``window`` observations
@@ -118,13 +116,11 @@ class MapExplorer:
         self._remember(pose)
 
     def _remember(self, pose: np.ndarray) -> None:
-        """What the no-progress bans look back on, one entry per observation: the map's known voxels, the
-        UAV's position and the target it flew towards (None: it had none)."""
+        """What the no-progress bans look back on, one entry per observation: the map's known voxels and
+        the UAV's position."""
         if self.cfg.progress_steps:
             self.known.append(int(np.count_nonzero(self.map.state)))
             self.trace.append(np.asarray(pose[:3], dtype=float).copy())
-            if self.cfg.stretch_radius:
-                self.aims.append(None if self.target is None else np.asarray(self.target[0], dtype=float).copy())
 
     # -- the windowed map (expert.window > 0, docs/expert.md) -------------------------------------
     def _observe_windowed(self, scan, pose: np.ndarray) -> None:
@@ -354,8 +350,6 @@ class MapExplorer:
         if not n:
             return
         self.banned = [(p, until) for p, until in self.banned if until > self.steps]
-        if c.stretch_radius and self._ban_stretch():
-            return
         if self.target is None:
             self.adopted = None
             return
@@ -371,38 +365,6 @@ class MapExplorer:
             self.bans += 1
             self.reject(self.target)
             self.adopted = None
-            self.stretch_from = len(self.known)  # a stretch ban looks at the stretch after this one
-
-    def _ban_stretch(self) -> bool:
-        """Stretch bans (``expert.stretch_radius`` > 0): over the last ``progress_steps`` observations the
-        map gained fewer than ``progress_voxels`` known voxels while the UAV stayed within ``stretch_radius``
-        m of the stretch's mean position, whatever targets it pursued: every target of the stretch is
-        banned as one no-progress target is, and the current one rejected. This is the oscillation the
-        per-target rule misses: a patch whose regrown clusters propose new viewpoints, each reached or
-        abandoned within a few decisions, none showing anything new (docs/studies/stretch-bans.md).
-        True when it fired."""
-        c = self.cfg
-        n = c.progress_steps
-        if len(self.known) - self.stretch_from <= n or self.known[-1] - self.known[-1 - n] >= c.progress_voxels:
-            return False
-        trace = np.asarray(self.trace[-1 - n:])
-        if np.linalg.norm(trace - trace.mean(0), axis=1).max() >= c.stretch_radius:
-            return False
-        aims = [a for a in self.aims[-n:] if a is not None]
-        if not aims:
-            return False
-        until = self.steps + c.ban_steps
-        self.banned = [(p, until if any(np.linalg.norm(p - a) <= c.ban_radius for a in aims) else u)
-                       for p, u in self.banned]  # banned again: for ban_steps from now
-        for a in aims:
-            if not self._is_banned(a):
-                self.banned.append((a, until))
-        self.bans += 1
-        if self.target is not None:
-            self.reject(self.target)
-        self.adopted = None
-        self.stretch_from = len(self.known)
-        return True
 
     def _is_banned(self, pos: np.ndarray) -> bool:
         r = self.cfg.ban_radius

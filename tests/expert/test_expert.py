@@ -102,43 +102,6 @@ def test_a_target_pursued_without_progress_is_banned_and_another_chosen(kind="fu
     env.close()
 
 
-def test_a_stretch_without_progress_bans_every_target_of_an_alternating_oscillation():
-    """Stretch bans (expert.stretch_radius): the UAV zig-zags 1.5 m between two targets that alternate at
-    every decision while the map gains nothing (no scan is integrated). The per-target rule never fires
-    (no target is kept for progress_steps decisions); the stretch rule bans both after progress_steps
-    observations, rejects the current target, and looks only at the stretch after it (no second ban
-    within progress_steps observations). A transit to one far target at 0.5 m per decision through
-    known space, which gains nothing either, is never banned.
-    Mutation caught: _ban_stretch returning False, banning only the current target, not rejecting it,
-    ignoring the stretch's spread (the transit is banned), or not starting a new stretch after a ban."""
-    cfg, env = small_env()
-    _, info = env.reset(seed=0)
-    lo, hi = env.scene.bounds
-    a, b, far = np.array([1.0, 1.0, 1.2]), np.array([2.5, 1.0, 1.2]), np.array([20.0, 0.0, 1.2])
-    n = 10
-    for radius, path, expect in ((0.0, "zigzag", 0), (2.0, "zigzag", 2), (2.0, "transit", 0)):
-        expert = make_expert(ExpertConfig(progress_steps=n, stretch_radius=radius), cfg.flight, cfg.sensors.forward)
-        expert.reset(lo, hi, env.scene.floor_z, info["pose_world"], env.start_clearance)
-        fired = []
-        for i in range(3 * n):
-            if path == "zigzag":  # the target flown towards, then where the observation finds the UAV
-                expert.target, pos = ((a, b)[i % 2].copy(), 0.0, 7 + i % 2), (b, a)[i % 2]
-            else:
-                expert.target, pos = (far.copy(), 0.0, 9), np.array([0.5 * i, 0.0, 1.2])
-            expert._remember(np.array([*pos, 0.0]))
-            expert.steps += 1
-            bans = expert.bans
-            expert._ban_without_progress()
-            if expert.bans > bans:
-                fired.append(i)
-                assert expert.target is None  # the current target is rejected with the rest
-        assert expert.bans == expect, (radius, path)
-        if expect:  # from the (n + 1)-th observation on, then a whole stretch later
-            assert fired == [n, 2 * n + 1] and expert._is_banned(a) and expert._is_banned(b)
-        assert not expert._is_banned(far)
-    env.close()
-
-
 def test_the_windowed_expert_refuses_the_switches_it_does_not_replay():
     from caveat.errors import ConfigError
 
