@@ -12,6 +12,7 @@ cap, so the rules do not decide the result (docs/evaluation.md).
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -36,8 +37,11 @@ class ExplorationHooks(TrialHooks):
         from caveat.expert.map import ExplorationMap
 
         lo, hi = env.scene.bounds
-        self.map = ExplorationMap(lo, hi, env.scene.floor_z, self.cfg.expert, env.scene.storeys[-1])
-        self.frontiers = FrontierManager(self.map, self.cfg.expert, self.cfg.sensors.forward)
+        # the stop rule's map: a map planner's own settings; for a learned planner protocol v2's frontiers
+        # (viewpoints at each cluster's height, expert.vp_lift off), so its trials reproduce
+        c = self.cfg.expert if is_map_planner(self.cfg.planner) else dataclasses.replace(self.cfg.expert, vp_lift=0.0)
+        self.map = ExplorationMap(lo, hi, env.scene.floor_z, c, env.scene.storeys[-1])
+        self.frontiers = FrontierManager(self.map, c, self.cfg.sensors.forward)
         self._integrate(info)
         self.coverage = [info["coverage"]]
 

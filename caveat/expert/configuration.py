@@ -44,11 +44,11 @@ class ExpertConfig:
     vp_min_coverage: int = 4  # downsampled cells a viewpoint must see
     vp_top: int = 15  # viewpoints kept per cluster
     # a cluster whose unknown neighbours all lie below its cells (the top of a cabinet grazed from its own
-    # height, a slab's edge over an atrium) is cleared only by looking down at it, one whose unknown lies all
-    # above only by looking up: its viewpoints are placed this far (m) above (below) it, within the flight
-    # band, and it stays dormant when the band leaves no viewpoint a voxel above (below) it; 0: at its mean
-    # height like every other cluster (the expert before 2026-12-24, docs/studies/vertical-frontiers.md)
-    vp_lift: float = 0.5
+    # height) is cleared only by looking down at it: its viewpoint rings are placed this far (m) above its
+    # top, within the flight band, and it stays dormant when the band leaves no ring a voxel above it; 0: at
+    # its mean height like every other cluster (docs/studies/vertical-frontiers.md: off until its second
+    # declaration is answered)
+    vp_lift: float = 0.0
     # when no target is left, the dormant clusters' viewpoints are computed again on the map as it is now (they
     # were computed when the cluster last changed); False: a dormant cluster stays dormant until its cells change
     # (the expert before 2026-12-24, docs/studies/expert-finishes.md)

@@ -189,14 +189,12 @@ class FrontierManager:
     def _viewpoints(self, cl: Cluster) -> None:
         c, m = self.cfg, self.map
         band = (m.plan_band[0] + 0.1, m.plan_band[1] - 0.1)
-        side = self.facing(cl.cells) if c.vp_lift > 0 else 0
-        if side == 0:
-            z = float(np.clip(cl.mean[2], *band))
-        else:  # look down at (up to) the cluster from a voxel above (below) it at least, or not at all
-            heights = m.center(cl.cells)[:, 2]
-            edge = float(heights.max() if side < 0 else heights.min())
-            z = float(np.clip(edge - side * c.vp_lift, *band))
-            if -side * (z - edge) < m.grid.voxel - 1e-9:
+        z = float(np.clip(cl.mean[2], *band))
+        if c.vp_lift > 0 and self.facing(cl.cells) < 0:
+            # unknown only below: look down at the cluster from a voxel above its top at least, or not at all
+            top = float(m.center(cl.cells)[:, 2].max())
+            z = float(np.clip(top + c.vp_lift, *band))
+            if z - top < m.grid.voxel - 1e-9:
                 cl.viewpoints, cl.coverage = np.zeros((0, 4)), np.zeros(0, np.int64)
                 return
         phi = np.arange(c.vp_bearings) * 2 * math.pi / c.vp_bearings

@@ -93,28 +93,28 @@ def cabinet_map(cfg):
 def test_a_cluster_with_unknown_only_below_is_viewed_from_above():
     """The stall of building_2f_test layout 0 (docs/studies/vertical-frontiers.md): viewpoints at a
     cluster's own height graze over it and never clear it. With ``vp_lift`` its rings lie ``vp_lift``
-    above its top, and a view from there (beams ending on the cabinet's top, inside the cells' layer)
-    clears it; with the band too low for that, it is dormant. Mutations caught: ``facing`` ignoring the
-    vertical neighbours, ``vp_lift`` ignored, viewpoints placed at the mean height."""
-    cfg = ExpertConfig()
-    m = cabinet_map(cfg)
-    fm = FrontierManager(m, cfg, ForwardLidarConfig())
+    above its top; with the band too low for that, it is dormant; without ``vp_lift``, at its height.
+    The last check is of the map, not of ``vp_lift``: beams that end on the cabinet's top inside the
+    cells' layer (as from above) turn every cell into surface, and the cluster goes. Mutations caught:
+    ``facing`` ignoring the vertical neighbours, ``vp_lift`` ignored, no dormancy under a low band."""
+    lift = ExpertConfig(vp_lift=0.5)
+    m = cabinet_map(lift)
+    fm = FrontierManager(m, lift, ForwardLidarConfig())
     box = (np.zeros(3, np.int64), np.asarray(m.grid.shape) - 1)
     fm.update(box)
     [cl] = fm.clusters.values()
     assert len(cl.cells) == 80 and (cl.cells[:, 2] == 11).all()
     assert fm.facing(cl.cells) == -1
-    assert cl.active and np.allclose(cl.viewpoints[:, 2], 1.15 + cfg.vp_lift)
-    # the expert as it was: the rings at the cluster's height, 1.15 m
-    old = FrontierManager(cabinet_map(ExpertConfig(vp_lift=0.0)), ExpertConfig(vp_lift=0.0), ForwardLidarConfig())
+    assert cl.active and np.allclose(cl.viewpoints[:, 2], 1.15 + 0.5)
+    # the default (off): the rings at the cluster's height, 1.15 m
+    old = FrontierManager(cabinet_map(ExpertConfig()), ExpertConfig(), ForwardLidarConfig())
     old.update(box)
     assert np.allclose(next(iter(old.clusters.values())).viewpoints[:, 2], 1.15)
     # a band that ends below the cluster's top + one voxel leaves no view from above: dormant
-    low = ExpertConfig(plan_z=[0.6, 1.3])
+    low = ExpertConfig(plan_z=[0.6, 1.3], vp_lift=0.5)
     fl = FrontierManager(cabinet_map(low), low, ForwardLidarConfig())
     fl.update(box)
     assert fl.clusters and not fl.active
-    # the view from the best viewpoint: beams from above end on the cabinet's top (z = 1.18 m)
     vp = cl.viewpoints[0, :3]
     xs, ys = np.meshgrid(np.linspace(3.12, 4.08, 25), np.linspace(1.62, 2.38, 20))
     ends = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, 1.18)], 1)
@@ -122,19 +122,20 @@ def test_a_cluster_with_unknown_only_below_is_viewed_from_above():
     assert not fm.clusters  # every cell of the layer now holds a return: surface, not frontier
 
 
-def test_a_cluster_with_unknown_only_above_is_viewed_from_below():
-    """The mirror case (a slab's edge seen from under an atrium): the rings lie ``vp_lift`` below the
-    cluster's lowest cell."""
-    cfg = ExpertConfig()
+def test_a_cluster_with_unknown_only_above_keeps_its_rings_at_its_height():
+    """``vp_lift`` moves only clusters whose unknown lies below them: one whose unknown lies all above
+    (the top of the frontier box over open space) keeps its rings at its own height, clipped to the band,
+    as before (the first version lowered them; building_test layout 0 then stalled, flying at 1.34 m,
+    the lowered rings' height)."""
+    cfg = ExpertConfig(vp_lift=0.5)
     m = ExplorationMap(np.zeros(3), np.array([6.0, 4.0, 2.6]), 0.0, cfg)
     m.state[:] = FREE
-    z1 = m.box_layers[1]
     m.state[30:42, 15:25, 15:] = OCCUPIED
     m.state[31:41, 16:24, 15:] = 0  # unknown from z = 1.5 m up: the free layer 1.4-1.5 m is below it
     m._update_blocked(np.zeros(3, np.int64), np.asarray(m.grid.shape) - 1)
     fm = FrontierManager(m, cfg, ForwardLidarConfig())
     fm.update((np.zeros(3, np.int64), np.asarray(m.grid.shape) - 1))
     [cl] = fm.clusters.values()
-    assert (cl.cells[:, 2] == 14).all() and z1 >= 15
+    assert (cl.cells[:, 2] == 14).all() and m.box_layers[1] >= 15
     assert fm.facing(cl.cells) == 1
-    assert np.allclose(cl.viewpoints[:, 2], 1.45 - cfg.vp_lift)
+    assert np.allclose(cl.viewpoints[:, 2], 1.45)
