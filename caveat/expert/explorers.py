@@ -584,13 +584,16 @@ class FrontierExpert(MapExplorer):
             return None
         n = len(nodes)
         cost = np.zeros((n + 1, n + 1))
+        # each viewpoint's cost cell once, not once per pair (n^2 scalar lookups at building scale)
+        cells = tuple(np.array(k) for k in zip(*(self.coarse_cell(v[:3]) for _, v in nodes), strict=True))
         for j, (_, v) in enumerate(nodes):
-            cost[0, j + 1] = self._cost(here[self.coarse_cell(v[:3])], pose[3], v[3], vel, v[:3] - pose[:3])
+            cost[0, j + 1] = self._cost(here[cells[0][j], cells[1][j], cells[2][j]], pose[3], v[3], vel,
+                                        v[:3] - pose[:3])
         for i, (cl, vi) in enumerate(nodes):
-            fi = self._field(cl.id, vi, free)
+            lengths = self._field(cl.id, vi, free)[cells]
             for j, (_, vj) in enumerate(nodes):
                 if i != j:
-                    cost[i + 1, j + 1] = self._cost(fi[self.coarse_cell(vj[:3])], vi[3], vj[3])
+                    cost[i + 1, j + 1] = self._cost(lengths[j], vi[3], vj[3])
         order = solve_open_atsp(cost, self.cfg.exact_tsp, self.cfg.tsp_time_limit, self.cfg.tsp_solutions)
         tour = [nodes[k - 1] for k in order]
         goal = self.refine(pose, tour, here, vel, free)
