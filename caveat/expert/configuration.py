@@ -49,6 +49,11 @@ class ExpertConfig:
     # its mean height like every other cluster (docs/studies/vertical-frontiers.md: off until its second
     # declaration is answered)
     vp_lift: float = 0.0
+    # a frontier cell that is still a frontier after it was in plain view (field of view, vp_range, free line
+    # of sight) from this many reached viewpoints cannot be cleared by looking (a layer carved free by beams
+    # grazing a solid top, its unknown neighbours inside the solid) and stops counting as one; 0: off
+    # (docs/studies/vertical-frontiers.md, declared, not yet flown)
+    clear_views: int = 0
     # when no target is left, the dormant clusters' viewpoints are computed again on the map as it is now (they
     # were computed when the cluster last changed); False: a dormant cluster stays dormant until its cells change
     # (the expert before 2026-12-24, docs/studies/expert-finishes.md)
@@ -112,6 +117,9 @@ class ExpertConfig:
             require(getattr(self, name) > 0, f"expert.{name} must be positive, got {getattr(self, name)}")
         require(all(r > 0 for r in self.vp_radii), f"expert.vp_radii must be positive, got {self.vp_radii}")
         require(self.vp_lift >= 0, f"expert.vp_lift must be >= 0, got {self.vp_lift}")
+        require(0 <= self.clear_views <= 255, f"expert.clear_views must be within 0..255, got {self.clear_views}")
+        require(not (self.window and self.clear_views),
+               "expert.window (the information bound) does not replay expert.clear_views: set one of them to 0")
         require(1 <= self.exact_tsp <= 13, "expert.exact_tsp must be within 1..13 (Held-Karp is exponential)")
         require(self.window >= 0, f"expert.window must be >= 0 (0: the whole episode), got {self.window}")
         require(0 <= self.demo_noise_p <= 1, f"expert.demo_noise_p must be in [0, 1], got {self.demo_noise_p}")

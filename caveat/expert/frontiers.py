@@ -23,6 +23,7 @@ from caveat.geometry.frontier import (
     _N4,
     _N6,
     _N26,
+    cells_in_view,
     clear_of_unknown,
     grow_clusters,
     update_frontier_flags,
@@ -85,6 +86,8 @@ class FrontierManager:
         self.clusters: dict[int, Cluster] = {}
         self._next = 0
         self.visited: list[np.ndarray] = []  # poses the expert reached: their viewpoints are spent
+        # per voxel, the reached viewpoints that had it in plain view while it was a frontier (expert.clear_views)
+        self.views = np.zeros(shape, np.uint8) if cfg.clear_views else None
 
     @property
     def active(self) -> list[Cluster]:
@@ -98,6 +101,9 @@ class FrontierManager:
         lo, hi = np.asarray(box[0]) - 1, np.asarray(box[1]) + 1
         z0, z1 = m.box_layers
         update_frontier_flags(m.state, m.hits, self.flags, lo, hi, z0, z1, self.neighbours)
+        if self.views is not None:  # cells that looking did not clear are no frontier
+            sl = tuple(slice(max(int(a), 0), int(b) + 1) for a, b in zip(lo, hi, strict=True))
+            self.flags[sl] &= self.views[sl] < self.cfg.clear_views
         released = []
         for cid, c in list(self.clusters.items()):
             if np.any(c.hi < lo) or np.any(c.lo > hi):
@@ -231,9 +237,34 @@ class FrontierManager:
 
     def spend(self, pose: np.ndarray) -> None:
         """The expert reached ``pose``: viewpoints near it are used up (the clusters they serve remain
-        only if the view did not clear them)."""
+        only if the view did not clear them). With ``clear_views``, every frontier cell in plain view
+        from ``pose`` counts one more view; cells that reach ``clear_views`` stop being frontiers, and
+        their clusters are rebuilt without them."""
         self.visited.append(np.asarray(pose, dtype=float).copy())
         for cl in self.clusters.values():
             if len(cl.viewpoints):
                 far = np.linalg.norm(cl.viewpoints[:, :3] - pose[:3], axis=1) > 0.3
                 cl.viewpoints, cl.coverage = cl.viewpoints[far], cl.coverage[far]
+        if self.views is not None:
+            self._count_views(np.asarray(pose, dtype=float))
+
+    def _count_views(self, pose: np.ndarray) -> None:
+        c, m = self.cfg, self.map
+        reach = c.vp_range / m.grid.voxel
+        here = np.array([*m.to_grid(pose[:3]), pose[3]])
+        spent = []
+        for cl in self.clusters.values():
+            gap = np.maximum(np.maximum(cl.lo - here[:3], here[:3] - cl.hi - 1), 0)
+            if np.linalg.norm(gap) > reach:  # its whole index box is out of range
+                continue
+            seen = cells_in_view(m.state, here, cl.cells + 0.5, math.radians(self.forward.hfov_deg) / 2,
+                                 math.radians(self.forward.vfov_deg) / 2, reach)
+            if seen.any():
+                v = cl.cells[seen]
+                i, j, k = v[:, 0], v[:, 1], v[:, 2]
+                self.views[i, j, k] = np.minimum(self.views[i, j, k].astype(np.int64) + 1, 255)
+                if (self.views[i, j, k] >= c.clear_views).any():
+                    spent.append(v)
+        if spent:  # rebuild the clusters around the cells that looking did not clear
+            cells = np.concatenate(spent)
+            self.update((cells.min(axis=0), cells.max(axis=0)))

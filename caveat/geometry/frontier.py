@@ -127,6 +127,25 @@ def viewpoint_coverage(state, cands, cells, hfov_half, vfov_half, max_range):
 
 
 @nb.njit(cache=True)
+def cells_in_view(state, pose, cells, hfov_half, vfov_half, max_range):
+    """Which ``cells`` (M, 3) (grid units) a sensor at ``pose`` ``[x, y, z, yaw]`` (grid units, yaw in
+    rad) has in plain view: in its field of view, within ``max_range`` (voxels), with a free line of
+    sight (the test :func:`viewpoint_coverage` counts)."""
+    out = np.zeros(cells.shape[0], np.bool_)
+    px, py, pz, yaw = pose[0], pose[1], pose[2], pose[3]
+    for d in range(cells.shape[0]):
+        vx, vy, vz = cells[d, 0] - px, cells[d, 1] - py, cells[d, 2] - pz
+        h = np.sqrt(vx * vx + vy * vy)
+        if h * h + vz * vz > max_range * max_range:
+            continue
+        da = (np.arctan2(vy, vx) - yaw + np.pi) % (2 * np.pi) - np.pi
+        if abs(da) > hfov_half or abs(np.arctan2(vz, h)) > vfov_half:
+            continue
+        out[d] = _visible(state, cells[d], pose[:3])
+    return out
+
+
+@nb.njit(cache=True)
 def clear_of_unknown(state, blocked, cells, rxy, rz):
     """Per cell (C, 3) ints: not blocked and no UNKNOWN voxel within +-rxy (x, y) and +-rz (z)."""
     nx, ny, nz = state.shape

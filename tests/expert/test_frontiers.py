@@ -1,6 +1,8 @@
 import numpy as np
+import pytest
 
 from caveat.config import ExpertConfig, ForwardLidarConfig
+from caveat.errors import ConfigError
 from caveat.expert.frontiers import FrontierManager
 from caveat.expert.map import ExplorationMap
 from caveat.geometry.occupancy import FREE, OCCUPIED
@@ -139,3 +141,27 @@ def test_a_cluster_with_unknown_only_above_keeps_its_rings_at_its_height():
     assert (cl.cells[:, 2] == 14).all() and m.box_layers[1] >= 15
     assert fm.facing(cl.cells) == 1
     assert np.allclose(cl.viewpoints[:, 2], 1.45)
+
+
+def test_frontier_cells_that_two_reached_views_did_not_clear_stop_counting():
+    """``clear_views``: the cabinet's top layer (unknown only inside the solid below it) is in plain view
+    from two reached viewpoints at its height and stays a frontier; after the second view its cells stop
+    counting and its cluster goes. Off (0), or with a third view required, it stays. A view from
+    behind the UAV's back counts nothing. Mutations caught: views not counted, the count not compared
+    with ``clear_views``, the field of view ignored, the clusters not rebuilt."""
+    box = (np.zeros(3, np.int64), None)
+    poses = (np.array([2.3, 2.0, 1.15, 0.0]), np.array([2.3, 1.8, 1.15, 0.0]))
+    for views, left in ((0, 1), (3, 1), (2, 0)):
+        cfg = ExpertConfig(clear_views=views)
+        m = cabinet_map(cfg)
+        fm = FrontierManager(m, cfg, ForwardLidarConfig())
+        fm.update((box[0], np.asarray(m.grid.shape) - 1))
+        assert len(fm.clusters) == 1
+        fm.spend(np.array([2.3, 2.0, 1.15, np.pi]))  # facing away: the cabinet is behind it
+        for pose in poses:
+            fm.spend(pose)
+        assert len(fm.clusters) == left, views
+        if views:
+            assert fm.views.max() == 2
+    with pytest.raises(ConfigError, match="does not replay expert.clear_views"):
+        ExpertConfig(window=33, revive_dormant=False, progress_steps=0, clear_views=2)
