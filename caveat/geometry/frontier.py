@@ -107,30 +107,10 @@ def _visible(state, a, b):
 
 
 @nb.njit(cache=True)
-def viewpoint_coverage(state, cands, cells, hfov_half, vfov_half, max_range):
-    """Per candidate (C, 4) ``[x, y, z, yaw]`` (grid units, yaw in rad), how many ``cells`` (D, 3)
-    (grid units) lie in its field of view within ``max_range`` (voxels) with a free line of sight."""
-    out = np.zeros(cands.shape[0], np.int64)
-    for c in range(cands.shape[0]):
-        px, py, pz, yaw = cands[c, 0], cands[c, 1], cands[c, 2], cands[c, 3]
-        for d in range(cells.shape[0]):
-            vx, vy, vz = cells[d, 0] - px, cells[d, 1] - py, cells[d, 2] - pz
-            h = np.sqrt(vx * vx + vy * vy)
-            if h * h + vz * vz > max_range * max_range:
-                continue
-            da = (np.arctan2(vy, vx) - yaw + np.pi) % (2 * np.pi) - np.pi
-            if abs(da) > hfov_half or abs(np.arctan2(vz, h)) > vfov_half:
-                continue
-            if _visible(state, cells[d], cands[c, :3]):
-                out[c] += 1
-    return out
-
-
-@nb.njit(cache=True)
 def cells_in_view(state, pose, cells, hfov_half, vfov_half, max_range):
     """Which ``cells`` (M, 3) (grid units) a sensor at ``pose`` ``[x, y, z, yaw]`` (grid units, yaw in
     rad) has in plain view: in its field of view, within ``max_range`` (voxels), with a free line of
-    sight (the test :func:`viewpoint_coverage` counts)."""
+    sight."""
     out = np.zeros(cells.shape[0], np.bool_)
     px, py, pz, yaw = pose[0], pose[1], pose[2], pose[3]
     for d in range(cells.shape[0]):
@@ -142,6 +122,16 @@ def cells_in_view(state, pose, cells, hfov_half, vfov_half, max_range):
         if abs(da) > hfov_half or abs(np.arctan2(vz, h)) > vfov_half:
             continue
         out[d] = _visible(state, cells[d], pose[:3])
+    return out
+
+
+@nb.njit(cache=True)
+def viewpoint_coverage(state, cands, cells, hfov_half, vfov_half, max_range):
+    """Per candidate (C, 4) ``[x, y, z, yaw]`` (grid units, yaw in rad), how many ``cells`` (D, 3)
+    (grid units) it has in plain view (:func:`cells_in_view`)."""
+    out = np.zeros(cands.shape[0], np.int64)
+    for c in range(cands.shape[0]):
+        out[c] = cells_in_view(state, cands[c], cells, hfov_half, vfov_half, max_range).sum()
     return out
 
 
