@@ -46,13 +46,13 @@ class ExpertConfig:
     # a cluster whose unknown neighbours all lie below its cells (the top of a cabinet grazed from its own
     # height) is cleared only by looking down at it: its viewpoint rings are placed this far (m) above its
     # top, within the flight band, and it stays dormant when the band leaves no ring a voxel above it; 0: at
-    # its mean height like every other cluster (docs/studies/vertical-frontiers.md: off until its second
-    # declaration is answered)
+    # its mean height like every other cluster (docs/studies/vertical-frontiers.md: off, it stalled
+    # building_test)
     vp_lift: float = 0.0
     # a frontier cell that is still a frontier after it was in plain view (field of view, vp_range, free line
     # of sight) from this many reached viewpoints cannot be cleared by looking (a layer carved free by beams
     # grazing a solid top, its unknown neighbours inside the solid) and stops counting as one; 0: off
-    # (docs/studies/vertical-frontiers.md, declared, not yet flown)
+    # (docs/studies/vertical-frontiers.md: 96.6 % on building_2f_test, short of its rule's 99 %)
     clear_views: int = 0
     # when no target is left, the dormant clusters' viewpoints are computed again on the map as it is now (they
     # were computed when the cluster last changed); False: a dormant cluster stays dormant until its cells change
