@@ -177,9 +177,7 @@ class FrontierManager:
 
     def facing(self, cells: np.ndarray) -> int:
         """Where the unknown face neighbours (inside the box) of frontier ``cells`` (M, 3) lie: -1 all
-        below them, +1 all above, 0 some beside them (or none, or planar frontiers)."""
-        if len(self.neighbours) < 6:
-            return 0
+        below them, +1 all above, 0 some beside them (or none; planar frontiers always have one beside)."""
         st, (z0, z1) = self.map.state, self.map.box_layers
         hi = np.asarray(st.shape) - 1
         found = []

@@ -149,13 +149,12 @@ def test_frontier_cells_that_two_reached_views_did_not_clear_stop_counting():
     counting and its cluster goes. Off (0), or with a third view required, it stays. A view from
     behind the UAV's back counts nothing. Mutations caught: views not counted, the count not compared
     with ``clear_views``, the field of view ignored, the clusters not rebuilt."""
-    box = (np.zeros(3, np.int64), None)
     poses = (np.array([2.3, 2.0, 1.15, 0.0]), np.array([2.3, 1.8, 1.15, 0.0]))
     for views, left in ((0, 1), (3, 1), (2, 0)):
         cfg = ExpertConfig(clear_views=views)
         m = cabinet_map(cfg)
         fm = FrontierManager(m, cfg, ForwardLidarConfig())
-        fm.update((box[0], np.asarray(m.grid.shape) - 1))
+        fm.update((np.zeros(3, np.int64), np.asarray(m.grid.shape) - 1))
         assert len(fm.clusters) == 1
         fm.spend(np.array([2.3, 2.0, 1.15, np.pi]))  # facing away: the cabinet is behind it
         for pose in poses:
