@@ -4,7 +4,9 @@ decision step.
 * ``carve_rays_per_s``: forward-LiDAR beams integrated into the occupancy/TSDF map per second
   (numba DDA with per-scan deduplication); baseline in the same run: the same carving written as a
   plain Python loop over beams and voxels (``python_carve_rays_per_s``) on a subset of beams;
-* ``astar_ms``: a 26-connected A* path across the explored map; baseline: scipy's compiled
+* ``astar_ms``: a 26-connected A* path across the explored map (a :class:`PathSearch` reused
+  between calls, as the expert keeps one; ``astar_fresh_workspace_ms``: the same search allocating
+  its grid-sized arrays on every call, as before); baseline: scipy's compiled
   Dijkstra (``scipy.sparse.csgraph``) on the same grid graph, graph construction excluded;
 * ``dilate_ms``: the planning grid's inflation (the (2k+1)^3-cube dilation of the occupied voxels,
   k = 2 by default) over the whole final map, as three separable 1-D running maxima; baseline in the same run:
@@ -103,7 +105,7 @@ def run(repeat: int = 30, seed: int = 0, family: str = "four_rooms") -> dict:
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import dijkstra
 
-    from caveat.geometry.search import _COST, _OFFS, shortest_path
+    from caveat.geometry.search import _COST, _OFFS, PathSearch
 
     env, expert, ro, times = _episode(family, seed)
     baseline = {}
@@ -129,8 +131,12 @@ def run(repeat: int = 30, seed: int = 0, family: str = "four_rooms") -> dict:
     free = np.argwhere(~m.blocked)
     d = np.linalg.norm(free[:, None, :2] - free[None, :1, :2], axis=2)[:, 0] if len(free) else np.zeros(0)
     start, goal = free[0], free[int(np.argmax(d))]
-    path = shortest_path(m.blocked, start, goal)  # also the warm-up of the timed calls
-    t_astar = median_seconds(lambda: shortest_path(m.blocked, start, goal), max(3, repeat // 5), warmup=0)
+    search = PathSearch()  # its workspace reused between calls, as the expert's
+    path = search(m.blocked, start, goal)  # also the warm-up of the timed calls
+    t_astar = median_seconds(lambda: search(m.blocked, start, goal), max(3, repeat // 5), warmup=0)
+    if not np.array_equal(PathSearch()(m.blocked, start, goal), path):
+        raise RuntimeError("a reused PathSearch found another path than a fresh one")
+    t_astar_fresh = median_seconds(lambda: PathSearch()(m.blocked, start, goal), max(3, repeat // 5), warmup=0)
     idx = -np.ones(m.grid.shape, np.int64)
     idx[tuple(free.T)] = np.arange(len(free))
     rows, cols, w = [], [], []
@@ -167,6 +173,7 @@ def run(repeat: int = 30, seed: int = 0, family: str = "four_rooms") -> dict:
         "carve_speedup": round((t_py / len(sub)) / (t_carve / n_beams), 1),
         "astar_ms": round(1e3 * t_astar, 2),
         "astar_path_cells": int(len(path)),
+        "astar_fresh_workspace_ms": round(1e3 * t_astar_fresh, 2),
         "scipy_dijkstra_ms": round(1e3 * t_dij, 2),
         "astar_speedup_vs_scipy_dijkstra": round(t_dij / t_astar, 1),
         "dilate_ms": round(1e3 * t_dilate, 2),

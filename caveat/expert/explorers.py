@@ -35,7 +35,7 @@ from caveat.expert.map import ExplorationMap
 from caveat.expert.tag_approach import ServoExpert
 from caveat.expert.tsp import solve_open_atsp
 from caveat.geometry.occupancy import FREE, UNKNOWN
-from caveat.geometry.search import distance_field, line_of_sight, shortest_path
+from caveat.geometry.search import PathSearch, distance_field, line_of_sight
 from caveat.geometry.transforms import wrap_angle
 from caveat.sim.configuration import FlightConfig, ForwardLidarConfig
 from caveat.sim.flight import FlightState, interpolate
@@ -54,6 +54,7 @@ class MapExplorer:
 
     def __init__(self, cfg: ExpertConfig, flight: FlightConfig, forward: ForwardLidarConfig) -> None:
         self.cfg, self.flight, self.forward = cfg, flight, forward
+        self.search = PathSearch()  # its workspace lives as long as the expert
         self.done = False
 
     # -- episode ---------------------------------------------------------------------------------
@@ -457,7 +458,7 @@ class MapExplorer:
             start = self._escape_cell(start)
             if start is None:
                 return None
-        cells = shortest_path(blocked, start, gcell)
+        cells = self.search(blocked, start, gcell)
         if len(cells) == 0:
             return None
         pts = m.center(cells)

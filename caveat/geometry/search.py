@@ -80,26 +80,55 @@ def _octile(a, b, c, gi, gj, gk):
 
 
 @nb.njit(cache=True)
-def astar(blocked, start, goal, offs, cost, max_expand):
+def _free_around(blocked, i, j, k, free):
+    """free[a+1, b+1, c+1] = the cell (i+a, j+b, k+c) is inside the grid and free."""
+    nx, ny, nz = blocked.shape
+    for a in range(3):
+        ia = i + a - 1
+        for b in range(3):
+            jb = j + b - 1
+            for c in range(3):
+                kc = k + c - 1
+                free[a, b, c] = 0 <= ia < nx and 0 <= jb < ny and 0 <= kc < nz and not blocked[ia, jb, kc]
+
+
+@nb.njit(cache=True, inline="always")
+def _move_ok_local(free, di, dj, dk):
+    """:func:`_move_ok` read from the 3x3x3 mask of :func:`_free_around` (the move's target included)."""
+    for a in range(min(0, di), max(0, di) + 1):
+        for b in range(min(0, dj), max(0, dj) + 1):
+            for c in range(min(0, dk), max(0, dk) + 1):
+                if (a != 0 or b != 0 or c != 0) and not free[a + 1, b + 1, c + 1]:
+                    return False
+    return True
+
+
+@nb.njit(cache=True)
+def astar(blocked, start, goal, offs, cost, max_expand, g, parent, seen, stamp):
     """Cells (P, 3) of a shortest 26-connected path start -> goal, or an empty array if none.
 
-    The start cell may be blocked. ``max_expand`` bounds the work.
+    The start cell may be blocked. ``max_expand`` bounds the work. ``g``, ``parent`` and ``seen``
+    are a workspace of the grid's shape, reused between calls: a cell's ``g`` and ``parent`` count
+    only where ``seen`` equals this call's ``stamp``, so no call clears the whole grid. The open set
+    is a heap of (f, -g, cell index): ties in f go to the deeper node (fewer expansions on open
+    ground), then to the lower cell.
     """
     nx, ny, nz = blocked.shape
     gi, gj, gk = goal[0], goal[1], goal[2]
     if not _ok(blocked, gi, gj, gk):
         return np.zeros((0, 3), np.int64)
-    g = np.full((nx, ny, nz), np.inf)
-    parent = np.full((nx, ny, nz), -1, np.int64)
     si, sj, sk = start[0], start[1], start[2]
+    seen[si, sj, sk] = stamp
     g[si, sj, sk] = 0.0
-    h0 = _octile(si, sj, sk, gi, gj, gk)
-    heap = [(h0, -0.0, si, sj, sk)]
+    parent[si, sj, sk] = -1
+    heap = [(_octile(si, sj, sk, gi, gj, gk), -0.0, (si * ny + sj) * nz + sk)]
+    free = np.zeros((3, 3, 3), np.bool_)
     expanded = 0
     found = False
     while len(heap) > 0:
-        f, negd, i, j, k = heapq.heappop(heap)
-        d = -negd  # ties in f go to the deeper node: fewer expansions on open ground
+        f, negd, v = heapq.heappop(heap)
+        i, j, k = v // (ny * nz), (v // nz) % ny, v % nz
+        d = -negd
         if d > g[i, j, k]:
             continue
         if i == gi and j == gj and k == gk:
@@ -108,18 +137,20 @@ def astar(blocked, start, goal, offs, cost, max_expand):
         expanded += 1
         if expanded > max_expand:
             break
+        _free_around(blocked, i, j, k, free)
         for m in range(offs.shape[0]):
             di, dj, dk = offs[m, 0], offs[m, 1], offs[m, 2]
+            if not free[di + 1, dj + 1, dk + 1]:
+                continue
+            if (di != 0) + (dj != 0) + (dk != 0) > 1 and not _move_ok_local(free, di, dj, dk):
+                continue
             a, b, c = i + di, j + dj, k + dk
-            if not _ok(blocked, a, b, c):
-                continue
-            if (di != 0) + (dj != 0) + (dk != 0) > 1 and not _move_ok(blocked, i, j, k, di, dj, dk):
-                continue
             nd = d + cost[m]
-            if nd < g[a, b, c]:
+            if seen[a, b, c] != stamp or nd < g[a, b, c]:
+                seen[a, b, c] = stamp
                 g[a, b, c] = nd
-                parent[a, b, c] = (i * ny + j) * nz + k
-                heapq.heappush(heap, (nd + _octile(a, b, c, gi, gj, gk), -nd, a, b, c))
+                parent[a, b, c] = v
+                heapq.heappush(heap, (nd + _octile(a, b, c, gi, gj, gk), -nd, (a * ny + b) * nz + c))
     if not found:
         return np.zeros((0, 3), np.int64)
     n = 1
@@ -136,6 +167,26 @@ def astar(blocked, start, goal, offs, cost, max_expand):
             break
         i, j, k = v // (ny * nz), (v // nz) % ny, v % nz
     return out
+
+
+class PathSearch:
+    """A* over grids of one shape with a workspace kept between calls (:func:`astar`): a planner that
+    searches its map every decision pays for the cells a search touches, not for the whole grid."""
+
+    def __init__(self) -> None:
+        self.shape: tuple[int, ...] | None = None
+        self.stamp = 0
+
+    def __call__(self, blocked: np.ndarray, start, goal, max_expand: int = 2_000_000) -> np.ndarray:
+        """A* cells (P, 3) from ``start`` to ``goal`` (cells), empty if unreachable."""
+        if blocked.shape != self.shape or self.stamp >= np.iinfo(np.int32).max:
+            self.shape, self.stamp = blocked.shape, 0
+            self.g = np.empty(blocked.shape, np.float64)
+            self.parent = np.empty(blocked.shape, np.int64)
+            self.seen = np.zeros(blocked.shape, np.int32)
+        self.stamp += 1
+        return astar(blocked, np.asarray(start, np.int64), np.asarray(goal, np.int64), _OFFS, _COST,
+                     int(max_expand), self.g, self.parent, self.seen, np.int32(self.stamp))
 
 
 @nb.njit(cache=True)
@@ -175,5 +226,6 @@ def distance_field(blocked: np.ndarray, start, max_dist: float = np.inf, rise: f
 
 
 def shortest_path(blocked: np.ndarray, start, goal, max_expand: int = 2_000_000) -> np.ndarray:
-    """A* cells (P, 3) from ``start`` to ``goal`` (cells), empty if unreachable."""
-    return astar(blocked, np.asarray(start, np.int64), np.asarray(goal, np.int64), _OFFS, _COST, int(max_expand))
+    """A* cells (P, 3) from ``start`` to ``goal`` (cells), empty if unreachable. A one-off search;
+    a planner that searches the same grid every decision keeps a :class:`PathSearch`."""
+    return PathSearch()(blocked, start, goal, max_expand)

@@ -523,7 +523,10 @@ class Trainer:
         bar.close()
         if main:
             writer.close()
-            print(f"finished at step {self.total}: train/loss {loss:.4f}; run directory: {self.run_dir}")
+            if self.start >= self.total:
+                print(f"already at step {self.total}; nothing to train; run directory: {self.run_dir}")
+            else:
+                print(f"finished at step {self.total}: train/loss {loss:.4f}; run directory: {self.run_dir}")
         if self.world > 1:
             dist.barrier()
         return self.run_dir

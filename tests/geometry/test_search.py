@@ -1,7 +1,7 @@
 import numpy as np
 
 from caveat.geometry.frontier import _N6, _N26, grow_clusters, update_frontier_flags
-from caveat.geometry.search import distance_field, line_of_sight, shortest_path
+from caveat.geometry.search import PathSearch, distance_field, line_of_sight, shortest_path
 
 
 def _graph_distance(blocked: np.ndarray, start, moves: dict | None = None) -> np.ndarray:
@@ -73,6 +73,35 @@ def test_astar_is_optimal_and_avoids_obstacles():
     walled[15] = True  # a wall across the whole grid at x = 15
     assert np.isinf(distance_field(walled, start)[goal]) and np.isinf(_graph_distance(walled, start)[goal])
     assert len(shortest_path(walled, start, goal)) == 0
+
+
+def test_a_reused_path_search_equals_fresh_searches():
+    """A :class:`PathSearch` keeps its workspace between calls (stale costs from the last search
+    must not count): over 12 random grids of one shape and then one of another, every path equals a
+    fresh search's cell for cell and is as long as the independent scipy distance, and an unreachable
+    goal after a reachable one gives no path.
+
+    Mutation caught: ``seen`` not compared with the call's stamp (old costs block new improvements)."""
+    rng = np.random.default_rng(3)
+    search = PathSearch()
+    for trial in range(13):
+        shape = (24, 20, 5) if trial < 12 else (16, 16, 3)
+        blocked = rng.random(shape) < 0.3
+        start = tuple(int(rng.integers(0, n)) for n in shape)
+        goal = tuple(int(rng.integers(0, n)) for n in shape)
+        blocked[start] = blocked[goal] = False
+        path = search(blocked, start, goal)
+        np.testing.assert_array_equal(path, PathSearch()(blocked, start, goal))
+        reference = _graph_distance(blocked, start)[goal]
+        if np.isfinite(reference):
+            _check_path(blocked, path, start, goal)
+            assert abs(np.linalg.norm(np.diff(path, axis=0), axis=1).sum() - reference) < 1e-9
+        else:
+            assert len(path) == 0
+    assert search.shape == (16, 16, 3) and search.stamp == 1  # a new shape: a new workspace
+    walled = np.zeros((16, 16, 3), bool)
+    walled[8] = True
+    assert len(search(walled, (0, 0, 0), (15, 15, 2))) == 0
 
 
 def test_no_corner_cutting_and_planar_fields():
