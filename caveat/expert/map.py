@@ -4,7 +4,8 @@ The map covers the exploration box (the scene bounds in x and y, the floor to ``
 in z; in a building of several storeys, up to that above the highest floor), which the expert is
 given like FUEL's user-set bounding box; it never reads the scene's geometry. The *planning* grid
 ``blocked`` is what paths, viewpoints and commands are checked against: a voxel is blocked when it
-lies within ``inflate`` of an occupied voxel, within ``unknown_margin`` of an unknown one (UNKNOWN
+lies within ``inflate`` of an occupied voxel or of the box's sides (a wall just outside the box, its
+face on the box's side, is never in the map), within ``unknown_margin`` of an unknown one (UNKNOWN
 is never free for planning), or outside the flight band ``plan_z``. Occupied, for planning, also
 covers every voxel that ever held a LiDAR return: returns are samples of the true surface, while a
 miss only says that a beam crossed part of the voxel, so grazing beams must not erase the edge of a
@@ -114,6 +115,10 @@ class ExplorationMap:
         z0, z1 = self.plan_layers
         zz = np.arange(in_lo[2], in_hi[2] + 1)
         occ |= ((zz < z0) | (zz > z1))[None, None, :]
+        if self.k_occ:  # the box's sides are walls: a wall just outside it is never in the map
+            xx, yy = np.arange(in_lo[0], in_hi[0] + 1), np.arange(in_lo[1], in_hi[1] + 1)
+            occ |= ((xx < self.k_occ) | (xx >= shape[0] - self.k_occ))[:, None, None]
+            occ |= ((yy < self.k_occ) | (yy >= shape[1] - self.k_occ))[None, :, None]
         rel = tuple(slice(a - b, c - b + 1) for a, b, c in zip(out_lo, in_lo, out_hi, strict=True))
         out = tuple(slice(a, b + 1) for a, b in zip(out_lo, out_hi, strict=True))
         self.occ_blocked[out] = occ[rel]

@@ -33,6 +33,28 @@ def test_expert_explores_a_small_scene_without_collisions(kind):
     env.close()
 
 
+@pytest.mark.slow
+def test_the_expert_climbs_a_stairwell_and_completes_a_small_two_storey_building():
+    """Issue 37's check: a two-storey building of 10.5 x 10.5 m (one corridor, two rooms a storey, a
+    stair shaft between the storeys, no clutter) from a start on the ground floor: the expert flies up
+    the stairwell into the upper storey's band, completes both storeys and touches nothing.
+    Mutations caught: the map's band limited to one storey (no top_floor_z: coverage about half); the
+    box-side rule of the planning grid removed (its walls' faces lie on the box's sides: 2 contacts)."""
+    params = {"length": [10.5, 10.5], "width": [10.5, 10.5], "room_size": [3.8, 4.4], "corridors": [1, 1],
+              "p_atrium": 0.0, "clutter_density": 0.0}
+    cfg = sim_config(env={"family": "building_2f", "params": params, "max_steps": 400},
+                     sensors={"camera": {"enabled": False}, "os2": {"columns": 256, "num_points": 256}})
+    env = CaveatEnv(cfg)
+    expert = make_expert(ExpertConfig(), cfg.flight, cfg.sensors.forward)
+    ro = run_expert(env, expert, seed=0)
+    upper = env.scene.storeys[-1]
+    assert env.scene.params["opening"] == "stairwell" and upper > 2.5
+    z = np.array(ro.world)[:, 2]
+    assert z[0] < upper and z.max() > upper + cfg.flight.z_min  # it started below and flew the upper band
+    assert ro.done and ro.coverage[-1] >= 99.0 and ro.collisions == 0
+    env.close()
+
+
 def test_the_expert_flies_min_snap_trajectories_without_collisions():
     """flight.trajectory=min_snap: the expert's motion check predicts the flight layer's own min-snap
     motion, so it explores the small scene as safely (slower: each waypoint is flown to rest)."""

@@ -120,3 +120,28 @@ def test_the_map_of_a_two_storey_building_spans_both_storeys_bands():
     top = two.grid.origin[2] + two.grid.shape[2] * two.grid.voxel
     assert top >= 3.2 + cfg.box_z[1] + 0.5 - 1e-9 > one.grid.origin[2] + one.grid.shape[2] * one.grid.voxel
     assert two.box_layers[1] == two.layer(3.2 + cfg.box_z[1]) and two.plan_layers[1] == two.layer(5.0)
+
+
+def test_the_box_sides_are_walls_for_planning():
+    """A wall whose face lies exactly on the exploration box's side (a box of whole voxels, as a user sets
+    around a building) is outside the map: its returns land in no voxel, and the voxels beside it are
+    carved free. The planning grid still keeps the UAV ``inflate`` from every side of the box, and no
+    further from anything else. (Before, a viewpoint 0.1 m from such a wall was chosen and flown into:
+    2 contacts in a 10.5 m two-storey building, tests/expert/test_expert.py.)
+    Mutation caught: the box-side rule of ExplorationMap._update_blocked removed."""
+    from caveat.config import ExpertConfig
+    from caveat.expert.map import ExplorationMap
+
+    cfg = ExpertConfig()
+    m = ExplorationMap(np.zeros(3), np.array([4.0, 4.0, 3.0]), 0.0, cfg)
+    assert m.grid.shape[:2] == (40, 40)  # whole voxels: the sides are voxel faces
+    t = np.linspace(0.0, 4.0, 400)  # beams to the box's two upper sides, x = 4 and y = 4 (a return there
+    side = np.concatenate([np.stack([np.full_like(t, 4.0), t], 1), np.stack([t, np.full_like(t, 4.0)], 1)])
+    for z in np.arange(0.7, 1.75, 0.05):  # lies in no voxel of the box), level scans of a slab of layers
+        ends = np.concatenate([side, np.full((len(side), 1), z)], axis=1)
+        m.integrate(np.array([2.0, 2.0, z]), ends, np.ones(len(ends), bool))
+    k, z = m.k_occ, m.layer(1.2)
+    assert k == 2 and not m.hits[-1, :, z].any() and not m.hits[:, -1, z].any()  # no return on those sides
+    row, col = m.blocked[24:, 30, z], m.blocked[30, 24:, z]  # lines carved free up to each side
+    assert row[-k:].all() and col[-k:].all()  # within inflate of the side: blocked
+    assert not row[:-k].any() and not col[:-k].any()  # the rest: free for planning
