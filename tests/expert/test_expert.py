@@ -33,6 +33,30 @@ def test_expert_explores_a_small_scene_without_collisions(kind):
     env.close()
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_door_of_0_8_m_is_passed_without_contact(seed):
+    """Issue 37's check: two rooms joined by one door of 0.80 m (the narrowest the building families
+    draw; the cage is 0.4 m across and the planning grid keeps it 0.2 m more from every surface), no
+    clutter: from its start in one room the expert flies through the door, covers both rooms and
+    touches nothing. Mutation caught: a planning inflation of 0.35 m (the door closed to the planner)."""
+    cfg = sim_config(env={"family": "two_rooms", "params": {**SMALL, "door_width": [0.8, 0.8], "doors": [1, 1],
+                                                             "clutter_density": 0.0}, "max_steps": 250},
+                     sensors={"camera": {"enabled": False}, "os2": {"columns": 256, "num_points": 256}})
+    env = CaveatEnv(cfg)
+    expert = make_expert(ExpertConfig(), cfg.flight, cfg.sensors.forward)
+    ro = run_expert(env, expert, seed=seed)
+    lo, hi = env.scene.bounds
+    inner = [b for b in env.scene.boxes if b.kind == "wall" and lo[0] + 0.5 < b.center[0] < hi[0] - 0.5
+             and b.half[0] < b.half[1] and b.center[2] - b.half[2] < 0.5]  # the dividing wall's pieces below the lintel
+    ys = sorted((b.center[1] - b.half[1], b.center[1] + b.half[1]) for b in inner)
+    assert len(ys) == 2 and abs(ys[1][0] - ys[0][1] - 0.8) < 1e-6  # one door, 0.80 m wide
+    split = inner[0].center[0]
+    x = np.array(ro.world)[:, 0]
+    assert (x < split).any() and (x > split).any()  # it was in both rooms: through the door
+    assert ro.coverage[-1] >= 95.0 and ro.collisions == 0
+    env.close()
+
+
 @pytest.mark.slow
 def test_the_expert_climbs_a_stairwell_and_completes_a_small_two_storey_building():
     """Issue 37's check: a two-storey building of 10.5 x 10.5 m (one corridor, two rooms a storey, a
