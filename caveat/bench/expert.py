@@ -6,7 +6,8 @@ decision step.
   plain Python loop over beams and voxels (``python_carve_rays_per_s``) on a subset of beams;
 * ``astar_ms``: a 26-connected A* path across the explored map (a :class:`PathSearch` reused
   between calls, as the expert keeps one; ``astar_fresh_workspace_ms``: the same search allocating
-  its grid-sized arrays on every call, as before); baseline: scipy's compiled
+  its grid-sized workspace on every call; since 2026-12-24 both read each expanded cell's
+  neighbourhood once, so neither is the code timed before that date); baseline: scipy's compiled
   Dijkstra (``scipy.sparse.csgraph``) on the same grid graph, graph construction excluded;
 * ``dilate_ms``: the planning grid's inflation (the (2k+1)^3-cube dilation of the occupied voxels,
   k = 2 by default) over the whole final map, as three separable 1-D running maxima; baseline in the same run:

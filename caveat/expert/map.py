@@ -4,8 +4,9 @@ The map covers the exploration box (the scene bounds in x and y, the floor to ``
 in z; in a building of several storeys, up to that above the highest floor), which the expert is
 given like FUEL's user-set bounding box; it never reads the scene's geometry. The *planning* grid
 ``blocked`` is what paths, viewpoints and commands are checked against: a voxel is blocked when it
-lies within ``inflate`` of an occupied voxel or of the box's sides (a wall just outside the box, its
-face on the box's side, is never in the map), within ``unknown_margin`` of an unknown one (UNKNOWN
+lies within ``inflate`` of an occupied voxel or within as many voxels of the grid's x/y faces (the
+generated scenes' outer walls have their faces on the box's sides, and where a side is a voxel face
+their returns fall outside the grid), within ``unknown_margin`` of an unknown one (UNKNOWN
 is never free for planning), or outside the flight band ``plan_z``. Occupied, for planning, also
 covers every voxel that ever held a LiDAR return: returns are samples of the true surface, while a
 miss only says that a beam crossed part of the voxel, so grazing beams must not erase the edge of a
@@ -57,7 +58,7 @@ class ExplorationMap:
         self.hit_lo = np.full(shape + (3,), np.inf, np.float32)  # bounding box of those returns
         self.hit_hi = np.full(shape + (3,), -np.inf, np.float32)
         self.blocked = np.ones(shape, bool)
-        self.occ_blocked = np.zeros(shape, bool)  # the occupied part of ``blocked`` (inflation + band)
+        self.occ_blocked = np.zeros(shape, bool)  # the occupied part of ``blocked`` (inflation, box sides, band)
         self._pending = np.zeros(shape, np.uint8)
         self._touched = np.zeros(max(200_000, self.grid.size // 4), np.int64)
         v = cfg.voxel
@@ -115,7 +116,7 @@ class ExplorationMap:
         z0, z1 = self.plan_layers
         zz = np.arange(in_lo[2], in_hi[2] + 1)
         occ |= ((zz < z0) | (zz > z1))[None, None, :]
-        if self.k_occ:  # the box's sides are walls: a wall just outside it is never in the map
+        if self.k_occ:  # the grid's x/y faces are walls: a wall whose face lies on the box's side is not in the map
             xx, yy = np.arange(in_lo[0], in_hi[0] + 1), np.arange(in_lo[1], in_hi[1] + 1)
             occ |= ((xx < self.k_occ) | (xx >= shape[0] - self.k_occ))[:, None, None]
             occ |= ((yy < self.k_occ) | (yy >= shape[1] - self.k_occ))[None, :, None]

@@ -177,6 +177,11 @@ class PathSearch:
         self.shape: tuple[int, ...] | None = None
         self.stamp = 0
 
+    def __deepcopy__(self, memo) -> PathSearch:
+        # a copy of a planner (the expert's plan-ahead ghost) shares the workspace instead of copying
+        # 20 bytes per voxel: searches run one at a time, and each call's stamp makes it its own
+        return self
+
     def __call__(self, blocked: np.ndarray, start, goal, max_expand: int = 2_000_000) -> np.ndarray:
         """A* cells (P, 3) from ``start`` to ``goal`` (cells), empty if unreachable."""
         if blocked.shape != self.shape or self.stamp >= np.iinfo(np.int32).max:

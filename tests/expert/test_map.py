@@ -128,20 +128,23 @@ def test_the_box_sides_are_walls_for_planning():
     carved free. The planning grid still keeps the UAV ``inflate`` from every side of the box, and no
     further from anything else. (Before, a viewpoint 0.1 m from such a wall was chosen and flown into:
     2 contacts in a 10.5 m two-storey building, tests/expert/test_expert.py.)
-    Mutation caught: the box-side rule of ExplorationMap._update_blocked removed."""
+    Mutation caught: the box-side rule of ExplorationMap._update_blocked removed, or either side's term."""
     from caveat.config import ExpertConfig
     from caveat.expert.map import ExplorationMap
 
     cfg = ExpertConfig()
     m = ExplorationMap(np.zeros(3), np.array([4.0, 4.0, 3.0]), 0.0, cfg)
     assert m.grid.shape[:2] == (40, 40)  # whole voxels: the sides are voxel faces
-    t = np.linspace(0.0, 4.0, 400)  # beams to the box's two upper sides, x = 4 and y = 4 (a return there
-    side = np.concatenate([np.stack([np.full_like(t, 4.0), t], 1), np.stack([t, np.full_like(t, 4.0)], 1)])
-    for z in np.arange(0.7, 1.75, 0.05):  # lies in no voxel of the box), level scans of a slab of layers
+    t = np.linspace(0.0, 4.0, 400)
+    out = 1e-6  # returns just outside the box on every side: in no voxel of the grid
+    sides = [np.stack([np.full_like(t, 4.0 + out), t], 1), np.stack([t, np.full_like(t, 4.0 + out)], 1),
+             np.stack([np.full_like(t, -out), t], 1), np.stack([t, np.full_like(t, -out)], 1)]
+    side = np.concatenate(sides)
+    for z in np.arange(0.7, 1.75, 0.05):  # level scans from the middle, a slab of layers
         ends = np.concatenate([side, np.full((len(side), 1), z)], axis=1)
         m.integrate(np.array([2.0, 2.0, z]), ends, np.ones(len(ends), bool))
     k, z = m.k_occ, m.layer(1.2)
-    assert k == 2 and not m.hits[-1, :, z].any() and not m.hits[:, -1, z].any()  # no return on those sides
-    row, col = m.blocked[24:, 30, z], m.blocked[30, 24:, z]  # lines carved free up to each side
-    assert row[-k:].all() and col[-k:].all()  # within inflate of the side: blocked
-    assert not row[:-k].any() and not col[:-k].any()  # the rest: free for planning
+    assert k == 2 and not m.hits.any()  # no return inside the box
+    for line in (m.blocked[:, 20, z], m.blocked[20, :, z], m.blocked[:, 7, z], m.blocked[33, :, z]):
+        assert line[:k].all() and line[-k:].all()  # within inflate of either side: blocked
+        assert not line[k:-k].any()  # the rest of the carved line: free for planning

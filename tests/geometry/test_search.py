@@ -75,6 +75,63 @@ def test_astar_is_optimal_and_avoids_obstacles():
     assert len(shortest_path(walled, start, goal)) == 0
 
 
+def _reference_astar(blocked, start, goal):
+    """A* written independently in plain Python with the documented order: 26 neighbours with their
+    Euclidean lengths, no corner cutting, the octile heuristic, the open set ordered by (f, -g, i, j, k)."""
+    import heapq
+    from itertools import product
+
+    shape = blocked.shape
+
+    def free(c):
+        return all(0 <= a < n for a, n in zip(c, shape, strict=True)) and not blocked[c]
+
+    def h(c):
+        d = sorted((abs(a - b) for a, b in zip(c, goal, strict=True)), reverse=True)
+        return np.sqrt(3) * d[2] + np.sqrt(2) * (d[1] - d[2]) + (d[0] - d[1])
+
+    moves = [m for m in product((-1, 0, 1), repeat=3) if m != (0, 0, 0)]
+    if not free(goal):
+        return []
+    g, parent, heap = {start: 0.0}, {start: None}, [(h(start), -0.0, *start)]
+    while heap:
+        _, negd, *c = heapq.heappop(heap)
+        c, d = tuple(c), -negd
+        if d > g[c]:
+            continue
+        if c == goal:
+            path = [c]
+            while parent[path[-1]] is not None:
+                path.append(parent[path[-1]])
+            return path[::-1]
+        for m in moves:
+            box = product(*[range(min(0, o), max(0, o) + 1) for o in m])
+            if not all(free(tuple(a + b for a, b in zip(c, o, strict=True))) for o in box if o != (0, 0, 0)):
+                continue
+            n = tuple(a + b for a, b in zip(c, m, strict=True))
+            nd = d + float(np.linalg.norm(m))
+            if nd < g.get(n, np.inf):
+                g[n], parent[n] = nd, c
+                heapq.heappush(heap, (nd + h(n), -nd, *n))
+    return []
+
+
+def test_astar_finds_the_reference_path_cell_for_cell():
+    """Which of several equally short paths A* returns is fixed by its open set's order: on 20 random
+    grids the compiled search returns exactly the path of a plain-Python A* with the documented order
+    (so the expert's decisions do not depend on how the search is implemented).
+    Mutation caught: ties in f broken by the shallower node, or by the cell's index reversed."""
+    rng = np.random.default_rng(11)
+    search = PathSearch()
+    for _ in range(20):
+        blocked = rng.random((14, 12, 4)) < 0.25
+        start = tuple(int(rng.integers(0, n)) for n in blocked.shape)
+        goal = tuple(int(rng.integers(0, n)) for n in blocked.shape)
+        blocked[start] = False
+        reference = _reference_astar(blocked, start, goal)
+        assert [tuple(c) for c in search(blocked, start, goal)] == reference
+
+
 def test_a_reused_path_search_equals_fresh_searches():
     """A :class:`PathSearch` keeps its workspace between calls (stale costs from the last search
     must not count): over 12 random grids of one shape and then one of another, every path equals a
