@@ -37,8 +37,9 @@ def test_expert_explores_a_small_scene_without_collisions(kind):
 def test_a_door_of_0_8_m_is_passed_without_contact(seed):
     """Issue 37's check: two rooms joined by one door of 0.80 m (the narrowest the building families
     draw; the planning grid keeps the cage's centre 0.2 m, its radius, from occupied voxels, which
-    leaves it a lane of about 0.4 m), no clutter: from its start in one room the expert flies through the door, covers both rooms and
-    touches nothing. Mutation caught: a planning inflation of 0.35 m (the door closed to the planner)."""
+    leaves it a lane of about 0.4 m), no clutter: from its start in one room the expert flies through
+    the door, covers both rooms and touches nothing. Mutation caught: a planning inflation of 0.35 m
+    (the door closed to the planner)."""
     cfg = sim_config(env={"family": "two_rooms", "params": {**SMALL, "door_width": [0.8, 0.8], "doors": [1, 1],
                                                              "clutter_density": 0.0}, "max_steps": 250},
                      sensors={"camera": {"enabled": False}, "os2": {"columns": 256, "num_points": 256}})
