@@ -27,12 +27,26 @@ def _ok(blocked, i, j, k):
 
 
 @nb.njit(cache=True)
-def _move_ok(blocked, i, j, k, di, dj, dk):
-    """A diagonal move needs every cell of its bounding box free (no corner cutting)."""
+def _free_around(blocked, i, j, k, free):
+    """free[a+1, b+1, c+1] = the cell (i+a, j+b, k+c) is inside the grid and free."""
+    nx, ny, nz = blocked.shape
+    for a in range(3):
+        ia = i + a - 1
+        for b in range(3):
+            jb = j + b - 1
+            for c in range(3):
+                kc = k + c - 1
+                free[a, b, c] = 0 <= ia < nx and 0 <= jb < ny and 0 <= kc < nz and not blocked[ia, jb, kc]
+
+
+@nb.njit(cache=True, inline="always")
+def _move_ok(free, di, dj, dk):
+    """A diagonal move needs every cell of its bounding box free (no corner cutting), read from the
+    3x3x3 mask of :func:`_free_around` (the move's target included)."""
     for a in range(min(0, di), max(0, di) + 1):
         for b in range(min(0, dj), max(0, dj) + 1):
             for c in range(min(0, dk), max(0, dk) + 1):
-                if (a, b, c) != (0, 0, 0) and not _ok(blocked, i + a, j + b, k + c):
+                if (a != 0 or b != 0 or c != 0) and not free[a + 1, b + 1, c + 1]:
                     return False
     return True
 
@@ -48,17 +62,19 @@ def dijkstra_field(blocked, start, max_dist, offs, cost):
     si, sj, sk = start[0], start[1], start[2]
     dist[si, sj, sk] = 0.0
     heap = [(0.0, si, sj, sk)]
+    free = np.zeros((3, 3, 3), np.bool_)
     while len(heap) > 0:
         d, i, j, k = heapq.heappop(heap)
         if d > dist[i, j, k] or d > max_dist:
             continue
+        _free_around(blocked, i, j, k, free)
         for m in range(offs.shape[0]):
             di, dj, dk = offs[m, 0], offs[m, 1], offs[m, 2]
+            if not free[di + 1, dj + 1, dk + 1]:
+                continue
+            if (di != 0) + (dj != 0) + (dk != 0) > 1 and not _move_ok(free, di, dj, dk):
+                continue
             a, b, c = i + di, j + dj, k + dk
-            if not _ok(blocked, a, b, c):
-                continue
-            if (di != 0) + (dj != 0) + (dk != 0) > 1 and not _move_ok(blocked, i, j, k, di, dj, dk):
-                continue
             nd = d + cost[m]
             if nd < dist[a, b, c]:
                 dist[a, b, c] = nd
@@ -77,30 +93,6 @@ def _octile(a, b, c, gi, gj, gk):
     if d1 < d2:
         d1, d2 = d2, d1
     return 1.7320508075688772 * d3 + 1.4142135623730951 * (d2 - d3) + (d1 - d2)
-
-
-@nb.njit(cache=True)
-def _free_around(blocked, i, j, k, free):
-    """free[a+1, b+1, c+1] = the cell (i+a, j+b, k+c) is inside the grid and free."""
-    nx, ny, nz = blocked.shape
-    for a in range(3):
-        ia = i + a - 1
-        for b in range(3):
-            jb = j + b - 1
-            for c in range(3):
-                kc = k + c - 1
-                free[a, b, c] = 0 <= ia < nx and 0 <= jb < ny and 0 <= kc < nz and not blocked[ia, jb, kc]
-
-
-@nb.njit(cache=True, inline="always")
-def _move_ok_local(free, di, dj, dk):
-    """:func:`_move_ok` read from the 3x3x3 mask of :func:`_free_around` (the move's target included)."""
-    for a in range(min(0, di), max(0, di) + 1):
-        for b in range(min(0, dj), max(0, dj) + 1):
-            for c in range(min(0, dk), max(0, dk) + 1):
-                if (a != 0 or b != 0 or c != 0) and not free[a + 1, b + 1, c + 1]:
-                    return False
-    return True
 
 
 @nb.njit(cache=True)
@@ -142,7 +134,7 @@ def astar(blocked, start, goal, offs, cost, max_expand, g, parent, seen, stamp):
             di, dj, dk = offs[m, 0], offs[m, 1], offs[m, 2]
             if not free[di + 1, dj + 1, dk + 1]:
                 continue
-            if (di != 0) + (dj != 0) + (dk != 0) > 1 and not _move_ok_local(free, di, dj, dk):
+            if (di != 0) + (dj != 0) + (dk != 0) > 1 and not _move_ok(free, di, dj, dk):
                 continue
             a, b, c = i + di, j + dj, k + dk
             nd = d + cost[m]

@@ -63,7 +63,7 @@ def test_the_expert_climbs_a_stairwell_and_completes_a_small_two_storey_building
     """Issue 37's check: a two-storey building of 10.5 x 10.5 m (one corridor, two rooms a storey, a
     stair shaft between the storeys, no clutter) from a start on the ground floor: the expert flies up
     the stairwell into the upper storey's band, completes both storeys and touches nothing.
-    Mutations caught: the map's band limited to one storey (no top_floor_z: coverage about half); the
+    Mutations caught: the map's band limited to one storey (no top_floor_z: 60.7 %, never above 1.85 m); the
     box-side rule of the planning grid removed (its walls' faces lie on the box's sides: 2 contacts)."""
     params = {"length": [10.5, 10.5], "width": [10.5, 10.5], "room_size": [3.8, 4.4], "corridors": [1, 1],
               "p_atrium": 0.0, "clutter_density": 0.0}
