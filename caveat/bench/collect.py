@@ -10,6 +10,11 @@ passes fly the same poses and their images can be compared pixel by pixel: ``ima
 recorded data. ``*_share_pct`` splits the default pass's time between the expert's decision, the
 camera, the two LiDAR scans (ray casting and point sampling) and the flight layer; the rest is the
 episode's reset (scene build, renderer), coverage, recording and bookkeeping.
+
+``--family building`` (or any other family) is the building-scale case instead: one episode of that
+family as ``dataset=building`` records it (the family's own step cap), default sensors, and one
+``four_rooms`` episode in the same run as the in-run baseline (``four_rooms_steps_per_s``,
+``ratio_to_four_rooms``).
 """
 
 from __future__ import annotations
@@ -54,9 +59,10 @@ class _Timers:
 
 
 def _pass(camera: dict, seed: int, timers: _Timers | None = None,
-          max_steps: int | None = None) -> tuple[int, float, list]:
-    """Record one episode per family (after an untimed warm-up episode), of at most ``max_steps``
-    decision steps (None: the family's own cap); (steps, seconds, the timed episodes)."""
+          max_steps: int | None = None, only: list[str] | None = None) -> tuple[int, float, list]:
+    """Record one episode per family (``only``, default :func:`families`; after an untimed warm-up
+    episode), of at most ``max_steps`` decision steps (None: the family's own cap); (steps, seconds, the
+    timed episodes)."""
     from caveat.config import CollectConfig, to_object
     from caveat.expert.collect import episode_seed, record_episode
     from caveat.expert.explorers import make_expert
@@ -64,7 +70,7 @@ def _pass(camera: dict, seed: int, timers: _Timers | None = None,
 
     steps, seconds, episodes = 0, 0.0, []
     cap = {} if max_steps is None else {"max_steps": max_steps}
-    for family in families():
+    for family in only or families():
         c = to_object(OmegaConf.merge(OmegaConf.structured(CollectConfig),
                                       {"env": {"family": family, **cap}, "seed": seed,
                                        "sensors": {"camera": {"width": 160, "height": 100, **camera}}}))
@@ -104,8 +110,11 @@ def _pass(camera: dict, seed: int, timers: _Timers | None = None,
     return steps, seconds, episodes
 
 
-def run(seed: int = 0) -> dict:
-    """One timed episode per family (about a minute a pass; ``--repeat`` does not apply)."""
+def run(seed: int = 0, family: str | None = None) -> dict:
+    """One timed episode per family (about a minute a pass; ``--repeat`` does not apply), or the
+    ``family`` case (module docstring)."""
+    if family is not None:
+        return _family_case(family, seed)
     timers = _Timers()
     steps, secs, eps = _pass({}, seed, timers)
     steps_f, secs_f, eps_f = _pass(FAST_CAMERA, seed)
@@ -122,6 +131,22 @@ def run(seed: int = 0) -> dict:
         "image_mean_abs_diff": round(float(diff.mean()), 2),
         "image_pixels_over_8_pct": round(100.0 * float((diff > 8).mean()), 2),
     }
+    for name in ("expert", "camera", "lidar", "flight"):
+        out[f"{name}_share_pct"] = round(100.0 * timers.seconds.get(name, 0.0) / max(secs, 1e-9), 1)
+    return out
+
+
+def _family_case(family: str, seed: int, max_steps: int | None = None) -> dict:
+    """One ``family`` episode with the default sensors and its step shares, then ``four_rooms`` as the
+    in-run baseline, one process (episodes of at most ``max_steps``; None: each family's cap)."""
+    timers = _Timers()
+    steps, secs, _ = _pass({}, seed, timers, max_steps=max_steps, only=[family])
+    base_steps, base_secs, _ = _pass({}, seed, max_steps=max_steps, only=["four_rooms"])
+    rate, base = steps / secs, base_steps / base_secs
+    out = {"episodes": f"one {family} episode ({steps} recorded steps) and one four_rooms episode "
+                       f"({base_steps}), single process",
+           "steps_per_s": round(rate, 1), "four_rooms_steps_per_s": round(base, 1),
+           "ratio_to_four_rooms": round(rate / base, 2)}
     for name in ("expert", "camera", "lidar", "flight"):
         out[f"{name}_share_pct"] = round(100.0 * timers.seconds.get(name, 0.0) / max(secs, 1e-9), 1)
     return out

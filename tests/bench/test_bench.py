@@ -71,6 +71,17 @@ def test_collect_bench_pass_records_and_times_its_episodes(monkeypatch):
     assert episodes[0].image.shape[1:] == (100, 160)
 
 
+def test_collect_bench_family_case_times_that_family_against_four_rooms():
+    from caveat.bench import collect
+
+    out = collect._family_case("two_rooms", 0, max_steps=8)
+    assert out["episodes"].startswith("one two_rooms episode (8 recorded steps) and one four_rooms episode (8)")
+    assert out["steps_per_s"] > 0 and out["four_rooms_steps_per_s"] > 0
+    a, b = out["steps_per_s"], out["four_rooms_steps_per_s"]  # each rounded to 0.1, the ratio to 0.01
+    assert abs(out["ratio_to_four_rooms"] - a / b) <= 0.005 + a / b * (0.05 / a + 0.05 / b) + 1e-9
+    assert 0 < out["camera_share_pct"] < 100 and 0 < out["expert_share_pct"] < 100
+
+
 def test_commands_start_without_diffusers_or_dynamo():
     """The policy's schedulers are caveat.models.diffusion: no command's entry module imports diffusers,
     and none that plans with a policy (evaluation, the demo, DAgger, the shipped-policy loader) imports
