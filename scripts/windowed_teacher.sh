@@ -25,6 +25,7 @@ if has collect; then
   $PY -m caveat.expert.collect dataset=wide seed=1 expert.demo_noise_p=0.3 $W workers=2 progress=false out=$D/wide_noise_s1
 fi
 
+# every training ends the teacher's episodes at 99.9 % coverage (the page's amendment 1)
 if has train; then
   run=runs/teacher_v1
   if [[ -f $run/checkpoints/step_3000.pt ]]; then stamp "$run: finished, kept"
@@ -32,7 +33,8 @@ if has train; then
     resume=()
     if compgen -G "$run/checkpoints/step_*.pt" > /dev/null; then resume=(resume=true); fi
     stamp "$run: training to step 3000 ${resume[*]}"
-    $PY -m caveat.train data="$BASE" model=small run_dir=$run train.max_steps=3000 progress=false "${resume[@]}"
+    $PY -m caveat.train data="$BASE" model=small run_dir=$run train.max_steps=3000 train.end_at_coverage=99.9 \
+      progress=false "${resume[@]}"
   fi
 fi
 
@@ -42,7 +44,7 @@ if has dagger; then  # teacher_v1 flies, the W = 33 expert labels; the round's f
     dataset.families.two_rooms_wide=5 dataset.families.four_rooms_wide=4 dataset.families.complex_topology_wide=3 \
     dataset.families.occluded_long_room_wide=3 +dataset.families.complex_topology=3 +dataset.families.occluded_long_room=2 \
     "base_data=$BASE" $W out=data/dagger_w33 runs_dir=runs/dagger_w33 env.max_steps=200 workers=2 progress=false \
-    'train_args=["train.max_steps=600","train.lr=3e-4","train.warmup_steps=50"]'
+    'train_args=["train.max_steps=600","train.lr=3e-4","train.warmup_steps=50","train.end_at_coverage=99.9"]'
 fi
 
 if has eval; then

@@ -78,7 +78,10 @@ def find_demo_files(paths: list[str]) -> list[str]:
     return sorted(dict.fromkeys(out))
 
 
-def list_episodes(files: list[str]) -> list[EpisodeRef]:
+def list_episodes(files: list[str], end_at_coverage: float | None = None) -> list[EpisodeRef]:
+    """Every episode of ``files``, in file order and then by index. With ``end_at_coverage`` (%), an
+    episode ends at its first step whose recorded ``coverage`` (after the step) reached it: the
+    episode as a collection that stopped there would have recorded it."""
     eps = []
     for f in files:
         check_file(f)
@@ -97,8 +100,21 @@ def list_episodes(files: list[str]) -> list[EpisodeRef]:
                     if len(shape) != 3 or shape[0] != t or shape[2] != 4:
                         raise DemoFormatError(f"{f}:/data/{name}: plans has shape {shape}, expected ({t}, H, 4)")
                     ph = int(shape[1])
+                if end_at_coverage is not None:
+                    t = _ended_at(g, f, name, t, end_at_coverage)
                 eps.append(EpisodeRef(f, name, t, ph))
     return eps
+
+
+def _ended_at(g: h5py.Group, f: str, name: str, t: int, pct: float) -> int:
+    """The length of episode ``g`` (``t`` steps recorded) ended at its first step with coverage >= ``pct``."""
+    if "coverage" not in g:
+        raise DemoFormatError(f"{f}:/data/{name} records no coverage: train.end_at_coverage cannot end it")
+    cov = np.asarray(g["coverage"][:], dtype=float)
+    if cov.shape != (t,) or not np.all(np.isfinite(cov)):
+        raise DemoFormatError(f"{f}:/data/{name}: coverage has shape {cov.shape} or non-finite values, expected ({t},)")
+    hit = np.flatnonzero(cov >= pct)
+    return int(hit[0]) + 1 if len(hit) else t
 
 
 def data_fingerprint(eps: list[EpisodeRef]) -> dict[str, dict]:

@@ -88,6 +88,10 @@ class TrainConfig:
     ema_max: float = 0.9999
     val_fraction: float = 0.02  # of trajectories
     split_seed: int = 42
+    # each episode ends at its first step whose recorded coverage reached this %, as an evaluation trial
+    # ends `complete` (99.9): for teachers that never finish on their own, such as the windowed expert
+    # (docs/policy.md, "Training data that ends at coverage"). None: episodes as recorded
+    end_at_coverage: float | None = None
     seed: int = 0
     log_every: int = 25
     val_every: int = 250
@@ -113,5 +117,7 @@ class TrainConfig:
         require(0 <= self.trail_dropout <= 1, f"train.trail_dropout must be in [0, 1], got {self.trail_dropout}")
         require(self.segment_windows >= 1, "train.segment_windows must be >= 1")
         require(0 <= self.val_fraction < 1, "train.val_fraction must be in [0, 1)")
+        require(self.end_at_coverage is None or 0 < self.end_at_coverage <= 100,
+               f"train.end_at_coverage must be a coverage in (0, 100] % or null, got {self.end_at_coverage}")
         for name in ("log_every", "val_every", "ckpt_every"):
             require(getattr(self, name) > 0, f"train.{name} must be positive, got {getattr(self, name)}")

@@ -275,7 +275,7 @@ class Trainer:
         self.precision = "fp32" if self.autocast_dtype is None else "bf16"
         t = c.train
         self.files = find_demo_files(c.data)
-        eps = list_episodes(self.files)
+        eps = list_episodes(self.files, t.end_at_coverage)
         self.fingerprint = data_fingerprint(eps)
         self.obs_shapes = observation_shapes(eps)
         train_eps, val_eps = split_episodes(eps, t.val_fraction, t.split_seed)

@@ -94,3 +94,44 @@ def test_recorded_plans_are_the_targets_and_label_every_step(tmp_path):
     dagger.plans[3, 0] += 1.0  # a plan that does not start at the label is refused on write
     with pytest.raises(DemoFormatError, match="first waypoints are the actions"):
         write_file(tmp_path / "bad.h5", {0: lambda: dagger}, {"env_family": "synthetic", "config": ""})
+
+
+def test_episodes_end_at_their_first_step_of_full_coverage(tmp_path):
+    """train.end_at_coverage: an episode ends at the first step whose coverage (after the step) reached
+    the threshold, as a collection stopped there would have recorded it; one that never reached it stays
+    whole, and no window reads a step past the end."""
+    import h5py
+
+    from caveat.data.format import write_file
+    from tests.train.fixtures import synthetic_episode
+
+    full = synthetic_episode(30, 0)
+    full.coverage = np.concatenate([np.linspace(0, 99.8, 20), np.full(10, 99.95)]).astype(np.float32)
+    short = synthetic_episode(12, 1)  # reaches 90 %
+    path = tmp_path / "d.h5"
+    write_file(path, {0: lambda: full, 1: lambda: short}, {"env_family": "synthetic", "config": ""})
+    assert [e.length for e in list_episodes([str(path)])] == [30, 12]
+    eps = list_episodes([str(path)], end_at_coverage=99.9)
+    assert [e.length for e in eps] == [21, 12]  # steps 0-20: step 20 is the first at 99.95 %
+    ds = SegmentDataset(eps[:1], window=33, horizon=8, k=32)  # one segment reaching past the end
+    assert ds.num_windows == 21 - 8 + 1
+    last = ds[0]
+    assert last["window_valid"].sum() == 14 and last["obs_valid"].sum() == 21  # steps 0 .. 20, none after
+    np.testing.assert_array_equal(last["actions"][13], full.actions[13:21])
+    # the 12-step episode's coverage is linspace(0, 90, 12): 57.3 % at step 7 is the first above 50 %
+    assert [e.length for e in list_episodes([str(path)], end_at_coverage=50.0)][1] == 8
+
+    del ds  # closes the file it opened
+    with h5py.File(path, "a") as h:
+        del h["data/demo_0/coverage"]
+    with pytest.raises(DemoFormatError, match="demo_0 records no coverage"):
+        list_episodes([str(path)], end_at_coverage=99.9)
+
+
+def test_a_bad_end_at_coverage_is_a_clear_error():
+    from caveat.config import TrainConfig
+    from caveat.errors import ConfigError
+
+    for bad in (0.0, 120.0):
+        with pytest.raises(ConfigError, match="train.end_at_coverage must be a coverage in"):
+            TrainConfig(end_at_coverage=bad)
