@@ -3,9 +3,11 @@ cluster against the scene's true geometry (docs/studies/vertical-frontiers.md):
 
     python scripts/frontier_diagnosis.py building_2f_test 1330 [expert.clear_views=2 ...]
 
-Printed: the cluster's size and layers, how many of its cells' unknown face neighbours lie in each
-direction, and the distance of the cells and of those neighbours to the nearest true surface (negative:
-inside a solid). A cluster whose unknown neighbours all lie inside a solid is a frontier no look can clear.
+Printed: the cluster's size, extent and layers, how many of its cells' unknown face neighbours lie in
+each direction, and the distance of the cells and of those neighbours to the nearest true surface
+(negative: inside a solid). A cluster whose unknown neighbours all lie inside a solid is a frontier no
+look can clear. Then the last ``HISTORY`` decisions (position, target, cluster, path length, bans, known
+voxels gained), which show whether the UAV reaches the target's viewpoints at all.
 """
 
 import sys
@@ -20,6 +22,7 @@ from caveat.geometry.occupancy import UNKNOWN
 from caveat.sim.registry import make_scene
 
 DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
+HISTORY = 80
 
 
 def report(expert, family: str) -> None:
@@ -28,6 +31,11 @@ def report(expert, family: str) -> None:
         print(f"decision {expert.steps}: no target cluster")
         return
     z0, z1 = m.box_layers
+    lo, hi = m.center(cl.cells).min(axis=0), m.center(cl.cells).max(axis=0)
+    print(f"UAV at {np.round(expert.trace[-1], 2).tolist()}; cluster cells' centres span "
+          f"{np.round(lo, 2).tolist()} - {np.round(hi, 2).tolist()} m")
+    if expert.frontiers.views is not None:
+        print("views counted on its cells:", np.bincount(expert.frontiers.views[tuple(cl.cells.T)]).tolist())
     print(f"decision {expert.steps}: target cluster {cl.id}, {len(cl.cells)} cells in layers "
           f"{np.unique(cl.cells[:, 2]).tolist()}, viewpoint {np.round(expert.target[0], 2).tolist()}")
     unknown, counts = [], {}
@@ -51,10 +59,20 @@ def main() -> None:
     family, stop, overrides = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
     decide = explorers.MapExplorer.decide
 
+    history = []
+
     def stopping(self, pose):
         waypoint = decide(self, pose)
+        t = self.target
+        history.append((self.steps, np.round(pose[:3], 2).tolist(), None if t is None else np.round(t[0], 2).tolist(),
+                        None if t is None else t[2], round(float(self.info.get("path_length", 0.0)), 1),
+                        self.bans, self.known[-1] if self.known else 0))
+        del history[:-HISTORY]
         if self.steps == stop:
             report(self, family)
+            print("decision, UAV position, target viewpoint, cluster, path length (m), bans so far, known voxels:")
+            for row in history:
+                print(*row)
             raise SystemExit(0)
         return waypoint
 

@@ -54,6 +54,11 @@ class ExpertConfig:
     # grazing a solid top, its unknown neighbours inside the solid) and stops counting as one; 0: off
     # (docs/studies/vertical-frontiers.md: 96.6 % on building_2f_test, short of its rule's 99 %)
     clear_views: int = 0
+    # a viewpoint sees a frontier cell only if its ray to the cell runs on into one of the cell's unknown faces
+    # at least this many degrees from grazing it (a ray along a wall or over a cabinet's top carves the cells
+    # it passes and never reaches the unknown behind their face); a cluster no viewpoint sees that way is
+    # dormant; 0: off, any free line of sight counts (docs/studies/vertical-frontiers.md, fourth version)
+    view_incidence: float = 0.0
     # when no target is left, the dormant clusters' viewpoints are computed again on the map as it is now (they
     # were computed when the cluster last changed); False: a dormant cluster stays dormant until its cells change
     # (the expert before 2026-12-24, docs/studies/expert-finishes.md)
@@ -118,6 +123,8 @@ class ExpertConfig:
         require(all(r > 0 for r in self.vp_radii), f"expert.vp_radii must be positive, got {self.vp_radii}")
         require(self.vp_lift >= 0, f"expert.vp_lift must be >= 0, got {self.vp_lift}")
         require(0 <= self.clear_views <= 255, f"expert.clear_views must be within 0..255, got {self.clear_views}")
+        require(0 <= self.view_incidence < 90,
+               f"expert.view_incidence must be an angle in [0, 90) degrees, got {self.view_incidence}")
         require(not (self.window and self.clear_views),
                "expert.window (the information bound) does not replay expert.clear_views: set one of them to 0")
         require(1 <= self.exact_tsp <= 13, "expert.exact_tsp must be within 1..13 (Held-Karp is exponential)")

@@ -25,9 +25,12 @@ from caveat.geometry.frontier import (
     _N26,
     cells_in_view,
     clear_of_unknown,
+    facing,
     grow_clusters,
+    unknown_faces,
     update_frontier_flags,
     viewpoint_coverage,
+    views_of,
 )
 from caveat.geometry.occupancy import UNKNOWN
 from caveat.sim.configuration import ForwardLidarConfig
@@ -226,12 +229,28 @@ class FrontierManager:
         yaw = np.arctan2(np.sin(np.arctan2(rel[..., 1], rel[..., 0])).mean(1),
                          np.cos(np.arctan2(rel[..., 1], rel[..., 0])).mean(1))
         cands = np.concatenate([m.to_grid(pts), yaw[:, None]], axis=1)
-        cov = viewpoint_coverage(m.state, cands, m.to_grid(cl.down), math.radians(self.forward.hfov_deg) / 2,
-                                 math.radians(self.forward.vfov_deg) / 2, c.vp_range / g.voxel)
+        view = (m.to_grid(cl.down), math.radians(self.forward.hfov_deg) / 2, math.radians(self.forward.vfov_deg) / 2,
+                c.vp_range / g.voxel)
+        if c.view_incidence > 0:  # only views whose rays reach the unknown behind the cells count
+            seen = views_of(m.state, cands, *view) & facing(cands, view[0], self._down_faces(cl),
+                                                            math.sin(math.radians(c.view_incidence)))
+            cov = seen.sum(axis=1)
+        else:
+            cov = viewpoint_coverage(m.state, cands, *view)
         keep = cov >= min(c.vp_min_coverage, len(cl.down))
         order = np.argsort(-cov[keep], kind="stable")[: c.vp_top]
         cl.viewpoints = np.concatenate([pts[keep], yaw[keep, None]], axis=1)[order]
         cl.coverage = cov[keep][order]
+
+    def _down_faces(self, cl: Cluster) -> np.ndarray:
+        """(D, 6) bool: per downsampled cell of ``cl`` (``cl.down``'s order), the unknown faces of any of
+        the voxels it stands for (:func:`caveat.geometry.frontier.unknown_faces`)."""
+        z0, z1 = self.map.box_layers
+        faces = unknown_faces(self.map.state, cl.cells, z0, z1)
+        _, inv = np.unique(cl.cells // self.cfg.down_sample, axis=0, return_inverse=True)
+        out = np.zeros((len(cl.down), 6), bool)
+        np.logical_or.at(out, inv.reshape(-1), faces)
+        return out
 
     def spend(self, pose: np.ndarray) -> None:
         """The expert reached ``pose``: viewpoints near it are used up (the clusters they serve remain
@@ -257,6 +276,10 @@ class FrontierManager:
                 continue
             seen = cells_in_view(m.state, here, cl.cells + 0.5, math.radians(self.forward.hfov_deg) / 2,
                                  math.radians(self.forward.vfov_deg) / 2, reach)
+            if c.view_incidence > 0:
+                z0, z1 = m.box_layers
+                seen &= facing(here[None], cl.cells + 0.5, unknown_faces(m.state, cl.cells, z0, z1),
+                               math.sin(math.radians(c.view_incidence)))[0]
             if seen.any():
                 v = cl.cells[seen]
                 i, j, k = v[:, 0], v[:, 1], v[:, 2]

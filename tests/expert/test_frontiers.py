@@ -164,3 +164,52 @@ def test_frontier_cells_that_two_reached_views_did_not_clear_stop_counting():
             assert fm.views.max() == 2
     with pytest.raises(ConfigError, match="does not replay expert.clear_views"):
         ExpertConfig(window=33, revive_dormant=False, progress_steps=0, clear_views=2)
+
+
+def test_facing_keeps_rays_that_run_on_into_an_unknown_face():
+    """``facing``: a cell whose only unknown face is -x is reached through that face by a ray from +x (head
+    on, or at 45 deg with a 15 deg threshold), not by one along the face, nor from behind, nor at 45 deg
+    when 50 deg from grazing is asked."""
+    from caveat.geometry.frontier import facing
+
+    faces = np.zeros((1, 6), bool)
+    faces[0, 1] = True  # -x
+    point = np.zeros((1, 3))
+    cands = np.array([[1.0, 0, 0], [0, -1.0, 0], [-1.0, 0, 0], [1.0, -1.0, 0]])
+    s15, s50 = np.sin(np.radians(15)), np.sin(np.radians(50))
+    assert facing(cands, point, faces, s15)[:, 0].tolist() == [True, False, False, True]
+    assert facing(cands, point, faces, s50)[:, 0].tolist() == [True, False, False, False]
+    assert not facing(cands, point, np.zeros((1, 6), bool), s15).any()  # no unknown face: nothing to reach
+
+
+def test_view_incidence_leaves_a_grazed_top_dormant_and_ordinary_frontiers_viewed():
+    """``view_incidence`` (docs/studies/vertical-frontiers.md, fourth version): the cabinet's grazed top
+    (unknown only inside it, below) is seen from its own height only along its face, so no viewpoint
+    counts and the cluster is dormant; lifted rings look down into it and count. Views from its height do
+    not count toward ``clear_views`` either. The open side of a half-known room keeps viewpoints.
+    Mutations caught: the incidence test skipped, applied to the wrong faces, or not in the view count."""
+    box = lambda m: (np.zeros(3, np.int64), np.asarray(m.grid.shape) - 1)  # noqa: E731
+    for cfg, active in ((ExpertConfig(view_incidence=15), False), (ExpertConfig(), True),
+                        (ExpertConfig(view_incidence=15, vp_lift=0.5), True)):
+        m = cabinet_map(cfg)
+        fm = FrontierManager(m, cfg, ForwardLidarConfig())
+        fm.update(box(m))
+        assert len(fm.clusters) == 1 and bool(fm.active) == active, cfg
+    cfg = ExpertConfig(view_incidence=15, clear_views=2)
+    m = cabinet_map(cfg)
+    fm = FrontierManager(m, cfg, ForwardLidarConfig())
+    fm.update(box(m))
+    for pose in (np.array([2.3, 2.0, 1.15, 0.0]), np.array([2.3, 1.8, 1.15, 0.0])):
+        fm.spend(pose)  # in plain view, but along the top: no view counts
+    assert len(fm.clusters) == 1 and fm.views.max() == 0
+    for cfg in (ExpertConfig(), ExpertConfig(view_incidence=15)):
+        m = known_map(cfg)
+        fm = FrontierManager(m, cfg, ForwardLidarConfig())
+        fm.update(box(m))
+        assert fm.clusters and all(cl.active for cl in fm.clusters.values())
+
+
+def test_view_incidence_must_be_an_angle():
+    for bad in (-1.0, 90.0):
+        with pytest.raises(ConfigError, match="expert.view_incidence must be an angle"):
+            ExpertConfig(view_incidence=bad)
