@@ -37,9 +37,7 @@ class ExplorationHooks(TrialHooks):
         from caveat.expert.map import ExplorationMap
 
         lo, hi = env.scene.bounds
-        # the stop rule's map: a map planner's own settings; for a learned planner protocol v2's frontiers
-        # (viewpoints at each cluster's height, expert.vp_lift off), so its trials reproduce
-        c = self.cfg.expert if is_map_planner(self.cfg.planner) else dataclasses.replace(self.cfg.expert, vp_lift=0.0)
+        c = stop_rule_expert(self.cfg)
         self.map = ExplorationMap(lo, hi, env.scene.floor_z, c, env.scene.storeys[-1])
         self.frontiers = FrontierManager(self.map, c, self.cfg.sensors.forward)
         self._integrate(info)
@@ -66,6 +64,15 @@ class ExplorationHooks(TrialHooks):
     def result(self, reason, trial, env) -> dict:
         ref = env.coverage.reference
         return {"coverage": self.coverage, "reference_m3": float(ref.count * ref.grid.voxel ** 3)}
+
+
+def stop_rule_expert(cfg: EvalConfig):
+    """The settings of the stop rule's frontier map: a map planner's own; for a learned planner protocol
+    v2's frontiers (viewpoints at each cluster's height, any line of sight counting: ``expert.vp_lift``
+    and ``expert.view_incidence`` off), so its trials reproduce whatever the expert's defaults become."""
+    if is_map_planner(cfg.planner):
+        return cfg.expert
+    return dataclasses.replace(cfg.expert, vp_lift=0.0, view_incidence=0.0)
 
 
 def stalled(distance: list[float], coverage: list[float], poses: list, c: EvalConfig) -> bool:
