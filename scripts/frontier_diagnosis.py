@@ -1,7 +1,7 @@
 """Why does the expert stall? Fly trial 0 of an exploration family to decision STOP and report its target
 cluster against the scene's true geometry (docs/studies/vertical-frontiers.md):
 
-    python scripts/frontier_diagnosis.py building_2f_test 1330 [expert.clear_views=2 ...]
+    python scripts/frontier_diagnosis.py building_2f_test 1330 [expert.<key>=<value> ...]
 
 Printed: the cluster's size, extent and layers, how many of its cells' unknown face neighbours lie in
 each direction, and the distance of the cells and of those neighbours to the nearest true surface
@@ -34,8 +34,6 @@ def report(expert, family: str) -> None:
     lo, hi = m.center(cl.cells).min(axis=0), m.center(cl.cells).max(axis=0)
     print(f"UAV at {np.round(expert.trace[-1], 2).tolist()}; cluster cells' centres span "
           f"{np.round(lo, 2).tolist()} - {np.round(hi, 2).tolist()} m")
-    if expert.frontiers.views is not None:
-        print("views counted on its cells:", np.bincount(expert.frontiers.views[tuple(cl.cells.T)]).tolist())
     print(f"decision {expert.steps}: target cluster {cl.id}, {len(cl.cells)} cells in layers "
           f"{np.unique(cl.cells[:, 2]).tolist()}, viewpoint {np.round(expert.target[0], 2).tolist()}")
     unknown, counts = [], {}

@@ -12,7 +12,6 @@ cap, so the rules do not decide the result (docs/evaluation.md).
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +36,7 @@ class ExplorationHooks(TrialHooks):
         from caveat.expert.map import ExplorationMap
 
         lo, hi = env.scene.bounds
-        c = stop_rule_expert(self.cfg)
+        c = self.cfg.expert  # the stop rule's map takes the expert's settings (a map planner's own)
         self.map = ExplorationMap(lo, hi, env.scene.floor_z, c, env.scene.storeys[-1])
         self.frontiers = FrontierManager(self.map, c, self.cfg.sensors.forward)
         self._integrate(info)
@@ -64,15 +63,6 @@ class ExplorationHooks(TrialHooks):
     def result(self, reason, trial, env) -> dict:
         ref = env.coverage.reference
         return {"coverage": self.coverage, "reference_m3": float(ref.count * ref.grid.voxel ** 3)}
-
-
-def stop_rule_expert(cfg: EvalConfig):
-    """The settings of the stop rule's frontier map: a map planner's own; for a learned planner protocol
-    v2's frontiers (viewpoints at each cluster's height, any line of sight counting: ``expert.vp_lift``
-    and ``expert.view_incidence`` off), so its trials reproduce whatever the expert's defaults become."""
-    if is_map_planner(cfg.planner):
-        return cfg.expert
-    return dataclasses.replace(cfg.expert, vp_lift=0.0, view_incidence=0.0)
 
 
 def stalled(distance: list[float], coverage: list[float], poses: list, c: EvalConfig) -> bool:

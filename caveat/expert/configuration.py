@@ -43,22 +43,6 @@ class ExpertConfig:
     vp_bearings: int = 24
     vp_min_coverage: int = 4  # downsampled cells a viewpoint must see
     vp_top: int = 15  # viewpoints kept per cluster
-    # a cluster whose unknown neighbours all lie below its cells (the top of a cabinet grazed from its own
-    # height) is cleared only by looking down at it: its viewpoint rings are placed this far (m) above its
-    # top, within the flight band, and it stays dormant when the band leaves no ring a voxel above it; 0: at
-    # its mean height like every other cluster (docs/studies/vertical-frontiers.md: off, it stalled
-    # building_test)
-    vp_lift: float = 0.0
-    # a frontier cell that is still a frontier after it was in plain view (field of view, vp_range, free line
-    # of sight) from this many reached viewpoints cannot be cleared by looking (a layer carved free by beams
-    # grazing a solid top, its unknown neighbours inside the solid) and stops counting as one; 0: off
-    # (docs/studies/vertical-frontiers.md: 96.6 % on building_2f_test, short of its rule's 99 %)
-    clear_views: int = 0
-    # a viewpoint sees a frontier cell only if its ray to the cell runs on into one of the cell's unknown faces
-    # at least this many degrees from grazing it (a ray along a wall or over a cabinet's top carves the cells
-    # it passes and never reaches the unknown behind their face); a cluster no viewpoint sees that way is
-    # dormant; 0: off, any free line of sight counts (docs/studies/vertical-frontiers.md, fourth version)
-    view_incidence: float = 0.0
     # when no target is left, the dormant clusters' viewpoints are computed again on the map as it is now (they
     # were computed when the cluster last changed); False: a dormant cluster stays dormant until its cells change
     # (the expert before 2026-12-24, docs/studies/expert-finishes.md)
@@ -121,12 +105,6 @@ class ExpertConfig:
         for name in ("cluster_min", "down_sample", "vp_bearings", "vp_top"):
             require(getattr(self, name) > 0, f"expert.{name} must be positive, got {getattr(self, name)}")
         require(all(r > 0 for r in self.vp_radii), f"expert.vp_radii must be positive, got {self.vp_radii}")
-        require(self.vp_lift >= 0, f"expert.vp_lift must be >= 0, got {self.vp_lift}")
-        require(0 <= self.clear_views <= 255, f"expert.clear_views must be within 0..255, got {self.clear_views}")
-        require(0 <= self.view_incidence < 90,
-               f"expert.view_incidence must be an angle in [0, 90) degrees, got {self.view_incidence}")
-        require(not (self.window and self.clear_views),
-               "expert.window (the information bound) does not replay expert.clear_views: set one of them to 0")
         require(1 <= self.exact_tsp <= 13, "expert.exact_tsp must be within 1..13 (Held-Karp is exponential)")
         require(self.window >= 0, f"expert.window must be >= 0 (0: the whole episode), got {self.window}")
         require(0 <= self.demo_noise_p <= 1, f"expert.demo_noise_p must be in [0, 1], got {self.demo_noise_p}")

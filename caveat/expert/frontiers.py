@@ -23,16 +23,11 @@ from caveat.geometry.frontier import (
     _N4,
     _N6,
     _N26,
-    cells_in_view,
     clear_of_unknown,
-    facing,
     grow_clusters,
-    unknown_faces,
     update_frontier_flags,
     viewpoint_coverage,
-    views_of,
 )
-from caveat.geometry.occupancy import UNKNOWN
 from caveat.sim.configuration import ForwardLidarConfig
 
 
@@ -89,8 +84,6 @@ class FrontierManager:
         self.clusters: dict[int, Cluster] = {}
         self._next = 0
         self.visited: list[np.ndarray] = []  # poses the expert reached: their viewpoints are spent
-        # per voxel, the reached viewpoints that had it in plain view while it was a frontier (expert.clear_views)
-        self.views = np.zeros(shape, np.uint8) if cfg.clear_views else None
 
     @property
     def active(self) -> list[Cluster]:
@@ -104,9 +97,6 @@ class FrontierManager:
         lo, hi = np.asarray(box[0]) - 1, np.asarray(box[1]) + 1
         z0, z1 = m.box_layers
         update_frontier_flags(m.state, m.hits, self.flags, lo, hi, z0, z1, self.neighbours)
-        if self.views is not None:  # cells that looking did not clear are no frontier
-            sl = tuple(slice(max(int(a), 0), int(b) + 1) for a, b in zip(lo, hi, strict=True))
-            self.flags[sl] &= self.views[sl] < self.cfg.clear_views
         released = []
         for cid, c in list(self.clusters.items()):
             if np.any(c.hi < lo) or np.any(c.lo > hi):
@@ -178,32 +168,10 @@ class FrontierManager:
             self._viewpoints(cl)
             self.clusters[cid] = cl
 
-    def facing(self, cells: np.ndarray) -> int:
-        """Where the unknown face neighbours (inside the box) of frontier ``cells`` (M, 3) lie: -1 all
-        below them, +1 all above, 0 some beside them (or none; planar frontiers always have one beside)."""
-        st, (z0, z1) = self.map.state, self.map.box_layers
-        hi = np.asarray(st.shape) - 1
-        found = []
-        for off in _N6:
-            nb = cells + off
-            ok = np.all((nb >= 0) & (nb <= hi), axis=1) & (nb[:, 2] >= z0) & (nb[:, 2] <= z1)
-            nb = nb[ok]
-            found.append(bool(np.any(st[nb[:, 0], nb[:, 1], nb[:, 2]] == UNKNOWN)))
-        if any(found[:4]) or found[4] == found[5]:
-            return 0
-        return 1 if found[4] else -1
-
     def _viewpoints(self, cl: Cluster) -> None:
         c, m = self.cfg, self.map
         band = (m.plan_band[0] + 0.1, m.plan_band[1] - 0.1)
         z = float(np.clip(cl.mean[2], *band))
-        if c.vp_lift > 0 and self.facing(cl.cells) < 0:
-            # unknown only below: look down at the cluster from a voxel above its top at least, or not at all
-            top = float(m.center(cl.cells)[:, 2].max())
-            z = float(np.clip(top + c.vp_lift, *band))
-            if z - top < m.grid.voxel - 1e-9:
-                cl.viewpoints, cl.coverage = np.zeros((0, 4)), np.zeros(0, np.int64)
-                return
         phi = np.arange(c.vp_bearings) * 2 * math.pi / c.vp_bearings
         pts = np.concatenate([np.stack([cl.mean[0] + r * np.cos(phi), cl.mean[1] + r * np.sin(phi),
                                         np.full_like(phi, z)], -1) for r in c.vp_radii])
@@ -229,63 +197,18 @@ class FrontierManager:
         yaw = np.arctan2(np.sin(np.arctan2(rel[..., 1], rel[..., 0])).mean(1),
                          np.cos(np.arctan2(rel[..., 1], rel[..., 0])).mean(1))
         cands = np.concatenate([m.to_grid(pts), yaw[:, None]], axis=1)
-        view = (m.to_grid(cl.down), math.radians(self.forward.hfov_deg) / 2, math.radians(self.forward.vfov_deg) / 2,
-                c.vp_range / g.voxel)
-        if c.view_incidence > 0:  # only views whose rays reach the unknown behind the cells count
-            seen = views_of(m.state, cands, *view) & facing(cands, view[0], self._down_faces(cl),
-                                                            math.sin(math.radians(c.view_incidence)))
-            cov = seen.sum(axis=1)
-        else:
-            cov = viewpoint_coverage(m.state, cands, *view)
+        cov = viewpoint_coverage(m.state, cands, m.to_grid(cl.down), math.radians(self.forward.hfov_deg) / 2,
+                                 math.radians(self.forward.vfov_deg) / 2, c.vp_range / g.voxel)
         keep = cov >= min(c.vp_min_coverage, len(cl.down))
         order = np.argsort(-cov[keep], kind="stable")[: c.vp_top]
         cl.viewpoints = np.concatenate([pts[keep], yaw[keep, None]], axis=1)[order]
         cl.coverage = cov[keep][order]
 
-    def _down_faces(self, cl: Cluster) -> np.ndarray:
-        """(D, 6) bool: per downsampled cell of ``cl`` (``cl.down``'s order), the unknown faces of any of
-        the voxels it stands for (:func:`caveat.geometry.frontier.unknown_faces`)."""
-        z0, z1 = self.map.box_layers
-        faces = unknown_faces(self.map.state, cl.cells, z0, z1)
-        _, inv = np.unique(cl.cells // self.cfg.down_sample, axis=0, return_inverse=True)
-        out = np.zeros((len(cl.down), 6), bool)
-        np.logical_or.at(out, inv.reshape(-1), faces)
-        return out
-
     def spend(self, pose: np.ndarray) -> None:
         """The expert reached ``pose``: viewpoints near it are used up (the clusters they serve remain
-        only if the view did not clear them). With ``clear_views``, every frontier cell in plain view
-        from ``pose`` counts one more view; cells that reach ``clear_views`` stop being frontiers, and
-        their clusters are rebuilt without them."""
+        only if the view did not clear them)."""
         self.visited.append(np.asarray(pose, dtype=float).copy())
         for cl in self.clusters.values():
             if len(cl.viewpoints):
                 far = np.linalg.norm(cl.viewpoints[:, :3] - pose[:3], axis=1) > 0.3
                 cl.viewpoints, cl.coverage = cl.viewpoints[far], cl.coverage[far]
-        if self.views is not None:
-            self._count_views(np.asarray(pose, dtype=float))
-
-    def _count_views(self, pose: np.ndarray) -> None:
-        c, m = self.cfg, self.map
-        reach = c.vp_range / m.grid.voxel
-        here = np.array([*m.to_grid(pose[:3]), pose[3]])
-        spent = []
-        for cl in self.clusters.values():
-            gap = np.maximum(np.maximum(cl.lo - here[:3], here[:3] - cl.hi - 1), 0)
-            if np.linalg.norm(gap) > reach:  # its whole index box is out of range
-                continue
-            seen = cells_in_view(m.state, here, cl.cells + 0.5, math.radians(self.forward.hfov_deg) / 2,
-                                 math.radians(self.forward.vfov_deg) / 2, reach)
-            if c.view_incidence > 0:
-                z0, z1 = m.box_layers
-                seen &= facing(here[None], cl.cells + 0.5, unknown_faces(m.state, cl.cells, z0, z1),
-                               math.sin(math.radians(c.view_incidence)))[0]
-            if seen.any():
-                v = cl.cells[seen]
-                i, j, k = v[:, 0], v[:, 1], v[:, 2]
-                self.views[i, j, k] = np.minimum(self.views[i, j, k].astype(np.int64) + 1, 255)
-                if (self.views[i, j, k] >= c.clear_views).any():
-                    spent.append(v)
-        if spent:  # rebuild the clusters around the cells that looking did not clear
-            cells = np.concatenate(spent)
-            self.update((cells.min(axis=0), cells.max(axis=0)))

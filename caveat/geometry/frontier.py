@@ -126,38 +126,6 @@ def cells_in_view(state, pose, cells, hfov_half, vfov_half, max_range):
 
 
 @nb.njit(cache=True)
-def views_of(state, cands, cells, hfov_half, vfov_half, max_range):
-    """(C, D) bool: which ``cells`` (D, 3) each candidate (C, 4) has in plain view (:func:`cells_in_view`)."""
-    out = np.zeros((cands.shape[0], cells.shape[0]), np.bool_)
-    for c in range(cands.shape[0]):
-        out[c] = cells_in_view(state, cands[c], cells, hfov_half, vfov_half, max_range)
-    return out
-
-
-@nb.njit(cache=True)
-def unknown_faces(state, cells, zlo, zhi):
-    """(M, 6) bool: which face neighbours (in ``_N6`` order: +x, -x, +y, -y, +z, -z) of voxel ``cells``
-    (M, 3) are UNKNOWN and inside the exploration box (all of x and y, layers [zlo, zhi])."""
-    nx, ny, _ = state.shape
-    out = np.zeros((cells.shape[0], 6), np.bool_)
-    for d in range(cells.shape[0]):
-        for m in range(6):
-            a, b, c = cells[d, 0] + _N6[m, 0], cells[d, 1] + _N6[m, 1], cells[d, 2] + _N6[m, 2]
-            out[d, m] = 0 <= a < nx and 0 <= b < ny and zlo <= c <= zhi and state[a, b, c] == 0
-    return out
-
-
-def facing(cands: np.ndarray, points: np.ndarray, faces: np.ndarray, min_sin: float) -> np.ndarray:
-    """(C, D) bool: the ray from each candidate (C, >= 3) to each point (D, 3) (the same units) runs on
-    into one of the point's unknown faces (``faces`` (D, 6), :func:`unknown_faces`) at least
-    ``asin(min_sin)`` away from grazing it. A ray along a wall (or over a cabinet's top) carves the voxels
-    it passes and never reaches the unknown behind their face: such a view clears nothing."""
-    ray = points[None, :, :] - cands[:, None, :3]
-    ray = ray / np.maximum(np.linalg.norm(ray, axis=-1, keepdims=True), 1e-9)
-    return ((ray @ _N6.T.astype(np.float64) >= min_sin) & faces[None]).any(axis=-1)
-
-
-@nb.njit(cache=True)
 def viewpoint_coverage(state, cands, cells, hfov_half, vfov_half, max_range):
     """Per candidate (C, 4) ``[x, y, z, yaw]`` (grid units, yaw in rad), how many ``cells`` (D, 3)
     (grid units) it has in plain view (:func:`cells_in_view`)."""

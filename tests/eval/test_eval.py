@@ -6,7 +6,7 @@ import pytest
 import scipy.stats
 from omegaconf import OmegaConf
 
-from caveat.config import CollectConfig, EvalConfig, ExpertConfig
+from caveat.config import CollectConfig, EvalConfig
 from caveat.errors import DataNotFoundError
 from caveat.eval import report
 from caveat.eval.exploration import run_trial
@@ -544,19 +544,6 @@ def test_only_a_reviving_map_planner_makes_the_explored_rule_revive():
 
     assert hooks("expert", True) and hooks("nearest_frontier", True)
     assert not hooks("expert", False) and not hooks("caveat", True) and not hooks("random_walk", True)
-
-
-def test_a_learned_planners_stop_rule_keeps_protocol_v2s_frontiers():
-    """The stop rule's parallel frontier map takes a map planner's viewpoint settings (``vp_lift``,
-    ``view_incidence``), and protocol v2's (both off) for a learned planner, so stored policy trials
-    reproduce whatever the expert's defaults become."""
-    from caveat.eval.exploration import stop_rule_expert
-
-    changed = {"vp_lift": 0.5, "view_incidence": 15.0}
-    for planner, kept in (("expert", True), ("nearest_frontier", True), ("caveat", False), ("random_walk", False)):
-        e = stop_rule_expert(config(EvalConfig, planner=planner, expert=changed))
-        assert (e.vp_lift, e.view_incidence) == ((0.5, 15.0) if kept else (0.0, 0.0)), planner
-        assert e.cluster_min == ExpertConfig().cluster_min  # the rest as configured
 
 
 @pytest.mark.parametrize("planner", ["expert", "random_walk"])
