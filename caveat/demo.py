@@ -16,7 +16,7 @@ Five stages (``stages=`` runs a subset), everything under ``out_dir``:
 5. ``eval``: the same evaluation of the policy just trained, with the demonstrations' sensor and
    flight settings, into ``eval/``; prints the results table and the plot's path.
 
-Stages 3-5 are the "train your own" part: a small budget (24 demonstrations, 700 steps), so expect
+Stages 3-5 are the "train your own" part: a small budget (24 demonstrations, 600 steps), so expect
 it to trail the shipped policy. Any key works, e.g. ``python -m caveat.demo train_preset=cpu
 eval_ablation=rolling layouts=5 starts=4 'eval_args=["max_distance=100"]'``.
 """
