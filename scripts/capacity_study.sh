@@ -23,7 +23,7 @@ stamp() { echo "[$(date -u +%H:%M:%S)] $*"; }
 # train RUN_DIR MAX_STEPS ARGS...: a new run, the resumed run, or nothing when step MAX_STEPS is saved
 train() {
   local run=$1 steps=$2; shift 2
-  if [[ -f $run/checkpoints/step_$steps.pt ]]; then stamp "$run: finished, kept"; return; fi
+  if [[ -f $run/checkpoints/step_$(printf %08d "$steps").pt ]]; then stamp "$run: finished, kept"; return; fi
   local resume=()
   if compgen -G "$run/checkpoints/step_*.pt" > /dev/null; then resume=(resume=true); fi
   stamp "$run: training to step $steps ${resume[*]}"

@@ -6,8 +6,8 @@ cluster against the scene's true geometry (docs/studies/vertical-frontiers.md):
 Printed: the cluster's size, extent and layers, how many of its cells' unknown face neighbours lie in
 each direction, and the distance of the cells and of those neighbours to the nearest true surface
 (negative: inside a solid). A cluster whose unknown neighbours all lie inside a solid is a frontier no
-look can clear. Then the last ``HISTORY`` decisions (position, target, cluster, path length, bans, known
-voxels gained), which show whether the UAV reaches the target's viewpoints at all.
+look can clear. Then the last ``HISTORY`` decisions (position, target, cluster, path length, bans so far,
+known voxels), which show whether the UAV reaches the target's viewpoints at all.
 """
 
 import sys

@@ -30,8 +30,8 @@ def trail_use(run: str, seed: int = 0, segments: int = 8) -> dict[str, float]:
     m, t = policy.cfg, ckpt["config"]["train"]
     if not m.trail:
         raise SystemExit(f"error: {run} reads no trail (model.trail=0)")
-    _, val = split_episodes(list_episodes(find_demo_files(ckpt["config"]["data"])), t["val_fraction"],
-                            t["split_seed"])
+    eps = list_episodes(find_demo_files(ckpt["config"]["data"]), t.get("end_at_coverage"))
+    _, val = split_episodes(eps, t["val_fraction"], t["split_seed"])
     ds = SegmentDataset(val, m.window, m.horizon, t["segment_windows"], m.trail, m.trail_stride)
     if len(ds) == 0:
         raise SystemExit(f"error: {run} has no validation window (train.val_fraction={t['val_fraction']})")

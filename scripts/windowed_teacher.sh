@@ -28,7 +28,7 @@ fi
 # every training ends the teacher's episodes at 99.9 % coverage (the page's amendment 1)
 if has train; then
   run=runs/teacher_v1
-  if [[ -f $run/checkpoints/step_3000.pt ]]; then stamp "$run: finished, kept"
+  if [[ -f $run/checkpoints/step_00003000.pt ]]; then stamp "$run: finished, kept"
   else
     resume=()
     if compgen -G "$run/checkpoints/step_*.pt" > /dev/null; then resume=(resume=true); fi

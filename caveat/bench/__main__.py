@@ -23,8 +23,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     ap.add_argument("--repeat", type=int, default=30, help="timed repetitions per measurement")
     ap.add_argument("--seed", type=int, default=0, help="scene seed")
-    ap.add_argument("--family", default=None, help="scene family, for the benches that take one (expert: "
-                                                   "e.g. building, the building-scale case)")
+    ap.add_argument("--family", default=None, help="scene family, for the benches that take one (expert, "
+                                                   "collect: e.g. building, the building-scale case)")
     args = ap.parse_args(argv)
     run = importlib.import_module(BENCHES[args.name]).run
     # a bench that times whole episodes takes no repeat count: it gets the arguments its run() names

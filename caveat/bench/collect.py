@@ -12,7 +12,7 @@ camera, the two LiDAR scans (ray casting and point sampling) and the flight laye
 episode's reset (scene build, renderer), coverage, recording and bookkeeping.
 
 ``--family building`` (or any other family) is the building-scale case instead: one episode of that
-family as ``dataset=building`` records it (the family's own step cap), default sensors, and one
+family as ``dataset=building`` records it (``env.max_steps``, 300 by default), default sensors, and one
 ``four_rooms`` episode in the same run as the in-run baseline (``four_rooms_steps_per_s``,
 ``ratio_to_four_rooms``).
 """

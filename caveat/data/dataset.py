@@ -111,8 +111,10 @@ def _ended_at(g: h5py.Group, f: str, name: str, t: int, pct: float) -> int:
     if "coverage" not in g:
         raise DemoFormatError(f"{f}:/data/{name} records no coverage: train.end_at_coverage cannot end it")
     cov = np.asarray(g["coverage"][:], dtype=float)
-    if cov.shape != (t,) or not np.all(np.isfinite(cov)):
-        raise DemoFormatError(f"{f}:/data/{name}: coverage has shape {cov.shape} or non-finite values, expected ({t},)")
+    if cov.shape != (t,):
+        raise DemoFormatError(f"{f}:/data/{name}: coverage has shape {cov.shape}, expected ({t},)")
+    if not np.all(np.isfinite(cov)):
+        raise DemoFormatError(f"{f}:/data/{name}: coverage contains NaN or inf (a corrupt file)")
     hit = np.flatnonzero(cov >= pct)
     return int(hit[0]) + 1 if len(hit) else t
 
@@ -272,7 +274,7 @@ class SegmentDataset(Dataset):
                 acts, pose = g["plans" if ep.plan_horizon else "actions"][()], g["obs/pose"][()]
             if not (np.isfinite(acts).all() and np.isfinite(pose).all()):
                 raise DemoFormatError(f"{ep.file}:/data/{ep.name}: actions or pose contain NaN or inf")
-            plans.append(acts if ep.plan_horizon else
+            plans.append(acts[:n] if ep.plan_horizon else  # n: the episode's length, ended at coverage or not
                          np.lib.stride_tricks.sliding_window_view(acts, (self.horizon, 4))[:n, 0])
             poses.append(pose[:n])
         if not plans:

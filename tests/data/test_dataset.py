@@ -106,13 +106,14 @@ def test_episodes_end_at_their_first_step_of_full_coverage(tmp_path):
     from tests.train.fixtures import synthetic_episode
 
     full = synthetic_episode(30, 0)
-    full.coverage = np.concatenate([np.linspace(0, 99.8, 20), np.full(10, 99.95)]).astype(np.float32)
+    # 99.9375 is exact in float32, so "reached" can be tested at the threshold itself
+    full.coverage = np.concatenate([np.linspace(0, 99.8, 20), np.full(10, 99.9375)]).astype(np.float32)
     short = synthetic_episode(12, 1)  # reaches 90 %
     path = tmp_path / "d.h5"
     write_file(path, {0: lambda: full, 1: lambda: short}, {"env_family": "synthetic", "config": ""})
     assert [e.length for e in list_episodes([str(path)])] == [30, 12]
     eps = list_episodes([str(path)], end_at_coverage=99.9)
-    assert [e.length for e in eps] == [21, 12]  # steps 0-20: step 20 is the first at 99.95 %
+    assert [e.length for e in eps] == [21, 12]  # steps 0-20: step 20 is the first at 99.94 %
     ds = SegmentDataset(eps[:1], window=33, horizon=8, k=32)  # one segment reaching past the end
     assert ds.num_windows == 21 - 8 + 1
     last = ds[0]
@@ -120,6 +121,24 @@ def test_episodes_end_at_their_first_step_of_full_coverage(tmp_path):
     np.testing.assert_array_equal(last["actions"][13], full.actions[13:21])
     # the 12-step episode's coverage is linspace(0, 90, 12): 57.3 % at step 7 is the first above 50 %
     assert [e.length for e in list_episodes([str(path)], end_at_coverage=50.0)][1] == 8
+
+    assert [e.length for e in list_episodes([str(path)], end_at_coverage=99.9375)] == [21, 12]  # reached exactly
+
+    # a DAgger episode (recorded plans, one window per step) ends at the same step, its plans with it
+    dagger = synthetic_episode(10, 2)
+    dagger.plans = np.random.default_rng(5).normal(0, 1, (10, 8, 4)).astype(np.float32)
+    dagger.plans[:, 0] = dagger.actions
+    dagger.coverage = np.array([10, 40, 70, 99.9375, 100, 100, 100, 100, 100, 100], np.float32)
+    dpath = tmp_path / "dagger.h5"
+    write_file(dpath, {0: lambda: dagger}, {"env_family": "synthetic", "config": ""})
+    [dep] = list_episodes([str(dpath)], end_at_coverage=99.9)
+    assert dep.length == 4 and dep.plan_horizon == 8
+    dds = SegmentDataset([dep], window=33, horizon=8, k=8)
+    assert dds.num_windows == 4
+    plans, poses = dds.all_plans()  # what the action normaliser is fitted on: the kept steps only
+    assert plans.shape == (4, 8, 4) and poses.shape == (4, 7)
+    np.testing.assert_array_equal(plans, dagger.plans[:4])
+    del dds
 
     del ds  # closes the file it opened
     with h5py.File(path, "a") as h:

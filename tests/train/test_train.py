@@ -91,6 +91,23 @@ def test_resume_after_a_crash_ends_with_the_uninterrupted_weights(demo, tmp_path
             torch.testing.assert_close(b[key][name], v, atol=0, rtol=0)
 
 
+def test_a_run_ending_episodes_at_coverage_trains_on_the_cut_and_resumes_only_so(demo, tmp_path):
+    """train.end_at_coverage reaches the trainer: its windows and data fingerprint are the cut episodes'
+    (the synthetic coverage rises to 90 %), and a resume without the setting is refused by name."""
+    c = tiny_run([str(demo)], str(tmp_path / "r"), end_at_coverage=50.0)
+    trainer = Trainer(c)
+    cut = sum(e.length for e in list_episodes([str(demo)], 50.0))
+    assert cut < sum(e.length for e in list_episodes([str(demo)]))
+    assert trainer.fingerprint[str(demo)]["steps"] == cut
+    assert trainer.train_ds.num_windows + trainer.val_ds.num_windows == cut - 3 * (c.model.horizon - 1)
+    run = trainer.run()
+    other = tiny_run([str(demo)], str(tmp_path / "r"))
+    other.resume = True
+    with pytest.raises(CheckpointError, match="end_at_coverage"):
+        train(other)
+    assert run.exists()
+
+
 def test_clear_errors(demo, tmp_path, monkeypatch):
     with pytest.raises(FileNotFoundError, match="no demo files"):
         train(tiny_run([str(tmp_path / "empty")], str(tmp_path / "r")) if (tmp_path / "empty").mkdir() is None
