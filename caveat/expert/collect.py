@@ -60,10 +60,13 @@ LATER_KEYS = {("expert", "demo_noise_p"): 0.0, ("expert", "demo_noise_pos"): 0.3
               ("learner", "inference", "onnx_dir"): None,
               ("learner", "inference", "pace_m"): 0.0, ("learner", "inference", "history"): "window",
               ("sensors", "ray_backend"): "caveat"}
-# planner options since removed (docs/studies/novelty-selection.md, v17-escape.md, v2-v3-twice-the-data.md):
-# a file written while they existed, with them off, has the identity of one written without them
+# planner and expert options since removed (docs/studies/novelty-selection.md, v17-escape.md,
+# v2-v3-twice-the-data.md, vertical-frontiers.md): a file written while they existed, with them off, has
+# the identity of one written without them
 REMOVED_OFF = {("learner", "inference", "novelty"): lambda v: isinstance(v, dict) and not v.get("enabled"),
-               ("learner", "inference", "escape"): lambda v: isinstance(v, dict) and not v.get("enabled")}
+               ("learner", "inference", "escape"): lambda v: isinstance(v, dict) and not v.get("enabled"),
+               ("expert", "vp_lift"): lambda v: v == 0, ("expert", "clear_views"): lambda v: v == 0,
+               ("expert", "view_incidence"): lambda v: v == 0}
 
 
 def canonical(d: dict) -> dict:

@@ -186,3 +186,11 @@ def test_files_written_before_a_key_existed_keep_their_identity():
     assert C.same_identity(yaml.safe_dump(stored), C.identity(dagger))
     dagger.learner.inference.history = "episode"  # a learner that remembers its episode flies other episodes
     assert not C.same_identity(yaml.safe_dump(stored), C.identity(dagger))
+
+    # expert switches removed after their study (vertical-frontiers.md): a file written with them off
+    # keeps its identity; one written with one on does not
+    removed = yaml.safe_load(now)
+    removed["expert"].update(vp_lift=0.0, clear_views=0, view_incidence=0.0)
+    assert C.same_identity(yaml.safe_dump(removed), now)
+    removed["expert"]["clear_views"] = 2
+    assert not C.same_identity(yaml.safe_dump(removed), now)
