@@ -17,25 +17,10 @@ OLD='expert.revive_dormant=false expert.progress_steps=0'   # the expert as v7's
 BASE="[$D/small_noise,$D/small_noise_s1,$D/wide_noise,$D/wide_noise_s1]"
 ROUND="[$D/small_noise,$D/small_noise_s1,$D/wide_noise,$D/wide_noise_s1,data/dagger_v1/round_0]"
 
-has() { [[ " $STAGES " == *" $1 "* ]]; }
-stamp() { echo "[$(date -u +%H:%M:%S)] $*"; }
-
-# train RUN_DIR MAX_STEPS ARGS...: a new run, the resumed run, or nothing when step MAX_STEPS is saved
-train() {
-  local run=$1 steps=$2; shift 2
-  if [[ -f $run/checkpoints/step_$(printf %08d "$steps").pt ]]; then stamp "$run: finished, kept"; return; fi
-  local resume=()
-  if compgen -G "$run/checkpoints/step_*.pt" > /dev/null; then resume=(resume=true); fi
-  stamp "$run: training to step $steps ${resume[*]}"
-  $PY -m caveat.train "$@" run_dir="$run" train.max_steps="$steps" progress=false "${resume[@]}"
-}
+source "$(dirname "$0")/study_stages.sh"
 
 if has collect; then
-  stamp "collections"
-  $PY -m caveat.expert.collect dataset=small expert.demo_noise_p=0.3 $OLD workers=2 progress=false out=$D/small_noise
-  $PY -m caveat.expert.collect dataset=small seed=1 expert.demo_noise_p=0.3 $OLD workers=2 progress=false out=$D/small_noise_s1
-  $PY -m caveat.expert.collect dataset=wide seed=0 expert.demo_noise_p=0.3 $OLD workers=2 progress=false out=$D/wide_noise
-  $PY -m caveat.expert.collect dataset=wide seed=1 expert.demo_noise_p=0.3 $OLD workers=2 progress=false out=$D/wide_noise_s1
+  collect_v1_data $D $OLD
 fi
 
 if has dagger; then

@@ -14,28 +14,15 @@ D=data/demos_w33
 W='expert.window=33 expert.revive_dormant=false expert.progress_steps=0'   # the windowed teacher
 BASE="[$D/small_noise,$D/small_noise_s1,$D/wide_noise,$D/wide_noise_s1]"
 
-has() { [[ " $STAGES " == *" $1 "* ]]; }
-stamp() { echo "[$(date -u +%H:%M:%S)] $*"; }
+source "$(dirname "$0")/study_stages.sh"
 
 if has collect; then
-  stamp "collections"
-  $PY -m caveat.expert.collect dataset=small expert.demo_noise_p=0.3 $W workers=2 progress=false out=$D/small_noise
-  $PY -m caveat.expert.collect dataset=small seed=1 expert.demo_noise_p=0.3 $W workers=2 progress=false out=$D/small_noise_s1
-  $PY -m caveat.expert.collect dataset=wide seed=0 expert.demo_noise_p=0.3 $W workers=2 progress=false out=$D/wide_noise
-  $PY -m caveat.expert.collect dataset=wide seed=1 expert.demo_noise_p=0.3 $W workers=2 progress=false out=$D/wide_noise_s1
+  collect_v1_data $D $W
 fi
 
 # every training ends the teacher's episodes at 99.9 % coverage (the page's amendment 1)
 if has train; then
-  run=runs/teacher_v1
-  if [[ -f $run/checkpoints/step_00003000.pt ]]; then stamp "$run: finished, kept"
-  else
-    resume=()
-    if compgen -G "$run/checkpoints/step_*.pt" > /dev/null; then resume=(resume=true); fi
-    stamp "$run: training to step 3000 ${resume[*]}"
-    $PY -m caveat.train data="$BASE" model=small run_dir=$run train.max_steps=3000 train.end_at_coverage=99.9 \
-      progress=false "${resume[@]}"
-  fi
+  train runs/teacher_v1 3000 data="$BASE" model=small train.end_at_coverage=99.9
 fi
 
 if has dagger; then  # teacher_v1 flies, the W = 33 expert labels; the round's fine-tune is teacher_v7

@@ -131,9 +131,13 @@ def run(seed: int = 0, family: str | None = None) -> dict:
         "image_mean_abs_diff": round(float(diff.mean()), 2),
         "image_pixels_over_8_pct": round(100.0 * float((diff > 8).mean()), 2),
     }
-    for name in ("expert", "camera", "lidar", "flight"):
-        out[f"{name}_share_pct"] = round(100.0 * timers.seconds.get(name, 0.0) / max(secs, 1e-9), 1)
-    return out
+    return {**out, **_shares(timers, secs)}
+
+
+def _shares(timers: _Timers, secs: float) -> dict:
+    """Each timed part's share of ``secs`` (%): the expert's decision, the camera, the LiDAR, the flight."""
+    return {f"{name}_share_pct": round(100.0 * timers.seconds.get(name, 0.0) / max(secs, 1e-9), 1)
+            for name in ("expert", "camera", "lidar", "flight")}
 
 
 def _family_case(family: str, seed: int, max_steps: int | None = None) -> dict:
@@ -147,6 +151,4 @@ def _family_case(family: str, seed: int, max_steps: int | None = None) -> dict:
                        f"({base_steps}), single process",
            "steps_per_s": round(rate, 1), "four_rooms_steps_per_s": round(base, 1),
            "ratio_to_four_rooms": round(rate / base, 2)}
-    for name in ("expert", "camera", "lidar", "flight"):
-        out[f"{name}_share_pct"] = round(100.0 * timers.seconds.get(name, 0.0) / max(secs, 1e-9), 1)
-    return out
+    return {**out, **_shares(timers, secs)}
