@@ -59,7 +59,7 @@ LATER_KEYS = {("expert", "demo_noise_p"): 0.0, ("expert", "demo_noise_pos"): 0.3
               ("learner", "inference", "backend"): "torch",
               ("learner", "inference", "onnx_dir"): None,
               ("learner", "inference", "pace_m"): 0.0, ("learner", "inference", "history"): "window",
-              ("sensors", "ray_backend"): "caveat"}
+              ("sensors", "ray_backend"): "caveat", ("expert", "behind_is_solid"): False}
 # planner and expert options since removed (docs/studies/novelty-selection.md, v17-escape.md,
 # v2-v3-twice-the-data.md, vertical-frontiers.md): a file written while they existed, with them off, has
 # the identity of one written without them

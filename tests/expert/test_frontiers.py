@@ -106,3 +106,26 @@ def test_returns_on_a_grazed_top_turn_its_frontier_into_surface():
     ends = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, 1.18)], 1)
     fm.update(m.integrate(np.array([3.6, 2.0, 1.65]), ends, np.ones(len(ends), bool)))
     assert not fm.clusters  # every cell of the layer now holds a return: surface, not frontier
+
+
+def test_unknown_voxels_behind_a_grazing_return_make_no_frontier_with_behind_is_solid():
+    """A beam grazing a wall face (x = 3 m) carves the face's voxel layer and leaves the voxels just past
+    its return unknown, with the TSDF negative there: the inside of the solid. With ``behind_is_solid`` the
+    free cells in front of them stop being frontiers, also where the TSDF reaches past the scan's box (the
+    update's margin); without it, FUEL's frontiers stay (docs/studies/surface-frontiers.md). Mutations
+    caught: the rule ignored, a margin of one voxel."""
+    flags = {}
+    for on in (False, True):
+        cfg = ExpertConfig(behind_is_solid=on)
+        m = ExplorationMap(np.zeros(3), np.array([6.0, 4.0, 2.6]), 0.0, cfg)
+        m.state[:30] = FREE
+        fm = FrontierManager(m, cfg, ForwardLidarConfig())
+        fm.update((np.zeros(3, np.int64), np.asarray(m.grid.shape) - 1))
+        assert fm.flags[29, 10:30, 10].all()
+        box = m.integrate(np.array([2.95, 1.05, 1.05]), np.array([[3.02, 2.05, 1.05]]), np.array([True]))
+        assert box[1][1] == 20  # the return's voxel ends the scan's box
+        assert m.state[30, 21, 10] == m.state[30, 22, 10] == 0 and (m.tsdf[30, 21:23, 10] < 0).all()
+        fm.update(box)
+        flags[on] = fm.flags[29, 21:25, 10].copy()  # y 1.9-2.0: the carved face, the return
+    assert flags[False].all()
+    np.testing.assert_array_equal(flags[True], [False, False, True, True])
