@@ -119,8 +119,10 @@ class Runner:
 
 
 def run_all(fn: Callable, jobs: list[tuple], kind: str = "local", workers: int = 1, desc: str = "jobs",
-            unit: str = "job", show: bool = True, label: Callable[[tuple], str] = repr) -> list:
-    """``[fn(*job) for job in jobs]`` over ``workers`` processes, in job order, with a progress bar.
+            unit: str = "job", show: bool = True, label: Callable[[tuple], str] = repr,
+            on_result: Callable[[tuple, object], None] | None = None) -> list:
+    """``[fn(*job) for job in jobs]`` over ``workers`` processes, in job order, with a progress bar;
+    ``on_result(job, result)`` runs here as each job finishes (to keep it before the others end).
     The first failure raises: a project error (:class:`~caveat.errors.CaveatError`) as it is, anything
     else as :class:`JobError` with ``label(job)`` and the worker's traceback."""
     out: list = [None] * len(jobs)
@@ -143,6 +145,8 @@ def run_all(fn: Callable, jobs: list[tuple], kind: str = "local", workers: int =
                             raise r.exception
                         raise JobError(f"{desc} {label(jobs[i])} failed: {r.error}\n{r.traceback}")
                     out[i] = r
+                    if on_result is not None:
+                        on_result(jobs[i], r)
                     bar.update()
         finally:
             bar.close()

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import json
+import os
+import shutil
 from datetime import datetime
 from pathlib import Path
 
+import numpy as np
 from omegaconf import OmegaConf
 
 from caveat.common.parallel import run_all
@@ -17,6 +21,11 @@ from caveat.eval.evaluations import load
 from caveat.eval.splits import check_sealed
 
 _POLICIES: dict = {}
+# out_dir/partial_trials/: every finished trial of a running evaluation, so that the same command after an
+# interruption flies only the rest (removed once the summary is written)
+PARTIAL = "partial_trials"
+# settings that cannot change a trial's record: an evaluation resumed with other values of them goes on
+NOT_IDENTITY = ("out_dir", "workers", "runner", "progress", "trial_plots", "record_dir")
 
 
 def resolve_checkpoint(c: EvalConfig) -> str:
@@ -151,6 +160,7 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
                    **({"final": True} if c.final else {}))
     task.write(out, summary)
     task.pictures(c, vs, results, out)
+    shutil.rmtree(out / PARTIAL, ignore_errors=True)  # the summary holds every trial now
     return out, summary
 
 
@@ -175,13 +185,84 @@ def _run_trials(c: EvalConfig, vs: dict, ckpts: dict, out: Path) -> dict[str, li
     jobs = [(OmegaConf.to_yaml(OmegaConf.structured(v)), name, i, ckpts[name], threads)
             for name, v in sorted(vs.items(), key=lambda kv: str(ckpts[kv[0]])) for i in range(c.n_trials)]
     results: dict[str, list[dict]] = {name: [] for name in vs}
+    partial = out / PARTIAL
+    done = _finished_trials(partial, _identities(vs, ckpts))
+    if done:
+        print(f"resuming: {len(done)} of {len(jobs)} trials already flown ({partial})")
+    for (name, _), r in done.items():
+        results[name].append(r)
+    jobs = [j for j in jobs if (j[1], j[2]) not in done]
     own = torch.get_num_threads()  # a single job runs in this process (run_all), with a worker's threads
     try:
         for name, r in run_all(_trial, jobs, c.runner, c.workers, desc="trials", unit="trial", show=c.progress,
-                               label=lambda j: f"{j[1]} trial {j[2]}"):
+                               label=lambda j: f"{j[1]} trial {j[2]}",
+                               on_result=lambda j, r: _keep_trial(partial, *r)):
             results[name].append(r)
     finally:
         torch.set_num_threads(own)
     for trials in results.values():
         trials.sort(key=lambda r: r["index"])
     return results
+
+
+def _identities(vs: dict[str, EvalConfig], ckpts: dict[str, str | None]) -> dict[str, str]:
+    """Per variant, what determines its trials' records: its settings (less ``NOT_IDENTITY``) and its
+    policy's weights."""
+    out = {}
+    for name, v in vs.items():
+        d = OmegaConf.to_container(OmegaConf.structured(v), resolve=True)
+        for key in NOT_IDENTITY:
+            d.pop(key, None)
+        d["weights_sha256"] = weights_sha256(ckpts[name])
+        out[name] = hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()
+    return out
+
+
+def _plain(x):
+    """JSON for the numpy values in a trial's record (exact: a float64 prints as the same float)."""
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(f"a trial record holds a {type(x).__name__}")
+
+
+def _finished_trials(partial: Path, identities: dict[str, str]) -> dict[tuple[str, int], dict]:
+    """The trials an interrupted run of this evaluation kept in ``partial`` (none if it holds none); the
+    folder is refused if another evaluation wrote it."""
+    ident = partial / "identity.json"
+    if not ident.exists():
+        if partial.exists() and any(partial.iterdir()):
+            raise ConfigError(f"{partial} holds trials but no identity.json: not an evaluation's folder; remove it "
+                              "or give another out_dir")
+        partial.mkdir(parents=True, exist_ok=True)
+        _write_json(ident, identities)
+        return {}
+    try:
+        stored = json.loads(ident.read_text())
+    except (OSError, ValueError) as e:
+        raise ConfigError(f"{ident} is unreadable ({e}); remove {partial} to fly every trial again") from e
+    if stored != identities:
+        differ = sorted(k for k in set(stored) | set(identities) if stored.get(k) != identities.get(k))
+        raise ConfigError(f"{partial} holds the trials of another evaluation (variants {differ} differ in settings "
+                          "or weights): give another out_dir, or remove that folder to start again")
+    done = {}
+    for f in sorted(partial.glob("*/trial_*.json")):
+        try:
+            r = json.loads(f.read_text())
+        except (OSError, ValueError):  # a trial file cut short by the interruption: it is flown again
+            continue
+        if f.parent.name in identities:
+            done[(f.parent.name, int(r["index"]))] = r
+    return done
+
+
+def _keep_trial(partial: Path, name: str, record: dict) -> None:
+    (partial / name).mkdir(parents=True, exist_ok=True)
+    _write_json(partial / name / f"trial_{record['index']:04d}.json", record)
+
+
+def _write_json(path: Path, obj) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, default=_plain))
+    os.replace(tmp, path)

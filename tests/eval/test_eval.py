@@ -588,3 +588,54 @@ def test_a_two_storey_trajectory_is_cut_by_storey_for_its_pictures():
     assert on[0].tolist() == [True, True, True, False, False, True, False]
     assert np.array_equal(on[0], ~on[1]) and np.array_equal(tracks[1][on[1]], poses[on[1], :3])
     assert len(storey_tracks(poses, [0.0])) == 1 and not np.isnan(storey_tracks(poses, [0.0])[0]).any()
+
+
+def test_an_interrupted_evaluation_resumes_with_the_same_summary(tmp_path, monkeypatch):
+    """Each finished trial is kept in out_dir/partial_trials; the same command after an interruption flies
+    only the others, and its summary equals an uninterrupted run's (timings aside). An evaluation with other
+    settings is refused that folder by name. Mutations caught: trials not kept, kept trials flown again,
+    the identity not checked."""
+    from caveat.errors import ConfigError
+    from caveat.eval import run as ev_run
+    from caveat.eval.run import evaluate
+
+    def cfg(out, **over):
+        settings = {"layouts": 2, "starts": 2, "max_steps": 4, "trial_plots": 0, "progress": False, "workers": 1} | over
+        return config(EvalConfig, out_dir=str(tmp_path / out), **settings, ablation={"name": "pair", "variants": {
+                          "walk": {"planner": "random_walk"}, "walk_seed1": {"planner": "random_walk", "seed": 1}}})
+
+    timing = ("seconds", "plan_ms_mean", "plan_ms_median")
+
+    def records(summary):
+        return {k: [{f: x for f, x in t.items() if f not in timing} for t in v["per_trial"]]
+                for k, v in summary["variants"].items()}
+
+    _, reference = evaluate(cfg("ref"))
+    flown = []
+    trial = ev_run._trial
+
+    def failing_third(*job):
+        if len(flown) == 2:
+            raise RuntimeError("interrupted")
+        flown.append(job[1:3])
+        return trial(*job)
+
+    monkeypatch.setattr(ev_run, "_trial", failing_third)
+    with pytest.raises(Exception, match="interrupted"):
+        evaluate(cfg("ev"))
+    partial = tmp_path / "ev" / ev_run.PARTIAL
+    assert len(list(partial.glob("*/trial_*.json"))) == 2 and not (tmp_path / "ev" / "summary.json").exists()
+    with pytest.raises(ConfigError, match="another evaluation"):
+        evaluate(cfg("ev", max_steps=5))
+    kept, flown[:] = list(flown), []
+
+    def counted(*job):
+        flown.append(job[1:3])
+        return trial(*job)
+
+    monkeypatch.setattr(ev_run, "_trial", counted)
+    _, resumed = evaluate(cfg("ev", progress=True))  # the progress bar is not part of a trial's identity
+    assert len(flown) == 8 - 2 and not set(flown) & set(kept)
+    assert records(resumed) == records(reference)
+    assert resumed["variants"]["walk"]["auc"] == reference["variants"]["walk"]["auc"]
+    assert not partial.exists()
