@@ -7,7 +7,8 @@ geometry, and how well rules computed from the map alone tell the two kinds apar
 Flies trial 0 of the family with the expert and, at each listed decision, takes every frontier cell of
 the clusters that have viewpoints (the cells the expert may fly to). Its truth: a cell is
 **solid-backed** when the centre of every unknown face neighbour lies inside a solid (the scene's
-clearance below 0: no view can make one of them free), otherwise **open**. A rule *discounts* unknown
+clearance below 0: no view can make one of them free), otherwise **open**. (For the generated families:
+a mesh's clearance is unsigned, so in a mesh every cell would count as open.) A rule *discounts* unknown
 neighbours; a cell stays a frontier while one of its unknown neighbours is not discounted. Printed per
 rule: the solid-backed cells still frontiers (want none) and the open cells still frontiers (want all).
 The rules:
@@ -22,6 +23,7 @@ The rules:
 """
 
 import sys
+import weakref
 
 import numpy as np
 
@@ -35,7 +37,7 @@ from caveat.sim.registry import make_scene
 
 SHADOWS = (0.3, 0.5, 1.0)  # m past a return
 LATERAL = {a: [o for o in _N6 if o[a] == 0] for a in range(3)}  # the 4 neighbours across a face's normal
-shadow: dict[int, dict[float, np.ndarray]] = {}  # per map (its id): voxels within each depth past a return
+shadow: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # per map: voxels within each depth past a return
 
 
 def count_hits(m, u: np.ndarray, offsets) -> np.ndarray:
@@ -51,7 +53,7 @@ def discounts(m, u: np.ndarray, axis: int) -> dict[str, np.ndarray]:
     return {"none": np.zeros(len(u), bool),
             "tsdf": weighted & (m.tsdf[idx] < 0),
             "tsdf<-v/2": weighted & (m.tsdf[idx] < -m.grid.voxel / 2),
-            **{f"shadow {d}": shadow[id(m)][d][idx] for d in SHADOWS},
+            **{f"shadow {d}": shadow[m][d][idx] for d in SHADOWS},
             "plane": count_hits(m, u, LATERAL[axis]) >= 2,
             "hit26": count_hits(m, u, _N26) > 0}
 
@@ -90,7 +92,9 @@ def summarise(solid: np.ndarray, keep: dict[str, np.ndarray]) -> None:
 
 def mark_shadows(integrate):
     def integrating(self, origin, ends, hit):
-        marks = shadow.setdefault(id(self), {d: np.zeros(self.state.shape, bool) for d in SHADOWS})
+        if self not in shadow:
+            shadow[self] = {d: np.zeros(self.state.shape, bool) for d in SHADOWS}
+        marks = shadow[self]
         e = np.asarray(ends, float)[np.asarray(hit, bool)]
         u = e - np.asarray(origin, float)[:3]
         u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-9)

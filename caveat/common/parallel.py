@@ -137,17 +137,22 @@ def run_all(fn: Callable, jobs: list[tuple], kind: str = "local", workers: int =
                 while queue and len(pending) < runner.workers:
                     i, job = queue.pop(0)
                     pending[runner.submit(fn, *job)] = i
-                for handle in runner.wait(set(pending)):
+                failed = None
+                for handle in runner.wait(set(pending)):  # every finished job is handed on before a failure raises
                     i = pending.pop(handle)
                     r = runner.result(handle)
                     if isinstance(r, Failure):
-                        if isinstance(r.exception, CaveatError):  # a user error: its message names the problem
-                            raise r.exception
-                        raise JobError(f"{desc} {label(jobs[i])} failed: {r.error}\n{r.traceback}")
+                        failed = failed or (i, r)
+                        continue
                     out[i] = r
                     if on_result is not None:
                         on_result(jobs[i], r)
                     bar.update()
+                if failed is not None:
+                    i, r = failed
+                    if isinstance(r.exception, CaveatError):  # a user error: its message names the problem
+                        raise r.exception
+                    raise JobError(f"{desc} {label(jobs[i])} failed: {r.error}\n{r.traceback}")
         finally:
             bar.close()
     return out

@@ -25,6 +25,8 @@ _POLICIES: dict = {}
 # interruption flies only the rest (removed once the summary is written)
 PARTIAL = "partial_trials"
 # settings that cannot change a trial's record: an evaluation resumed with other values of them goes on
+# (workers and runner only through the torch threads of a policy's trials, which the identity holds; the
+# record folder only when nothing is recorded)
 NOT_IDENTITY = ("out_dir", "workers", "runner", "progress", "trial_plots", "record_dir")
 
 
@@ -140,7 +142,10 @@ def evaluate(c: EvalConfig) -> tuple[Path, dict]:
     out.mkdir(parents=True, exist_ok=True)
     try:
         results = _run_trials(c, vs, ckpts, out)
-    finally:  # an evaluation that failed before writing anything leaves no empty folder behind
+    finally:  # an evaluation that failed before any trial finished leaves no folder behind
+        partial = out / PARTIAL
+        if partial.is_dir() and not any(partial.glob("*/trial_*.json")):
+            shutil.rmtree(partial, ignore_errors=True)
         if created and out.is_dir() and not any(out.iterdir()):
             out.rmdir()
     summary = task.summarize(results, vs, c)
@@ -186,9 +191,11 @@ def _run_trials(c: EvalConfig, vs: dict, ckpts: dict, out: Path) -> dict[str, li
             for name, v in sorted(vs.items(), key=lambda kv: str(ckpts[kv[0]])) for i in range(c.n_trials)]
     results: dict[str, list[dict]] = {name: [] for name in vs}
     partial = out / PARTIAL
-    done = _finished_trials(partial, _identities(vs, ckpts))
+    done = _finished_trials(partial, _identities(vs, ckpts, threads))
     if done:
         print(f"resuming: {len(done)} of {len(jobs)} trials already flown ({partial})")
+    elif len(jobs) > 1:
+        print(f"if interrupted, the same command with out_dir={out} flies only the missing trials")
     for (name, _), r in done.items():
         results[name].append(r)
     jobs = [j for j in jobs if (j[1], j[2]) not in done]
@@ -205,61 +212,112 @@ def _run_trials(c: EvalConfig, vs: dict, ckpts: dict, out: Path) -> dict[str, li
     return results
 
 
-def _identities(vs: dict[str, EvalConfig], ckpts: dict[str, str | None]) -> dict[str, str]:
-    """Per variant, what determines its trials' records: its settings (less ``NOT_IDENTITY``) and its
-    policy's weights."""
+def _flat(d: dict, prefix: str = "") -> dict:
+    """A nested config dict as ``{"a.b": value}``, its values as JSON reads them back."""
     out = {}
-    for name, v in vs.items():
-        d = OmegaConf.to_container(OmegaConf.structured(v), resolve=True)
-        for key in NOT_IDENTITY:
-            d.pop(key, None)
-        d["weights_sha256"] = weights_sha256(ckpts[name])
-        out[name] = hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()
+    for k, v in d.items():
+        if isinstance(v, dict) and v:
+            out |= _flat(v, f"{prefix}{k}.")
+        else:
+            out[f"{prefix}{k}"] = json.loads(json.dumps(v, default=str))
     return out
 
 
-def _plain(x):
-    """JSON for the numpy values in a trial's record (exact: a float64 prints as the same float)."""
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    raise TypeError(f"a trial record holds a {type(x).__name__}")
+def _identities(vs: dict[str, EvalConfig], ckpts: dict[str, str | None], threads: int) -> dict[str, dict]:
+    """Per variant, what determines its trials' records: its settings (less ``NOT_IDENTITY``; the record
+    folder only when trials are recorded), its policy's weights and the torch threads a policy runs on."""
+    out = {}
+    for name, v in vs.items():
+        d = _flat(OmegaConf.to_container(OmegaConf.structured(v), resolve=True))
+        for key in NOT_IDENTITY:
+            if key != "record_dir" or v.record == "none":
+                d.pop(key, None)
+        d["weights_sha256"] = weights_sha256(ckpts[name])
+        if ckpts[name]:
+            d["torch_threads"] = threads
+        out[name] = d
+    return out
 
 
-def _finished_trials(partial: Path, identities: dict[str, str]) -> dict[tuple[str, int], dict]:
-    """The trials an interrupted run of this evaluation kept in ``partial`` (none if it holds none); the
-    folder is refused if another evaluation wrote it."""
+def _differences(stored: dict, now: dict) -> list[str]:
+    """The settings in which two variants' identities differ; one added to the code since (absent from
+    ``stored``) counts only away from its default, one removed since only where it was on."""
+    from caveat.expert.collect import REMOVED_OFF
+
+    defaults = _flat(OmegaConf.to_container(OmegaConf.structured(EvalConfig), resolve=True))
+    bad = []
+    for k in set(stored) | set(now):
+        if k in stored and k in now:
+            same = stored[k] == now[k]
+        elif k in now:
+            same = k in defaults and now[k] == defaults[k]
+        else:
+            off = REMOVED_OFF.get(tuple(k.split(".")))
+            same = off is not None and off(stored[k])
+        if not same:
+            bad.append(k)
+    return sorted(bad)
+
+
+def _code_version() -> str:
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "-C", str(Path(__file__).parent), "describe", "--always", "--dirty"],
+                              capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        from caveat import __version__
+
+        return __version__
+
+
+def _finished_trials(partial: Path, identities: dict[str, dict]) -> dict[tuple[str, int], dict]:
+    """The trials an interrupted run of this evaluation kept in ``partial`` (none if it holds none). The
+    folder is refused if another evaluation wrote them; a resume by other code is said."""
     ident = partial / "identity.json"
-    if not ident.exists():
-        if partial.exists() and any(partial.iterdir()):
-            raise ConfigError(f"{partial} holds trials but no identity.json: not an evaluation's folder; remove it "
-                              "or give another out_dir")
+    trials = sorted(partial.glob("*/trial_*.json"))
+    if not trials:  # nothing kept (or a first attempt that failed before any trial finished): start afresh
         partial.mkdir(parents=True, exist_ok=True)
-        _write_json(ident, identities)
+        _write_json(ident, {"code": _code_version(), "variants": identities})
         return {}
     try:
         stored = json.loads(ident.read_text())
-    except (OSError, ValueError) as e:
-        raise ConfigError(f"{ident} is unreadable ({e}); remove {partial} to fly every trial again") from e
-    if stored != identities:
-        differ = sorted(k for k in set(stored) | set(identities) if stored.get(k) != identities.get(k))
-        raise ConfigError(f"{partial} holds the trials of another evaluation (variants {differ} differ in settings "
-                          "or weights): give another out_dir, or remove that folder to start again")
+        variants = stored["variants"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ConfigError(f"{ident} is missing or unreadable ({e!r}): remove {partial} to fly every trial "
+                          "again, or give another out_dir") from e
+    differ = {name: _differences(variants[name], identities[name]) if name in variants else ["(not flown there)"]
+              for name in identities}
+    differ = {k: v for k, v in differ.items() if v} | {k: ["(not flown here)"] for k in variants if k not in identities}
+    if differ:
+        what = "; ".join(f"{k}: {', '.join(v[:6])}{' ...' if len(v) > 6 else ''}" for k, v in sorted(differ.items()))
+        raise ConfigError(f"{partial} holds the trials of another evaluation ({what}): give another out_dir, or "
+                          "remove that folder to start again")
+    code = _code_version()
+    if stored.get("code") != code:
+        print(f"note: the kept trials were flown by code {stored.get('code')}, the rest fly with {code}")
     done = {}
-    for f in sorted(partial.glob("*/trial_*.json")):
+    for f in trials:
         try:
             r = json.loads(f.read_text())
         except (OSError, ValueError):  # a trial file cut short by the interruption: it is flown again
             continue
-        if f.parent.name in identities:
-            done[(f.parent.name, int(r["index"]))] = r
+        done[(f.parent.name, int(r["index"]))] = r
     return done
 
 
 def _keep_trial(partial: Path, name: str, record: dict) -> None:
     (partial / name).mkdir(parents=True, exist_ok=True)
     _write_json(partial / name / f"trial_{record['index']:04d}.json", record)
+
+
+def _plain(x):
+    """JSON for numpy values (exact: a float64 prints as the same float)."""
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(f"a trial record holds a {type(x).__name__}")
 
 
 def _write_json(path: Path, obj) -> None:

@@ -544,6 +544,10 @@ def test_only_a_reviving_map_planner_makes_the_explored_rule_revive():
 
     assert hooks("expert", True) and hooks("nearest_frontier", True)
     assert not hooks("expert", False) and not hooks("caveat", True) and not hooks("random_walk", True)
+    # likewise expert.behind_is_solid: only a map planner's stop map discounts the unknown behind returns
+    for planner, kept in (("expert", True), ("nearest_frontier", True), ("caveat", False), ("random_walk", False)):
+        c = config(EvalConfig, planner=planner, expert={"behind_is_solid": True})
+        assert ExplorationHooks(c).map_cfg.behind_is_solid is kept and c.expert.behind_is_solid
 
 
 @pytest.mark.parametrize("planner", ["expert", "random_walk"])
@@ -592,9 +596,10 @@ def test_a_two_storey_trajectory_is_cut_by_storey_for_its_pictures():
 
 def test_an_interrupted_evaluation_resumes_with_the_same_summary(tmp_path, monkeypatch):
     """Each finished trial is kept in out_dir/partial_trials; the same command after an interruption flies
-    only the others, and its summary equals an uninterrupted run's (timings aside). An evaluation with other
-    settings is refused that folder by name. Mutations caught: trials not kept, kept trials flown again,
-    the identity not checked."""
+    only the others (and any kept file cut short), and its summary.json equals an uninterrupted run's
+    (timings aside). An evaluation with other settings is refused that folder by name; one whose first
+    attempt failed before any trial finished leaves nothing to refuse. Mutations caught: trials not kept,
+    kept trials flown again, the identity not checked, an empty first attempt's identity kept."""
     from caveat.errors import ConfigError
     from caveat.eval import run as ev_run
     from caveat.eval.run import evaluate
@@ -602,40 +607,59 @@ def test_an_interrupted_evaluation_resumes_with_the_same_summary(tmp_path, monke
     def cfg(out, **over):
         settings = {"layouts": 2, "starts": 2, "max_steps": 4, "trial_plots": 0, "progress": False, "workers": 1} | over
         return config(EvalConfig, out_dir=str(tmp_path / out), **settings, ablation={"name": "pair", "variants": {
-                          "walk": {"planner": "random_walk"}, "walk_seed1": {"planner": "random_walk", "seed": 1}}})
+            "walk": {"planner": "random_walk"}, "walk_seed1": {"planner": "random_walk", "seed": 1}}})
 
-    timing = ("seconds", "plan_ms_mean", "plan_ms_median")
+    timing = ("seconds", "plan_ms_mean", "plan_ms_median", "plan_ms")
 
-    def records(summary):
-        return {k: [{f: x for f, x in t.items() if f not in timing} for t in v["per_trial"]]
-                for k, v in summary["variants"].items()}
+    def untimed(x):
+        if isinstance(x, dict):
+            return {k: untimed(v) for k, v in x.items() if k not in timing}
+        return [untimed(v) for v in x] if isinstance(x, list) else x
 
-    _, reference = evaluate(cfg("ref"))
-    flown = []
-    trial = ev_run._trial
+    def written(out):
+        return untimed(json.loads((tmp_path / out / "summary.json").read_text()))
 
-    def failing_third(*job):
-        if len(flown) == 2:
-            raise RuntimeError("interrupted")
-        flown.append(job[1:3])
-        return trial(*job)
+    evaluate(cfg("ref"))
+    flown, trial = [], ev_run._trial
 
-    monkeypatch.setattr(ev_run, "_trial", failing_third)
+    def failing_after(n):
+        def fly(*job):
+            if len(flown) == n:
+                raise RuntimeError("interrupted")
+            flown.append(job[1:3])
+            return trial(*job)
+        return fly
+
+    monkeypatch.setattr(ev_run, "_trial", failing_after(0))  # fails before any trial is kept ...
+    with pytest.raises(Exception, match="interrupted"):
+        evaluate(cfg("ev", max_steps=5))
+    assert not (tmp_path / "ev").exists()  # ... and leaves nothing behind to refuse the corrected command
+    monkeypatch.setattr(ev_run, "_trial", failing_after(2))
     with pytest.raises(Exception, match="interrupted"):
         evaluate(cfg("ev"))
     partial = tmp_path / "ev" / ev_run.PARTIAL
-    assert len(list(partial.glob("*/trial_*.json"))) == 2 and not (tmp_path / "ev" / "summary.json").exists()
-    with pytest.raises(ConfigError, match="another evaluation"):
+    kept_files = sorted(partial.glob("*/trial_*.json"))
+    assert len(kept_files) == 2 and not (tmp_path / "ev" / "summary.json").exists()
+    with pytest.raises(ConfigError, match="another evaluation.*max_steps"):
         evaluate(cfg("ev", max_steps=5))
-    kept, flown[:] = list(flown), []
-
-    def counted(*job):
-        flown.append(job[1:3])
-        return trial(*job)
-
-    monkeypatch.setattr(ev_run, "_trial", counted)
-    _, resumed = evaluate(cfg("ev", progress=True))  # the progress bar is not part of a trial's identity
-    assert len(flown) == 8 - 2 and not set(flown) & set(kept)
-    assert records(resumed) == records(reference)
-    assert resumed["variants"]["walk"]["auc"] == reference["variants"]["walk"]["auc"]
+    kept_files[1].write_text(kept_files[1].read_text()[:40])  # a file the interruption cut short
+    flown[:] = []
+    monkeypatch.setattr(ev_run, "_trial", failing_after(10**6))
+    evaluate(cfg("ev", progress=True))  # the progress bar is not part of a trial's identity
+    intact, cut = ((f.parent.name, int(f.stem.split("_")[1])) for f in kept_files)
+    assert len(flown) == 8 - 1 and intact not in flown and cut in flown
+    assert written("ev") == written("ref")
     assert not partial.exists()
+
+
+def test_a_resume_takes_settings_added_since_at_their_default_and_removed_ones_that_were_off():
+    """The identity of kept trials against today's settings: a key the code gained since counts only away
+    from its default, a key it lost only where it was on (caveat.expert.collect.REMOVED_OFF)."""
+    from caveat.eval.run import _differences
+
+    stored = {"planner": "expert", "expert.voxel": 0.1, "expert.vp_lift": 0.0}
+    now = {"planner": "expert", "expert.voxel": 0.1, "expert.behind_is_solid": False}
+    assert _differences(stored, now) == []
+    assert _differences(stored, now | {"expert.behind_is_solid": True}) == ["expert.behind_is_solid"]
+    assert _differences(stored | {"expert.vp_lift": 0.5}, now) == ["expert.vp_lift"]
+    assert _differences(stored, now | {"expert.voxel": 0.2}) == ["expert.voxel"]
