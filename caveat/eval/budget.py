@@ -12,7 +12,10 @@ that binds. ``auto`` (the default) takes the family's own
 (``Family.budget`` in caveat/sim/registry.py: ``scene`` for the building families). The expert
 finished buildings of about 790 and 930 m2 (1,188 and 1,399 m3 in the band) in 261 and 383 m, 0.33
 and 0.41 m per m2 (docs/expert.md): a cap of 0.6 m per m2 leaves it room, and the room families,
-all under 333 m2, stay at 200 m.
+all under 333 m2, stay at 200 m. The stall rule's window (caveat/eval/exploration.py) scales with
+the caps: ``stall_distance`` and ``stall_steps`` by the trial's caps over the fixed ones, so that a
+FUEL-style tour turning back once down a building's corridor is not a stall
+(docs/studies/surface-frontiers.md); a fixed budget keeps them.
 """
 
 from __future__ import annotations
@@ -34,6 +37,8 @@ class Budget:
     max_steps: int
     max_distance: float
     rule: str  # fixed | scene
+    stall_steps: int  # the stall rule's window (caveat/eval/exploration.py), in steps ...
+    stall_distance: float  # ... and in metres flown
 
 
 def rule_of(c: EvalConfig) -> str:
@@ -54,5 +59,7 @@ def trial_budget(c: EvalConfig, floor_m2: float) -> Budget:
     m2 of free floor (:meth:`caveat.sim.coverage.CoverageReference.floor_area`)."""
     rule = rule_of(c)
     if rule == "fixed":
-        return Budget(c.max_steps, float(c.max_distance), rule)
-    return Budget(*scene_caps(floor_m2, c.max_steps, c.max_distance), rule)
+        return Budget(c.max_steps, float(c.max_distance), rule, c.stall_steps, float(c.stall_distance))
+    steps, distance = scene_caps(floor_m2, c.max_steps, c.max_distance)
+    return Budget(steps, distance, rule, int(math.ceil(c.stall_steps * steps / c.max_steps - 1e-9)),
+                  c.stall_distance * distance / c.max_distance)

@@ -5,9 +5,9 @@ A trial ends (``reason``) when the coverage reference is observed (``complete``:
 has no frontier cluster with a viewpoint left (``explored``, after ``min_steps``); at the budget's
 distance (``distance_cap``: ``max_distance``, or the scene's, caveat/eval/budget.py); when the UAV
 stalled (:func:`stalled`: no coverage gain and no net displacement over the last ``stall_distance`` m
-flown or ``stall_steps`` steps); or by the common rules of :func:`caveat.eval.trial.fly`. None of
-these can stop a planner that still gains coverage, and the AUC holds a trial's final coverage to the
-cap, so the rules do not decide the result (docs/evaluation.md).
+flown or ``stall_steps`` steps, scaled with a scene budget's caps); or by the common rules of
+:func:`caveat.eval.trial.fly`. None of these can stop a planner that still gains coverage, and the AUC
+holds a trial's final coverage to the cap, so the rules do not decide the result (docs/evaluation.md).
 """
 
 from __future__ import annotations
@@ -60,7 +60,8 @@ class ExplorationHooks(TrialHooks):
             return "explored"
         if info["distance"] >= trial.get("max_distance", c.max_distance):
             return "distance_cap"
-        if stalled(trial["distance"], self.coverage, trial["poses"], c):
+        if stalled(trial["distance"], self.coverage, trial["poses"], c, trial.get("stall_distance", c.stall_distance),
+                   trial.get("stall_steps", c.stall_steps)):
             return "stalled"
         return None
 
@@ -69,18 +70,22 @@ class ExplorationHooks(TrialHooks):
         return {"coverage": self.coverage, "reference_m3": float(ref.count * ref.grid.voxel ** 3)}
 
 
-def stalled(distance: list[float], coverage: list[float], poses: list, c: EvalConfig) -> bool:
-    """Whether the trial's trailing stretch shows no progress: over the last ``c.stall_distance`` m flown
-    (once that much has been flown), or over the last ``c.stall_steps`` steps, coverage grew by less than
+def stalled(distance: list[float], coverage: list[float], poses: list, c: EvalConfig,
+            stall_distance: float | None = None, stall_steps: int | None = None) -> bool:
+    """Whether the trial's trailing stretch shows no progress: over the last ``stall_distance`` m flown
+    (once that much has been flown), or over the last ``stall_steps`` steps, coverage grew by less than
     ``c.stall_gain`` points *and* the UAV ended less than ``c.stall_move`` m from where that stretch
-    began. ``distance``, ``coverage`` and ``poses`` (x, y, z, ...) are per step, oldest first."""
+    began. The window defaults to ``c``'s (a scene budget's trial passes its own, caveat/eval/budget.py).
+    ``distance``, ``coverage`` and ``poses`` (x, y, z, ...) are per step, oldest first."""
+    window = c.stall_distance if stall_distance is None else stall_distance
+    steps = c.stall_steps if stall_steps is None else stall_steps
     d = np.asarray(distance, float)
     n = len(d)
     starts = []
-    if n and d[-1] - d[0] >= c.stall_distance:  # the latest step from which at least stall_distance was flown
-        starts.append(int(np.flatnonzero(d[-1] - d >= c.stall_distance)[-1]))
-    if n > c.stall_steps:
-        starts.append(n - 1 - c.stall_steps)
+    if n and d[-1] - d[0] >= window:  # the latest step from which at least the window was flown
+        starts.append(int(np.flatnonzero(d[-1] - d >= window)[-1]))
+    if n > steps:
+        starts.append(n - 1 - steps)
     for a in starts:
         moved = float(np.linalg.norm(np.asarray(poses[-1][:3], float) - np.asarray(poses[a][:3], float)))
         if coverage[-1] - coverage[a] < c.stall_gain and moved < c.stall_move:

@@ -69,7 +69,8 @@ def _bag(cfg: EvalConfig, index: int, seed: int, env: CaveatEnv, policy):
 def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv | None = None) -> dict:
     """Trial ``index``: ``{index, seed, scene_seed, start, distance, poses, collisions, fallbacks, steps,
     reason, plan_ms_mean, plan_ms_median, seconds}`` plus the hooks' fields, and ``max_steps`` and
-    ``max_distance`` when its budget came from the scene (caveat/eval/budget.py)."""
+    ``max_distance`` (and the stall window, ``stall_steps`` and ``stall_distance``) when its budget came
+    from the scene (caveat/eval/budget.py)."""
     seed = episode_seed(cfg.seed, index)
     env = env or CaveatEnv(cfg)
     planner = planner_class(cfg.planner)(cfg, policy)
@@ -85,7 +86,8 @@ def fly(cfg: EvalConfig, index: int, policy, hooks: TrialHooks, env: CaveatEnv |
     env.budget_steps = budget.max_steps
     trial = {"distance": [0.0], "poses": [info["pose_world"].tolist()]}
     if budget.rule == "scene":  # the record states its own caps (a fixed budget's are the summary's)
-        trial.update(max_steps=budget.max_steps, max_distance=budget.max_distance, floor_m2=round(area, 2))
+        trial.update(max_steps=budget.max_steps, max_distance=budget.max_distance, floor_m2=round(area, 2),
+                     stall_steps=budget.stall_steps, stall_distance=budget.stall_distance)
     bag = _bag(cfg, index, seed, env, policy) if cfg.record == "bag" else None
     viz = resolve(RECORDERS["rerun"])(cfg, index, seed, env, planner) if cfg.record == "rerun" else None
     fallbacks, reason, t0, finished = 0, "step_cap", time.perf_counter(), False

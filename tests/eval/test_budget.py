@@ -1,5 +1,7 @@
 """Trial budgets: the room families keep 400 steps / 200 m, the building families scale with the scene."""
 
+import math
+
 import numpy as np
 import pytest
 from omegaconf import OmegaConf
@@ -48,6 +50,7 @@ def test_room_families_and_meshes_keep_the_fixed_budget_by_default(family):
     assert rule_of(c) == "fixed"
     b = trial_budget(c, 5000.0)  # however large the scene
     assert (b.max_steps, b.max_distance) == (400, 200.0)
+    assert (b.stall_steps, b.stall_distance) == (100, 30.0)  # the protocol's stall window
     assert trial_budget(config(env=env, budget="scene"), 5000.0).max_distance == 3000.0
 
 
@@ -57,6 +60,26 @@ def test_building_families_budget_from_their_scene_unless_fixed(family):
     assert trial_budget(config(env={"family": family}), 850.0).max_distance == 510.0
     b = trial_budget(config(env={"family": family}, budget="fixed"), 850.0)
     assert (b.max_steps, b.max_distance, b.rule) == (400, 200.0, "fixed")
+
+
+def test_the_stall_window_scales_with_a_scene_budgets_caps():
+    """docs/studies/surface-frontiers.md: a 30 m window cut a building tour that turned back once."""
+    b = trial_budget(config(env={"family": "building_2f_test"}), 2082.0)
+    assert (b.max_steps, b.max_distance) == (3750, 1250.0)
+    assert b.stall_distance == pytest.approx(30.0 * 1250.0 / 200.0) and b.stall_steps == 938  # ceil(100 * 3750 / 400)
+    room = trial_budget(config(env={"family": "building"}, budget="scene"), 100.0)  # the floor: 200 m
+    assert (room.max_distance, room.stall_distance) == (200.0, 30.0) and room.stall_steps == 150  # 600 steps
+
+
+def test_a_scene_trials_own_stall_window_decides_a_stall():
+    from caveat.eval.exploration import stalled
+
+    c = config()
+    n = 60  # a 30 m round trip (15 m down a corridor and back) in 0.5 m steps, no coverage gained
+    out_and_back = [[0.5 * k if k <= n // 2 else 0.5 * (n - k), 0.0, 1.2] for k in range(n + 1)]
+    dist = [0.5 * k for k in range(n + 1)]
+    assert stalled(dist, [50.0] * (n + 1), out_and_back, c)  # the protocol's 30 m window
+    assert not stalled(dist, [50.0] * (n + 1), out_and_back, c, 207.0, 1035)  # a building's
 
 
 def test_a_bad_budget_is_a_clear_error():
@@ -76,8 +99,10 @@ def test_a_scene_budget_trial_records_its_caps_and_is_scored_on_its_own_and_the_
     assert t["floor_m2"] == pytest.approx(t["reference_m3"] / 1.5, rel=0.1)  # one storey: about volume / band
     assert (t["max_steps"], t["max_distance"]) == (steps, distance) and distance > 200.0
     assert t["steps"] == steps and t["reason"] == "step_cap"
+    assert (t["stall_steps"], t["stall_distance"]) == (math.ceil(100 * steps / 4), 30.0 * distance / 200.0)
     fixed = run_trial(config(env={"family": "building"}, max_steps=4, budget="fixed", **small), 0)
-    assert "max_steps" not in fixed and "max_distance" not in fixed and fixed["steps"] == 4  # as before budgets
+    assert fixed["steps"] == 4  # as before budgets: no caps or window in the record
+    assert not {"max_steps", "max_distance", "stall_steps", "stall_distance"} & set(fixed)
     # scored to its own cap and to the common 200 m
     synthetic = {**t, "distance": [0.0, 100.0, 300.0], "coverage": [10.0, 50.0, 90.0]}
     s = report.summarize({"a": [synthetic]}, 200.0, 1.0, 200.0)
