@@ -108,7 +108,8 @@ class EvalConfig(SimConfig):
     budget: str = "auto"  # auto | fixed | scene
     # ... or when it stalled: over the last stall_distance m flown, or over the last stall_steps steps, coverage
     # grew by less than stall_gain points and the UAV ended less than stall_move m from where that stretch
-    # began (so a planner still gaining coverage, or still travelling somewhere, is never stopped) ...
+    # began (so a planner still gaining coverage, or still travelling somewhere, is never stopped); a scene
+    # budget scales the window with its caps (caveat/eval/budget.py) ...
     stall_distance: float = 30.0
     stall_steps: int = 100
     stall_gain: float = 0.5
