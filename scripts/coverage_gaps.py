@@ -2,14 +2,16 @@
 family with the expert (docs/studies/surface-frontiers.md) and, when the trial ends, reads the
 reference voxels no beam observed against the expert's own map:
 
-    python scripts/coverage_gaps.py building_2f_test [expert.<key>=<value> ...]
+    python scripts/coverage_gaps.py building_2f_test [expert.<key>=<value> ...] [--save gaps.npz]
 
 Printed: the unobserved reference voxels by the expert map's state there (unknown / free / occupied),
 how many of the unknown ones lie behind a return (the TSDF negative: what ``expert.behind_is_solid``
 discounts), by height above the lowest floor and by distance to the true surface; the largest 26-connected
 pieces of them with their extent; and the expert's frontier clusters left at the end (with and without
 viewpoints). An unobserved voxel unknown to the expert, not behind a return and next to free space it
-knows, is a frontier the expert gave up on; one behind a return is one the discount hid.
+knows, is a frontier the expert gave up on; one behind a return is one the discount hid. The clusters
+without viewpoints near the largest piece are listed; ``--save`` writes the expert's map (state,
+planning grid), the gap and those clusters' cells to an ``.npz`` for a closer look.
 """
 
 import sys
@@ -25,7 +27,7 @@ from caveat.geometry.occupancy import FREE, OCCUPIED, UNKNOWN
 last: dict = {}
 
 
-def report(env) -> None:
+def report(env, save: str | None = None) -> None:
     expert = last["expert"]
     m, ref, seen = expert.map, env.coverage.reference, env.coverage.observed > 0
     gap = ref.mask & ~seen
@@ -60,10 +62,27 @@ def report(env) -> None:
     dormant = [c for c in clusters if not c.active]
     print(f"  expert's clusters at the end: {len(clusters)}, of which without viewpoints {len(dormant)} "
           f"({sum(len(c.cells) for c in dormant)} cells); frontier cells {int(expert.frontiers.flags.sum())}")
+    biggest = ref.grid.center_of(np.argwhere(labels == np.argmax(sizes) + 1))
+    lo, hi = biggest.min(axis=0) - 1.5, biggest.max(axis=0) + 1.5
+    near = [c for c in dormant if np.all((c.mean >= lo) & (c.mean <= hi))]
+    print(f"  clusters without viewpoints within 1.5 m of the largest piece's box: {len(near)}")
+    for c in near:
+        pts = m.center(c.cells)
+        print(f"    {len(c.cells):5d} cells, mean {np.round(c.mean, 2).tolist()}, "
+              f"{np.round(pts.min(axis=0), 2).tolist()} - {np.round(pts.max(axis=0), 2).tolist()}")
+    if save:
+        np.savez_compressed(save, state=m.state, blocked=m.blocked, hits=m.hits > 0, origin=m.grid.origin,
+                            voxel=m.grid.voxel, gap=gap, gap_origin=ref.grid.origin,
+                            near=np.concatenate([c.cells for c in near] or [np.zeros((0, 3), np.int64)]))
+        print(f"  saved {save}")
 
 
 def main() -> None:
-    family, overrides = sys.argv[1], sys.argv[2:]
+    args = sys.argv[1:]
+    save = args[args.index("--save") + 1] if "--save" in args else None
+    if save:
+        del args[args.index("--save"):args.index("--save") + 2]
+    family, overrides = args[0], args[1:]
     decide = explorers.MapExplorer.decide
 
     def keeping(self, pose):
@@ -76,7 +95,7 @@ def main() -> None:
     def reporting(self, reason, trial, env):
         out = result(self, reason, trial, env)
         print(f"trial ended: {reason} at {out['coverage'][-1]:.2f} % after {trial['distance'][-1]:.0f} m")
-        report(env)
+        report(env, save)
         return out
 
     exploration.ExplorationHooks.result = reporting

@@ -12,8 +12,9 @@ Rows (tiny sizes, about 10 minutes on 2 cores):
   checkpoint, and at random moments; ``resume=true`` must end with bit-identical model and EMA weights
   and a metrics.jsonl without repeated steps. Also with the newest checkpoint truncated after the kill
   (the fallback to the newest intact one).
-* evaluation: killed at a random moment; it does not resume (trials are short), so the rerun into a
-  fresh out_dir must reproduce the uninterrupted per-trial coverage exactly.
+* evaluation: killed at a random moment; the same command into the same out_dir resumes (the trials
+  kept in out_dir/partial_trials are not flown again) and must reproduce the uninterrupted per-trial
+  coverage exactly.
 
 Prints a markdown table; exits 1 if any row fails.
 """
@@ -164,15 +165,16 @@ def eval_rows(work: Path, rng: random.Random) -> list[dict]:
     killed_dir = work / "eval_killed"
     left = (f"out_dir holds {sorted(p.name for p in killed_dir.iterdir()) or 'nothing'}" if killed_dir.is_dir()
             else "no out_dir")
-    run([*base, f"out_dir={work / 'eval_rerun'}"], work)
-    got = json.loads((work / "eval_rerun" / "summary.json").read_text())
+    kept = len(list(killed_dir.glob("partial_trials/*/trial_*.json")))
+    run([*base, f"out_dir={killed_dir}"], work)
+    got = json.loads((killed_dir / "summary.json").read_text())
 
     def trials(s):
         return [t["coverage"] for t in s["variants"]["random_walk"]["per_trial"]]
 
     return [{"command": "eval planner=random_walk trials=4", "kill": "at a random moment", "killed": killed,
-             "state at the kill": left,
-             "check": "rerun: per-trial coverage identical (no resume: trials rerun)",
+             "state at the kill": f"{left}; {kept} trials kept",
+             "check": "rerun into the same out_dir: per-trial coverage identical",
              "ok": trials(got) == trials(want)}]
 
 
