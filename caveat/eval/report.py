@@ -19,7 +19,8 @@ from caveat.inference.configuration import PlannerConfig
 PLANNER_COUNTS = ("novelty_switches", "escape_triggers", "escape_switches")
 PER_TRIAL = ("index", "seed", "layout", "start_index", "scene_seed", "start", "collisions", "fallbacks",
              "invalid_plans", *PLANNER_COUNTS, "steps", "reason", "plan_ms_median", "distance", "coverage",
-             "reference_m3", "floor_m2", "max_steps", "max_distance",  # a scene budget's (caveat/eval/budget.py)
+             "reference_m3", "floor_m2", "max_steps", "max_distance",  # a scene budget's (caveat/eval/budget.py) ...
+             "stall_steps", "stall_distance",  # ... and its stall window (since 2026-12-24)
              "poses")  # poses: x, y, z, yaw per step, to the millimetre (caveat.eval.paths)
 
 

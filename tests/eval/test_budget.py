@@ -114,5 +114,6 @@ def test_a_scene_budget_trial_records_its_caps_and_is_scored_on_its_own_and_the_
     keep = grid <= 200
     assert v["auc_to_cap"] == pytest.approx(np.trapezoid(curve[keep], grid[keep]) / 200.0)
     assert v["max_distance"] == distance and v["per_trial"][0]["max_distance"] == distance
+    assert v["per_trial"][0]["stall_distance"] == t["stall_distance"]  # summary.json keeps the window
     assert "AUC to its own cap" in report.markdown(s, "building")
     assert "budget" not in report.summarize({"a": [fixed]}, 200.0, 1.0, 200.0)
