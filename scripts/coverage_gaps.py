@@ -5,11 +5,12 @@ reference voxels no beam observed against the expert's own map:
     python scripts/coverage_gaps.py building_2f_test [expert.<key>=<value> ...] [--save gaps.npz]
 
 Printed: the unobserved reference voxels by the expert map's state there (unknown / free / occupied),
-how many of the unknown ones lie behind a return (the TSDF negative: what ``expert.behind_is_solid``
-discounts), by height above the lowest floor and by distance to the true surface; the largest 26-connected
-pieces of them with their extent; and the expert's frontier clusters left at the end (with and without
-viewpoints). An unobserved voxel unknown to the expert, not behind a return and next to free space it
-knows, is a frontier the expert gave up on; one behind a return is one the discount hid. The clusters
+how many of the unknown ones lie behind a return (the TSDF negative: what ``expert.behind_is_solid``,
+commit b3e46e4, discounted), by height above the lowest floor and by distance to the true surface; the
+largest 26-connected pieces of them with their extent; and the expert's frontier clusters left at the
+end (with and without viewpoints). An unobserved voxel unknown to the expert, not behind a return and
+next to free space it knows, is a frontier the expert gave up on; one behind a return is one the
+discount hid. The clusters
 without viewpoints near the largest piece are listed; ``--save`` writes the expert's map (state,
 planning grid), the gap and those clusters' cells to an ``.npz`` for a closer look.
 """

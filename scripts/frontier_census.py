@@ -14,7 +14,8 @@ rule: the solid-backed cells still frontiers (want none) and the open cells stil
 The rules:
 
 - ``tsdf``: the neighbour lies behind a LiDAR return (the map's TSDF has a weight there and is negative:
-  a beam ended on a surface at most ``expert.tsdf_trunc`` before it); what ``expert.behind_is_solid`` does;
+  a beam ended on a surface at most ``expert.tsdf_trunc`` before it); what ``expert.behind_is_solid`` did
+  (commit b3e46e4);
 - ``tsdf<-v/2``: the same, the TSDF below minus half a voxel;
 - ``shadow D``: the neighbour lies within D m past a return along its beam (marked by this script);
 - ``plane``: at least 2 of the neighbour's 4 neighbours across the face normal hold returns (a hole in a

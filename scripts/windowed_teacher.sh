@@ -11,8 +11,7 @@ set -euo pipefail
 PY=${PYTHON:-python}
 STAGES=${STAGES:-"collect train dagger eval"}
 D=data/demos_w33
-# the windowed teacher, on the expert it started with (behind_is_solid: docs/studies/surface-frontiers.md)
-W='expert.window=33 expert.revive_dormant=false expert.progress_steps=0 expert.behind_is_solid=false'
+W='expert.window=33 expert.revive_dormant=false expert.progress_steps=0'   # the windowed teacher
 BASE="[$D/small_noise,$D/small_noise_s1,$D/wide_noise,$D/wide_noise_s1]"
 
 source "$(dirname "$0")/study_stages.sh"

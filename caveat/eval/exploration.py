@@ -12,7 +12,6 @@ holds a trial's final coverage to the cap, so the rules do not decide the result
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -31,16 +30,13 @@ class ExplorationHooks(TrialHooks):
         # own map would still find a target: the parallel map revives too. For a learned planner the rule is
         # protocol v2's as it stands, so its trials reproduce
         self.revives = is_map_planner(cfg.planner) and cfg.expert.revive_dormant
-        # so too the frontiers: a learned planner's stop map keeps FUEL's (docs/studies/surface-frontiers.md)
-        self.map_cfg = cfg.expert if is_map_planner(cfg.planner) else dataclasses.replace(cfg.expert,
-                                                                                         behind_is_solid=False)
 
     def begin(self, env, obs, info, seed) -> None:
         from caveat.expert.frontiers import FrontierManager
         from caveat.expert.map import ExplorationMap
 
         lo, hi = env.scene.bounds
-        c = self.map_cfg  # the stop rule's map takes the expert's settings (a map planner's own)
+        c = self.cfg.expert  # the stop rule's map takes the expert's settings (a map planner's own)
         self.map = ExplorationMap(lo, hi, env.scene.floor_z, c, env.scene.storeys[-1])
         self.frontiers = FrontierManager(self.map, c, self.cfg.sensors.forward)
         self._integrate(info)

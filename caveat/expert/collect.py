@@ -59,14 +59,14 @@ LATER_KEYS = {("expert", "demo_noise_p"): 0.0, ("expert", "demo_noise_pos"): 0.3
               ("learner", "inference", "backend"): "torch",
               ("learner", "inference", "onnx_dir"): None,
               ("learner", "inference", "pace_m"): 0.0, ("learner", "inference", "history"): "window",
-              ("sensors", "ray_backend"): "caveat", ("expert", "behind_is_solid"): False}
+              ("sensors", "ray_backend"): "caveat"}
 # planner and expert options since removed (docs/studies/novelty-selection.md, v17-escape.md,
-# v2-v3-twice-the-data.md, vertical-frontiers.md): a file written while they existed, with them off, has
-# the identity of one written without them
+# v2-v3-twice-the-data.md, vertical-frontiers.md, surface-frontiers.md): a file written while they
+# existed, with them off, has the identity of one written without them
 REMOVED_OFF = {("learner", "inference", "novelty"): lambda v: isinstance(v, dict) and not v.get("enabled"),
                ("learner", "inference", "escape"): lambda v: isinstance(v, dict) and not v.get("enabled"),
                ("expert", "vp_lift"): lambda v: v == 0, ("expert", "clear_views"): lambda v: v == 0,
-               ("expert", "view_incidence"): lambda v: v == 0}
+               ("expert", "view_incidence"): lambda v: v == 0, ("expert", "behind_is_solid"): lambda v: not v}
 
 
 def canonical(d: dict) -> dict:

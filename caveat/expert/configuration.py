@@ -32,9 +32,6 @@ class ExpertConfig:
     p_occ: float = 0.8  # occupied above this probability
     p_first: float = 0.8  # a voxel's first observation starts here
     tsdf_trunc: float = 0.2  # TSDF truncation (m)
-    # an unknown voxel the TSDF places behind a return (within tsdf_trunc past it along a beam) makes no
-    # frontier: it is a solid's inside (docs/studies/surface-frontiers.md); False: FUEL's frontiers
-    behind_is_solid: bool = False
     inflate: float = 0.2  # planning keeps every point of its free voxels this far from occupied voxels (m)
     unknown_margin: float = 0.2  # and from unknown ones (m): the cage radius, so it never enters unknown space
     box_z: list[float] = field(default_factory=lambda: [0.5, 2.0])  # frontier box above the floor (m)

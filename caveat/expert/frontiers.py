@@ -94,13 +94,9 @@ class FrontierManager:
         if box is None:
             return
         m, g = self.map, self.map.grid
-        cfg = self.cfg
-        # the TSDF reaches tsdf_trunc past the scan's returns, which lie inside its box
-        reach = 1 + (math.ceil(cfg.tsdf_trunc / g.voxel - 1e-9) if cfg.behind_is_solid else 0)
-        lo, hi = np.asarray(box[0]) - reach, np.asarray(box[1]) + reach
+        lo, hi = np.asarray(box[0]) - 1, np.asarray(box[1]) + 1
         z0, z1 = m.box_layers
-        update_frontier_flags(m.state, m.hits, self.flags, lo, hi, z0, z1, self.neighbours, m.tsdf, m.tsdf_weight,
-                              cfg.behind_is_solid)
+        update_frontier_flags(m.state, m.hits, self.flags, lo, hi, z0, z1, self.neighbours)
         released = []
         for cid, c in list(self.clusters.items()):
             if np.any(c.hi < lo) or np.any(c.lo > hi):

@@ -1,9 +1,7 @@
 """Frontier cells and their 26-connected clusters (numba kernels).
 
 A frontier cell is a FREE voxel inside the exploration box with at least one UNKNOWN 6-neighbour
-that is also inside the box (FUEL's definition). Optionally an UNKNOWN neighbour that lies just behind
-a LiDAR return (the TSDF has seen it, with a negative value: past the surface along a beam) does not
-count: it is the inside of a solid, which no view can turn free (docs/studies/surface-frontiers.md).
+that is also inside the box (FUEL's definition).
 """
 
 from __future__ import annotations
@@ -18,14 +16,12 @@ _N26 = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1,
 
 
 @nb.njit(cache=True)
-def update_frontier_flags(state, hits, flags, lo, hi, zlo, zhi, n6, tsdf, tsdf_w, behind_is_solid):
+def update_frontier_flags(state, hits, flags, lo, hi, zlo, zhi, n6):
     """Recompute ``flags`` (bool) inside the index box [lo, hi] (inclusive); the exploration box is
     the whole grid in x, y and layers [zlo, zhi] in z; ``n6`` are the neighbour offsets tested for
     UNKNOWN (the 6 face neighbours, or the 4 horizontal ones). A voxel that holds a LiDAR return
     (``hits`` > 0) is surface, not free space, whatever its log-odds: grazing beams would otherwise
-    turn the faces of walls into endless frontiers. With ``behind_is_solid`` an UNKNOWN neighbour
-    behind a return (``tsdf_w`` > 0 and ``tsdf`` < 0) does not count. Returns the frontier cells in the
-    box."""
+    turn the faces of walls into endless frontiers. Returns the frontier cells in the box."""
     nx, ny, nz = state.shape
     count = 0
     for i in range(max(lo[0], 0), min(hi[0], nx - 1) + 1):
@@ -36,8 +32,6 @@ def update_frontier_flags(state, hits, flags, lo, hi, zlo, zhi, n6, tsdf, tsdf_w
                     for m in range(n6.shape[0]):
                         a, b, c = i + n6[m, 0], j + n6[m, 1], k + n6[m, 2]
                         if 0 <= a < nx and 0 <= b < ny and zlo <= c <= zhi and state[a, b, c] == 0:
-                            if behind_is_solid and tsdf_w[a, b, c] > 0 and tsdf[a, b, c] < 0:
-                                continue
                             f = True
                             break
                 flags[i, j, k] = f

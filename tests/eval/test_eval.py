@@ -544,10 +544,6 @@ def test_only_a_reviving_map_planner_makes_the_explored_rule_revive():
 
     assert hooks("expert", True) and hooks("nearest_frontier", True)
     assert not hooks("expert", False) and not hooks("caveat", True) and not hooks("random_walk", True)
-    # likewise expert.behind_is_solid: only a map planner's stop map discounts the unknown behind returns
-    for planner, kept in (("expert", True), ("nearest_frontier", True), ("caveat", False), ("random_walk", False)):
-        c = config(EvalConfig, planner=planner, expert={"behind_is_solid": True})
-        assert ExplorationHooks(c).map_cfg.behind_is_solid is kept and c.expert.behind_is_solid
 
 
 @pytest.mark.parametrize("planner", ["expert", "random_walk"])
@@ -658,8 +654,8 @@ def test_a_resume_takes_settings_added_since_at_their_default_and_removed_ones_t
     from caveat.eval.run import _differences
 
     stored = {"planner": "expert", "expert.voxel": 0.1, "expert.vp_lift": 0.0}
-    now = {"planner": "expert", "expert.voxel": 0.1, "expert.behind_is_solid": False}
+    now = {"planner": "expert", "expert.voxel": 0.1, "expert.revive_dormant": True}  # a key since, at its default
     assert _differences(stored, now) == []
-    assert _differences(stored, now | {"expert.behind_is_solid": True}) == ["expert.behind_is_solid"]
+    assert _differences(stored, now | {"expert.revive_dormant": False}) == ["expert.revive_dormant"]
     assert _differences(stored | {"expert.vp_lift": 0.5}, now) == ["expert.vp_lift"]
     assert _differences(stored, now | {"expert.voxel": 0.2}) == ["expert.voxel"]

@@ -107,29 +107,3 @@ def test_returns_on_a_grazed_top_turn_its_frontier_into_surface():
     fm.update(m.integrate(np.array([3.6, 2.0, 1.65]), ends, np.ones(len(ends), bool)))
     assert not fm.clusters  # every cell of the layer now holds a return: surface, not frontier
 
-
-def test_unknown_voxels_behind_a_grazing_return_make_no_frontier_with_behind_is_solid():
-    """A beam grazing a wall face (x = 3 m) carves the face's voxel layer and leaves the voxels just past
-    its return unknown, with the TSDF negative there: the inside of the solid. With ``behind_is_solid`` the
-    free cells beside them stop being frontiers, also a cell three voxels past the scan's box, beside the
-    last voxel the TSDF reached (the update's margin); without it, FUEL's frontiers stay
-    (docs/studies/surface-frontiers.md). Mutations caught: the rule ignored, a margin of one or two voxels."""
-    flags = {}
-    for on in (False, True):
-        cfg = ExpertConfig(behind_is_solid=on)
-        m = ExplorationMap(np.zeros(3), np.array([6.0, 4.0, 2.6]), 0.0, cfg)
-        m.state[:30] = FREE
-        m.state[30, 23, 10] = FREE  # a free voxel in the wall's layer, its one unknown neighbour (30, 22)
-        m.state[31, 23, 10] = m.state[30, 24, 10] = m.state[30, 23, 9] = m.state[30, 23, 11] = OCCUPIED
-        fm = FrontierManager(m, cfg, ForwardLidarConfig())
-        fm.update((np.zeros(3, np.int64), np.asarray(m.grid.shape) - 1))
-        assert fm.flags[29, 10:23, 10].all() and fm.flags[30, 23, 10]
-        box = m.integrate(np.array([2.95, 1.05, 1.05]), np.array([[3.02, 2.05, 1.05]]), np.array([True]))
-        assert box[1][1] == 20  # the return's voxel ends the scan's box
-        assert m.state[30, 21, 10] == m.state[30, 22, 10] == 0 and (m.tsdf[30, 21:23, 10] < 0).all()
-        assert m.tsdf_weight[30, 23:, 10].max() == 0  # the TSDF reached two voxels past the box
-        fm.update(box)
-        # y 1.9-2.0: the carved face, the return; then the cells beside the unknown inside, and the one past it
-        flags[on] = [fm.flags[29, 21, 10], fm.flags[29, 22, 10], fm.flags[30, 23, 10], fm.flags[29, 25, 10]]
-    assert all(flags[False])
-    assert flags[True] == [False, False, False, True]

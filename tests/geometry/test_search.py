@@ -205,9 +205,7 @@ def test_frontier_flags_and_26_connected_clusters():
     flags = np.zeros(state.shape, bool)
     hits = np.zeros(state.shape, np.uint16)
     hits[9, 0, 2] = 1  # a free voxel that holds a return is surface, not frontier
-    tsdf = np.zeros(state.shape, np.float32)
-    n = update_frontier_flags(state, hits, flags, np.array([0, 0, 0]), np.array([19, 19, 5]), 1, 4, _N6, tsdf, tsdf,
-                              False)
+    n = update_frontier_flags(state, hits, flags, np.array([0, 0, 0]), np.array([19, 19, 5]), 1, 4, _N6)
     assert n == flags.sum() > 0
     assert not flags[:, :, 0].any() and not flags[:, :, 5].any()  # outside the box's layers
     assert flags[9, 5, 2] and not flags[8, 5, 2] and not flags[2, 2, 2] and not flags[9, 0, 2]
