@@ -56,8 +56,8 @@ class ExplorationHooks(TrialHooks):
             return "explored"
         if info["distance"] >= trial.get("max_distance", c.max_distance):
             return "distance_cap"
-        if stalled(trial["distance"], self.coverage, trial["poses"], c, trial.get("stall_distance", c.stall_distance),
-                   trial.get("stall_steps", c.stall_steps)):
+        if stalled(trial["distance"], self.coverage, trial["poses"], c, trial.get("stall_distance"),
+                   trial.get("stall_steps")):  # a scene budget's own window, else c's
             return "stalled"
         return None
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 import shutil
 from datetime import datetime
 from pathlib import Path
@@ -13,6 +12,7 @@ from pathlib import Path
 import numpy as np
 from omegaconf import OmegaConf
 
+from caveat.common.files import write_atomic
 from caveat.common.parallel import run_all
 from caveat.config import EvalConfig, compose, to_object
 from caveat.errors import ConfigError
@@ -321,6 +321,4 @@ def _plain(x):
 
 
 def _write_json(path: Path, obj) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, default=_plain))
-    os.replace(tmp, path)
+    write_atomic(path, json.dumps(obj, default=_plain).encode())
